@@ -1,0 +1,235 @@
+//! Launch files: TOML, validated once, with errors that name the file, line and key.
+//!
+//! ```toml
+//! [session]
+//! name = "table3"          # key prefix: ascent/<name>/...
+//! mode = "lockstep"        # the only mode so far
+//! duration_s = 130.0
+//! step_s = 0.01
+//! seed = 1
+//! step_timeout_s = 10.0    # how long the plant waits for each command
+//!
+//! [vehicle]
+//! path = "my_vehicle/"     # optional; the default vehicle if absent (relative to this file)
+//!
+//! [plant]                  # ascent_plant::PlantConfig, less step/duration/seed
+//! substeps = 1
+//! bias = { density = -0.30, lift = 0.30, drag = 0.30, isp = -0.05 }
+//! noise = { altitude_m = 1.0, velocity_mps = 0.1 }
+//!
+//! [script]                 # open-loop command profile: [t_s, throttle, alpha_deg], linear in t
+//! points = [[0.0, 2.0, 6.0], [30.0, 1.0, 3.0]]
+//! ```
+
+use ascent_model::vehicle::toml_key_line;
+use ascent_model::{Bias, Vehicle};
+use ascent_plant::{PlantConfig, SensorNoise};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    #[error("{file}: cannot read: {source}")]
+    Io { file: PathBuf, source: std::io::Error },
+    /// The TOML parser's message carries the line, column and key.
+    #[error("{file}: {message}")]
+    Parse { file: PathBuf, message: String },
+    #[error("{file}:{line}: key `{key}`: {message}")]
+    Invalid { file: PathBuf, line: usize, key: String, message: String },
+    #[error("{file}: vehicle: {source}")]
+    Vehicle { file: PathBuf, source: ascent_model::ModelError },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchFile {
+    pub session: SessionSection,
+    #[serde(default)]
+    pub vehicle: VehicleSection,
+    #[serde(default)]
+    pub plant: PlantSection,
+    pub script: Option<ScriptSection>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    Lockstep,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionSection {
+    pub name: String,
+    #[serde(default = "default_mode")]
+    pub mode: Mode,
+    pub duration_s: f64,
+    #[serde(default = "default_step")]
+    pub step_s: f64,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "default_timeout")]
+    pub step_timeout_s: f64,
+}
+
+fn default_mode() -> Mode {
+    Mode::Lockstep
+}
+fn default_step() -> f64 {
+    0.01
+}
+fn default_timeout() -> f64 {
+    10.0
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSection {
+    pub path: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    #[serde(default = "one")]
+    pub substeps: u32,
+    #[serde(default)]
+    pub bias: Bias,
+    #[serde(default)]
+    pub noise: SensorNoise,
+}
+
+fn one() -> u32 {
+    1
+}
+
+impl Default for PlantSection {
+    fn default() -> Self {
+        PlantSection { substeps: 1, bias: Bias::default(), noise: SensorNoise::default() }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptSection {
+    /// [t_s, throttle, alpha_deg] breakpoints, strictly increasing in t.
+    pub points: Vec<[f64; 3]>,
+}
+
+/// A validated launch file with its vehicle loaded.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    pub file: PathBuf,
+    pub spec: LaunchFile,
+    pub vehicle_path: Option<PathBuf>,
+    pub vehicle: Vehicle,
+}
+
+impl Launch {
+    pub fn load(file: &Path) -> Result<Self, LaunchError> {
+        let text = std::fs::read_to_string(file).map_err(|source| LaunchError::Io { file: file.to_path_buf(), source })?;
+        Self::parse(file, &text)
+    }
+
+    pub fn parse(file: &Path, text: &str) -> Result<Self, LaunchError> {
+        let spec: LaunchFile =
+            toml::from_str(text).map_err(|e| LaunchError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
+        let invalid = |section: &str, key: &str, message: String| LaunchError::Invalid {
+            file: file.to_path_buf(),
+            line: toml_key_line(text, section, key),
+            key: format!("{section}.{key}"),
+            message,
+        };
+        let s = &spec.session;
+        if s.name.is_empty() || !s.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return Err(invalid("session", "name", format!("`{}`: use letters, digits, `-` and `_`", s.name)));
+        }
+        for (key, v) in [("duration_s", s.duration_s), ("step_s", s.step_s), ("step_timeout_s", s.step_timeout_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid("session", key, format!("must be a positive number, found {v}")));
+            }
+        }
+        let plant = PlantConfig {
+            step_s: s.step_s,
+            substeps: spec.plant.substeps,
+            duration_s: s.duration_s,
+            bias: spec.plant.bias,
+            noise: spec.plant.noise,
+            seed: s.seed,
+            initial_throttle: 0.0,
+            initial_alpha_deg: 0.0,
+        };
+        plant.validate().map_err(|m| {
+            let key = m.split_whitespace().next().unwrap_or("plant").trim_start_matches("plant.");
+            let (section, k) = match key.split_once('.') {
+                Some((a, b)) => (format!("plant.{a}"), b.to_string()),
+                None => ("plant".to_string(), key.to_string()),
+            };
+            let line = toml_key_line(text, &section, &k).max(toml_key_line(text, "plant", section.trim_start_matches("plant.")));
+            LaunchError::Invalid { file: file.to_path_buf(), line, key: format!("{section}.{k}"), message: m }
+        })?;
+        if let Some(script) = &spec.script {
+            if script.points.is_empty() {
+                return Err(invalid("script", "points", "needs at least one [t_s, throttle, alpha_deg] point".into()));
+            }
+            for (i, p) in script.points.iter().enumerate() {
+                if !p.iter().all(|v| v.is_finite()) {
+                    return Err(invalid("script", "points", format!("point {i} is not finite: {p:?}")));
+                }
+                if i > 0 && p[0] <= script.points[i - 1][0] {
+                    return Err(invalid("script", "points", format!("point {i}: time {} not after {}", p[0], script.points[i - 1][0])));
+                }
+            }
+        }
+        let vehicle_path = spec.vehicle.path.as_ref().map(|p| file.parent().unwrap_or(Path::new(".")).join(p));
+        let vehicle = match &vehicle_path {
+            Some(p) => Vehicle::load(p).map_err(|source| LaunchError::Vehicle { file: file.to_path_buf(), source })?,
+            None => Vehicle::default_vehicle(),
+        };
+        Ok(Launch { file: file.to_path_buf(), spec, vehicle_path, vehicle })
+    }
+
+    /// The plant's settings for this launch.
+    pub fn plant_config(&self) -> PlantConfig {
+        let s = &self.spec.session;
+        let (phi0, alpha0) = self.script().map(|sc| sc.at(0.0)).unwrap_or((0.0, 0.0));
+        PlantConfig {
+            step_s: s.step_s,
+            substeps: self.spec.plant.substeps,
+            duration_s: s.duration_s,
+            bias: self.spec.plant.bias,
+            noise: self.spec.plant.noise,
+            seed: s.seed,
+            initial_throttle: phi0,
+            initial_alpha_deg: alpha0,
+        }
+    }
+
+    pub fn script(&self) -> Option<Script> {
+        self.spec.script.as_ref().map(|s| Script { points: s.points.clone() })
+    }
+}
+
+/// Piecewise-linear open-loop command profile, held constant outside its breakpoints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Script {
+    pub points: Vec<[f64; 3]>,
+}
+
+impl Script {
+    /// (throttle, alpha_deg) at time t.
+    pub fn at(&self, t: f64) -> (f64, f64) {
+        let p = &self.points;
+        if t <= p[0][0] {
+            return (p[0][1], p[0][2]);
+        }
+        for w in p.windows(2) {
+            if t <= w[1][0] {
+                let r = (t - w[0][0]) / (w[1][0] - w[0][0]);
+                return (w[0][1] + r * (w[1][1] - w[0][1]), w[0][2] + r * (w[1][2] - w[0][2]));
+            }
+        }
+        let last = p[p.len() - 1];
+        (last[1], last[2])
+    }
+}

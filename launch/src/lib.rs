@@ -1,0 +1,6 @@
+//! The `ascent` application: launch files, guidance sessions over the bus (with the
+//! embedded router), and the checks a user runs on a vehicle. The binary (`main.rs`) is a
+//! thin command-line front end; every node also runs from it as `ascent node <name>`.
+
+pub mod cmd_vehicle;
+pub mod launchfile;

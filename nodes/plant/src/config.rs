@@ -1,0 +1,93 @@
+//! Plant settings: one flat struct with documented defaults, validated once.
+
+use ascent_model::Bias;
+use serde::{Deserialize, Serialize};
+
+/// Standard deviations of the sensor noise (0 = noiseless).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoise {
+    pub altitude_m: f64,
+    pub velocity_mps: f64,
+    pub mass_kg: f64,
+    pub range_m: f64,
+    /// Accelerometer noise, in units of G0 (1e-3 = 1 mg).
+    pub overload_g: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Control (and sensor) period [s]: one step of the lockstep protocol.
+    pub step_s: f64,
+    /// RK4 sub-steps per control period (the command is held over all of them).
+    pub substeps: u32,
+    /// Simulated flight time after which the plant ends the flight [s].
+    pub duration_s: f64,
+    /// True-model biases (Tables 3/4).
+    pub bias: Bias,
+    pub noise: SensorNoise,
+    /// Seed of the sensor noise generator (ChaCha8: same seed, same noise on any machine).
+    pub seed: u64,
+    /// Command held before the first one arrives: throttle φ and angle of attack [deg].
+    pub initial_throttle: f64,
+    pub initial_alpha_deg: f64,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            step_s: 0.01,
+            substeps: 1,
+            duration_s: 600.0,
+            bias: Bias::default(),
+            noise: SensorNoise::default(),
+            seed: 0,
+            initial_throttle: 0.0,
+            initial_alpha_deg: 0.0,
+        }
+    }
+}
+
+impl PlantConfig {
+    /// Checks every field; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("plant.{name} must be a positive number, found {v}"))
+            }
+        };
+        pos("step_s", self.step_s)?;
+        pos("duration_s", self.duration_s)?;
+        if self.substeps == 0 {
+            return Err("plant.substeps must be at least 1".into());
+        }
+        for (name, v) in [
+            ("bias.density", self.bias.density),
+            ("bias.lift", self.bias.lift),
+            ("bias.drag", self.bias.drag),
+            ("bias.isp", self.bias.isp),
+        ] {
+            if !(v.is_finite() && v > -1.0) {
+                return Err(format!("plant.{name} must be a finite relative bias above -1, found {v}"));
+            }
+        }
+        for (name, v) in [
+            ("noise.altitude_m", self.noise.altitude_m),
+            ("noise.velocity_mps", self.noise.velocity_mps),
+            ("noise.mass_kg", self.noise.mass_kg),
+            ("noise.range_m", self.noise.range_m),
+            ("noise.overload_g", self.noise.overload_g),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("plant.{name} must be a standard deviation >= 0, found {v}"));
+            }
+        }
+        if !self.initial_throttle.is_finite() || !self.initial_alpha_deg.is_finite() {
+            return Err("plant.initial_throttle / initial_alpha_deg must be finite".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,14 @@
+//! The truth simulator: integrates (1) with the *true* model (the biases of Tables 3/4),
+//! holds the last command between steps (zero-order hold), and measures what a vehicle
+//! could measure — altitude, velocity, mass, range and the body-axis overloads (10) from the
+//! true forces — optionally with seeded Gaussian noise.
+//!
+//! Pure and deterministic: no bus, no clock. The node binary (`ascent-plant`) wires it to
+//! the bus; the same library runs in one process for campaigns.
+
+pub mod config;
+pub mod integrator;
+pub mod sim;
+
+pub use config::{PlantConfig, SensorNoise};
+pub use sim::{Plant, PlantError, SensorFrame, TruthFrame};

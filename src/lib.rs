@@ -1,0 +1,1 @@
+//! Root package: holds the over-the-bus integration tests in `tests/`.
