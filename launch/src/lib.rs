@@ -4,3 +4,6 @@
 
 pub mod cmd_vehicle;
 pub mod launchfile;
+pub mod router;
+pub mod session;
+pub mod supervisor;

@@ -1,4 +1,5 @@
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
 
 /// Ascent guidance of a TBCC vehicle over a Zenoh bus.
 #[derive(Parser, Debug)]
@@ -10,14 +11,60 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Fly the session a launch file describes, every node its own process on the bus.
+    Run {
+        /// The launch file (TOML).
+        launch_file: PathBuf,
+        /// Run folder (default: runs/<session name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Attach to this router instead of opening the embedded one (e.g. tcp/10.0.0.2:7447).
+        #[arg(long)]
+        connect: Option<String>,
+    },
+    /// Check a launch file (and the vehicle it names) without flying it.
+    Validate { launch_file: PathBuf },
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
     Vehicle(ascent_launch::cmd_vehicle::VehicleArgs),
+    /// Run one node of a session (the launcher spawns these).
+    #[command(subcommand)]
+    Node(Node),
+    /// Run a standalone Zenoh router (for sessions whose nodes live on several hosts).
+    Router {
+        /// Endpoint(s) to listen on, e.g. tcp/127.0.0.1:7447.
+        #[arg(long, required = true)]
+        listen: Vec<String>,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum Node {
+    /// The truth simulator and sensors.
+    Plant(ascent_plant::node::PlantArgs),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result = match &cli.command {
-        Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(args),
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("ASCENT_LOG").unwrap_or_else(|_| "warn,ascent=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match cli.command {
+        Command::Run { launch_file, out, connect } => (|| {
+            let launch = ascent_launch::launchfile::Launch::load(&launch_file)?;
+            let opts = ascent_launch::session::RunOptions { out_dir: out, connect, progress: true, ..Default::default() };
+            let summary = ascent_launch::session::run_session(&launch, &opts)?;
+            ascent_launch::session::print_summary(&summary);
+            Ok(())
+        })(),
+        Command::Validate { launch_file } => ascent_launch::launchfile::Launch::load(&launch_file)
+            .map(|l| println!("{}: ok (session `{}`)", launch_file.display(), l.spec.session.name))
+            .map_err(anyhow::Error::from),
+        Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
+        Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
+        Command::Router { listen } => ascent_launch::router::run_forever(listen),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -30,16 +30,29 @@ use num_dual::DualNum;
 pub enum SplineError {
     /// Two inputs that must have the same length do not.
     #[error("length mismatch: {what} has {found} values, expected {expected}")]
-    LengthMismatch { what: &'static str, expected: usize, found: usize },
+    LengthMismatch {
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    },
     /// An axis has fewer than 2 knots.
     #[error("{axis} axis needs at least 2 knots, found {found}")]
     TooFewPoints { axis: &'static str, found: usize },
     /// Knot `index` is not greater than knot `index − 1`.
     #[error("{axis} knots must be strictly increasing: knot {index} = {value} is not greater than knot {prev} = {previous}", prev = .index - 1)]
-    NotIncreasing { axis: &'static str, index: usize, value: f64, previous: f64 },
+    NotIncreasing {
+        axis: &'static str,
+        index: usize,
+        value: f64,
+        previous: f64,
+    },
     /// A knot or a value of a 1-D input is NaN or infinite.
     #[error("{what}[{index}] = {value} is not finite")]
-    NonFinite { what: &'static str, index: usize, value: f64 },
+    NonFinite {
+        what: &'static str,
+        index: usize,
+        value: f64,
+    },
     /// A grid value z[i][j] is NaN or infinite.
     #[error("z[{i}][{j}] = {value} is not finite")]
     NonFiniteGrid { i: usize, j: usize, value: f64 },
@@ -122,16 +135,28 @@ impl Locator {
 /// Check that `x` (named `axis`) is a valid knot vector.
 fn check_knots(axis: &'static str, x: &[f64]) -> Result<(), SplineError> {
     if x.len() < 2 {
-        return Err(SplineError::TooFewPoints { axis, found: x.len() });
+        return Err(SplineError::TooFewPoints {
+            axis,
+            found: x.len(),
+        });
     }
     for (index, &value) in x.iter().enumerate() {
         if !value.is_finite() {
-            return Err(SplineError::NonFinite { what: axis, index, value });
+            return Err(SplineError::NonFinite {
+                what: axis,
+                index,
+                value,
+            });
         }
     }
     for index in 1..x.len() {
         if x[index] <= x[index - 1] {
-            return Err(SplineError::NotIncreasing { axis, index, value: x[index], previous: x[index - 1] });
+            return Err(SplineError::NotIncreasing {
+                axis,
+                index,
+                value: x[index],
+                previous: x[index - 1],
+            });
         }
     }
     Ok(())
@@ -235,19 +260,34 @@ impl Spline1 {
     /// of `y`), [`SplineError::NotIncreasing`].
     pub fn new(x: &[f64], y: &[f64]) -> Result<Self, SplineError> {
         if x.len() != y.len() {
-            return Err(SplineError::LengthMismatch { what: "y", expected: x.len(), found: y.len() });
+            return Err(SplineError::LengthMismatch {
+                what: "y",
+                expected: x.len(),
+                found: y.len(),
+            });
         }
         if x.len() < 2 {
-            return Err(SplineError::TooFewPoints { axis: "x", found: x.len() });
+            return Err(SplineError::TooFewPoints {
+                axis: "x",
+                found: x.len(),
+            });
         }
         for (index, &value) in x.iter().enumerate() {
             if !value.is_finite() {
-                return Err(SplineError::NonFinite { what: "x", index, value });
+                return Err(SplineError::NonFinite {
+                    what: "x",
+                    index,
+                    value,
+                });
             }
         }
         for (index, &value) in y.iter().enumerate() {
             if !value.is_finite() {
-                return Err(SplineError::NonFinite { what: "y", index, value });
+                return Err(SplineError::NonFinite {
+                    what: "y",
+                    index,
+                    value,
+                });
             }
         }
         check_knots("x", x)?;
@@ -259,11 +299,19 @@ impl Spline1 {
                 Cell1 {
                     x0: x[i],
                     inv_h: 1.0 / h,
-                    c: [y[i], slope * h, 0.5 * m[i] * h * h, (m[i + 1] - m[i]) * h * h / 6.0],
+                    c: [
+                        y[i],
+                        slope * h,
+                        0.5 * m[i] * h * h,
+                        (m[i + 1] - m[i]) * h * h / 6.0,
+                    ],
                 }
             })
             .collect();
-        Ok(Spline1 { locator: Locator::new(x), cells })
+        Ok(Spline1 {
+            locator: Locator::new(x),
+            cells,
+        })
     }
 
     /// Value at `x` for any scalar type (f64 or a dual number). The argument is clamped to
@@ -330,11 +378,19 @@ impl Spline2 {
         check_knots("x", x)?;
         check_knots("y", y)?;
         if z.len() != x.len() {
-            return Err(SplineError::LengthMismatch { what: "z rows", expected: x.len(), found: z.len() });
+            return Err(SplineError::LengthMismatch {
+                what: "z rows",
+                expected: x.len(),
+                found: z.len(),
+            });
         }
         for row in z {
             if row.len() != y.len() {
-                return Err(SplineError::LengthMismatch { what: "z row", expected: y.len(), found: row.len() });
+                return Err(SplineError::LengthMismatch {
+                    what: "z row",
+                    expected: y.len(),
+                    found: row.len(),
+                });
             }
         }
         for (i, row) in z.iter().enumerate() {
@@ -392,7 +448,11 @@ impl Spline2 {
                 patches.push(coef);
             }
         }
-        Ok(Spline2 { x: Locator::new(x), y: Locator::new(y), patches })
+        Ok(Spline2 {
+            x: Locator::new(x),
+            y: Locator::new(y),
+            patches,
+        })
     }
 
     #[inline]
@@ -472,7 +532,9 @@ mod tests {
         a[n - 1][n - 2] = -(h[n - 3] + h[n - 2]);
         a[n - 1][n - 1] = h[n - 3];
         for c in 0..n {
-            let p = (c..n).max_by(|&r, &s| a[r][c].abs().total_cmp(&a[s][c].abs())).unwrap();
+            let p = (c..n)
+                .max_by(|&r, &s| a[r][c].abs().total_cmp(&a[s][c].abs()))
+                .unwrap();
             a.swap(c, p);
             for r in 0..n {
                 if r != c {
@@ -494,7 +556,10 @@ mod tests {
             let fast = second_derivatives(&x[..n], &y[..n]);
             let dense = dense_not_a_knot(&x[..n], &y[..n]);
             for (f, d) in fast.iter().zip(&dense) {
-                assert!((f - d).abs() < 1e-10 * (1.0 + d.abs()), "n={n}: {fast:?} vs {dense:?}");
+                assert!(
+                    (f - d).abs() < 1e-10 * (1.0 + d.abs()),
+                    "n={n}: {fast:?} vs {dense:?}"
+                );
             }
         }
     }
@@ -504,7 +569,10 @@ mod tests {
         let knots: Vec<f64> = (0..=90).map(|k| k as f64 * 0.1).collect();
         let uniform = Locator::new(&knots);
         assert!(uniform.inv_step > 0.0);
-        let general = Locator { inv_step: 0.0, ..uniform.clone() };
+        let general = Locator {
+            inv_step: 0.0,
+            ..uniform.clone()
+        };
         for k in 0..=9000 {
             let x = k as f64 * 0.001;
             assert_eq!(uniform.cell(x), general.cell(x), "x = {x}");

@@ -48,8 +48,9 @@ pub const LAYER_COUNT: usize = 7;
 
 /// Layer-base geopotential altitudes H_b [m'], b = 0 … 7 (Table 4); the last entry is the top
 /// of layer 6, 84 852 m' (≈ 86 km geometric).
-pub const LAYER_BASE_GEOPOTENTIAL_M: [f64; LAYER_COUNT + 1] =
-    [0.0, 11_000.0, 20_000.0, 32_000.0, 47_000.0, 51_000.0, 71_000.0, 84_852.0];
+pub const LAYER_BASE_GEOPOTENTIAL_M: [f64; LAYER_COUNT + 1] = [
+    0.0, 11_000.0, 20_000.0, 32_000.0, 47_000.0, 51_000.0, 71_000.0, 84_852.0,
+];
 
 /// Molecular-scale temperature gradients L_M,b [K/m'] of layers b = 0 … 6 (Table 4).
 pub const LAYER_LAPSE_RATE_K_PER_M: [f64; LAYER_COUNT] =
@@ -154,11 +155,19 @@ static BASES: LazyLock<LayerBases> = LazyLock::new(|| {
     pressure_pa[0] = P0_PA;
     for b in 0..LAYER_COUNT {
         let dh = LAYER_BASE_GEOPOTENTIAL_M[b + 1] - LAYER_BASE_GEOPOTENTIAL_M[b];
-        let (t, p) = layer_state(temperature_k[b], pressure_pa[b], LAYER_LAPSE_RATE_K_PER_M[b], dh);
+        let (t, p) = layer_state(
+            temperature_k[b],
+            pressure_pa[b],
+            LAYER_LAPSE_RATE_K_PER_M[b],
+            dh,
+        );
         temperature_k[b + 1] = t;
         pressure_pa[b + 1] = p;
     }
-    LayerBases { temperature_k, pressure_pa }
+    LayerBases {
+        temperature_k,
+        pressure_pa,
+    }
 });
 
 /// T_M and P at height `dh` [m'] above a layer base with T_M,b, P_b and gradient L_M,b.
@@ -243,7 +252,9 @@ mod tests {
     #[test]
     fn layer_base_temperatures_follow_table_4() {
         // Table 4: T_M,b = 288.15, 216.65, 216.65, 228.65, 270.65, 270.65, 214.65, 186.946 K.
-        let want = [288.15, 216.65, 216.65, 228.65, 270.65, 270.65, 214.65, 186.946];
+        let want = [
+            288.15, 216.65, 216.65, 228.65, 270.65, 270.65, 214.65, 186.946,
+        ];
         for (got, want) in layer_base_temperatures_k().iter().zip(want) {
             assert!((got - want).abs() < 1e-9, "{got} vs {want}");
         }

@@ -22,7 +22,10 @@ fn d1(s: &Spline1, x: f64) -> (f64, f64) {
 
 /// f, ∂f/∂x, ∂f/∂y, ∂²f/∂x∂y of a 2-D spline at (x, y).
 fn mixed(s: &Spline2, x: f64, y: f64) -> (f64, f64, f64, f64) {
-    let r = s.eval(HyperDual64::new(x, 1.0, 0.0, 0.0), HyperDual64::new(y, 0.0, 1.0, 0.0));
+    let r = s.eval(
+        HyperDual64::new(x, 1.0, 0.0, 0.0),
+        HyperDual64::new(y, 0.0, 1.0, 0.0),
+    );
     (r.re, r.eps1, r.eps2, r.eps1eps2)
 }
 
@@ -67,7 +70,11 @@ fn cubic(x: f64) -> (f64, f64, f64) {
 
 /// q(y) = −0.4 + 0.8y + 0.2y² + 0.05y³ and its derivatives.
 fn cubic_q(y: f64) -> (f64, f64, f64) {
-    (-0.4 + 0.8 * y + 0.2 * y * y + 0.05 * y * y * y, 0.8 + 0.4 * y + 0.15 * y * y, 0.4 + 0.3 * y)
+    (
+        -0.4 + 0.8 * y + 0.2 * y * y + 0.05 * y * y * y,
+        0.8 + 0.4 * y + 0.15 * y * y,
+        0.4 + 0.3 * y,
+    )
 }
 
 // ------------------------------------------------------------------------------------------
@@ -137,9 +144,18 @@ fn spline1_value_slope_and_curvature_are_continuous_across_every_knot() {
         for (i, &k) in x.iter().enumerate().take(n - 1).skip(1) {
             let (v_l, d_l, dd_l) = d2(&s, k - eps);
             let (v_r, d_r, dd_r) = d2(&s, k + eps);
-            assert!(close(v_l, v_r, 1e-7), "n={n} knot {i}: value {v_l} vs {v_r}");
-            assert!(close(d_l, d_r, 1e-7), "n={n} knot {i}: slope {d_l} vs {d_r}");
-            assert!(close(dd_l, dd_r, 1e-6), "n={n} knot {i}: curvature {dd_l} vs {dd_r}");
+            assert!(
+                close(v_l, v_r, 1e-7),
+                "n={n} knot {i}: value {v_l} vs {v_r}"
+            );
+            assert!(
+                close(d_l, d_r, 1e-7),
+                "n={n} knot {i}: slope {d_l} vs {d_r}"
+            );
+            assert!(
+                close(dd_l, dd_r, 1e-6),
+                "n={n} knot {i}: curvature {dd_l} vs {dd_r}"
+            );
         }
     }
 }
@@ -159,11 +175,17 @@ fn spline1_third_derivative_is_continuous_at_the_not_a_knot_knots() {
     for &k in &[x[1], x[7]] {
         let left = third(k - 1e-3);
         let right = third(k + 1e-3);
-        assert!(close(left, right, 1e-5), "S''' jumps at {k}: {left} vs {right}");
+        assert!(
+            close(left, right, 1e-5),
+            "S''' jumps at {k}: {left} vs {right}"
+        );
     }
     // ... whereas at an ordinary interior knot it generally does jump.
     let (l, r) = (third(x[4] - 1e-3), third(x[4] + 1e-3));
-    assert!(!close(l, r, 1e-3), "expected a jump of S''' at an interior knot");
+    assert!(
+        !close(l, r, 1e-3),
+        "expected a jump of S''' at an interior knot"
+    );
 }
 
 #[test]
@@ -282,38 +304,83 @@ fn spline1_rejects_every_invalid_input() {
     use SplineError::*;
     assert!(matches!(
         Spline1::new(&[0.0, 1.0, 2.0], &[0.0, 1.0]),
-        Err(LengthMismatch { what: "y", expected: 3, found: 2 })
+        Err(LengthMismatch {
+            what: "y",
+            expected: 3,
+            found: 2
+        })
     ));
-    assert!(matches!(Spline1::new(&[], &[]), Err(TooFewPoints { axis: "x", found: 0 })));
-    assert!(matches!(Spline1::new(&[1.0], &[1.0]), Err(TooFewPoints { axis: "x", found: 1 })));
+    assert!(matches!(
+        Spline1::new(&[], &[]),
+        Err(TooFewPoints {
+            axis: "x",
+            found: 0
+        })
+    ));
+    assert!(matches!(
+        Spline1::new(&[1.0], &[1.0]),
+        Err(TooFewPoints {
+            axis: "x",
+            found: 1
+        })
+    ));
     assert!(matches!(
         Spline1::new(&[0.0, 1.0, 1.0, 2.0], &[0.0; 4]),
-        Err(NotIncreasing { axis: "x", index: 2, .. })
+        Err(NotIncreasing {
+            axis: "x",
+            index: 2,
+            ..
+        })
     ));
     assert!(matches!(
         Spline1::new(&[0.0, 1.0, 2.0, 1.5], &[0.0; 4]),
-        Err(NotIncreasing { axis: "x", index: 3, value: 1.5, previous: 2.0 })
+        Err(NotIncreasing {
+            axis: "x",
+            index: 3,
+            value: 1.5,
+            previous: 2.0
+        })
     ));
     assert!(matches!(
         Spline1::new(&[0.0, f64::NAN, 2.0], &[0.0; 3]),
-        Err(NonFinite { what: "x", index: 1, .. })
+        Err(NonFinite {
+            what: "x",
+            index: 1,
+            ..
+        })
     ));
     assert!(matches!(
         Spline1::new(&[0.0, 1.0, f64::INFINITY], &[0.0; 3]),
-        Err(NonFinite { what: "x", index: 2, .. })
+        Err(NonFinite {
+            what: "x",
+            index: 2,
+            ..
+        })
     ));
     assert!(matches!(
         Spline1::new(&[0.0, 1.0, 2.0], &[0.0, 1.0, f64::NEG_INFINITY]),
-        Err(NonFinite { what: "y", index: 2, .. })
+        Err(NonFinite {
+            what: "y",
+            index: 2,
+            ..
+        })
     ));
     assert!(matches!(
         Spline1::new(&[0.0, 1.0, 2.0], &[f64::NAN, 1.0, 2.0]),
-        Err(NonFinite { what: "y", index: 0, .. })
+        Err(NonFinite {
+            what: "y",
+            index: 0,
+            ..
+        })
     ));
     // The messages name the offending index.
-    let e = Spline1::new(&[0.0, 1.0, 2.0, 1.5], &[0.0; 4]).unwrap_err().to_string();
+    let e = Spline1::new(&[0.0, 1.0, 2.0, 1.5], &[0.0; 4])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("knot 3") && e.contains("knot 2"), "{e}");
-    let e = Spline1::new(&[0.0, 1.0, 2.0], &[0.0, f64::NAN, 1.0]).unwrap_err().to_string();
+    let e = Spline1::new(&[0.0, 1.0, 2.0], &[0.0, f64::NAN, 1.0])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("y[1]"), "{e}");
 }
 
@@ -335,7 +402,10 @@ fn spline2_reproduces_bicubic_polynomials_exactly() {
     for (nx, ny) in [(4, 4), (5, 7), (9, 6)] {
         let x = irregular_knots(&mut rng, nx, -2.0);
         let y = irregular_knots(&mut rng, ny, -1.0);
-        let z: Vec<Vec<f64>> = x.iter().map(|&a| y.iter().map(|&b| cubic(a).0 * cubic_q(b).0).collect()).collect();
+        let z: Vec<Vec<f64>> = x
+            .iter()
+            .map(|&a| y.iter().map(|&b| cubic(a).0 * cubic_q(b).0).collect())
+            .collect();
         let s = Spline2::new(&x, &y, &z).unwrap();
         for _ in 0..300 {
             let a = rng.random_range(x[0]..x[nx - 1]);
@@ -352,13 +422,27 @@ fn spline2_reproduces_bicubic_polynomials_exactly() {
         }
     }
     // ... and a general bicubic Σ c_kl x^k y^l (not a product).
-    let c = [[0.3, -0.2, 0.1, 0.05], [1.1, 0.4, -0.3, 0.02], [-0.6, 0.25, 0.07, -0.01], [0.08, -0.03, 0.02, 0.004]];
+    let c = [
+        [0.3, -0.2, 0.1, 0.05],
+        [1.1, 0.4, -0.3, 0.02],
+        [-0.6, 0.25, 0.07, -0.01],
+        [0.08, -0.03, 0.02, 0.004],
+    ];
     let poly = |a: f64, b: f64| -> f64 {
-        (0..4).map(|k| (0..4).map(|l| c[k][l] * a.powi(k as i32) * b.powi(l as i32)).sum::<f64>()).sum()
+        (0..4)
+            .map(|k| {
+                (0..4)
+                    .map(|l| c[k][l] * a.powi(k as i32) * b.powi(l as i32))
+                    .sum::<f64>()
+            })
+            .sum()
     };
     let x = irregular_knots(&mut rng, 6, -1.0);
     let y = irregular_knots(&mut rng, 5, -2.0);
-    let z: Vec<Vec<f64>> = x.iter().map(|&a| y.iter().map(|&b| poly(a, b)).collect()).collect();
+    let z: Vec<Vec<f64>> = x
+        .iter()
+        .map(|&a| y.iter().map(|&b| poly(a, b)).collect())
+        .collect();
     let s = Spline2::new(&x, &y, &z).unwrap();
     for _ in 0..300 {
         let a = rng.random_range(x[0]..x[5]);
@@ -376,8 +460,16 @@ fn spline2_interpolates_the_grid_exactly() {
         for i in 0..nx {
             for j in 0..ny {
                 let v = s.eval_f64(x[i], y[j]);
-                assert!(close(v, z[i][j], 1e-13), "({nx}x{ny}) node ({i},{j}): {v} vs {}", z[i][j]);
-                assert!(close(s.eval(Dual64::from_re(x[i]), Dual64::from_re(y[j])).re, z[i][j], 1e-13));
+                assert!(
+                    close(v, z[i][j], 1e-13),
+                    "({nx}x{ny}) node ({i},{j}): {v} vs {}",
+                    z[i][j]
+                );
+                assert!(close(
+                    s.eval(Dual64::from_re(x[i]), Dual64::from_re(y[j])).re,
+                    z[i][j],
+                    1e-13
+                ));
             }
         }
     }
@@ -398,7 +490,10 @@ fn spline2_equals_the_tensor_product_of_one_dimensional_splines() {
             let b = rng.random_range(y[0]..y[ny - 1]);
             let g: Vec<f64> = columns.iter().map(|c| c.eval_f64(a)).collect();
             let want = Spline1::new(&y, &g).unwrap().eval_f64(b);
-            assert!(close(s.eval_f64(a, b), want, 1e-12), "{nx}x{ny} at ({a},{b})");
+            assert!(
+                close(s.eval_f64(a, b), want, 1e-12),
+                "{nx}x{ny} at ({a},{b})"
+            );
         }
     }
 }
@@ -414,17 +509,29 @@ fn spline2_is_c2_across_every_grid_line() {
         for &k in &x[1..6] {
             let l = along_x(&s, k - eps, b);
             let r = along_x(&s, k + eps, b);
-            assert!(close(l.0, r.0, 1e-7) && close(l.1, r.1, 1e-7) && close(l.2, r.2, 1e-6), "x={k}: {l:?} vs {r:?}");
+            assert!(
+                close(l.0, r.0, 1e-7) && close(l.1, r.1, 1e-7) && close(l.2, r.2, 1e-6),
+                "x={k}: {l:?} vs {r:?}"
+            );
             let (lm, rm) = (mixed(&s, k - eps, b), mixed(&s, k + eps, b));
-            assert!(close(lm.2, rm.2, 1e-7) && close(lm.3, rm.3, 1e-6), "x={k}: {lm:?} vs {rm:?}");
+            assert!(
+                close(lm.2, rm.2, 1e-7) && close(lm.3, rm.3, 1e-6),
+                "x={k}: {lm:?} vs {rm:?}"
+            );
         }
         let a = rng.random_range(x[0]..x[6]);
         for &k in &y[1..5] {
             let l = along_y(&s, a, k - eps);
             let r = along_y(&s, a, k + eps);
-            assert!(close(l.0, r.0, 1e-7) && close(l.1, r.1, 1e-7) && close(l.2, r.2, 1e-6), "y={k}: {l:?} vs {r:?}");
+            assert!(
+                close(l.0, r.0, 1e-7) && close(l.1, r.1, 1e-7) && close(l.2, r.2, 1e-6),
+                "y={k}: {l:?} vs {r:?}"
+            );
             let (lm, rm) = (mixed(&s, a, k - eps), mixed(&s, a, k + eps));
-            assert!(close(lm.1, rm.1, 1e-7) && close(lm.3, rm.3, 1e-6), "y={k}: {lm:?} vs {rm:?}");
+            assert!(
+                close(lm.1, rm.1, 1e-7) && close(lm.3, rm.3, 1e-6),
+                "y={k}: {lm:?} vs {rm:?}"
+            );
         }
     }
 }
@@ -444,7 +551,10 @@ fn spline2_derivatives_by_automatic_differentiation_equal_central_differences() 
         let fd_xy = (mixed(&s, a, b + h).1 - mixed(&s, a, b - h).1) / (2.0 * h);
         assert!(close(fx, fd_x, 1e-7), "∂x at ({a},{b}): {fx} vs {fd_x}");
         assert!(close(fy, fd_y, 1e-7), "∂y at ({a},{b}): {fy} vs {fd_y}");
-        assert!(close(fxy, fd_xy, 1e-6), "∂xy at ({a},{b}): {fxy} vs {fd_xy}");
+        assert!(
+            close(fxy, fd_xy, 1e-6),
+            "∂xy at ({a},{b}): {fxy} vs {fd_xy}"
+        );
     }
 }
 
@@ -485,7 +595,8 @@ fn spline2_on_a_two_by_two_grid_is_bilinear() {
     for k in 0..=10 {
         for l in 0..=10 {
             let (u, v) = (k as f64 / 10.0, l as f64 / 10.0);
-            let want = 1.0 * (1.0 - u) * (1.0 - v) + 3.0 * (1.0 - u) * v + 5.0 * u * (1.0 - v) - u * v;
+            let want =
+                1.0 * (1.0 - u) * (1.0 - v) + 3.0 * (1.0 - u) * v + 5.0 * u * (1.0 - v) - u * v;
             assert!(close(s.eval_f64(2.0 * u, 1.0 + v), want, 1e-14));
         }
     }
@@ -501,7 +612,11 @@ fn spline2_eval_f64_equals_generic_eval() {
         let b = rng.random_range(y[0] - 1.0..y[4] + 1.0);
         let v = s.eval_f64(a, b);
         assert!(close(v, s.eval(a, b), 1e-14));
-        assert!(close(v, s.eval(Dual64::from_re(a), Dual64::from_re(b)).re, 1e-14));
+        assert!(close(
+            v,
+            s.eval(Dual64::from_re(a), Dual64::from_re(b)).re,
+            1e-14
+        ));
     }
 }
 
@@ -512,37 +627,76 @@ fn spline2_rejects_every_invalid_input() {
     let ok_y = [0.0, 0.5];
     let ok_z = vec![vec![0.0; 2]; 3];
     assert!(Spline2::new(&ok_x, &ok_y, &ok_z).is_ok());
-    assert!(matches!(Spline2::new(&[0.0], &ok_y, &[vec![0.0; 2]]), Err(TooFewPoints { axis: "x", found: 1 })));
-    assert!(matches!(Spline2::new(&ok_x, &[], &ok_z), Err(TooFewPoints { axis: "y", found: 0 })));
+    assert!(matches!(
+        Spline2::new(&[0.0], &ok_y, &[vec![0.0; 2]]),
+        Err(TooFewPoints {
+            axis: "x",
+            found: 1
+        })
+    ));
+    assert!(matches!(
+        Spline2::new(&ok_x, &[], &ok_z),
+        Err(TooFewPoints {
+            axis: "y",
+            found: 0
+        })
+    ));
     assert!(matches!(
         Spline2::new(&[0.0, 2.0, 1.0], &ok_y, &ok_z),
-        Err(NotIncreasing { axis: "x", index: 2, .. })
+        Err(NotIncreasing {
+            axis: "x",
+            index: 2,
+            ..
+        })
     ));
     assert!(matches!(
         Spline2::new(&ok_x, &[0.5, 0.5], &ok_z),
-        Err(NotIncreasing { axis: "y", index: 1, .. })
+        Err(NotIncreasing {
+            axis: "y",
+            index: 1,
+            ..
+        })
     ));
     assert!(matches!(
         Spline2::new(&[0.0, f64::NAN, 2.0], &ok_y, &ok_z),
-        Err(NonFinite { what: "x", index: 1, .. })
+        Err(NonFinite {
+            what: "x",
+            index: 1,
+            ..
+        })
     ));
     assert!(matches!(
         Spline2::new(&ok_x, &[0.0, f64::INFINITY], &ok_z),
-        Err(NonFinite { what: "y", index: 1, .. })
+        Err(NonFinite {
+            what: "y",
+            index: 1,
+            ..
+        })
     ));
     assert!(matches!(
         Spline2::new(&ok_x, &ok_y, &ok_z[..2]),
-        Err(LengthMismatch { what: "z rows", expected: 3, found: 2 })
+        Err(LengthMismatch {
+            what: "z rows",
+            expected: 3,
+            found: 2
+        })
     ));
     let mut short_row = ok_z.clone();
     short_row[1] = vec![0.0; 3];
     assert!(matches!(
         Spline2::new(&ok_x, &ok_y, &short_row),
-        Err(LengthMismatch { what: "z row", expected: 2, found: 3 })
+        Err(LengthMismatch {
+            what: "z row",
+            expected: 2,
+            found: 3
+        })
     ));
     let mut bad = ok_z.clone();
     bad[2][1] = f64::NAN;
-    assert!(matches!(Spline2::new(&ok_x, &ok_y, &bad), Err(NonFiniteGrid { i: 2, j: 1, .. })));
+    assert!(matches!(
+        Spline2::new(&ok_x, &ok_y, &bad),
+        Err(NonFiniteGrid { i: 2, j: 1, .. })
+    ));
     let e = Spline2::new(&ok_x, &ok_y, &bad).unwrap_err().to_string();
     assert!(e.contains("z[2][1]"), "{e}");
 }

@@ -9,6 +9,10 @@
 pub mod config;
 pub mod integrator;
 pub mod sim;
+#[cfg(feature = "node")]
+pub mod node;
+#[cfg(feature = "node")]
+pub mod wire;
 
 pub use config::{PlantConfig, SensorNoise};
 pub use sim::{Plant, PlantError, SensorFrame, TruthFrame};

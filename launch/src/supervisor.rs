@@ -1,0 +1,109 @@
+//! Node processes: spawn, watch, and report a node that dies with its name, exit code and
+//! last log lines.
+
+use anyhow::Context;
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+
+const TAIL_LINES: usize = 20;
+
+/// A node running as its own process.
+pub struct NodeProcess {
+    pub name: String,
+    child: Child,
+    tail: Arc<Mutex<VecDeque<String>>>,
+    log_thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl NodeProcess {
+    /// Spawn `program args…`; its stderr goes to `log_file` and its last lines are kept.
+    pub fn spawn(name: &str, program: &Path, args: &[String], log_file: Option<&Path>) -> anyhow::Result<Self> {
+        let mut child = Command::new(program)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("cannot start node `{name}` ({})", program.display()))?;
+        let tail = Arc::new(Mutex::new(VecDeque::new()));
+        let stderr = child.stderr.take().expect("stderr is piped");
+        let mut log = log_file.map(std::fs::File::create).transpose().context("cannot create the node log")?;
+        let t = tail.clone();
+        let log_thread = std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if let Some(f) = log.as_mut() {
+                    use std::io::Write;
+                    let _ = writeln!(f, "{line}");
+                }
+                let mut q = t.lock().unwrap_or_else(|e| e.into_inner());
+                if q.len() == TAIL_LINES {
+                    q.pop_front();
+                }
+                q.push_back(line);
+            }
+        });
+        Ok(NodeProcess { name: name.to_string(), child, tail, log_thread: Some(log_thread) })
+    }
+
+    /// Its last log lines.
+    pub fn tail(&self) -> Vec<String> {
+        self.tail.lock().unwrap_or_else(|e| e.into_inner()).iter().cloned().collect()
+    }
+
+    /// `Some(description)` if the process has exited.
+    pub fn exited(&mut self) -> Option<String> {
+        match self.child.try_wait() {
+            Ok(Some(status)) => Some(match status.code() {
+                Some(c) => format!("exit code {c}"),
+                None => format!("killed ({status})"),
+            }),
+            Ok(None) => None,
+            Err(e) => Some(format!("cannot be waited for: {e}")),
+        }
+    }
+
+    /// The error to report when a node ended early.
+    pub fn death_report(&mut self) -> Option<anyhow::Error> {
+        let how = self.exited()?;
+        if let Some(t) = self.log_thread.take() {
+            let _ = t.join();
+        }
+        let tail = self.tail();
+        Some(anyhow::anyhow!(
+            "node `{}` ended early ({how}); its last log lines:\n  {}",
+            self.name,
+            if tail.is_empty() { "(none)".to_string() } else { tail.join("\n  ") }
+        ))
+    }
+
+    /// Wait up to `timeout` for a clean exit, then kill.
+    pub fn finish(&mut self, timeout: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                if let Some(t) = self.log_thread.take() {
+                    let _ = t.join();
+                }
+                return Some(s);
+            }
+            if std::time::Instant::now() >= deadline {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                return None;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}

@@ -1,0 +1,639 @@
+//! Typed publish/subscribe over a [`zenoh::Session`] (sync API).
+//!
+//! - [`Bus::connect`] opens a Zenoh session from a [`BusConfig`] for one
+//!   ascent session (the `<session>` chunk of every key).
+//! - [`Bus::publisher`] / [`Bus::subscriber`] give a [`TypedPublisher`] and a
+//!   [`TypedSubscriber`] for a [`Topic`]; the message type must be the one the
+//!   topic carries.
+//! - [`Bus::declare_alive`], [`Bus::wait_for_alive`], [`Bus::watch_alive`]:
+//!   liveliness tokens `ascent/<session>/alive/<node>`.
+
+use std::borrow::BorrowMut;
+use std::collections::BTreeSet;
+use std::marker::PhantomData;
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use thiserror::Error;
+use zenoh::bytes::Encoding;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::{Session, Wait};
+
+use crate::codec;
+use crate::error::MsgError;
+use crate::header::Message;
+use crate::keys::{self, KeyError, NodeName, SessionName, Topic};
+use crate::NodeStatus;
+
+/// An error of the bus helpers, naming the key expression or setting involved.
+#[derive(Debug, Error)]
+pub enum BusError {
+    /// A [`BusConfig`] setting is unusable.
+    #[error("bus configuration: {field}: {reason}")]
+    Config { field: &'static str, reason: String },
+    /// Zenoh refused an operation.
+    #[error("zenoh: {action}: {source}")]
+    Zenoh {
+        action: String,
+        #[source]
+        source: zenoh::Error,
+    },
+    /// `publisher::<M>` or `subscriber::<M>` on a topic that carries another type.
+    #[error("{key_expr} carries {expected}, not {requested}")]
+    TopicMismatch {
+        key_expr: String,
+        expected: &'static str,
+        requested: &'static str,
+    },
+    /// A message to publish failed [`Message::validate`]; nothing was sent.
+    #[error("{key_expr}: not publishing an invalid message: {source}")]
+    Invalid {
+        key_expr: String,
+        #[source]
+        source: MsgError,
+    },
+    /// The subscription's channel closed (the session was closed).
+    #[error("{key_expr}: subscription closed")]
+    Disconnected { key_expr: String },
+    /// Not every awaited liveliness token appeared in time.
+    #[error("session {session}: no liveliness token after {waited:?} from: {}", missing.join(", "))]
+    NodesMissing {
+        session: String,
+        missing: Vec<String>,
+        waited: Duration,
+    },
+    /// A session or node name is unusable in a key expression.
+    #[error(transparent)]
+    Key(#[from] KeyError),
+}
+
+fn zenoh_err(action: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BusError {
+    let action = action.into();
+    move |source| BusError::Zenoh { action, source }
+}
+
+/// Role of this process in the Zenoh network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// Connects to a router only (a node in the embedded default).
+    Client,
+    /// Talks to peers and routers directly.
+    #[default]
+    Peer,
+    /// Routes for others (the embedded router of the `ascent` command).
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Client => "client",
+            Mode::Peer => "peer",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// User name and password for Zenoh's `usrpwd` authentication.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Credentials {
+    pub user: String,
+    pub password: String,
+}
+
+impl std::fmt::Debug for Credentials {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Credentials")
+            .field("user", &self.user)
+            .field("password", &"***")
+            .finish()
+    }
+}
+
+/// How to join the Zenoh network: a flat struct with defaults
+/// ([`BusConfig::new`]) and builder methods, checked by [`BusConfig::validate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BusConfig {
+    /// The ascent session (the `<session>` key chunk).
+    pub session: SessionName,
+    /// Default [`Mode::Peer`].
+    pub mode: Mode,
+    /// Endpoints to connect to, e.g. `tcp/127.0.0.1:7447`. Default none.
+    pub connect: Vec<String>,
+    /// Endpoints to listen on. Always written to the Zenoh configuration, so
+    /// the default (none) listens nowhere instead of on every interface.
+    pub listen: Vec<String>,
+    /// Multicast scouting (UDP discovery). Default off.
+    pub multicast_scouting: bool,
+    /// Credentials this process presents (`transport/auth/usrpwd/user`,
+    /// `password`). Default none.
+    pub credentials: Option<Credentials>,
+    /// File of `user:password` lines this process accepts from others
+    /// (`transport/auth/usrpwd/dictionary_file`; a router with auth). Default none.
+    pub accept_credentials_file: Option<PathBuf>,
+    /// Further Zenoh settings as `(key, json5 value)`, e.g.
+    /// `("transport/link/tx/lease", "2000")`, applied last. Default none.
+    pub zenoh_overrides: Vec<(String, String)>,
+}
+
+impl BusConfig {
+    /// Defaults: peer, no endpoints, multicast scouting off, no credentials:
+    /// a session that only talks to itself until endpoints are added.
+    pub fn new(session: SessionName) -> Self {
+        Self {
+            session,
+            mode: Mode::default(),
+            connect: Vec::new(),
+            listen: Vec::new(),
+            multicast_scouting: false,
+            credentials: None,
+            accept_credentials_file: None,
+            zenoh_overrides: Vec::new(),
+        }
+    }
+
+    pub fn mode(mut self, mode: Mode) -> Self {
+        self.mode = mode;
+        self
+    }
+
+    /// Adds a connect endpoint.
+    pub fn connect(mut self, endpoint: impl Into<String>) -> Self {
+        self.connect.push(endpoint.into());
+        self
+    }
+
+    /// Adds a listen endpoint.
+    pub fn listen(mut self, endpoint: impl Into<String>) -> Self {
+        self.listen.push(endpoint.into());
+        self
+    }
+
+    pub fn multicast_scouting(mut self, enabled: bool) -> Self {
+        self.multicast_scouting = enabled;
+        self
+    }
+
+    pub fn credentials(mut self, user: impl Into<String>, password: impl Into<String>) -> Self {
+        self.credentials = Some(Credentials {
+            user: user.into(),
+            password: password.into(),
+        });
+        self
+    }
+
+    pub fn accept_credentials_file(mut self, path: impl Into<PathBuf>) -> Self {
+        self.accept_credentials_file = Some(path.into());
+        self
+    }
+
+    pub fn zenoh_override(mut self, key: impl Into<String>, json5_value: impl Into<String>) -> Self {
+        self.zenoh_overrides.push((key.into(), json5_value.into()));
+        self
+    }
+
+    /// Checks the endpoints parse, a client has somewhere to connect, and
+    /// credentials are not empty.
+    pub fn validate(&self) -> Result<(), BusError> {
+        for (field, endpoints) in [("connect", &self.connect), ("listen", &self.listen)] {
+            for e in endpoints {
+                zenoh::config::EndPoint::from_str(e).map_err(|err| BusError::Config {
+                    field,
+                    reason: format!("endpoint {e:?}: {err}"),
+                })?;
+            }
+        }
+        if self.mode == Mode::Client && self.connect.is_empty() && !self.multicast_scouting {
+            return Err(BusError::Config {
+                field: "connect",
+                reason: "a client needs a router endpoint (or multicast scouting)".into(),
+            });
+        }
+        if let Some(c) = &self.credentials {
+            if c.user.is_empty() || c.password.is_empty() {
+                return Err(BusError::Config {
+                    field: "credentials",
+                    reason: "user and password must both be non-empty".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The Zenoh configuration this describes (after [`validate`](Self::validate)).
+    pub fn to_zenoh_config(&self) -> Result<zenoh::Config, BusError> {
+        self.validate()?;
+        let mut config = zenoh::Config::default();
+        let mut set = |key: &str, value: String, field: &'static str| {
+            config.insert_json5(key, &value).map_err(|e| BusError::Config {
+                field,
+                reason: format!("{key} = {value}: {e}"),
+            })
+        };
+        let json = |items: &[String]| {
+            let quoted: Vec<String> = items.iter().map(|s| json_string(s)).collect();
+            format!("[{}]", quoted.join(","))
+        };
+        set("mode", json_string(self.mode.as_str()), "mode")?;
+        set("connect/endpoints", json(&self.connect), "connect")?;
+        set("listen/endpoints", json(&self.listen), "listen")?;
+        set(
+            "scouting/multicast/enabled",
+            self.multicast_scouting.to_string(),
+            "multicast_scouting",
+        )?;
+        if let Some(c) = &self.credentials {
+            set("transport/auth/usrpwd/user", json_string(&c.user), "credentials")?;
+            set("transport/auth/usrpwd/password", json_string(&c.password), "credentials")?;
+        }
+        if let Some(path) = &self.accept_credentials_file {
+            set(
+                "transport/auth/usrpwd/dictionary_file",
+                json_string(&path.to_string_lossy()),
+                "accept_credentials_file",
+            )?;
+        }
+        for (key, value) in &self.zenoh_overrides {
+            set(key, value.clone(), "zenoh_overrides")?;
+        }
+        Ok(config)
+    }
+}
+
+/// `s` as a JSON string literal.
+fn json_string(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// One ascent session on a Zenoh session.
+#[derive(Debug, Clone)]
+pub struct Bus {
+    zenoh: Session,
+    session: SessionName,
+}
+
+impl Bus {
+    /// Opens a Zenoh session as `config` says.
+    pub fn connect(config: BusConfig) -> Result<Bus, BusError> {
+        let zenoh_config = config.to_zenoh_config()?;
+        let zenoh = zenoh::open(zenoh_config)
+            .wait()
+            .map_err(zenoh_err(format!("opening a {} session", config.mode.as_str())))?;
+        Ok(Bus {
+            zenoh,
+            session: config.session,
+        })
+    }
+
+    /// Uses an open Zenoh session (one Zenoh session may carry many ascent
+    /// sessions).
+    pub fn from_zenoh(zenoh: Session, session: SessionName) -> Bus {
+        Bus { zenoh, session }
+    }
+
+    pub fn session_name(&self) -> &SessionName {
+        &self.session
+    }
+
+    /// The underlying Zenoh session.
+    pub fn zenoh(&self) -> &Session {
+        &self.zenoh
+    }
+
+    fn check_topic<M: Message>(&self, topic: &Topic) -> Result<String, BusError> {
+        let key_expr = topic.key_expr(&self.session);
+        if topic.message_type() != M::TYPE_NAME {
+            return Err(BusError::TopicMismatch {
+                key_expr,
+                expected: topic.message_type(),
+                requested: M::TYPE_NAME,
+            });
+        }
+        Ok(key_expr)
+    }
+
+    /// A publisher of `M` on `topic` (congestion control `Block`: samples are
+    /// never dropped under load).
+    pub fn publisher<M: Message>(&self, topic: Topic) -> Result<TypedPublisher<M>, BusError> {
+        let key_expr = self.check_topic::<M>(&topic)?;
+        let encoding = Encoding::APPLICATION_OCTET_STREAM.with_schema(codec::encoding_schema::<M>());
+        let publisher = self
+            .zenoh
+            .declare_publisher(key_expr.clone())
+            .congestion_control(CongestionControl::Block)
+            .encoding(encoding)
+            .wait()
+            .map_err(zenoh_err(format!("declaring a publisher on {key_expr}")))?;
+        Ok(TypedPublisher {
+            publisher,
+            key_expr,
+            next_sequence: 1,
+            _message: PhantomData,
+        })
+    }
+
+    /// A subscriber of `M` on `topic`.
+    pub fn subscriber<M: Message>(&self, topic: Topic) -> Result<TypedSubscriber<M>, BusError> {
+        let key_expr = self.check_topic::<M>(&topic)?;
+        self.subscribe(key_expr)
+    }
+
+    /// A subscriber of every node's [`NodeStatus`] (`ascent/<session>/status/*`).
+    pub fn node_status_subscriber(&self) -> Result<TypedSubscriber<NodeStatus>, BusError> {
+        self.subscribe(keys::node_status_wildcard(&self.session))
+    }
+
+    fn subscribe<M: Message>(&self, key_expr: String) -> Result<TypedSubscriber<M>, BusError> {
+        let subscriber = self
+            .zenoh
+            .declare_subscriber(key_expr.clone())
+            .wait()
+            .map_err(zenoh_err(format!("declaring a subscriber on {key_expr}")))?;
+        Ok(TypedSubscriber {
+            subscriber,
+            key_expr,
+            expected_encoding: Encoding::APPLICATION_OCTET_STREAM
+                .with_schema(codec::encoding_schema::<M>()),
+            dropped: AtomicU64::new(0),
+            last_error: Mutex::new(None),
+            _message: PhantomData,
+        })
+    }
+
+    /// Declares `ascent/<session>/alive/<node>`; alive until the token is
+    /// dropped or the process dies.
+    pub fn declare_alive(&self, node: &NodeName) -> Result<LivelinessToken, BusError> {
+        let key = keys::alive_key(&self.session, node);
+        self.zenoh
+            .liveliness()
+            .declare_token(key.clone())
+            .wait()
+            .map_err(zenoh_err(format!("declaring liveliness token {key}")))
+    }
+
+    /// Watches the session's liveliness tokens, starting with those alive now.
+    pub fn watch_alive(&self) -> Result<AliveWatch, BusError> {
+        let key_expr = keys::alive_wildcard(&self.session);
+        let subscriber = self
+            .zenoh
+            .liveliness()
+            .declare_subscriber(key_expr.clone())
+            .history(true)
+            .wait()
+            .map_err(zenoh_err(format!("subscribing to liveliness {key_expr}")))?;
+        Ok(AliveWatch {
+            subscriber,
+            key_expr,
+            session: self.session.clone(),
+        })
+    }
+
+    /// Waits until every node of `nodes` has a liveliness token; the error
+    /// names the nodes still missing at `timeout`.
+    pub fn wait_for_alive(&self, nodes: &[NodeName], timeout: Duration) -> Result<(), BusError> {
+        let deadline = Instant::now() + timeout;
+        let watch = self.watch_alive()?;
+        let mut missing: BTreeSet<&NodeName> = nodes.iter().collect();
+        while !missing.is_empty() {
+            match watch.recv_deadline(deadline)? {
+                Some(AliveEvent::Alive(node)) => {
+                    missing.remove(&node);
+                }
+                Some(AliveEvent::Gone(_)) => {}
+                None => {
+                    return Err(BusError::NodesMissing {
+                        session: self.session.to_string(),
+                        missing: missing.iter().map(|n| n.to_string()).collect(),
+                        waited: timeout,
+                    })
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Closes the Zenoh session (for every clone of this `Bus`).
+    pub fn close(&self) -> Result<(), BusError> {
+        self.zenoh
+            .close()
+            .wait()
+            .map_err(zenoh_err("closing the session"))
+    }
+}
+
+/// Publishes messages of type `M` on one key expression.
+#[derive(Debug)]
+pub struct TypedPublisher<M: Message> {
+    publisher: Publisher<'static>,
+    key_expr: String,
+    next_sequence: u64,
+    _message: PhantomData<fn(M)>,
+}
+
+impl<M: Message> TypedPublisher<M> {
+    /// Sets `header.sequence` to the next number (1, 2, 3, ...), validates,
+    /// encodes and sends; returns the sequence number. Accepts the message by
+    /// value or as `&mut M` (then the caller's copy shows the sequence sent).
+    /// An invalid message is not sent and uses no sequence number.
+    pub fn put<B: BorrowMut<M>>(&mut self, mut msg: B) -> Result<u64, BusError> {
+        let msg = msg.borrow_mut();
+        let sequence = self.next_sequence;
+        msg.header_mut().sequence = sequence;
+        msg.validate().map_err(|source| BusError::Invalid {
+            key_expr: self.key_expr.clone(),
+            source,
+        })?;
+        self.publisher
+            .put(codec::encode(msg))
+            .wait()
+            .map_err(zenoh_err(format!("publishing on {}", self.key_expr)))?;
+        self.next_sequence += 1;
+        Ok(sequence)
+    }
+
+    /// The sequence number the next [`put`](Self::put) will assign.
+    pub fn next_sequence(&self) -> u64 {
+        self.next_sequence
+    }
+
+    pub fn key_expr(&self) -> &str {
+        &self.key_expr
+    }
+}
+
+/// Receives messages of type `M`; drops (and counts, and logs) every sample
+/// that is not a valid `M`.
+///
+/// The channel is Zenoh's default FIFO (bounded): a subscriber that is not
+/// drained eventually holds up its publishers, as `Block` congestion control
+/// intends.
+#[derive(Debug)]
+pub struct TypedSubscriber<M: Message> {
+    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    key_expr: String,
+    expected_encoding: Encoding,
+    dropped: AtomicU64,
+    last_error: Mutex<Option<MsgError>>,
+    _message: PhantomData<fn() -> M>,
+}
+
+impl<M: Message> TypedSubscriber<M> {
+    /// The next valid message, waiting up to `timeout`; `Ok(None)` on timeout.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<M>, BusError> {
+        self.recv_deadline(Instant::now() + timeout)
+    }
+
+    /// The next valid message, waiting until `deadline`; `Ok(None)` then.
+    pub fn recv_deadline(&self, deadline: Instant) -> Result<Option<M>, BusError> {
+        loop {
+            let sample = self
+                .subscriber
+                .recv_deadline(deadline)
+                .map_err(|_| self.disconnected())?;
+            match sample {
+                None => return Ok(None),
+                Some(sample) => {
+                    if let Some(m) = self.accept(&sample) {
+                        return Ok(Some(m));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The next valid message already received, without waiting.
+    pub fn try_recv(&self) -> Result<Option<M>, BusError> {
+        loop {
+            match self.subscriber.try_recv().map_err(|_| self.disconnected())? {
+                None => return Ok(None),
+                Some(sample) => {
+                    if let Some(m) = self.accept(&sample) {
+                        return Ok(Some(m));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Samples dropped so far (wrong encoding, undecodable, wrong version,
+    /// invalid content, delete samples).
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Why the most recent sample was dropped.
+    pub fn last_error(&self) -> Option<MsgError> {
+        self.last_error.lock().map(|e| e.clone()).unwrap_or(None)
+    }
+
+    pub fn key_expr(&self) -> &str {
+        &self.key_expr
+    }
+
+    fn disconnected(&self) -> BusError {
+        BusError::Disconnected {
+            key_expr: self.key_expr.clone(),
+        }
+    }
+
+    fn accept(&self, sample: &Sample) -> Option<M> {
+        match self.check(sample) {
+            Ok(m) => Some(m),
+            Err(error) => {
+                let dropped = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
+                tracing::warn!(
+                    key_expr = %sample.key_expr(),
+                    type_name = M::TYPE_NAME,
+                    reason = %error,
+                    dropped,
+                    "dropped a bad sample"
+                );
+                if let Ok(mut last) = self.last_error.lock() {
+                    *last = Some(error);
+                }
+                None
+            }
+        }
+    }
+
+    fn check(&self, sample: &Sample) -> Result<M, MsgError> {
+        if sample.kind() == SampleKind::Delete {
+            return Err(MsgError::Undecodable {
+                type_name: M::TYPE_NAME,
+                reason: "a delete sample carries no message".into(),
+            });
+        }
+        if sample.encoding() != &self.expected_encoding {
+            return Err(MsgError::WrongEncoding {
+                type_name: M::TYPE_NAME,
+                found: sample.encoding().to_string(),
+                expected: self.expected_encoding.to_string(),
+            });
+        }
+        codec::decode::<M>(&sample.payload().to_bytes())
+    }
+}
+
+/// A liveliness change of a node of the session.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum AliveEvent {
+    /// The node's token appeared (or was already there when watching began).
+    Alive(NodeName),
+    /// The node's token vanished (undeclared, or the process died).
+    Gone(NodeName),
+}
+
+/// Liveliness tokens of one session, as events.
+#[derive(Debug)]
+pub struct AliveWatch {
+    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    key_expr: String,
+    session: SessionName,
+}
+
+impl AliveWatch {
+    /// The next event, waiting up to `timeout`; `Ok(None)` on timeout.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<AliveEvent>, BusError> {
+        self.recv_deadline(Instant::now() + timeout)
+    }
+
+    /// The next event, waiting until `deadline`; `Ok(None)` then.
+    pub fn recv_deadline(&self, deadline: Instant) -> Result<Option<AliveEvent>, BusError> {
+        loop {
+            let sample = self
+                .subscriber
+                .recv_deadline(deadline)
+                .map_err(|_| BusError::Disconnected {
+                    key_expr: self.key_expr.clone(),
+                })?;
+            let Some(sample) = sample else {
+                return Ok(None);
+            };
+            // Keys that are not `alive/<valid node name>` are not ours: skip.
+            if let Some(node) = keys::parse_alive_key(&self.session, sample.key_expr().as_str()) {
+                return Ok(Some(match sample.kind() {
+                    SampleKind::Put => AliveEvent::Alive(node),
+                    SampleKind::Delete => AliveEvent::Gone(node),
+                }));
+            }
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! The plant as a bus node (lockstep protocol of DESIGN.md):
+//!
+//! 1. declare its subscribers, then its liveliness token `ascent/<session>/alive/plant`;
+//! 2. wait for `SessionControl::Start`;
+//! 3. for k = 0, 1, …: publish `Truth(k)` and `Sensors(k)`, wait for the `Command` with
+//!    `step == k` (stale steps are ignored, corrupt samples counted and dropped by the
+//!    subscriber), hold it over [t_k, t_k+1] and integrate;
+//! 4. at the end of the duration, on leaving the envelope, or on `Stop`: publish `PlantDone`
+//!    and a final `NodeStatus`, then wait (bounded) for the launcher's `Stop` and exit.
+//!
+//! Every wait has a timeout whose error names what it waited for.
+
+use crate::config::PlantConfig;
+use crate::sim::{CommandOutcome, Plant, PlantError};
+use crate::wire::{sensors_msg, truth_msg, SENDER};
+use anyhow::{bail, Context};
+use ascent_model::Vehicle;
+use ascent_msgs::bus::{Bus, BusConfig, Mode};
+use ascent_msgs::keys::{NodeName, SessionName, Topic};
+use ascent_msgs::{Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct PlantArgs {
+    /// Session name: every key is `ascent/<session>/...`.
+    #[arg(long)]
+    pub session: String,
+    /// Router endpoint(s) to connect to, e.g. tcp/127.0.0.1:7447.
+    #[arg(long, required = true)]
+    pub connect: Vec<String>,
+    /// Plant settings (TOML, the fields of `PlantConfig`); defaults if omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Vehicle folder or vehicle.toml; the default vehicle if omitted.
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// How long to wait for the session's Start [s].
+    #[arg(long, default_value_t = 30.0)]
+    pub start_timeout_s: f64,
+    /// How long to wait for each step's command [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub step_timeout_s: f64,
+}
+
+pub fn load_config(path: &std::path::Path) -> anyhow::Result<PlantConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let cfg: PlantConfig = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    cfg.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(cfg)
+}
+
+/// Run the plant node until the flight ends. Errors name what failed.
+pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
+    let cfg = match &args.config {
+        Some(p) => load_config(p)?,
+        None => PlantConfig::default(),
+    };
+    let vehicle = Arc::new(match &args.vehicle {
+        Some(p) => Vehicle::load(p)?,
+        None => Vehicle::default_vehicle(),
+    });
+    let mut plant = Plant::new(vehicle, cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+
+    let session = SessionName::new(args.session.as_str())?;
+    let node = NodeName::new(SENDER)?;
+    let mut bus_cfg = BusConfig::new(session).mode(Mode::Client);
+    for e in &args.connect {
+        bus_cfg = bus_cfg.connect(e.clone());
+    }
+    let bus = Bus::connect(bus_cfg)?;
+    let mut sensors_pub = bus.publisher(Topic::PlantSensors)?;
+    let mut truth_pub = bus.publisher(Topic::PlantTruth)?;
+    let mut done_pub = bus.publisher(Topic::PlantDone)?;
+    let mut status_pub = bus.publisher(Topic::NodeStatus(node.clone()))?;
+    let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
+    let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+    let _alive = bus.declare_alive(&node)?;
+    tracing::info!(session = %args.session, "plant ready");
+
+    // 2. Start.
+    let start_deadline = Instant::now() + Duration::from_secs_f64(args.start_timeout_s);
+    loop {
+        let left = start_deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            bail!("plant: no Start on session/control within {} s", args.start_timeout_s);
+        }
+        match control.recv_timeout(left)? {
+            Some(SessionControl { action: SessionAction::Start, .. }) => break,
+            Some(SessionControl { action: SessionAction::Stop { reason }, .. }) => {
+                tracing::info!(%reason, "stopped before start");
+                return Ok(());
+            }
+            None => {}
+        }
+    }
+    status_pub.put(NodeStatus {
+        header: Header::new(SENDER, 0.0),
+        node: SENDER.into(),
+        state: NodeState::Running,
+        dropped_messages: 0,
+        last_error: String::new(),
+    })?;
+
+    // 3. Lockstep.
+    let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
+    let mut stale = 0u64;
+    let mut refused = 0u64;
+    let mut last_error = String::new();
+    let reason = 'flight: loop {
+        let k = plant.step();
+        truth_pub.put(truth_msg(&plant.truth()))?;
+        sensors_pub.put(sensors_msg(&plant.sensors()))?;
+        if plant.finished() {
+            break format!("duration {} s flown", plant.config().duration_s);
+        }
+        let deadline = Instant::now() + step_timeout;
+        let cmd = loop {
+            if let Some(SessionControl { action: SessionAction::Stop { reason }, .. }) = control.try_recv()? {
+                break 'flight format!("stopped by the launcher: {reason}");
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                bail!(
+                    "plant: no Command for step {k} (t = {:.3} s) on tracker/command within {} s",
+                    plant.time_s(),
+                    args.step_timeout_s
+                );
+            }
+            match commands.recv_timeout(left.min(Duration::from_millis(50)))? {
+                Some(c) if c.step == k => break c,
+                Some(c) if c.step < k => stale += 1,
+                Some(c) => {
+                    tracing::warn!(step = c.step, expected = k, "command from the future ignored");
+                    stale += 1;
+                }
+                None => {}
+            }
+        };
+        if plant.apply(cmd.throttle, cmd.alpha_rad) == CommandOutcome::RejectedNonFinite {
+            refused += 1;
+        }
+        match plant.advance() {
+            Ok(()) => {}
+            Err(PlantError::OutOfEnvelope { reason, .. }) => {
+                last_error = reason.clone();
+                break format!("left the envelope: {reason}");
+            }
+            Err(e) => bail!("plant: {e}"),
+        }
+    };
+    if stale > 0 || refused > 0 {
+        tracing::info!(stale, refused, "commands ignored");
+    }
+    tracing::info!(%reason, steps = plant.step(), "flight over");
+    let t_end = plant.time_s();
+    done_pub.put(PlantDone {
+        header: Header::new(SENDER, t_end),
+        steps: plant.step(),
+        final_time_s: t_end,
+        reason: reason.clone(),
+    })?;
+    status_pub.put(NodeStatus {
+        header: Header::new(SENDER, t_end),
+        node: SENDER.into(),
+        state: NodeState::Finished,
+        dropped_messages: commands.dropped() + control.dropped(),
+        last_error,
+    })?;
+    // 4. Stay until the launcher has what it needs (bounded).
+    let linger = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < linger {
+        if let Some(SessionControl { action: SessionAction::Stop { .. }, .. }) =
+            control.recv_timeout(linger.saturating_duration_since(Instant::now()))?
+        {
+            break;
+        }
+    }
+    Ok(())
+}

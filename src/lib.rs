@@ -1,1 +1,0 @@
-//! Root package: holds the over-the-bus integration tests in `tests/`.
