@@ -194,7 +194,11 @@ impl BusConfig {
         self
     }
 
-    pub fn zenoh_override(mut self, key: impl Into<String>, json5_value: impl Into<String>) -> Self {
+    pub fn zenoh_override(
+        mut self,
+        key: impl Into<String>,
+        json5_value: impl Into<String>,
+    ) -> Self {
         self.zenoh_overrides.push((key.into(), json5_value.into()));
         self
     }
@@ -232,10 +236,12 @@ impl BusConfig {
         self.validate()?;
         let mut config = zenoh::Config::default();
         let mut set = |key: &str, value: String, field: &'static str| {
-            config.insert_json5(key, &value).map_err(|e| BusError::Config {
-                field,
-                reason: format!("{key} = {value}: {e}"),
-            })
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| BusError::Config {
+                    field,
+                    reason: format!("{key} = {value}: {e}"),
+                })
         };
         let json = |items: &[String]| {
             let quoted: Vec<String> = items.iter().map(|s| json_string(s)).collect();
@@ -250,8 +256,16 @@ impl BusConfig {
             "multicast_scouting",
         )?;
         if let Some(c) = &self.credentials {
-            set("transport/auth/usrpwd/user", json_string(&c.user), "credentials")?;
-            set("transport/auth/usrpwd/password", json_string(&c.password), "credentials")?;
+            set(
+                "transport/auth/usrpwd/user",
+                json_string(&c.user),
+                "credentials",
+            )?;
+            set(
+                "transport/auth/usrpwd/password",
+                json_string(&c.password),
+                "credentials",
+            )?;
         }
         if let Some(path) = &self.accept_credentials_file {
             set(
@@ -294,9 +308,10 @@ impl Bus {
     /// Opens a Zenoh session as `config` says.
     pub fn connect(config: BusConfig) -> Result<Bus, BusError> {
         let zenoh_config = config.to_zenoh_config()?;
-        let zenoh = zenoh::open(zenoh_config)
-            .wait()
-            .map_err(zenoh_err(format!("opening a {} session", config.mode.as_str())))?;
+        let zenoh = zenoh::open(zenoh_config).wait().map_err(zenoh_err(format!(
+            "opening a {} session",
+            config.mode.as_str()
+        )))?;
         Ok(Bus {
             zenoh,
             session: config.session,
@@ -334,7 +349,8 @@ impl Bus {
     /// never dropped under load).
     pub fn publisher<M: Message>(&self, topic: Topic) -> Result<TypedPublisher<M>, BusError> {
         let key_expr = self.check_topic::<M>(&topic)?;
-        let encoding = Encoding::APPLICATION_OCTET_STREAM.with_schema(codec::encoding_schema::<M>());
+        let encoding =
+            Encoding::APPLICATION_OCTET_STREAM.with_schema(codec::encoding_schema::<M>());
         let publisher = self
             .zenoh
             .declare_publisher(key_expr.clone())
@@ -522,7 +538,11 @@ impl<M: Message> TypedSubscriber<M> {
     /// The next valid message already received, without waiting.
     pub fn try_recv(&self) -> Result<Option<M>, BusError> {
         loop {
-            match self.subscriber.try_recv().map_err(|_| self.disconnected())? {
+            match self
+                .subscriber
+                .try_recv()
+                .map_err(|_| self.disconnected())?
+            {
                 None => return Ok(None),
                 Some(sample) => {
                     if let Some(m) = self.accept(&sample) {
@@ -618,12 +638,12 @@ impl AliveWatch {
     /// The next event, waiting until `deadline`; `Ok(None)` then.
     pub fn recv_deadline(&self, deadline: Instant) -> Result<Option<AliveEvent>, BusError> {
         loop {
-            let sample = self
-                .subscriber
-                .recv_deadline(deadline)
-                .map_err(|_| BusError::Disconnected {
-                    key_expr: self.key_expr.clone(),
-                })?;
+            let sample =
+                self.subscriber
+                    .recv_deadline(deadline)
+                    .map_err(|_| BusError::Disconnected {
+                        key_expr: self.key_expr.clone(),
+                    })?;
             let Some(sample) = sample else {
                 return Ok(None);
             };

@@ -46,7 +46,10 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, MsgError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
         return Err(MsgError::Undecodable {
             type_name,
-            reason: format!("{} bytes exceed the {MAX_MESSAGE_BYTES}-byte limit", bytes.len()),
+            reason: format!(
+                "{} bytes exceed the {MAX_MESSAGE_BYTES}-byte limit",
+                bytes.len()
+            ),
         });
     }
     if let [a, b, ..] = *bytes {

@@ -209,7 +209,9 @@ pub fn alive_wildcard(session: &SessionName) -> String {
 /// The node of a liveliness key of `session`, or `None` if `key` is not one.
 pub fn parse_alive_key(session: &SessionName, key: &str) -> Option<NodeName> {
     let rest = key.strip_prefix(ROOT)?.strip_prefix('/')?;
-    let rest = rest.strip_prefix(session.as_str())?.strip_prefix("/alive/")?;
+    let rest = rest
+        .strip_prefix(session.as_str())?
+        .strip_prefix("/alive/")?;
     NodeName::new(rest).ok()
 }
 

@@ -1,8 +1,8 @@
 //! Planner → bus: the reference trajectory ([`Reference`]) and the outcome of
 //! each regeneration ([`PlannerStatus`]).
 
-use crate::header::{Check, Header};
 use crate::error::MsgError;
+use crate::header::{Check, Header};
 
 /// A reference trajectory: the collocation nodes of an hp-LGR (Legendre–
 /// Gauss–Radau) solution of problem (6), published on `planner/reference`.
@@ -116,7 +116,10 @@ impl Reference {
         if self.planned_from_s > self.valid_from_s {
             return Err(c.invalid(
                 "valid_from_s",
-                format!("{} is before planned_from_s {}", self.valid_from_s, self.planned_from_s),
+                format!(
+                    "{} is before planned_from_s {}",
+                    self.valid_from_s, self.planned_from_s
+                ),
             ));
         }
         if self.valid_from_s >= self.valid_until_s {
@@ -137,7 +140,10 @@ impl Reference {
         if self.mesh_degrees.len() != m {
             return Err(c.invalid(
                 "mesh_degrees",
-                format!("{} entries, mesh_fractions has {m}", self.mesh_degrees.len()),
+                format!(
+                    "{} entries, mesh_fractions has {m}",
+                    self.mesh_degrees.len()
+                ),
             ));
         }
         c.finite_elements("mesh_fractions", &self.mesh_fractions)?;
@@ -161,13 +167,19 @@ impl Reference {
             if values.len() as u64 != expected {
                 return Err(c.invalid(
                     name,
-                    format!("{} nodes, the mesh implies {expected} (sum of mesh_degrees + 1)", values.len()),
+                    format!(
+                        "{} nodes, the mesh implies {expected} (sum of mesh_degrees + 1)",
+                        values.len()
+                    ),
                 ));
             }
             c.finite_elements(name, values)?;
         }
         if let Some(i) = self.mass_kg.iter().position(|&v| v <= 0.0) {
-            return Err(c.invalid(&format!("mass_kg[{i}]"), format!("{} is not > 0", self.mass_kg[i])));
+            return Err(c.invalid(
+                &format!("mass_kg[{i}]"),
+                format!("{} is not > 0", self.mass_kg[i]),
+            ));
         }
 
         // Times: strictly increasing, covering the window, meeting the mesh.
@@ -182,7 +194,10 @@ impl Reference {
         if self.valid_from_s < t0 {
             return Err(c.invalid(
                 "valid_from_s",
-                format!("{} is before the first node t_s[0] = {t0}", self.valid_from_s),
+                format!(
+                    "{} is before the first node t_s[0] = {t0}",
+                    self.valid_from_s
+                ),
             ));
         }
         if self.valid_until_s > tf {
@@ -211,7 +226,9 @@ impl Reference {
     }
 }
 
-crate::message!(Reference, "ascent.Reference", |m, c| { m.check_content(&c) });
+crate::message!(Reference, "ascent.Reference", |m, c| {
+    m.check_content(&c)
+});
 
 /// How a regeneration ended (the typed status of the solve).
 ///
