@@ -5,6 +5,32 @@
 //!
 //! Units are SI, in the field names (`altitude_m`, `velocity_mps`); angles in
 //! radians (`_rad`). Equation numbers refer to Tang et al. (2021).
+//!
+//! ```no_run
+//! use std::time::Duration;
+//! use ascent_msgs::bus::Mode;
+//! use ascent_msgs::*;
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let config = BusConfig::new(SessionName::new("s1")?)
+//!     .mode(Mode::Client)
+//!     .connect("tcp/127.0.0.1:7447");
+//! let bus = Bus::connect(config)?;
+//! let _alive = bus.declare_alive(&NodeName::new("tracker")?)?;
+//! let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
+//! let mut commands = bus.publisher::<Command>(Topic::TrackerCommand)?;
+//! while let Some(s) = sensors.recv_timeout(Duration::from_secs(1))? {
+//!     commands.put(Command {
+//!         header: Header::new("tracker", s.header.sim_time_s),
+//!         step: s.step,
+//!         throttle: 0.8,
+//!         alpha_rad: 0.03,
+//!         status: TrackerStatus::NoReference,
+//!     })?;
+//! }
+//! # Ok(())
+//! # }
+//! ```
 
 /// Implements [`Message`] for a type with a `header` field: the header is
 /// checked first, then `$body` with `$m` bound to the message and `$c` to a

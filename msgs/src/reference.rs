@@ -19,7 +19,7 @@ use crate::header::{Check, Header};
 /// N_k LGR points (the first at the interval's start, none at its end), plus,
 /// for the last interval only, the final point t_f. So there are
 /// N = Σ N_k + 1 nodes, interval k's first node has index o_k = Σ_{j<k} N_j,
-/// and t_s[o_k] = t_0 + (t_f − t_0) Σ_{j<k} I_j.
+/// and `t_s[o_k]` = t_0 + (t_f − t_0) Σ_{j<k} I_j.
 ///
 /// Every per-node array (`t_s` … `alpha_rate_rad_s`) has length N. The states
 /// are x̂ = [h, s, v, θ, m, φ_t, α] and the controls û = [φ̇_t, α̇]; the

@@ -1,0 +1,9 @@
+//! Onboard trajectory regeneration of the ascent guidance (Tang, Li & Zhang, IEEE Access 9,
+//! 2021, section III.A): the segmented (hp) Legendre–Gauss–Radau pseudospectral method.
+//!
+//! [`lgr`] holds the numerics of one mesh interval on τ ∈ [−1, 1] (points, quadrature
+//! weights, barycentric interpolation, differentiation matrix); [`mesh`] holds the hp mesh
+//! over the normalised horizon and its recursive initialisation (7)–(9) between cycles.
+
+pub mod lgr;
+pub mod mesh;
