@@ -79,19 +79,7 @@ impl LgrInterval {
             return Err(LgrError::PointCountOutOfRange { n });
         }
         let points = lgr_points(n)?;
-        let nf = n as f64;
-        let weights: Vec<f64> = points
-            .iter()
-            .enumerate()
-            .map(|(i, &t)| {
-                if i == 0 {
-                    2.0 / (nf * nf)
-                } else {
-                    let (pm, _) = legendre(n - 1, t);
-                    (1.0 - t) / (nf * nf * pm * pm)
-                }
-            })
-            .collect();
+        let weights = lgr_weights(n, &points);
         let mut support = points.clone();
         support.push(1.0);
         let barycentric = barycentric_weights(&support);
@@ -142,26 +130,28 @@ impl LgrInterval {
 
     /// Derivative d/dτ at τ of the polynomial through the `n + 1` support `values`.
     ///
-    /// At a support point τ_i this is Σ_{j≠i} (b_j/b_i)(f_j − f_i)/(τ_i − τ_j) (the row of
-    /// D, also at τ = +1); elsewhere it interpolates the divided differences
-    /// (p(τ) − f_j)/(τ − τ_j), which equal p'(τ) at τ. Panics on a length mismatch.
+    /// At a support point τ_i this is Σ_{j≠i} (b_j/b_i)(f_j − f_i)/(τ_i − τ_j) (row i of D,
+    /// also at τ = +1). Elsewhere those n + 1 nodal derivatives are interpolated
+    /// barycentrically (p' has degree n − 1, so this is exact), which stays accurate close
+    /// to a node, unlike the divided-difference form. O(n²). Panics on a length mismatch.
     pub fn derivative_at(&self, values: &[f64], tau: f64) -> f64 {
         assert_eq!(values.len(), self.n + 1, "derivative_at: values must have n + 1 entries");
-        let (x, b) = (&self.support, &self.barycentric);
-        if let Some(i) = x.iter().position(|&xi| xi == tau) {
-            return (0..x.len())
-                .filter(|&j| j != i)
-                .map(|j| (b[j] / b[i]) * (values[j] - values[i]) / (x[i] - x[j]))
-                .sum();
+        if let Some(i) = self.support.iter().position(|&xi| xi == tau) {
+            return self.nodal_derivative(values, i);
         }
-        let p = self.interpolate(values, tau);
         let (mut num, mut den) = (0.0, 0.0);
-        for ((&f, &xj), &bj) in values.iter().zip(x).zip(b) {
+        for (j, (&xj, &bj)) in self.support.iter().zip(&self.barycentric).enumerate() {
             let c = bj / (tau - xj);
-            num += c * (p - f) / (tau - xj);
+            num += c * self.nodal_derivative(values, j);
             den += c;
         }
         num / den
+    }
+
+    /// p'(τ_i) at support point i: Σ_{j≠i} (b_j/b_i)(f_j − f_i)/(τ_i − τ_j).
+    fn nodal_derivative(&self, values: &[f64], i: usize) -> f64 {
+        let (x, b) = (&self.support, &self.barycentric);
+        (0..x.len()).filter(|&j| j != i).map(|j| (b[j] / b[i]) * (values[j] - values[i]) / (x[i] - x[j])).sum()
     }
 }
 
@@ -196,6 +186,29 @@ fn lgr_points(n: usize) -> Result<Vec<f64>, LgrError> {
         return Err(LgrError::NoConvergence { n, index: 0 });
     }
     Ok(roots)
+}
+
+/// LGR weights: w_0 = 2/n², w_i = (1 − τ_i)/(n² P_{n−1}(τ_i)²).
+///
+/// At a root of P_{n−1} + P_n this equals 1/((1 − τ_i) P'_{n−1}(τ_i)²); each weight is
+/// evaluated by whichever form is less sensitive to the rounding of τ_i (relative
+/// sensitivities |2P'_{n−1}/P_{n−1}| and |2P''_{n−1}/P'_{n−1}|). Near τ = 1, where P_{n−1} is
+/// small, the first form alone loses up to 6e-13 (n = 27); the choice keeps every weight
+/// within ~2e-14 of its exact value for n ≤ 40.
+fn lgr_weights(n: usize, points: &[f64]) -> Vec<f64> {
+    let nf = n as f64;
+    let k = (n - 1) as f64;
+    let mut w = Vec::with_capacity(n);
+    w.push(2.0 / (nf * nf));
+    for &t in &points[1..] {
+        let (p, dp) = legendre(n - 1, t);
+        // Legendre's equation: (1 − τ²) P'' = 2τ P' − k(k + 1) P.
+        let d2p = (2.0 * t * dp - k * (k + 1.0) * p) / (1.0 - t * t);
+        let by_value = (dp / p).abs();
+        let by_slope = (d2p / dp).abs();
+        w.push(if by_value <= by_slope { (1.0 - t) / (nf * nf * p * p) } else { 1.0 / ((1.0 - t) * dp * dp) });
+    }
+    w
 }
 
 /// Barycentric weights b_j = 1/∏_{k≠j}(x_j − x_k), scaled so that max |b_j| = 1.

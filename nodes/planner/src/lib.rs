@@ -7,3 +7,9 @@
 
 pub mod lgr;
 pub mod mesh;
+pub mod problem;
+pub mod qp;
+pub mod sparse;
+pub mod sqp;
+pub mod transcription;
+pub mod guess;

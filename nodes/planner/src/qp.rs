@@ -1,0 +1,199 @@
+//! The convex QP subproblem of the SQP, in Clarabel's form (min ½xᵀPx + qᵀx,
+//! Ax + s = b, s ∈ K), with L1 elastic slacks so that it is always feasible:
+//!
+//! ```text
+//!   x = [d, p, n, t]        (step; slacks of the equalities ±; slacks of the inequalities)
+//!   min ½ dᵀHd + gᵀd + ρ Σ(p + n + t)
+//!   s.t. c_E + J_E d = p − n          (zero cone)
+//!        d_i = 0 for fixed variables   (zero cone)
+//!        c_I + J_I d ≤ t               (nonnegative cone)
+//!        lo ≤ d ≤ hi                   (bounds ∩ trust region, nonnegative cone)
+//!        p, n, t ≥ 0
+//! ```
+//!
+//! The sparsity pattern is fixed for a transcription, so after the first QP every later one
+//! is an in-place data update of the same Clarabel solver (presolve off); a second-order
+//! correction or a rejected step changes only b.
+
+use crate::sparse::PatternMatrix;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+pub struct QpWorkspace {
+    n: usize,
+    m_eq: usize,
+    m_in: usize,
+    fixed: Vec<usize>,
+    nx: usize,
+    a: PatternMatrix,
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    solver: Option<DefaultSolver<f64>>,
+    /// Clarabel interior-point iterations of the last solve.
+    pub last_ip_iterations: u32,
+}
+
+/// What a QP solve returns.
+#[derive(Debug, Clone)]
+pub struct QpSolution {
+    pub d: Vec<f64>,
+    /// Multipliers of the equality rows (λ) and of the inequality rows (μ ≥ 0).
+    pub lambda: Vec<f64>,
+    pub mu: Vec<f64>,
+    /// Multipliers of the step box rows d ≥ lo and d ≤ hi (≥ 0).
+    pub nu_lo: Vec<f64>,
+    pub nu_hi: Vec<f64>,
+    pub status: SolverStatus,
+}
+
+impl QpWorkspace {
+    pub fn new(n: usize, jac_eq: &PatternMatrix, jac_in: &PatternMatrix, hess: &PatternMatrix, fixed: Vec<usize>) -> Self {
+        let m_eq = jac_eq.rows;
+        let m_in = jac_in.rows;
+        let nf = fixed.len();
+        let nx = n + 2 * m_eq + m_in;
+        let (col_p, col_n, col_t) = (n, n + m_eq, n + 2 * m_eq);
+        let mut entries = Vec::new();
+        push_pattern(&mut entries, jac_eq, 0);
+        for i in 0..m_eq {
+            entries.push((i, col_p + i));
+            entries.push((i, col_n + i));
+        }
+        for (k, &i) in fixed.iter().enumerate() {
+            entries.push((m_eq + k, i));
+        }
+        let r_in = m_eq + nf;
+        push_pattern(&mut entries, jac_in, r_in);
+        for i in 0..m_in {
+            entries.push((r_in + i, col_t + i));
+        }
+        let r_lo = r_in + m_in;
+        let r_hi = r_lo + n;
+        let r_sl = r_hi + n;
+        for i in 0..n {
+            entries.push((r_lo + i, i));
+            entries.push((r_hi + i, i));
+        }
+        for k in 0..(2 * m_eq + m_in) {
+            entries.push((r_sl + k, n + k));
+        }
+        let rows = r_sl + 2 * m_eq + m_in;
+        let a = PatternMatrix::new(rows, nx, &entries, false);
+        // P: the Hessian's pattern, padded with empty columns for the slacks.
+        let mut colptr = hess.csc.colptr.clone();
+        let last = *colptr.last().unwrap_or(&0);
+        colptr.resize(nx + 1, last);
+        let p = CscMatrix::new(nx, nx, colptr, hess.csc.rowval.clone(), hess.csc.nzval.clone());
+        let cones = vec![SupportedConeT::ZeroConeT(m_eq + nf), SupportedConeT::NonnegativeConeT(rows - m_eq - nf)];
+        QpWorkspace { n, m_eq, m_in, fixed, nx, a, p, q: vec![0.0; nx], b: vec![0.0; rows], cones, solver: None, last_ip_iterations: 0 }
+    }
+
+    /// Load the matrices: H (upper triangle), J_E, J_I, and the objective gradient g with
+    /// penalty ρ.
+    pub fn set_matrices(&mut self, hess: &PatternMatrix, jac_eq: &PatternMatrix, jac_in: &PatternMatrix, g: &[f64], rho: f64) {
+        self.p.nzval.copy_from_slice(&hess.csc.nzval);
+        let mut vals = Vec::with_capacity(self.a.contributions());
+        vals.extend_from_slice(&jac_eq.csc.nzval);
+        for _ in 0..self.m_eq {
+            vals.push(-1.0);
+            vals.push(1.0);
+        }
+        vals.extend(std::iter::repeat_n(1.0, self.fixed.len()));
+        vals.extend_from_slice(&jac_in.csc.nzval);
+        vals.extend(std::iter::repeat_n(-1.0, self.m_in));
+        for _ in 0..self.n {
+            vals.push(-1.0);
+            vals.push(1.0);
+        }
+        vals.extend(std::iter::repeat_n(-1.0, 2 * self.m_eq + self.m_in));
+        self.a.assemble(&vals);
+        self.q[..self.n].copy_from_slice(g);
+        self.q[self.n..].iter_mut().for_each(|v| *v = rho);
+        if let Some(s) = self.solver.as_mut() {
+            let ok = s.update_P(&self.p.nzval).is_ok() && s.update_A(&self.a.csc.nzval).is_ok() && s.update_q(&self.q).is_ok();
+            if !ok {
+                self.solver = None;
+            }
+        }
+    }
+
+    /// Load the right-hand side: constraint values (or their second-order-corrected
+    /// replacements) and the step box lo ≤ d ≤ hi.
+    pub fn set_rhs(&mut self, c_eq: &[f64], c_in: &[f64], lo: &[f64], hi: &[f64]) {
+        let mut k = 0;
+        for &c in c_eq {
+            self.b[k] = -c;
+            k += 1;
+        }
+        for _ in &self.fixed {
+            self.b[k] = 0.0;
+            k += 1;
+        }
+        for &c in c_in {
+            self.b[k] = -c;
+            k += 1;
+        }
+        for &l in lo {
+            self.b[k] = -l;
+            k += 1;
+        }
+        for &h in hi {
+            self.b[k] = h;
+            k += 1;
+        }
+        self.b[k..].iter_mut().for_each(|v| *v = 0.0);
+        if let Some(s) = self.solver.as_mut() {
+            if s.update_b(&self.b).is_err() {
+                self.solver = None;
+            }
+        }
+    }
+
+    /// Solve the loaded QP (building the Clarabel solver on first use).
+    pub fn solve(&mut self) -> Result<QpSolution, String> {
+        if self.solver.is_none() {
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .presolve_enable(false)
+                .max_iter(100)
+                .build()
+                .map_err(|e| format!("QP settings: {e}"))?;
+            let s = DefaultSolver::new(&self.p, &self.q, &self.a.csc, &self.b, &self.cones, settings)
+                .map_err(|e| format!("QP setup: {e}"))?;
+            self.solver = Some(s);
+        }
+        let s = self.solver.as_mut().expect("built above");
+        s.solve();
+        let sol = &s.solution;
+        self.last_ip_iterations = sol.iterations;
+        let status = sol.status;
+        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            return Err(format!("QP not solved: {status:?}"));
+        }
+        let r_in = self.m_eq + self.fixed.len();
+        let r_lo = r_in + self.m_in;
+        let r_hi = r_lo + self.n;
+        Ok(QpSolution {
+            d: sol.x[..self.n].to_vec(),
+            lambda: sol.z[..self.m_eq].to_vec(),
+            mu: sol.z[r_in..r_in + self.m_in].to_vec(),
+            nu_lo: sol.z[r_lo..r_lo + self.n].to_vec(),
+            nu_hi: sol.z[r_hi..r_hi + self.n].to_vec(),
+            status,
+        })
+    }
+
+    pub fn size(&self) -> (usize, usize) {
+        (self.nx, self.b.len())
+    }
+}
+
+fn push_pattern(out: &mut Vec<(usize, usize)>, m: &PatternMatrix, row_offset: usize) {
+    for c in 0..m.cols {
+        for k in m.csc.colptr[c]..m.csc.colptr[c + 1] {
+            out.push((row_offset + m.csc.rowval[k], c));
+        }
+    }
+}

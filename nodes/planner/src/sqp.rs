@@ -1,0 +1,440 @@
+//! Sequential quadratic programming with the exact (convexified) Lagrangian Hessian, an
+//! L1 exact-penalty merit function, a box trust region and a second-order correction
+//! (Fletcher's Sℓ1QP). Every QP is solved by Clarabel.
+//!
+//! One iteration: evaluate c, J, ∇²L at w; solve the elastic QP of [`crate::qp`];
+//! compare the actual decrease of φ(w) = f(w) + ρ (‖c_E‖₁ + ‖max(0, c_I)‖₁) with the QP
+//! model's prediction; accept, or try the second-order correction (the same QP with
+//! right-hand side c(w+d) − J d: only b changes), or shrink the trust region.
+//! Termination requires feasibility (max scaled violation ≤ tol) and stationarity of the
+//! Lagrangian projected on the bounds, not a small step.
+
+use crate::qp::QpWorkspace;
+use crate::transcription::{Convexify, Evaluation, Transcription};
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// Solver settings: one flat struct with documented defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SqpSettings {
+    /// Most SQP iterations (accepted or rejected steps).
+    pub max_iterations: usize,
+    /// Feasibility tolerance: max |scaled defect| and max scaled path/terminal violation.
+    pub feasibility_tol: f64,
+    /// Stationarity tolerance on the projected Lagrangian gradient (scaled variables).
+    pub stationarity_tol: f64,
+    /// Initial and largest trust-region radius (∞-norm, scaled variables).
+    pub trust_radius: f64,
+    pub trust_radius_max: f64,
+    /// Below this radius the iteration has stalled.
+    pub trust_radius_min: f64,
+    /// Initial L1 penalty weight (it must exceed the largest multiplier; raised as needed).
+    pub penalty: f64,
+    /// Eigenvalue modification of the Hessian blocks.
+    pub convexify: Convexify,
+    /// Relative eigenvalue floor of the modified blocks.
+    pub eigen_floor: f64,
+    /// Use the second-order correction on rejected steps.
+    pub second_order_correction: bool,
+    /// Wall-time budget; running out of it is a status, not an error.
+    pub time_budget_s: Option<f64>,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        SqpSettings {
+            max_iterations: 200,
+            feasibility_tol: 1e-6,
+            stationarity_tol: 1e-6,
+            trust_radius: 1.0,
+            trust_radius_max: 10.0,
+            trust_radius_min: 1e-10,
+            penalty: 1.0,
+            convexify: Convexify::Mirror,
+            eigen_floor: 1e-8,
+            second_order_correction: true,
+            time_budget_s: None,
+        }
+    }
+}
+
+impl SqpSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |n: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("sqp.{n} must be positive, found {v}")) };
+        pos("feasibility_tol", self.feasibility_tol)?;
+        pos("stationarity_tol", self.stationarity_tol)?;
+        pos("trust_radius", self.trust_radius)?;
+        pos("trust_radius_max", self.trust_radius_max)?;
+        pos("trust_radius_min", self.trust_radius_min)?;
+        pos("penalty", self.penalty)?;
+        pos("eigen_floor", self.eigen_floor)?;
+        if self.max_iterations == 0 {
+            return Err("sqp.max_iterations must be at least 1".into());
+        }
+        if let Some(t) = self.time_budget_s {
+            pos("time_budget_s", t)?;
+        }
+        Ok(())
+    }
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    /// Feasible and stationary to the tolerances.
+    Converged,
+    IterationLimit,
+    /// The constraints could not be satisfied: the violation stopped decreasing while the
+    /// penalty grew, or the trust region collapsed at an infeasible point.
+    Infeasible,
+    /// A non-finite value, a QP the solver could not solve, or the trust region collapsing
+    /// at a feasible but non-stationary point.
+    Diverged,
+    TimeBudget,
+}
+
+/// Wall time per phase [s].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    pub evaluate_s: f64,
+    pub derivatives_s: f64,
+    pub qp_s: f64,
+    pub total_s: f64,
+}
+
+/// Figures of a solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveStats {
+    pub status: SolveStatus,
+    pub iterations: usize,
+    pub qp_solves: usize,
+    pub second_order_corrections: usize,
+    pub rejected_steps: usize,
+    /// Max |scaled constraint violation| at the returned point.
+    pub max_violation: f64,
+    /// Projected Lagrangian gradient (∞-norm) at the returned point.
+    pub stationarity: f64,
+    pub objective: f64,
+    pub penalty: f64,
+    pub trust_radius: f64,
+    pub times: PhaseTimes,
+    pub message: String,
+}
+
+/// The result: the last accepted iterate with its multipliers.
+#[derive(Debug, Clone)]
+pub struct SqpResult {
+    pub w: Vec<f64>,
+    pub lambda: Vec<f64>,
+    pub mu: Vec<f64>,
+    pub stats: SolveStats,
+}
+
+fn l1_violation(e: &Evaluation) -> f64 {
+    e.c_eq.iter().map(|c| c.abs()).sum::<f64>() + e.c_ineq.iter().map(|c| c.max(0.0)).sum::<f64>()
+}
+
+fn max_violation(e: &Evaluation) -> f64 {
+    let a = e.c_eq.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    e.c_ineq.iter().fold(a, |m, c| m.max(c.max(0.0)))
+}
+
+fn finite(e: &Evaluation) -> bool {
+    e.objective.is_finite() && e.c_eq.iter().all(|v| v.is_finite()) && e.c_ineq.iter().all(|v| v.is_finite())
+}
+
+/// Solve the transcribed problem from `w0` (projected onto the bounds first), with
+/// optional initial multipliers.
+pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64])>, settings: &SqpSettings) -> SqpResult {
+    let start = Instant::now();
+    let mut times = PhaseTimes::default();
+    let (lb, ub) = tr.bounds();
+    let n = tr.n_var;
+    let mut w: Vec<f64> = (0..n).map(|i| w0[i].clamp(lb[i], ub[i])).collect();
+    let fixed: Vec<usize> = (0..n).filter(|&i| lb[i] == ub[i]).collect();
+    let g = tr.objective_gradient();
+    let mut mult = match lambda0 {
+        Some((l, m)) if l.len() == tr.n_eq && m.len() == tr.n_ineq => Multipliers { lambda: l.to_vec(), mu: m.to_vec(), ..Default::default() },
+        _ => Multipliers { lambda: vec![0.0; tr.n_eq], mu: vec![0.0; tr.n_ineq], ..Default::default() },
+    };
+    let budget = settings.time_budget_s.map(Duration::from_secs_f64);
+    let mut stats = SolveStats {
+        status: SolveStatus::IterationLimit,
+        iterations: 0,
+        qp_solves: 0,
+        second_order_corrections: 0,
+        rejected_steps: 0,
+        max_violation: f64::INFINITY,
+        stationarity: f64::INFINITY,
+        objective: f64::NAN,
+        penalty: settings.penalty,
+        trust_radius: settings.trust_radius,
+        times,
+        message: String::new(),
+    };
+    let t = Instant::now();
+    let mut ev = tr.evaluate(&w);
+    times.evaluate_s += t.elapsed().as_secs_f64();
+    if !finite(&ev) {
+        stats.status = SolveStatus::Diverged;
+        stats.message = "the initial guess gives non-finite constraint values".into();
+        return SqpResult { w, lambda: mult.lambda, mu: mult.mu, stats };
+    }
+    let mut qp: Option<QpWorkspace> = None;
+    let mut rho = settings.penalty;
+    let mut radius = settings.trust_radius;
+    let mut need_derivatives = true;
+    let mut d_lin_eq = vec![0.0; tr.n_eq];
+    let mut d_lin_in = vec![0.0; tr.n_ineq];
+    let mut hd = vec![0.0; n];
+    let mut lo = vec![0.0; n];
+    let mut hi = vec![0.0; n];
+
+    for iter in 0..settings.max_iterations {
+        stats.iterations = iter + 1;
+        if let Some(b) = budget {
+            if start.elapsed() > b {
+                stats.status = SolveStatus::TimeBudget;
+                stats.message = format!("time budget of {:.3} s exhausted", b.as_secs_f64());
+                break;
+            }
+        }
+        if need_derivatives {
+            let t = Instant::now();
+            tr.jacobians(&w);
+            let viol = max_violation(&ev);
+            let stat = stationarity(tr, &w, &g, &mult, &lb, &ub);
+            stats.max_violation = viol;
+            stats.stationarity = stat;
+            stats.objective = ev.objective;
+            let scale = 1.0 + mult.lambda.iter().chain(mult.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+            if viol <= settings.feasibility_tol && stat <= settings.stationarity_tol * scale && iter > 0 {
+                times.derivatives_s += t.elapsed().as_secs_f64();
+                stats.status = SolveStatus::Converged;
+                break;
+            }
+            tr.hessian(&w, &mult.lambda, &mult.mu, settings.convexify, settings.eigen_floor);
+            times.derivatives_s += t.elapsed().as_secs_f64();
+            let ws = qp.get_or_insert_with(|| QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone()));
+            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            need_derivatives = false;
+        }
+        let ws = qp.as_mut().expect("built with the derivatives");
+        for i in 0..n {
+            lo[i] = (lb[i] - w[i]).max(-radius);
+            hi[i] = (ub[i] - w[i]).min(radius);
+            if lo[i] > hi[i] {
+                lo[i] = 0.0;
+                hi[i] = 0.0;
+            }
+        }
+        ws.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
+        let t = Instant::now();
+        let sol = ws.solve();
+        times.qp_s += t.elapsed().as_secs_f64();
+        stats.qp_solves += 1;
+        let sol = match sol {
+            Ok(s) => s,
+            Err(e) => {
+                radius *= 0.25;
+                stats.rejected_steps += 1;
+                if radius < settings.trust_radius_min {
+                    stats.status = SolveStatus::Diverged;
+                    stats.message = e;
+                    break;
+                }
+                continue;
+            }
+        };
+        let d = &sol.d;
+        let d_norm = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        // Predicted decrease of the merit function by the QP model.
+        d_lin_eq.copy_from_slice(&ev.c_eq);
+        tr.jac_eq.mul_add(d, &mut d_lin_eq);
+        d_lin_in.copy_from_slice(&ev.c_ineq);
+        tr.jac_ineq.mul_add(d, &mut d_lin_in);
+        hd.iter_mut().for_each(|v| *v = 0.0);
+        sym_upper_mul_add(&tr.hess, d, &mut hd);
+        let gd: f64 = g.iter().zip(d).map(|(a, b)| a * b).sum();
+        let dhd: f64 = d.iter().zip(&hd).map(|(a, b)| a * b).sum();
+        let viol0 = l1_violation(&ev);
+        let viol_lin = d_lin_eq.iter().map(|c| c.abs()).sum::<f64>() + d_lin_in.iter().map(|c| c.max(0.0)).sum::<f64>();
+        // Penalty: exceed the QP's multipliers (the L1 merit is exact then).
+        let lam_max = sol.lambda.iter().chain(sol.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+        if rho < 1.1 * lam_max {
+            rho = (2.0 * rho).max(1.5 * lam_max);
+            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+        }
+        let pred = -(gd + 0.5 * dhd) + rho * (viol0 - viol_lin);
+        let merit0 = ev.objective + rho * viol0;
+        if pred <= 1e-16 * merit0.abs().max(1.0) {
+            // No decrease is predicted: stationary for the merit function at this radius.
+            if max_violation(&ev) <= settings.feasibility_tol {
+                mult = Multipliers { lambda: sol.lambda.clone(), mu: sol.mu.clone(), nu_lo: sol.nu_lo.clone(), nu_hi: sol.nu_hi.clone() };
+                let stat = stationarity(tr, &w, &g, &mult, &lb, &ub);
+                stats.stationarity = stat;
+                let scale = 1.0 + mult.lambda.iter().chain(mult.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+                stats.status = if stat <= settings.stationarity_tol * scale { SolveStatus::Converged } else { SolveStatus::Diverged };
+                stats.message = format!("no predicted decrease (stationarity {stat:.2e})");
+            } else {
+                stats.status = SolveStatus::Infeasible;
+                stats.message = format!("no decrease of the violation predicted (max violation {:.2e})", max_violation(&ev));
+            }
+            break;
+        }
+        let trial = step_to(&w, d, &lb, &ub);
+        let te = Instant::now();
+        let ev_trial = tr.evaluate(&trial);
+        times.evaluate_s += te.elapsed().as_secs_f64();
+        let ratio = if finite(&ev_trial) { (merit0 - (ev_trial.objective + rho * l1_violation(&ev_trial))) / pred } else { f64::NEG_INFINITY };
+        let mut accepted = None;
+        let mut step_ratio = ratio;
+        let mut step_norm = d_norm;
+        if ratio >= 0.1 {
+            accepted = Some((trial, ev_trial));
+        } else if settings.second_order_correction && ratio.is_finite() {
+            // Second-order correction: the same matrices, b from c(w+d) − J d.
+            let mut c_eq = ev_trial.c_eq;
+            let mut jd = vec![0.0; tr.n_eq];
+            tr.jac_eq.mul_add(d, &mut jd);
+            c_eq.iter_mut().zip(&jd).for_each(|(c, j)| *c -= j);
+            let mut c_in = ev_trial.c_ineq;
+            let mut jdi = vec![0.0; tr.n_ineq];
+            tr.jac_ineq.mul_add(d, &mut jdi);
+            c_in.iter_mut().zip(&jdi).for_each(|(c, j)| *c -= j);
+            ws.set_rhs(&c_eq, &c_in, &lo, &hi);
+            let t = Instant::now();
+            let soc = ws.solve();
+            times.qp_s += t.elapsed().as_secs_f64();
+            stats.qp_solves += 1;
+            stats.second_order_corrections += 1;
+            if let Ok(soc) = soc {
+                let trial2 = step_to(&w, &soc.d, &lb, &ub);
+                let te = Instant::now();
+                let ev2 = tr.evaluate(&trial2);
+                times.evaluate_s += te.elapsed().as_secs_f64();
+                if finite(&ev2) {
+                    let ratio2 = (merit0 - (ev2.objective + rho * l1_violation(&ev2))) / pred;
+                    if ratio2 >= 0.1 {
+                        step_ratio = ratio2;
+                        step_norm = soc.d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                        accepted = Some((trial2, ev2));
+                    }
+                }
+            }
+        }
+        if trace() {
+            eprintln!(
+                "sqp {iter:>3}: f {:+.8} viol {:.2e} stat {:.2e} rho {rho:.2} radius {radius:.2e} |d| {d_norm:.2e} pred {pred:.2e} ratio {ratio:+.3} {}",
+                ev.objective,
+                max_violation(&ev),
+                stats.stationarity,
+                if accepted.is_some() { "accept" } else { "reject" }
+            );
+        }
+        match accepted {
+            Some((wn, en)) => {
+                w = wn;
+                ev = en;
+                mult = Multipliers { lambda: sol.lambda, mu: sol.mu, nu_lo: sol.nu_lo, nu_hi: sol.nu_hi };
+                need_derivatives = true;
+                if step_ratio >= 0.5 && step_norm >= 0.8 * radius {
+                    radius = (2.0 * radius).min(settings.trust_radius_max);
+                } else if step_ratio < 0.25 {
+                    radius = (0.5 * radius).max(settings.trust_radius_min);
+                }
+            }
+            None => {
+                stats.rejected_steps += 1;
+                radius = 0.25 * d_norm.min(radius);
+                if radius < settings.trust_radius_min {
+                    let viol = max_violation(&ev);
+                    stats.status = if viol > settings.feasibility_tol { SolveStatus::Infeasible } else { SolveStatus::Diverged };
+                    stats.message = format!("trust region collapsed (radius {radius:.1e}, max violation {viol:.2e})");
+                    break;
+                }
+            }
+        }
+    }
+    stats.penalty = rho;
+    stats.trust_radius = radius;
+    stats.max_violation = max_violation(&ev);
+    stats.objective = ev.objective;
+    times.total_s = start.elapsed().as_secs_f64();
+    stats.times = times;
+    if stats.status == SolveStatus::IterationLimit && stats.message.is_empty() {
+        stats.message = format!("{} iterations", stats.iterations);
+    }
+    SqpResult { w, lambda: mult.lambda, mu: mult.mu, stats }
+}
+
+/// A variable this close to a bound (relative) counts as on it: the interior-point QP
+/// approaches bounds without reaching them, so steps are snapped onto a bound within it.
+const ACTIVE_BOUND_TOL: f64 = 1e-7;
+
+/// w + d projected on the bounds, snapping onto a bound within [`ACTIVE_BOUND_TOL`].
+fn step_to(w: &[f64], d: &[f64], lb: &[f64], ub: &[f64]) -> Vec<f64> {
+    (0..w.len())
+        .map(|i| {
+            let v = (w[i] + d[i]).clamp(lb[i], ub[i]);
+            let tol = ACTIVE_BOUND_TOL * (1.0 + v.abs());
+            if v - lb[i] <= tol {
+                lb[i]
+            } else if ub[i] - v <= tol {
+                ub[i]
+            } else {
+                v
+            }
+        })
+        .collect()
+}
+
+fn trace() -> bool {
+    static TRACE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *TRACE.get_or_init(|| std::env::var_os("ASCENT_SQP_TRACE").is_some())
+}
+
+/// ∞-norm of the Lagrangian gradient ∇f + J_Eᵀλ + J_Iᵀμ − ν_lo + ν_hi with the bound
+/// multipliers ν of the QP that produced w (fixed variables excluded), together with the
+/// complementarity of those bounds, max ν·(distance to the bound).
+pub fn stationarity(tr: &Transcription, w: &[f64], g: &[f64], m: &Multipliers, lb: &[f64], ub: &[f64]) -> f64 {
+    let mut r = g.to_vec();
+    tr.jac_eq.mul_t_add(&m.lambda, &mut r);
+    tr.jac_ineq.mul_t_add(&m.mu, &mut r);
+    let mut worst = 0.0f64;
+    for i in 0..w.len() {
+        if lb[i] == ub[i] {
+            continue;
+        }
+        let (lo, hi) = (m.nu_lo.get(i).copied().unwrap_or(0.0), m.nu_hi.get(i).copied().unwrap_or(0.0));
+        let v = r[i] - lo + hi;
+        let comp = (lo * (w[i] - lb[i]).min(1.0)).abs().max((hi * (ub[i] - w[i]).min(1.0)).abs());
+        worst = worst.max(v.abs()).max(comp);
+    }
+    worst
+}
+
+/// The multipliers of an iterate: equalities λ, inequalities μ ≥ 0, bounds ν ≥ 0.
+#[derive(Debug, Clone, Default)]
+pub struct Multipliers {
+    pub lambda: Vec<f64>,
+    pub mu: Vec<f64>,
+    pub nu_lo: Vec<f64>,
+    pub nu_hi: Vec<f64>,
+}
+
+/// y += H d for H stored as its upper triangle.
+fn sym_upper_mul_add(h: &crate::sparse::PatternMatrix, d: &[f64], y: &mut [f64]) {
+    for c in 0..h.cols {
+        for k in h.csc.colptr[c]..h.csc.colptr[c + 1] {
+            let r = h.csc.rowval[k];
+            let v = h.csc.nzval[k];
+            y[r] += v * d[c];
+            if r != c {
+                y[c] += v * d[r];
+            }
+        }
+    }
+}

@@ -1,0 +1,466 @@
+//! hp-LGR transcription of problem (6) into a nonlinear program over scaled variables.
+//!
+//! Variables w = [X̃ (7 per node, all Σ N_k + 1 nodes), Ũ (2 per collocation node), T̃]:
+//! the extended state [h, s, v, θ, m, φ, α] of section II.B at every node, the rates
+//! [φ̇, α̇] at the collocation nodes, and the horizon T̃ = (t_f − t_0)/T_UNIT. Every
+//! quantity is divided by a typical magnitude (the section II.A units would leave
+//! altitude near 0.007, so each variable gets its own unit — this is the
+//! nondimensionalisation, done here at the solver boundary only).
+//!
+//! Constraints: the Radau defects Σ_l D_il X̃_l − (Δs_k/2) T̃ F(X̃_i, Ũ_i) = 0 at every
+//! collocation node, the terminal conditions (5) in km / Mach / 10°, and the dynamic
+//! pressure q/q_max − 1 ≤ 0 (4) at every node. Bounds hold φ, α, v, m, θ, h, the rates and
+//! T̃ so that no trial point leaves the model's domain.
+
+use crate::mesh::Mesh;
+use crate::problem::Ocp;
+use crate::sparse::PatternMatrix;
+use ascent_model::dynamics::{derivatives, Control, State};
+use ascent_model::num_dual::{hessian, jacobian, Dual2SVec64, DualSVec64};
+use ascent_model::{ModelParams, Scalar};
+use nalgebra::SVector;
+
+/// Units of the extended state [h, s, v, θ, m, φ, α] (m0 is set per vehicle).
+pub const STATE_UNITS: [f64; 7] = [1.0e4, 1.0e5, 1.0e3, 1.0, 0.0, 1.0, 1.0];
+/// Units of the rates [φ̇ (1/s), α̇ (rad/s)].
+pub const RATE_UNITS: [f64; 2] = [0.1, std::f64::consts::PI / 180.0];
+/// Unit of time [s].
+pub const TIME_UNIT: f64 = 100.0;
+/// Units of the terminal-condition rows: 1 km, Mach 1 (speed of sound at h_f), 10°.
+pub const TERMINAL_ALTITUDE_UNIT: f64 = 1.0e3;
+pub const TERMINAL_ANGLE_UNIT: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// The nonlinear variables of a node's dynamics, in the order of the Hessian blocks.
+const NL: [usize; 6] = [0, 2, 3, 4, 5, 6]; // h, v, θ, m, φ, α
+
+/// How the per-node Hessian blocks are made positive semidefinite for the QP solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Convexify {
+    /// Replace every eigenvalue λ by max(|λ|, δ).
+    Mirror,
+    /// Replace every eigenvalue λ by max(λ, δ).
+    Clip,
+}
+
+#[derive(Debug, Clone)]
+pub struct Transcription {
+    pub ocp: Ocp,
+    pub mesh: Mesh,
+    params: ModelParams,
+    units: [f64; 7],
+    pub n_nodes: usize,
+    pub n_coll: usize,
+    pub n_var: usize,
+    pub n_eq: usize,
+    pub n_ineq: usize,
+    /// Interval of each collocation node and its local index.
+    coll_interval: Vec<(usize, usize)>,
+    pub jac_eq: PatternMatrix,
+    pub jac_ineq: PatternMatrix,
+    pub hess: PatternMatrix,
+    /// Terminal velocity [m/s] and speed of sound at h_f [m/s].
+    v_f: f64,
+    a_f: f64,
+}
+
+/// Function values at one iterate.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    pub objective: f64,
+    pub c_eq: Vec<f64>,
+    pub c_ineq: Vec<f64>,
+}
+
+impl Transcription {
+    pub fn new(ocp: Ocp, mesh: Mesh) -> Self {
+        let n_nodes = mesh.node_count();
+        let n_coll = n_nodes - 1;
+        let n_var = 7 * n_nodes + 2 * n_coll + 1;
+        let n_eq = 7 * n_coll + 3;
+        let n_ineq = n_nodes;
+        let mut units = STATE_UNITS;
+        units[4] = ocp.vehicle.m0;
+        let mut coll_interval = Vec::with_capacity(n_coll);
+        for k in 0..mesh.interval_count() {
+            for j in 0..mesh.degrees()[k] {
+                coll_interval.push((k, j));
+            }
+        }
+        let a_f = ocp.vehicle.atmosphere.speed_of_sound(ocp.terminal.h_m);
+        let v_f = ocp.terminal_velocity_mps();
+        let params = ModelParams::reference(ocp.factors);
+        let mut t = Transcription {
+            ocp,
+            mesh,
+            params,
+            units,
+            n_nodes,
+            n_coll,
+            n_var,
+            n_eq,
+            n_ineq,
+            coll_interval,
+            jac_eq: PatternMatrix::new(0, 0, &[], false),
+            jac_ineq: PatternMatrix::new(0, 0, &[], false),
+            hess: PatternMatrix::new(0, 0, &[], true),
+            v_f,
+            a_f,
+        };
+        let mut eq = Vec::new();
+        t.emit_jac_eq(None, &mut |r, c, _| eq.push((r, c)));
+        t.jac_eq = PatternMatrix::new(n_eq, n_var, &eq, false);
+        let mut ineq = Vec::new();
+        for j in 0..n_nodes {
+            ineq.push((j, t.x(j, 0)));
+            ineq.push((j, t.x(j, 2)));
+        }
+        t.jac_ineq = PatternMatrix::new(n_ineq, n_var, &ineq, false);
+        let mut h = Vec::new();
+        t.emit_hess_pattern(&mut h);
+        t.hess = PatternMatrix::new(n_var, n_var, &h, true);
+        t
+    }
+
+    /// Index of state r of node j.
+    #[inline]
+    pub fn x(&self, j: usize, r: usize) -> usize {
+        7 * j + r
+    }
+    /// Index of rate c of collocation node i.
+    #[inline]
+    pub fn u(&self, i: usize, c: usize) -> usize {
+        7 * self.n_nodes + 2 * i + c
+    }
+    /// Index of the horizon T̃.
+    #[inline]
+    pub fn t(&self) -> usize {
+        self.n_var - 1
+    }
+    pub fn state_units(&self) -> [f64; 7] {
+        self.units
+    }
+    pub fn terminal_velocity_mps(&self) -> f64 {
+        self.v_f
+    }
+
+    /// Simple bounds (scaled). Fixed initial values have lb = ub.
+    pub fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let l = &self.ocp.limits;
+        let u = &self.units;
+        let mut lb = vec![f64::NEG_INFINITY; self.n_var];
+        let mut ub = vec![f64::INFINITY; self.n_var];
+        let state_lo = [
+            l.altitude_min_m / u[0],
+            f64::NEG_INFINITY,
+            l.velocity_min_mps / u[2],
+            -l.path_angle_max_rad,
+            l.mass_min_kg / u[4],
+            l.throttle_min,
+            l.alpha_min_rad,
+        ];
+        let state_hi = [
+            l.altitude_max_m / u[0],
+            f64::INFINITY,
+            l.velocity_max_mps / u[2],
+            l.path_angle_max_rad,
+            self.ocp.vehicle.m0 * 1.5 / u[4],
+            l.throttle_max,
+            l.alpha_max_rad,
+        ];
+        for j in 0..self.n_nodes {
+            for r in 0..7 {
+                lb[self.x(j, r)] = state_lo[r];
+                ub[self.x(j, r)] = state_hi[r];
+            }
+        }
+        for i in 0..self.n_coll {
+            lb[self.u(i, 0)] = l.throttle_rate_min / RATE_UNITS[0];
+            ub[self.u(i, 0)] = l.throttle_rate_max / RATE_UNITS[0];
+            lb[self.u(i, 1)] = l.alpha_rate_min_rad_s / RATE_UNITS[1];
+            ub[self.u(i, 1)] = l.alpha_rate_max_rad_s / RATE_UNITS[1];
+        }
+        lb[self.t()] = l.horizon_min_s / TIME_UNIT;
+        ub[self.t()] = l.horizon_max_s / TIME_UNIT;
+        let i0 = &self.ocp.initial;
+        let fixed = [
+            Some(i0.h_m / u[0]),
+            Some(i0.s_m / u[1]),
+            Some(i0.v_mps / u[2]),
+            Some(i0.theta_rad),
+            Some(i0.m_kg / u[4]),
+            i0.throttle,
+            i0.alpha_rad,
+        ];
+        for (r, f) in fixed.iter().enumerate() {
+            if let Some(v) = f {
+                lb[self.x(0, r)] = *v;
+                ub[self.x(0, r)] = *v;
+            }
+        }
+        (lb, ub)
+    }
+
+    /// Scaled rates F(ỹ) of the point-mass states [h, s, v, θ, m] per unit of scaled time,
+    /// from the nonlinear variables ỹ = [h̃, ṽ, θ, m̃, φ, α]: the model's own (16).
+    #[inline]
+    fn rates<D: Scalar>(&self, y: &[D; 6]) -> [D; 5] {
+        let u = &self.units;
+        let x = State { h: y[0] * u[0], s: D::from(0.0), v: y[1] * u[2], theta: y[2], m: y[3] * u[4] };
+        let c = Control { throttle: y[4], alpha: y[5] };
+        let d = derivatives(&self.ocp.vehicle, &self.params, &x, &c);
+        [
+            d.h * (TIME_UNIT / u[0]),
+            d.s * (TIME_UNIT / u[1]),
+            d.v * (TIME_UNIT / u[2]),
+            d.theta * TIME_UNIT,
+            d.m * (TIME_UNIT / u[4]),
+        ]
+    }
+
+    /// q/q_max − 1 from scaled h̃, ṽ.
+    #[inline]
+    fn q_scaled<D: Scalar>(&self, h: D, v: D) -> D {
+        let hv = h * self.units[0];
+        let vv = v * self.units[2];
+        self.ocp.vehicle.atmosphere.density(hv) * vv * vv * (0.5 / self.ocp.limits.q_max_pa) - 1.0
+    }
+
+    fn y_of(&self, w: &[f64], j: usize) -> [f64; 6] {
+        std::array::from_fn(|a| w[self.x(j, NL[a])])
+    }
+
+    /// Objective −m(t_f)/m0 and every constraint.
+    pub fn evaluate(&self, w: &[f64]) -> Evaluation {
+        let mut c_eq = vec![0.0; self.n_eq];
+        let tt = w[self.t()];
+        for i in 0..self.n_coll {
+            let (k, jl) = self.coll_interval[i];
+            let n = self.mesh.degrees()[k];
+            let off = self.mesh.offset(k);
+            let lgr = self.mesh.lgr(k);
+            let half = 0.5 * self.mesh.fractions()[k];
+            let f = self.rates(&self.y_of(w, i));
+            for r in 0..7 {
+                let mut acc = 0.0;
+                for l in 0..=n {
+                    acc += lgr.diff[jl * (n + 1) + l] * w[self.x(off + l, r)];
+                }
+                let rate = if r < 5 { f[r] } else { TIME_UNIT * RATE_UNITS[r - 5] * w[self.u(i, r - 5)] };
+                c_eq[7 * i + r] = acc - half * tt * rate;
+            }
+        }
+        let last = self.n_nodes - 1;
+        let base = 7 * self.n_coll;
+        c_eq[base] = (w[self.x(last, 0)] * self.units[0] - self.ocp.terminal.h_m) / TERMINAL_ALTITUDE_UNIT;
+        c_eq[base + 1] = (w[self.x(last, 2)] * self.units[2] - self.v_f) / self.a_f;
+        c_eq[base + 2] = (w[self.x(last, 3)] - self.ocp.terminal.theta_rad) / TERMINAL_ANGLE_UNIT;
+        let c_ineq = (0..self.n_nodes).map(|j| self.q_scaled(w[self.x(j, 0)], w[self.x(j, 2)])).collect();
+        Evaluation { objective: -w[self.x(last, 4)], c_eq, c_ineq }
+    }
+
+    /// Gradient of the objective (dense).
+    pub fn objective_gradient(&self) -> Vec<f64> {
+        let mut g = vec![0.0; self.n_var];
+        g[self.x(self.n_nodes - 1, 4)] = -1.0;
+        g
+    }
+
+    /// Emit the equality Jacobian's contributions (row, col, value) in the fixed order;
+    /// with `w = None` the values are placeholders (pattern only).
+    fn emit_jac_eq(&self, w: Option<&[f64]>, out: &mut dyn FnMut(usize, usize, f64)) {
+        let tt = w.map(|w| w[self.t()]).unwrap_or(1.0);
+        for i in 0..self.n_coll {
+            let (k, jl) = self.coll_interval[i];
+            let n = self.mesh.degrees()[k];
+            let off = self.mesh.offset(k);
+            let lgr = self.mesh.lgr(k);
+            let half = 0.5 * self.mesh.fractions()[k];
+            let (f, jac) = match w {
+                Some(w) => {
+                    let y = SVector::<f64, 6>::from(self.y_of(w, i));
+                    let (f, jac) = jacobian(
+                        |y: SVector<DualSVec64<6>, 6>| {
+                            let r = self.rates(&[y[0], y[1], y[2], y[3], y[4], y[5]]);
+                            SVector::<DualSVec64<6>, 5>::from(r)
+                        },
+                        &y,
+                    );
+                    (f, jac)
+                }
+                None => (SVector::zeros(), nalgebra::SMatrix::<f64, 5, 6>::zeros()),
+            };
+            for r in 0..7 {
+                let row = 7 * i + r;
+                for l in 0..=n {
+                    out(row, self.x(off + l, r), lgr.diff[jl * (n + 1) + l]);
+                }
+                if r < 5 {
+                    for a in 0..6 {
+                        out(row, self.x(i, NL[a]), -half * tt * jac[(r, a)]);
+                    }
+                    out(row, self.t(), -half * f[r]);
+                } else {
+                    let c = r - 5;
+                    let scale = TIME_UNIT * RATE_UNITS[c];
+                    out(row, self.u(i, c), -half * tt * scale);
+                    out(row, self.t(), -half * scale * w.map(|w| w[self.u(i, c)]).unwrap_or(0.0));
+                }
+            }
+        }
+        let last = self.n_nodes - 1;
+        let base = 7 * self.n_coll;
+        out(base, self.x(last, 0), self.units[0] / TERMINAL_ALTITUDE_UNIT);
+        out(base + 1, self.x(last, 2), self.units[2] / self.a_f);
+        out(base + 2, self.x(last, 3), 1.0 / TERMINAL_ANGLE_UNIT);
+    }
+
+    /// Both Jacobians at w (values written into their fixed patterns).
+    pub fn jacobians(&mut self, w: &[f64]) {
+        let mut vals = Vec::with_capacity(self.jac_eq.contributions());
+        self.emit_jac_eq(Some(w), &mut |_, _, v| vals.push(v));
+        self.jac_eq.assemble(&vals);
+        let mut vi = Vec::with_capacity(2 * self.n_nodes);
+        for j in 0..self.n_nodes {
+            let (_, g) = ascent_model::num_dual::gradient(
+                |y: SVector<DualSVec64<2>, 2>| self.q_scaled(y[0], y[1]),
+                &SVector::<f64, 2>::new(w[self.x(j, 0)], w[self.x(j, 2)]),
+            );
+            vi.push(g[0]);
+            vi.push(g[1]);
+        }
+        self.jac_ineq.assemble(&vi);
+    }
+
+    /// Variables of a collocation node's Hessian block: h, v, θ, m, φ, α, φ̇, α̇, T̃.
+    fn block_indices(&self, j: usize) -> [usize; 9] {
+        [
+            self.x(j, 0),
+            self.x(j, 2),
+            self.x(j, 3),
+            self.x(j, 4),
+            self.x(j, 5),
+            self.x(j, 6),
+            self.u(j, 0),
+            self.u(j, 1),
+            self.t(),
+        ]
+    }
+
+    fn emit_hess_pattern(&self, out: &mut Vec<(usize, usize)>) {
+        for j in 0..self.n_nodes {
+            let (idx, dim): (Vec<usize>, usize) = if j < self.n_coll {
+                (self.block_indices(j).to_vec(), 9)
+            } else {
+                (vec![self.x(j, 0), self.x(j, 2)], 2)
+            };
+            for a in 0..dim {
+                for b in a..dim {
+                    out.push((idx[a], idx[b]));
+                }
+            }
+        }
+    }
+
+    /// The convexified Hessian of the Lagrangian L = f + λᵀc_eq + μᵀc_ineq at w, written
+    /// into its fixed pattern: per collocation node a 9×9 block over
+    /// (h, v, θ, m, φ, α, φ̇, α̇, T̃) — the arrowhead, T̃ shared by all blocks — and for the
+    /// final node a 2×2 block from q. The dynamics' curvature is c T̃ Σ λ_r ∇²F_r with
+    /// c = −Δs_k/2, the cross terms with T̃ are c Σ λ_r ∇F_r, and the rate rows add the
+    /// bilinear T̃·Ũ terms c·TIME_UNIT·RATE_UNIT·λ. Returns the number of blocks
+    /// whose curvature had to be modified.
+    pub fn hessian(&mut self, w: &[f64], lambda: &[f64], mu: &[f64], mode: Convexify, delta: f64) -> usize {
+        let tt = w[self.t()];
+        let mut vals = Vec::with_capacity(self.hess.contributions());
+        let mut modified = 0;
+        for j in 0..self.n_nodes {
+            if j < self.n_coll {
+                let (k, _) = self.coll_interval[j];
+                let c = -0.5 * self.mesh.fractions()[k];
+                let lam: [f64; 5] = std::array::from_fn(|r| lambda[7 * j + r]);
+                let mu_j = mu[j];
+                let y = SVector::<f64, 6>::from(self.y_of(w, j));
+                let (_, grad, hess6) = hessian(
+                    |y: SVector<Dual2SVec64<6>, 6>| {
+                        let yy = [y[0], y[1], y[2], y[3], y[4], y[5]];
+                        let f = self.rates(&yy);
+                        let mut psi = f[0] * (lam[0] * c * tt);
+                        for r in 1..5 {
+                            psi += f[r] * (lam[r] * c * tt);
+                        }
+                        psi + self.q_scaled(yy[0], yy[1]) * mu_j
+                    },
+                    &y,
+                );
+                // Cross terms with T̃: ∂²L/∂ỹ∂T̃ = c Σ λ_r ∂F_r/∂ỹ = (∇ψ − μ∇q̃)/T̃.
+                let (_, gq) = ascent_model::num_dual::gradient(
+                    |y: SVector<DualSVec64<2>, 2>| self.q_scaled(y[0], y[1]),
+                    &SVector::<f64, 2>::new(y[0], y[1]),
+                );
+                let mut block = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+                for a in 0..6 {
+                    for b in 0..6 {
+                        block[(a, b)] = hess6[(a, b)];
+                    }
+                    let mut g = grad[a];
+                    if a < 2 {
+                        g -= mu_j * gq[a];
+                    }
+                    let cross = if tt.abs() > 0.0 { g / tt } else { 0.0 };
+                    block[(a, 8)] = cross;
+                    block[(8, a)] = cross;
+                }
+                for cc in 0..2 {
+                    let cross = c * TIME_UNIT * RATE_UNITS[cc] * lambda[7 * j + 5 + cc];
+                    block[(6 + cc, 8)] = cross;
+                    block[(8, 6 + cc)] = cross;
+                }
+                if make_psd(&mut block, mode, delta) {
+                    modified += 1;
+                }
+                for a in 0..9 {
+                    for b in a..9 {
+                        vals.push(block[(a, b)]);
+                    }
+                }
+            } else {
+                let (_, _, h2) = hessian(
+                    |y: SVector<Dual2SVec64<2>, 2>| self.q_scaled(y[0], y[1]) * mu[j],
+                    &SVector::<f64, 2>::new(w[self.x(j, 0)], w[self.x(j, 2)]),
+                );
+                let mut block = nalgebra::SMatrix::<f64, 2, 2>::from_fn(|a, b| h2[(a, b)]);
+                if make_psd(&mut block, mode, delta) {
+                    modified += 1;
+                }
+                vals.extend([block[(0, 0)], block[(0, 1)], block[(1, 1)]]);
+            }
+        }
+        self.hess.assemble(&vals);
+        modified
+    }
+}
+
+/// Make a symmetric block positive semidefinite by modifying its eigenvalues; returns
+/// whether any eigenvalue was changed.
+fn make_psd<const N: usize>(block: &mut nalgebra::SMatrix<f64, N, N>, mode: Convexify, delta: f64) -> bool {
+    let scale = block.amax().max(1.0);
+    let floor = delta * scale;
+    let dynamic = nalgebra::DMatrix::from_fn(N, N, |a, b| block[(a, b)]);
+    let eig = nalgebra::SymmetricEigen::new(dynamic);
+    let mut changed = false;
+    let mut vals = eig.eigenvalues.clone();
+    for v in vals.iter_mut() {
+        let new = match mode {
+            Convexify::Mirror => v.abs().max(floor),
+            Convexify::Clip => v.max(floor),
+        };
+        if new != *v {
+            changed = true;
+            *v = new;
+        }
+    }
+    if changed {
+        let m = &eig.eigenvectors * nalgebra::DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
+        *block = nalgebra::SMatrix::<f64, N, N>::from_fn(|a, b| 0.5 * (m[(a, b)] + m[(b, a)]));
+    }
+    changed
+}
