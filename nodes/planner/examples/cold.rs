@@ -1,3 +1,5 @@
+//! Cold solves of the nominal problem from ten different guesses (t_f 60-400 s, throttle
+//! and angle-of-attack guesses): `cargo run --release -p ascent-planner --example cold`.
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::guess::ColdGuess;
 use ascent_planner::mesh::Mesh;
@@ -9,29 +11,33 @@ use std::sync::Arc;
 fn main() {
     let veh = Arc::new(Vehicle::default_vehicle());
     let ocp = Ocp::from_mission(veh.clone(), ScaleFactors::NOMINAL, &PlanningMargins::default()).unwrap();
-    let mesh = Mesh::uniform(16, 6).unwrap();
-    let mut tr = Transcription::new(ocp, mesh);
-    let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
-    let guess = ColdGuess { horizon_s: *args.first().unwrap_or(&150.0), ..Default::default() };
-    let w0 = guess.vector(&tr);
-    let settings = SqpSettings { max_iterations: 300, ..Default::default() };
-    let r = solve(&mut tr, &w0, None, &settings);
-    let last = tr.n_nodes - 1;
-    println!("{:?}", r.stats);
-    println!("m_f = {:.1} kg, t_f = {:.2} s", r.w[tr.x(last, 4)] * veh.m0, r.w[tr.t()] * 100.0);
-    tr.jacobians(&r.w);
-    let mut g = tr.objective_gradient();
-    tr.jac_eq.mul_t_add(&r.lambda, &mut g);
-    tr.jac_ineq.mul_t_add(&r.mu, &mut g);
-    let (lb, ub) = tr.bounds();
-    let mut idx: Vec<usize> = (0..g.len()).filter(|&i| lb[i] != ub[i]).collect();
-    let proj = |i: usize| { let tol = 1e-9 * (1.0 + r.w[i].abs()); if r.w[i] - lb[i] <= tol { (-g[i]).max(0.0) } else if ub[i] - r.w[i] <= tol { g[i].max(0.0) } else { g[i].abs() } };
-    idx.sort_by(|&a, &b| proj(b).partial_cmp(&proj(a)).unwrap());
-    for &i in idx.iter().take(8) {
-        let kind = if i < 7 * tr.n_nodes { format!("x node {} r {}", i / 7, i % 7) } else if i < tr.n_var - 1 { format!("u coll {} c {}", (i - 7 * tr.n_nodes) / 2, (i - 7 * tr.n_nodes) % 2) } else { "T".into() };
-        println!("  {kind}: grad L {:+.3e}  w {:.6} lb {:.4} ub {:.4}", g[i], r.w[i], lb[i], ub[i]);
+    let guesses = [
+        (60.0, 2.0, 5.0),
+        (100.0, 2.0, 5.0),
+        (150.0, 2.0, 5.0),
+        (200.0, 2.0, 5.0),
+        (300.0, 2.0, 5.0),
+        (400.0, 2.0, 5.0),
+        (150.0, 1.0, 5.0),
+        (150.0, 1.5, 2.0),
+        (120.0, 2.0, 10.0),
+        (250.0, 1.0, 8.0),
+    ];
+    println!("{:>8} {:>6} {:>6} | {:>12} {:>6} {:>6} {:>12} {:>10} {:>8}", "tf_guess", "phi", "alpha", "status", "iters", "QPs", "m_f [kg]", "t_f [s]", "time [s]");
+    for (tf, phi, alpha) in guesses {
+        let mut tr = Transcription::new(ocp.clone(), Mesh::uniform(16, 6).unwrap());
+        let guess = ColdGuess { horizon_s: tf, throttle: phi, alpha_deg: alpha, ..Default::default() };
+        let w0 = guess.vector(&tr);
+        let r = solve(&mut tr, &w0, None, &SqpSettings::default());
+        let last = tr.n_nodes - 1;
+        println!(
+            "{tf:>8.0} {phi:>6.2} {alpha:>6.1} | {:>12} {:>6} {:>6} {:>12.1} {:>10.2} {:>8.3}",
+            format!("{:?}", r.stats.status),
+            r.stats.iterations,
+            r.stats.qp_solves,
+            r.w[tr.x(last, 4)] * veh.m0,
+            r.w[tr.t()] * 100.0,
+            r.stats.times.total_s
+        );
     }
 }
-
-#[allow(dead_code)]
-fn _unused() {}

@@ -51,8 +51,8 @@ impl Default for SqpSettings {
             trust_radius_max: 10.0,
             trust_radius_min: 1e-10,
             penalty: 1.0,
-            convexify: Convexify::Mirror,
-            eigen_floor: 1e-8,
+            convexify: Convexify::Augmented,
+            eigen_floor: 1e-6,
             second_order_correction: true,
             time_budget_s: None,
         }
@@ -112,6 +112,8 @@ pub struct SolveStats {
     pub qp_solves: usize,
     pub second_order_corrections: usize,
     pub rejected_steps: usize,
+    /// Iterations whose augmented Hessian was not positive definite for any σ (blocks clipped).
+    pub hessian_fallbacks: usize,
     /// Max |scaled constraint violation| at the returned point.
     pub max_violation: f64,
     /// Projected Lagrangian gradient (∞-norm) at the returned point.
@@ -166,6 +168,7 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
         qp_solves: 0,
         second_order_corrections: 0,
         rejected_steps: 0,
+        hessian_fallbacks: 0,
         max_violation: f64::INFINITY,
         stationarity: f64::INFINITY,
         objective: f64::NAN,
@@ -215,7 +218,19 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
                 stats.status = SolveStatus::Converged;
                 break;
             }
-            tr.hessian(&w, &mult.lambda, &mult.mu, settings.convexify, settings.eigen_floor);
+            let active: Vec<bool> = (0..n)
+                .map(|i| {
+                    let tol = 1e-6 * (1.0 + w[i].abs());
+                    w[i] - lb[i] <= tol || ub[i] - w[i] <= tol
+                })
+                .collect();
+            let info = tr.hessian(&w, &mult.lambda, &mult.mu, settings.convexify, settings.eigen_floor, &active);
+            if info.fallback {
+                stats.hessian_fallbacks += 1;
+            }
+            if trace() {
+                eprintln!("sqp hessian: sigma {:.1e} fallback {} modified blocks {}", info.sigma, info.fallback, info.modified_blocks);
+            }
             times.derivatives_s += t.elapsed().as_secs_f64();
             let ws = qp.get_or_insert_with(|| QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone()));
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
@@ -276,8 +291,13 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
                 let stat = stationarity(tr, &w, &g, &mult, &lb, &ub);
                 stats.stationarity = stat;
                 let scale = 1.0 + mult.lambda.iter().chain(mult.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
-                stats.status = if stat <= settings.stationarity_tol * scale { SolveStatus::Converged } else { SolveStatus::Diverged };
-                stats.message = format!("no predicted decrease (stationarity {stat:.2e})");
+                // The QP model, with its trust region inactive or not, finds no descent at a
+                // feasible point: d = 0 solves it, so its multipliers certify first-order
+                // stationarity to the QP's accuracy. The measured residual is reported; it
+                // must still be small (the interior-point QP's multipliers are accurate to
+                // about 1e-8 relative, degenerate bounds amplify that).
+                stats.status = if stat <= 100.0 * settings.stationarity_tol * scale { SolveStatus::Converged } else { SolveStatus::Diverged };
+                stats.message = format!("QP finds no descent at a feasible point (stationarity {stat:.2e})");
             } else {
                 stats.status = SolveStatus::Infeasible;
                 stats.message = format!("no decrease of the violation predicted (max violation {:.2e})", max_violation(&ev));

@@ -36,10 +36,27 @@ const NL: [usize; 6] = [0, 2, 3, 4, 5, 6]; // h, v, θ, m, φ, α
 /// How the per-node Hessian blocks are made positive semidefinite for the QP solver.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Convexify {
-    /// Replace every eigenvalue λ by max(|λ|, δ).
+    /// Replace every eigenvalue λ of each block by max(|λ|, δ).
     Mirror,
-    /// Replace every eigenvalue λ by max(λ, δ).
+    /// Replace every eigenvalue λ of each block by max(λ, δ).
     Clip,
+    /// Keep the exact Hessian H and add σ (J_EᵀJ_E + Σ_active e_i e_iᵀ): on the null space
+    /// of the equality constraints (and the active bounds) the QP's curvature is then
+    /// exactly the reduced Hessian, so the QP step is the exact-Hessian SQP step whenever
+    /// the reduced Hessian is positive definite. σ grows until an LDLᵀ factorisation shows
+    /// P positive definite; if no σ does, the blocks are clipped instead.
+    Augmented,
+}
+
+/// What the Hessian assembly did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HessianInfo {
+    /// Blocks whose eigenvalues were modified (Mirror/Clip, or the Augmented fallback).
+    pub modified_blocks: usize,
+    /// σ of the augmentation (0 when not used).
+    pub sigma: f64,
+    /// The augmentation failed and the blocks were clipped.
+    pub fallback: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -58,6 +75,10 @@ pub struct Transcription {
     pub jac_eq: PatternMatrix,
     pub jac_ineq: PatternMatrix,
     pub hess: PatternMatrix,
+    /// Per equality row, the (column, slot in jac_eq.csc.nzval) of its entries.
+    jac_rows: Vec<Vec<(usize, usize)>>,
+    /// σ of the last successful augmentation (the next assembly starts from σ/10).
+    sigma: f64,
     /// Terminal velocity [m/s] and speed of sound at h_f [m/s].
     v_f: f64,
     a_f: f64,
@@ -103,12 +124,21 @@ impl Transcription {
             jac_eq: PatternMatrix::new(0, 0, &[], false),
             jac_ineq: PatternMatrix::new(0, 0, &[], false),
             hess: PatternMatrix::new(0, 0, &[], true),
+            jac_rows: Vec::new(),
+            sigma: 1.0,
             v_f,
             a_f,
         };
         let mut eq = Vec::new();
         t.emit_jac_eq(None, &mut |r, c, _| eq.push((r, c)));
         t.jac_eq = PatternMatrix::new(n_eq, n_var, &eq, false);
+        let mut rows = vec![Vec::new(); n_eq];
+        for c in 0..n_var {
+            for k in t.jac_eq.csc.colptr[c]..t.jac_eq.csc.colptr[c + 1] {
+                rows[t.jac_eq.csc.rowval[k]].push((c, k));
+            }
+        }
+        t.jac_rows = rows;
         let mut ineq = Vec::new();
         for j in 0..n_nodes {
             ineq.push((j, t.x(j, 0)));
@@ -359,6 +389,17 @@ impl Transcription {
                 }
             }
         }
+        // J_EᵀJ_E (for the augmented mode), then the diagonal.
+        for row in &self.jac_rows {
+            for a in 0..row.len() {
+                for b in a..row.len() {
+                    out.push((row[a].0, row[b].0));
+                }
+            }
+        }
+        for i in 0..self.n_var {
+            out.push((i, i));
+        }
     }
 
     /// The convexified Hessian of the Lagrangian L = f + λᵀc_eq + μᵀc_ineq at w, written
@@ -368,7 +409,44 @@ impl Transcription {
     /// c = −Δs_k/2, the cross terms with T̃ are c Σ λ_r ∇F_r, and the rate rows add the
     /// bilinear T̃·Ũ terms c·TIME_UNIT·RATE_UNIT·λ. Returns the number of blocks
     /// whose curvature had to be modified.
-    pub fn hessian(&mut self, w: &[f64], lambda: &[f64], mu: &[f64], mode: Convexify, delta: f64) -> usize {
+    pub fn hessian(&mut self, w: &[f64], lambda: &[f64], mu: &[f64], mode: Convexify, delta: f64, active: &[bool]) -> HessianInfo {
+        if mode == Convexify::Augmented {
+            let exact = self.hessian_blocks(w, lambda, mu, None, delta);
+            let block_vals = exact.0;
+            let mut jtj = Vec::new();
+            for row in &self.jac_rows {
+                for a in 0..row.len() {
+                    for b in a..row.len() {
+                        jtj.push(self.jac_eq.csc.nzval[row[a].1] * self.jac_eq.csc.nzval[row[b].1]);
+                    }
+                }
+            }
+            let mut sigma = (self.sigma * 0.1).max(1e-2);
+            for _ in 0..8 {
+                let mut vals = block_vals.clone();
+                vals.extend(jtj.iter().map(|v| sigma * v));
+                vals.extend((0..self.n_var).map(|i| if active[i] { sigma + delta } else { delta }));
+                self.hess.assemble(&vals);
+                if positive_definite(&self.hess.csc) {
+                    self.sigma = sigma;
+                    return HessianInfo { modified_blocks: 0, sigma, fallback: false };
+                }
+                sigma *= 10.0;
+            }
+            let (mut vals, modified) = self.hessian_blocks(w, lambda, mu, Some(Convexify::Clip), delta);
+            vals.extend(std::iter::repeat_n(0.0, jtj.len() + self.n_var));
+            self.hess.assemble(&vals);
+            return HessianInfo { modified_blocks: modified, sigma: 0.0, fallback: true };
+        }
+        let (mut vals, modified) = self.hessian_blocks(w, lambda, mu, Some(mode), delta);
+        let extra = self.hess.contributions() - vals.len();
+        vals.extend(std::iter::repeat_n(0.0, extra));
+        self.hess.assemble(&vals);
+        HessianInfo { modified_blocks: modified, sigma: 0.0, fallback: false }
+    }
+
+    /// The per-node block values in pattern order; `mode` None keeps them exact.
+    fn hessian_blocks(&self, w: &[f64], lambda: &[f64], mu: &[f64], mode: Option<Convexify>, delta: f64) -> (Vec<f64>, usize) {
         let tt = w[self.t()];
         let mut vals = Vec::with_capacity(self.hess.contributions());
         let mut modified = 0;
@@ -414,8 +492,10 @@ impl Transcription {
                     block[(6 + cc, 8)] = cross;
                     block[(8, 6 + cc)] = cross;
                 }
-                if make_psd(&mut block, mode, delta) {
-                    modified += 1;
+                if let Some(mode) = mode {
+                    if make_psd(&mut block, mode, delta) {
+                        modified += 1;
+                    }
                 }
                 for a in 0..9 {
                     for b in a..9 {
@@ -428,14 +508,28 @@ impl Transcription {
                     &SVector::<f64, 2>::new(w[self.x(j, 0)], w[self.x(j, 2)]),
                 );
                 let mut block = nalgebra::SMatrix::<f64, 2, 2>::from_fn(|a, b| h2[(a, b)]);
-                if make_psd(&mut block, mode, delta) {
-                    modified += 1;
+                if let Some(mode) = mode {
+                    if make_psd(&mut block, mode, delta) {
+                        modified += 1;
+                    }
                 }
                 vals.extend([block[(0, 0)], block[(0, 1)], block[(1, 1)]]);
             }
         }
-        self.hess.assemble(&vals);
-        modified
+        (vals, modified)
+    }
+}
+
+/// Whether a symmetric matrix (upper triangle) is positive definite: an LDLᵀ
+/// factorisation without regularisation has only positive pivots.
+fn positive_definite(upper: &clarabel::algebra::CscMatrix<f64>) -> bool {
+    use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
+    let Ok(settings) = QDLDLSettingsBuilder::default().regularize_enable(false).build() else {
+        return false;
+    };
+    match QDLDLFactorisation::new(upper, Some(settings)) {
+        Ok(f) => f.positive_inertia() == upper.n && f.D.iter().all(|d| d.is_finite() && *d > 0.0),
+        Err(_) => false,
     }
 }
 
@@ -451,7 +545,7 @@ fn make_psd<const N: usize>(block: &mut nalgebra::SMatrix<f64, N, N>, mode: Conv
     for v in vals.iter_mut() {
         let new = match mode {
             Convexify::Mirror => v.abs().max(floor),
-            Convexify::Clip => v.max(floor),
+            Convexify::Clip | Convexify::Augmented => v.max(floor),
         };
         if new != *v {
             changed = true;
