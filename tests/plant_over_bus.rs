@@ -7,7 +7,10 @@ mod common;
 use ascent_model::{Bias, Vehicle};
 use ascent_msgs::bus::AliveEvent;
 use ascent_msgs::keys::{NodeName, Topic};
-use ascent_msgs::{Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl, Sensors, TrackerStatus};
+use ascent_msgs::{
+    Command, Header, NodeState, NodeStatus, PlantDone, Sensors, SessionAction, SessionControl,
+    TrackerStatus,
+};
 use ascent_plant::{Plant, PlantConfig, SensorNoise};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -43,7 +46,12 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
     let cfg = PlantConfig {
         duration_s: 12.0, // 1200 steps of 10 ms
         bias: Bias::TABLE3,
-        noise: SensorNoise { altitude_m: 1.0, velocity_mps: 0.1, overload_g: 1e-3, ..Default::default() },
+        noise: SensorNoise {
+            altitude_m: 1.0,
+            velocity_mps: 0.1,
+            overload_g: 1e-3,
+            ..Default::default()
+        },
         seed: 42,
         initial_throttle: 2.0,
         initial_alpha_deg: 8.0,
@@ -59,24 +67,43 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
     let done = bus.subscriber::<PlantDone>(Topic::PlantDone).unwrap();
     let statuses = bus.node_status_subscriber().unwrap();
     let mut commands = bus.publisher::<Command>(Topic::TrackerCommand).unwrap();
-    let mut control = bus.publisher::<SessionControl>(Topic::SessionControl).unwrap();
+    let mut control = bus
+        .publisher::<SessionControl>(Topic::SessionControl)
+        .unwrap();
     let command_key = Topic::TrackerCommand.key_expr(bus.session_name());
     let watch = bus.watch_alive().unwrap();
 
     let _plant = common::spawn_node(
-        &["plant", "--session", session, "--connect", &endpoint, "--config", cfg_path.to_str().unwrap()],
+        &[
+            "plant",
+            "--session",
+            session,
+            "--connect",
+            &endpoint,
+            "--config",
+            cfg_path.to_str().unwrap(),
+        ],
         &dir.join("plant.log"),
     );
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
-        assert!(Instant::now() < deadline, "the plant's liveliness token never appeared");
-        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(100)).unwrap() {
+        assert!(
+            Instant::now() < deadline,
+            "the plant's liveliness token never appeared"
+        );
+        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(100)).unwrap()
+        {
             if n == NodeName::new("plant").unwrap() {
                 break;
             }
         }
     }
-    control.put(SessionControl { header: Header::new("test", 0.0), action: SessionAction::Start }).unwrap();
+    control
+        .put(SessionControl {
+            header: Header::new("test", 0.0),
+            action: SessionAction::Start,
+        })
+        .unwrap();
 
     let mut received = Vec::new();
     let mut last_frame = Instant::now();
@@ -85,31 +112,58 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
             break d;
         }
         let Some(s) = sensors.recv_timeout(Duration::from_millis(50)).unwrap() else {
-            assert!(last_frame.elapsed() < Duration::from_secs(10), "no sensor frame within 10 s after step {}", received.len());
+            assert!(
+                last_frame.elapsed() < Duration::from_secs(10),
+                "no sensor frame within 10 s after step {}",
+                received.len()
+            );
             continue;
         };
         last_frame = Instant::now();
         let (throttle, alpha_rad) = law(&s);
         if s.step == 500 {
             // A corrupt sample and a stale command on the command key: dropped / ignored.
-            bus.zenoh().put(&command_key, vec![0xde, 0xad, 0xbe, 0xef]).wait().unwrap();
-            let stale = Command { header: Header::new("test", 0.0), step: 3, throttle: 0.0, alpha_rad: 0.0, status: TrackerStatus::Tracking };
+            bus.zenoh()
+                .put(&command_key, vec![0xde, 0xad, 0xbe, 0xef])
+                .wait()
+                .unwrap();
+            let stale = Command {
+                header: Header::new("test", 0.0),
+                step: 3,
+                throttle: 0.0,
+                alpha_rad: 0.0,
+                status: TrackerStatus::Tracking,
+            };
             commands.put(stale).unwrap();
         }
         commands
-            .put(Command { header: Header::new("test", s.header.sim_time_s), step: s.step, throttle, alpha_rad, status: TrackerStatus::Tracking })
+            .put(Command {
+                header: Header::new("test", s.header.sim_time_s),
+                step: s.step,
+                throttle,
+                alpha_rad,
+                status: TrackerStatus::Tracking,
+            })
             .unwrap();
         received.push(s);
     };
     // The final NodeStatus carries the plant's count of dropped samples.
     let status: NodeStatus = loop {
-        let st = statuses.recv_timeout(Duration::from_secs(5)).unwrap().expect("a final NodeStatus");
+        let st = statuses
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("a final NodeStatus");
         if st.state == NodeState::Finished {
             break st;
         }
     };
     control
-        .put(SessionControl { header: Header::new("test", end.final_time_s), action: SessionAction::Stop { reason: "done".into() } })
+        .put(SessionControl {
+            header: Header::new("test", end.final_time_s),
+            action: SessionAction::Stop {
+                reason: "done".into(),
+            },
+        })
         .unwrap();
     // The last frame (step 1200) may still be in flight when PlantDone is read.
     while received.len() < 1201 {
@@ -121,21 +175,32 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
 
     assert_eq!(end.steps, 1200, "{end:?}");
     assert_eq!(received.len(), 1201, "frames 0..=1200");
-    assert_eq!(status.dropped_messages, 1, "the corrupt sample is counted: {status:?}");
+    assert_eq!(
+        status.dropped_messages, 1,
+        "the corrupt sample is counted: {status:?}"
+    );
 
     // The same flight in this process.
     let mut plant = Plant::new(Arc::new(Vehicle::default_vehicle()), cfg).unwrap();
     for (k, over_bus) in received.iter().enumerate() {
         let local = ascent_plant::wire::sensors_msg(&plant.sensors());
         assert_eq!(over_bus.step, k as u64);
-        assert_eq!(frame_bits(over_bus), frame_bits(&local), "frame {k} differs:\n bus   {over_bus:?}\n local {local:?}");
+        assert_eq!(
+            frame_bits(over_bus),
+            frame_bits(&local),
+            "frame {k} differs:\n bus   {over_bus:?}\n local {local:?}"
+        );
         if k < 1200 {
             let (throttle, alpha) = law(&local);
             plant.apply(throttle, alpha);
             plant.advance().unwrap();
         }
     }
-    assert_eq!(over_bus_seqs(&received), (1..=1201).collect::<Vec<u64>>(), "sequence numbers without gaps");
+    assert_eq!(
+        over_bus_seqs(&received),
+        (1..=1201).collect::<Vec<u64>>(),
+        "sequence numbers without gaps"
+    );
 }
 
 fn over_bus_seqs(frames: &[Sensors]) -> Vec<u64> {

@@ -1,7 +1,9 @@
 //! `ascent vehicle`: the atmosphere and every model quantity at one flight condition, as
 //! JSON — how a user checks their own vehicle data against the default one.
 
-use ascent_model::dynamics::{derivatives, forces, overloads, tracking_accelerations, Control, State};
+use ascent_model::dynamics::{
+    derivatives, forces, overloads, tracking_accelerations, Control, State,
+};
 use ascent_model::{Bias, ModelParams, Vehicle};
 use serde_json::json;
 
@@ -62,20 +64,42 @@ pub fn run(args: &VehicleArgs) -> anyhow::Result<()> {
     );
     let m = args.mass_kg.unwrap_or(veh.m0);
     anyhow::ensure!(m.is_finite() && m > 0.0, "--mass-kg must be positive");
-    let bias = Bias { density: args.bias_density, lift: args.bias_lift, drag: args.bias_drag, isp: args.bias_isp };
+    let bias = Bias {
+        density: args.bias_density,
+        lift: args.bias_lift,
+        drag: args.bias_drag,
+        isp: args.bias_isp,
+    };
     let p = ModelParams::truth(bias);
-    let u = Control { throttle: args.throttle, alpha: args.alpha_deg.to_radians() };
+    let u = Control {
+        throttle: args.throttle,
+        alpha: args.alpha_deg.to_radians(),
+    };
     let f = forces(&veh, &p, args.altitude_m, args.velocity_mps, &u);
     let (nx, ny) = overloads(&veh, &f, m, u.alpha);
     let (a_v, a_theta) = tracking_accelerations(&f, m, u.alpha);
-    let x = State { h: args.altitude_m, s: 0.0, v: args.velocity_mps, theta: args.path_angle_deg.to_radians(), m };
+    let x = State {
+        h: args.altitude_m,
+        s: 0.0,
+        v: args.velocity_mps,
+        theta: args.path_angle_deg.to_radians(),
+        m,
+    };
     let d = derivatives(&veh, &p, &x, &u);
     let l = &veh.limits;
     let warnings: Vec<String> = [
-        (f.mach < l.mach_min || f.mach > l.mach_max)
-            .then(|| format!("Mach {:.3} outside the tables' validity [{}, {}]: coefficients are clamped", f.mach, l.mach_min, l.mach_max)),
-        (u.alpha < l.alpha_min_rad || u.alpha > l.alpha_max_rad)
-            .then(|| format!("alpha {} deg outside Table 2's range: coefficients are clamped", args.alpha_deg)),
+        (f.mach < l.mach_min || f.mach > l.mach_max).then(|| {
+            format!(
+                "Mach {:.3} outside the tables' validity [{}, {}]: coefficients are clamped",
+                f.mach, l.mach_min, l.mach_max
+            )
+        }),
+        (u.alpha < l.alpha_min_rad || u.alpha > l.alpha_max_rad).then(|| {
+            format!(
+                "alpha {} deg outside Table 2's range: coefficients are clamped",
+                args.alpha_deg
+            )
+        }),
         (u.throttle < l.throttle_min || u.throttle > l.throttle_max)
             .then(|| format!("throttle {} outside Table 2's range", u.throttle)),
     ]

@@ -30,14 +30,25 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
     #[error("{file}: cannot read: {source}")]
-    Io { file: PathBuf, source: std::io::Error },
+    Io {
+        file: PathBuf,
+        source: std::io::Error,
+    },
     /// The TOML parser's message carries the line, column and key.
     #[error("{file}: {message}")]
     Parse { file: PathBuf, message: String },
     #[error("{file}:{line}: key `{key}`: {message}")]
-    Invalid { file: PathBuf, line: usize, key: String, message: String },
+    Invalid {
+        file: PathBuf,
+        line: usize,
+        key: String,
+        message: String,
+    },
     #[error("{file}: vehicle: {source}")]
-    Vehicle { file: PathBuf, source: ascent_model::ModelError },
+    Vehicle {
+        file: PathBuf,
+        source: ascent_model::ModelError,
+    },
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -49,6 +60,43 @@ pub struct LaunchFile {
     #[serde(default)]
     pub plant: PlantSection,
     pub script: Option<ScriptSection>,
+    #[serde(default)]
+    pub planner: PlannerSection,
+}
+
+/// The planner's settings (`[planner]`), all with defaults.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSection {
+    #[serde(default = "default_intervals")]
+    pub mesh_intervals: usize,
+    #[serde(default = "default_degree")]
+    pub mesh_degree: usize,
+    #[serde(default)]
+    pub margins: ascent_planner::problem::PlanningMargins,
+    #[serde(default)]
+    pub sqp: ascent_planner::sqp::SqpSettings,
+    #[serde(default)]
+    pub guess: ascent_planner::guess::ColdGuess,
+}
+
+fn default_intervals() -> usize {
+    16
+}
+fn default_degree() -> usize {
+    6
+}
+
+impl Default for PlannerSection {
+    fn default() -> Self {
+        PlannerSection {
+            mesh_intervals: default_intervals(),
+            mesh_degree: default_degree(),
+            margins: Default::default(),
+            sqp: Default::default(),
+            guess: Default::default(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -105,7 +153,11 @@ fn one() -> u32 {
 
 impl Default for PlantSection {
     fn default() -> Self {
-        PlantSection { substeps: 1, bias: Bias::default(), noise: SensorNoise::default() }
+        PlantSection {
+            substeps: 1,
+            bias: Bias::default(),
+            noise: SensorNoise::default(),
+        }
     }
 }
 
@@ -127,13 +179,18 @@ pub struct Launch {
 
 impl Launch {
     pub fn load(file: &Path) -> Result<Self, LaunchError> {
-        let text = std::fs::read_to_string(file).map_err(|source| LaunchError::Io { file: file.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(file).map_err(|source| LaunchError::Io {
+            file: file.to_path_buf(),
+            source,
+        })?;
         Self::parse(file, &text)
     }
 
     pub fn parse(file: &Path, text: &str) -> Result<Self, LaunchError> {
-        let spec: LaunchFile =
-            toml::from_str(text).map_err(|e| LaunchError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
+        let spec: LaunchFile = toml::from_str(text).map_err(|e| LaunchError::Parse {
+            file: file.to_path_buf(),
+            message: e.to_string(),
+        })?;
         let invalid = |section: &str, key: &str, message: String| LaunchError::Invalid {
             file: file.to_path_buf(),
             line: toml_key_line(text, section, key),
@@ -141,12 +198,29 @@ impl Launch {
             message,
         };
         let s = &spec.session;
-        if s.name.is_empty() || !s.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-            return Err(invalid("session", "name", format!("`{}`: use letters, digits, `-` and `_`", s.name)));
+        if s.name.is_empty()
+            || !s
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(invalid(
+                "session",
+                "name",
+                format!("`{}`: use letters, digits, `-` and `_`", s.name),
+            ));
         }
-        for (key, v) in [("duration_s", s.duration_s), ("step_s", s.step_s), ("step_timeout_s", s.step_timeout_s)] {
+        for (key, v) in [
+            ("duration_s", s.duration_s),
+            ("step_s", s.step_s),
+            ("step_timeout_s", s.step_timeout_s),
+        ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(invalid("session", key, format!("must be a positive number, found {v}")));
+                return Err(invalid(
+                    "session",
+                    key,
+                    format!("must be a positive number, found {v}"),
+                ));
             }
         }
         let plant = PlantConfig {
@@ -160,33 +234,98 @@ impl Launch {
             initial_alpha_deg: 0.0,
         };
         plant.validate().map_err(|m| {
-            let key = m.split_whitespace().next().unwrap_or("plant").trim_start_matches("plant.");
+            let key = m
+                .split_whitespace()
+                .next()
+                .unwrap_or("plant")
+                .trim_start_matches("plant.");
             let (section, k) = match key.split_once('.') {
                 Some((a, b)) => (format!("plant.{a}"), b.to_string()),
                 None => ("plant".to_string(), key.to_string()),
             };
-            let line = toml_key_line(text, &section, &k).max(toml_key_line(text, "plant", section.trim_start_matches("plant.")));
-            LaunchError::Invalid { file: file.to_path_buf(), line, key: format!("{section}.{k}"), message: m }
+            let line = toml_key_line(text, &section, &k).max(toml_key_line(
+                text,
+                "plant",
+                section.trim_start_matches("plant."),
+            ));
+            LaunchError::Invalid {
+                file: file.to_path_buf(),
+                line,
+                key: format!("{section}.{k}"),
+                message: m,
+            }
         })?;
         if let Some(script) = &spec.script {
             if script.points.is_empty() {
-                return Err(invalid("script", "points", "needs at least one [t_s, throttle, alpha_deg] point".into()));
+                return Err(invalid(
+                    "script",
+                    "points",
+                    "needs at least one [t_s, throttle, alpha_deg] point".into(),
+                ));
             }
             for (i, p) in script.points.iter().enumerate() {
                 if !p.iter().all(|v| v.is_finite()) {
-                    return Err(invalid("script", "points", format!("point {i} is not finite: {p:?}")));
+                    return Err(invalid(
+                        "script",
+                        "points",
+                        format!("point {i} is not finite: {p:?}"),
+                    ));
                 }
                 if i > 0 && p[0] <= script.points[i - 1][0] {
-                    return Err(invalid("script", "points", format!("point {i}: time {} not after {}", p[0], script.points[i - 1][0])));
+                    return Err(invalid(
+                        "script",
+                        "points",
+                        format!(
+                            "point {i}: time {} not after {}",
+                            p[0],
+                            script.points[i - 1][0]
+                        ),
+                    ));
                 }
             }
         }
-        let vehicle_path = spec.vehicle.path.as_ref().map(|p| file.parent().unwrap_or(Path::new(".")).join(p));
+        spec.planner.sqp.validate().map_err(|m| {
+            invalid(
+                "planner.sqp",
+                m.trim_start_matches("sqp.")
+                    .split_whitespace()
+                    .next()
+                    .unwrap_or(""),
+                m.clone(),
+            )
+        })?;
+        if !(1..=40).contains(&spec.planner.mesh_degree) {
+            return Err(invalid(
+                "planner",
+                "mesh_degree",
+                format!("must be within 1..=40, found {}", spec.planner.mesh_degree),
+            ));
+        }
+        if spec.planner.mesh_intervals == 0 {
+            return Err(invalid(
+                "planner",
+                "mesh_intervals",
+                "must be at least 1".into(),
+            ));
+        }
+        let vehicle_path = spec
+            .vehicle
+            .path
+            .as_ref()
+            .map(|p| file.parent().unwrap_or(Path::new(".")).join(p));
         let vehicle = match &vehicle_path {
-            Some(p) => Vehicle::load(p).map_err(|source| LaunchError::Vehicle { file: file.to_path_buf(), source })?,
+            Some(p) => Vehicle::load(p).map_err(|source| LaunchError::Vehicle {
+                file: file.to_path_buf(),
+                source,
+            })?,
             None => Vehicle::default_vehicle(),
         };
-        Ok(Launch { file: file.to_path_buf(), spec, vehicle_path, vehicle })
+        Ok(Launch {
+            file: file.to_path_buf(),
+            spec,
+            vehicle_path,
+            vehicle,
+        })
     }
 
     /// The plant's settings for this launch.
@@ -206,7 +345,9 @@ impl Launch {
     }
 
     pub fn script(&self) -> Option<Script> {
-        self.spec.script.as_ref().map(|s| Script { points: s.points.clone() })
+        self.spec.script.as_ref().map(|s| Script {
+            points: s.points.clone(),
+        })
     }
 }
 
@@ -226,7 +367,10 @@ impl Script {
         for w in p.windows(2) {
             if t <= w[1][0] {
                 let r = (t - w[0][0]) / (w[1][0] - w[0][0]);
-                return (w[0][1] + r * (w[1][1] - w[0][1]), w[0][2] + r * (w[1][2] - w[0][2]));
+                return (
+                    w[0][1] + r * (w[1][1] - w[0][1]),
+                    w[0][2] + r * (w[1][2] - w[0][2]),
+                );
             }
         }
         let last = p[p.len() - 1];

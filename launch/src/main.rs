@@ -24,6 +24,8 @@ enum Command {
     },
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
+    /// Solve the optimal ascent offline and write it as JSON.
+    Plan(ascent_launch::cmd_plan::PlanArgs),
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
     Vehicle(ascent_launch::cmd_vehicle::VehicleArgs),
     /// Run one node of a session (the launcher spawns these).
@@ -47,21 +49,38 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("ASCENT_LOG").unwrap_or_else(|_| "warn,ascent=info".into()),
+            tracing_subscriber::EnvFilter::try_from_env("ASCENT_LOG")
+                .unwrap_or_else(|_| "warn,ascent=info".into()),
         )
         .with_writer(std::io::stderr)
         .init();
     let result = match cli.command {
-        Command::Run { launch_file, out, connect } => (|| {
+        Command::Run {
+            launch_file,
+            out,
+            connect,
+        } => (|| {
             let launch = ascent_launch::launchfile::Launch::load(&launch_file)?;
-            let opts = ascent_launch::session::RunOptions { out_dir: out, connect, progress: true, ..Default::default() };
+            let opts = ascent_launch::session::RunOptions {
+                out_dir: out,
+                connect,
+                progress: true,
+                ..Default::default()
+            };
             let summary = ascent_launch::session::run_session(&launch, &opts)?;
             ascent_launch::session::print_summary(&summary);
             Ok(())
         })(),
         Command::Validate { launch_file } => ascent_launch::launchfile::Launch::load(&launch_file)
-            .map(|l| println!("{}: ok (session `{}`)", launch_file.display(), l.spec.session.name))
+            .map(|l| {
+                println!(
+                    "{}: ok (session `{}`)",
+                    launch_file.display(),
+                    l.spec.session.name
+                )
+            })
             .map_err(anyhow::Error::from),
+        Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
         Command::Router { listen } => ascent_launch::router::run_forever(listen),

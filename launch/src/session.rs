@@ -10,7 +10,9 @@ use crate::supervisor::NodeProcess;
 use anyhow::{bail, Context};
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
-use ascent_msgs::{Command, Header, PlantDone, SessionAction, SessionControl, Sensors, TrackerStatus, Truth};
+use ascent_msgs::{
+    Command, Header, PlantDone, Sensors, SessionAction, SessionControl, TrackerStatus, Truth,
+};
 use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
@@ -33,7 +35,13 @@ pub struct RunOptions {
 
 impl Default for RunOptions {
     fn default() -> Self {
-        RunOptions { node_exe: None, out_dir: None, connect: None, startup_timeout: Duration::from_secs(30), progress: false }
+        RunOptions {
+            node_exe: None,
+            out_dir: None,
+            connect: None,
+            startup_timeout: Duration::from_secs(30),
+            progress: false,
+        }
     }
 }
 
@@ -67,9 +75,15 @@ pub fn free_loopback_port() -> anyhow::Result<u16> {
 pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSummary> {
     let spec = &launch.spec;
     let name = spec.session.name.clone();
-    let script = launch.script().context("this launch file has no [script]: the closed loop is not available yet")?;
-    let run_dir = opts.out_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&name));
-    std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create the run folder {}", run_dir.display()))?;
+    let script = launch
+        .script()
+        .context("this launch file has no [script]: the closed loop is not available yet")?;
+    let run_dir = opts
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create the run folder {}", run_dir.display()))?;
     let plant_toml = run_dir.join("plant.toml");
     std::fs::write(&plant_toml, toml::to_string(&launch.plant_config())?)
         .with_context(|| format!("cannot write {}", plant_toml.display()))?;
@@ -77,10 +91,24 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
     // The bus: embedded router on a free loopback port, or the given one.
     let session = SessionName::new(name.as_str())?;
     let (bus, endpoint) = match &opts.connect {
-        Some(e) => (Bus::connect(BusConfig::new(session).mode(Mode::Client).connect(e.clone()))?, e.clone()),
+        Some(e) => (
+            Bus::connect(
+                BusConfig::new(session)
+                    .mode(Mode::Client)
+                    .connect(e.clone()),
+            )?,
+            e.clone(),
+        ),
         None => {
             let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port()?);
-            (Bus::connect(BusConfig::new(session).mode(Mode::Router).listen(endpoint.clone()))?, endpoint)
+            (
+                Bus::connect(
+                    BusConfig::new(session)
+                        .mode(Mode::Router)
+                        .listen(endpoint.clone()),
+                )?,
+                endpoint,
+            )
         }
     };
     let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
@@ -122,7 +150,10 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
             _ => {}
         }
         if Instant::now() > deadline {
-            bail!("node `plant` did not show its liveliness token within {:?}", opts.startup_timeout);
+            bail!(
+                "node `plant` did not show its liveliness token within {:?}",
+                opts.startup_timeout
+            );
         }
     }
 
@@ -132,7 +163,10 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
     writeln!(csv, "t_s,altitude_m,range_m,velocity_mps,path_angle_deg,mass_kg,mach,dynamic_pressure_pa,throttle,alpha_deg")?;
 
     let wall = Instant::now();
-    control.put(SessionControl { header: Header::new("launcher", 0.0), action: SessionAction::Start })?;
+    control.put(SessionControl {
+        header: Header::new("launcher", 0.0),
+        action: SessionAction::Start,
+    })?;
     let step_timeout = Duration::from_secs_f64(spec.session.step_timeout_s);
     let mut last_truth: Option<Truth> = None;
     let mut max_q: f64 = 0.0;
@@ -153,7 +187,10 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
                 })?;
                 last_progress = Instant::now();
                 if opts.progress && s.step % 1000 == 0 {
-                    eprint!("\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s", s.header.sim_time_s, s.altitude_m, s.velocity_mps);
+                    eprint!(
+                        "\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s",
+                        s.header.sim_time_s, s.altitude_m, s.velocity_mps
+                    );
                 }
             }
             None => {
@@ -195,7 +232,9 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
     let wall_s = wall.elapsed().as_secs_f64();
     control.put(SessionControl {
         header: Header::new("launcher", end.final_time_s),
-        action: SessionAction::Stop { reason: "session over".into() },
+        action: SessionAction::Stop {
+            reason: "session over".into(),
+        },
     })?;
     csv.flush()?;
     if opts.progress {
@@ -220,7 +259,10 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
         real_time_factor: end.final_time_s / wall_s.max(1e-9),
         run_dir: run_dir.clone(),
     };
-    std::fs::write(run_dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    std::fs::write(
+        run_dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
     Ok(summary)
 }
 
@@ -230,11 +272,22 @@ pub fn print_summary(s: &RunSummary) {
     println!("  steps                {}", s.steps);
     println!("  final time           {:.2} s", s.final_time_s);
     println!("  altitude             {:.1} m", s.final_altitude_m);
-    println!("  velocity             {:.2} m/s (Mach {:.3})", s.final_velocity_mps, s.final_mach);
+    println!(
+        "  velocity             {:.2} m/s (Mach {:.3})",
+        s.final_velocity_mps, s.final_mach
+    );
     println!("  path angle           {:.3} deg", s.final_path_angle_deg);
-    println!("  mass                 {:.1} kg (fuel used {:.1} kg)", s.final_mass_kg, s.fuel_used_kg);
-    println!("  max dynamic pressure {:.1} kPa", s.max_dynamic_pressure_pa / 1e3);
-    println!("  wall time            {:.2} s ({:.0}x real time)", s.wall_time_s, s.real_time_factor);
+    println!(
+        "  mass                 {:.1} kg (fuel used {:.1} kg)",
+        s.final_mass_kg, s.fuel_used_kg
+    );
+    println!(
+        "  max dynamic pressure {:.1} kPa",
+        s.max_dynamic_pressure_pa / 1e3
+    );
+    println!(
+        "  wall time            {:.2} s ({:.0}x real time)",
+        s.wall_time_s, s.real_time_factor
+    );
     println!("  run folder           {}", s.run_dir.display());
 }
-

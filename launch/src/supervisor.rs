@@ -20,7 +20,12 @@ pub struct NodeProcess {
 
 impl NodeProcess {
     /// Spawn `program args…`; its stderr goes to `log_file` and its last lines are kept.
-    pub fn spawn(name: &str, program: &Path, args: &[String], log_file: Option<&Path>) -> anyhow::Result<Self> {
+    pub fn spawn(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_file: Option<&Path>,
+    ) -> anyhow::Result<Self> {
         let mut child = Command::new(program)
             .args(args)
             .stdin(Stdio::null())
@@ -30,7 +35,10 @@ impl NodeProcess {
             .with_context(|| format!("cannot start node `{name}` ({})", program.display()))?;
         let tail = Arc::new(Mutex::new(VecDeque::new()));
         let stderr = child.stderr.take().expect("stderr is piped");
-        let mut log = log_file.map(std::fs::File::create).transpose().context("cannot create the node log")?;
+        let mut log = log_file
+            .map(std::fs::File::create)
+            .transpose()
+            .context("cannot create the node log")?;
         let t = tail.clone();
         let log_thread = std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
@@ -45,12 +53,22 @@ impl NodeProcess {
                 q.push_back(line);
             }
         });
-        Ok(NodeProcess { name: name.to_string(), child, tail, log_thread: Some(log_thread) })
+        Ok(NodeProcess {
+            name: name.to_string(),
+            child,
+            tail,
+            log_thread: Some(log_thread),
+        })
     }
 
     /// Its last log lines.
     pub fn tail(&self) -> Vec<String> {
-        self.tail.lock().unwrap_or_else(|e| e.into_inner()).iter().cloned().collect()
+        self.tail
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .cloned()
+            .collect()
     }
 
     /// `Some(description)` if the process has exited.
@@ -75,7 +93,11 @@ impl NodeProcess {
         Some(anyhow::anyhow!(
             "node `{}` ended early ({how}); its last log lines:\n  {}",
             self.name,
-            if tail.is_empty() { "(none)".to_string() } else { tail.join("\n  ") }
+            if tail.is_empty() {
+                "(none)".to_string()
+            } else {
+                tail.join("\n  ")
+            }
         ))
     }
 

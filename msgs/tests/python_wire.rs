@@ -14,7 +14,14 @@ fn python_reader_written_from_wire_md_round_trips_every_golden_vector() {
         .output()
         .expect("python3 is needed for the wire conformance check");
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "wire_check.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "wire_check.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let decoded = stdout.lines().filter(|l| !l.trim().is_empty()).count();
-    assert!(decoded >= 10, "expected every message type to be decoded, got:\n{stdout}");
+    assert!(
+        decoded >= 10,
+        "expected every message type to be decoded, got:\n{stdout}"
+    );
 }

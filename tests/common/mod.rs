@@ -14,7 +14,11 @@ pub fn ascent_exe() -> PathBuf {
 
 /// A free TCP port on loopback.
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A child process killed when dropped.
@@ -41,7 +45,10 @@ pub fn start_router() -> (Proc, String) {
     let addr = endpoint.trim_start_matches("tcp/").to_string();
     let deadline = Instant::now() + Duration::from_secs(20);
     while std::net::TcpStream::connect(&addr).is_err() {
-        assert!(Instant::now() < deadline, "router on {endpoint} did not come up");
+        assert!(
+            Instant::now() < deadline,
+            "router on {endpoint} did not come up"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     (Proc(child), endpoint)
@@ -49,8 +56,12 @@ pub fn start_router() -> (Proc, String) {
 
 /// A client session of `session` attached to `endpoint`.
 pub fn client(session: &str, endpoint: &str) -> Bus {
-    Bus::connect(BusConfig::new(SessionName::new(session).unwrap()).mode(Mode::Client).connect(endpoint.to_string()))
-        .expect("connect to the router")
+    Bus::connect(
+        BusConfig::new(SessionName::new(session).unwrap())
+            .mode(Mode::Client)
+            .connect(endpoint.to_string()),
+    )
+    .expect("connect to the router")
 }
 
 /// Spawn `ascent node <args>`, its stderr captured to a file in `dir`.

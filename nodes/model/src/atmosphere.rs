@@ -68,16 +68,27 @@ impl Atmosphere {
         let mut cols: [Vec<f64>; 5] = Default::default();
         for (index, rec) in reader.records().enumerate() {
             let rec = rec.map_err(|e| err(index + 1, 1, format!("unreadable row: {e}")))?;
-            let line = rec.position().map(|p| p.line() as usize).unwrap_or(index + 1);
+            let line = rec
+                .position()
+                .map(|p| p.line() as usize)
+                .unwrap_or(index + 1);
             if index == 0 {
                 for (j, want) in HEADER.iter().enumerate() {
                     let got = rec.get(j).unwrap_or("");
                     if got != *want {
-                        return Err(err(line, j + 1, format!("header: expected `{want}`, found `{got}`")));
+                        return Err(err(
+                            line,
+                            j + 1,
+                            format!("header: expected `{want}`, found `{got}`"),
+                        ));
                     }
                 }
                 if rec.len() != HEADER.len() {
-                    return Err(err(line, HEADER.len() + 1, format!("header has {} cells, expected 5", rec.len())));
+                    return Err(err(
+                        line,
+                        HEADER.len() + 1,
+                        format!("header has {} cells, expected 5", rec.len()),
+                    ));
                 }
                 continue;
             }
@@ -85,21 +96,39 @@ impl Atmosphere {
                 continue;
             }
             if rec.len() != HEADER.len() {
-                let what = if rec.len() < HEADER.len() { "missing" } else { "extra" };
-                return Err(err(line, rec.len().min(5) + 1, format!("{what} cell: row has {} cells, expected 5", rec.len())));
+                let what = if rec.len() < HEADER.len() {
+                    "missing"
+                } else {
+                    "extra"
+                };
+                return Err(err(
+                    line,
+                    rec.len().min(5) + 1,
+                    format!("{what} cell: row has {} cells, expected 5", rec.len()),
+                ));
             }
             for (j, cell) in rec.iter().enumerate() {
-                let v: f64 = cell.parse().map_err(|_| err(line, j + 1, format!("`{cell}` is not a number")))?;
+                let v: f64 = cell
+                    .parse()
+                    .map_err(|_| err(line, j + 1, format!("`{cell}` is not a number")))?;
                 if !v.is_finite() {
                     return Err(err(line, j + 1, format!("`{cell}` is not finite")));
                 }
                 if j > 0 && v <= 0.0 {
-                    return Err(err(line, j + 1, format!("{} must be positive, found {v}", HEADER[j])));
+                    return Err(err(
+                        line,
+                        j + 1,
+                        format!("{} must be positive, found {v}", HEADER[j]),
+                    ));
                 }
                 if j == 0 {
                     if let Some(&prev) = cols[0].last() {
                         if v <= prev {
-                            return Err(err(line, 1, format!("altitude grid not increasing: {v} after {prev}")));
+                            return Err(err(
+                                line,
+                                1,
+                                format!("altitude grid not increasing: {v} after {prev}"),
+                            ));
                         }
                     }
                 }
@@ -107,11 +136,17 @@ impl Atmosphere {
             }
         }
         if cols[0].len() < 4 {
-            return Err(err(1, 1, format!("need at least 4 altitude rows, found {}", cols[0].len())));
+            return Err(err(
+                1,
+                1,
+                format!("need at least 4 altitude rows, found {}", cols[0].len()),
+            ));
         }
         let h_km: Vec<f64> = cols[0].iter().map(|h| h * 1e-3).collect();
         let ln = |v: &[f64]| v.iter().map(|x| x.ln()).collect::<Vec<f64>>();
-        let spline = |y: &[f64]| Spline1::new(&h_km, y).map_err(|e| err(1, 1, format!("cannot build the spline: {e}")));
+        let spline = |y: &[f64]| {
+            Spline1::new(&h_km, y).map_err(|e| err(1, 1, format!("cannot build the spline: {e}")))
+        };
         Ok(Atmosphere {
             ln_density: spline(&ln(&cols[3]))?,
             speed_of_sound: spline(&cols[4])?,

@@ -64,7 +64,13 @@ pub struct ForceBreakdown<D> {
 /// Forces (2)(3) and the quantities they are made of, at altitude h, velocity v, command u.
 /// Table inputs are clamped to the tables' grids (the model is total: it never extrapolates).
 #[inline]
-pub fn forces<D: Scalar>(veh: &Vehicle, p: &ModelParams, h: D, v: D, u: &Control<D>) -> ForceBreakdown<D> {
+pub fn forces<D: Scalar>(
+    veh: &Vehicle,
+    p: &ModelParams,
+    h: D,
+    v: D,
+    u: &Control<D>,
+) -> ForceBreakdown<D> {
     let rho = veh.atmosphere.density(h) * (1.0 + p.bias.density);
     let a = veh.atmosphere.speed_of_sound(h);
     let mach = v / a;
@@ -80,19 +86,43 @@ pub fn forces<D: Scalar>(veh: &Vehicle, p: &ModelParams, h: D, v: D, u: &Control
     let thrust = fuel_flow * isp * (veh.g0 * p.factors.thrust);
     let r = (h + veh.earth_radius).recip() * veh.earth_radius;
     let gravity = r * r * veh.g0;
-    ForceBreakdown { rho, speed_of_sound: a, mach, q, cl, cd, ca, isp, lift, drag, thrust, fuel_flow, gravity }
+    ForceBreakdown {
+        rho,
+        speed_of_sound: a,
+        mach,
+        q,
+        cl,
+        cd,
+        ca,
+        isp,
+        lift,
+        drag,
+        thrust,
+        fuel_flow,
+        gravity,
+    }
 }
 
 /// Equations of motion (1); with scale factors in `p` this is the reference model (16).
 #[inline]
-pub fn derivatives<D: Scalar>(veh: &Vehicle, p: &ModelParams, x: &State<D>, u: &Control<D>) -> State<D> {
+pub fn derivatives<D: Scalar>(
+    veh: &Vehicle,
+    p: &ModelParams,
+    x: &State<D>,
+    u: &Control<D>,
+) -> State<D> {
     let f = forces(veh, p, x.h, x.v, u);
     derivatives_with(veh, &f, x, u)
 }
 
 /// (1)/(16) from already-evaluated forces.
 #[inline]
-pub fn derivatives_with<D: Scalar>(veh: &Vehicle, f: &ForceBreakdown<D>, x: &State<D>, u: &Control<D>) -> State<D> {
+pub fn derivatives_with<D: Scalar>(
+    veh: &Vehicle,
+    f: &ForceBreakdown<D>,
+    x: &State<D>,
+    u: &Control<D>,
+) -> State<D> {
     let (sin_t, cos_t) = x.theta.sin_cos();
     let (sin_a, cos_a) = u.alpha.sin_cos();
     let radius = x.h + veh.earth_radius;
@@ -109,7 +139,10 @@ pub fn derivatives_with<D: Scalar>(veh: &Vehicle, f: &ForceBreakdown<D>, x: &Sta
 #[inline]
 pub fn tracking_accelerations<D: Scalar>(f: &ForceBreakdown<D>, m: D, alpha: D) -> (D, D) {
     let (sin_a, cos_a) = alpha.sin_cos();
-    ((f.thrust * cos_a - f.drag) / m, (f.thrust * sin_a + f.lift) / m)
+    (
+        (f.thrust * cos_a - f.drag) / m,
+        (f.thrust * sin_a + f.lift) / m,
+    )
 }
 
 /// Accelerometer overloads in body axes (10), in units of G0:
@@ -118,14 +151,31 @@ pub fn tracking_accelerations<D: Scalar>(f: &ForceBreakdown<D>, m: D, alpha: D) 
 pub fn overloads<D: Scalar>(veh: &Vehicle, f: &ForceBreakdown<D>, m: D, alpha: D) -> (D, D) {
     let (sin_a, cos_a) = alpha.sin_cos();
     let w = m * veh.g0;
-    ((f.thrust - f.drag * cos_a + f.lift * sin_a) / w, (f.drag * sin_a + f.lift * cos_a) / w)
+    (
+        (f.thrust - f.drag * cos_a + f.lift * sin_a) / w,
+        (f.drag * sin_a + f.lift * cos_a) / w,
+    )
 }
 
 /// Extended system of section II.B: x̂ = [h, s, v, θ, m, φ, α], û = [φ̇, α̇].
 #[inline]
-pub fn extended_derivatives<D: Scalar>(veh: &Vehicle, p: &ModelParams, x: &ExtState<D>, u: &[D; 2]) -> ExtState<D> {
-    let state = State { h: x[0], s: x[1], v: x[2], theta: x[3], m: x[4] };
-    let control = Control { throttle: x[5], alpha: x[6] };
+pub fn extended_derivatives<D: Scalar>(
+    veh: &Vehicle,
+    p: &ModelParams,
+    x: &ExtState<D>,
+    u: &[D; 2],
+) -> ExtState<D> {
+    let state = State {
+        h: x[0],
+        s: x[1],
+        v: x[2],
+        theta: x[3],
+        m: x[4],
+    };
+    let control = Control {
+        throttle: x[5],
+        alpha: x[6],
+    };
     let d = derivatives(veh, p, &state, &control);
     [d.h, d.s, d.v, d.theta, d.m, u[0], u[1]]
 }
@@ -135,6 +185,12 @@ impl<D: Copy> State<D> {
         [self.h, self.s, self.v, self.theta, self.m]
     }
     pub fn from_array(a: [D; 5]) -> Self {
-        State { h: a[0], s: a[1], v: a[2], theta: a[3], m: a[4] }
+        State {
+            h: a[0],
+            s: a[1],
+            v: a[2],
+            theta: a[3],
+            m: a[4],
+        }
     }
 }

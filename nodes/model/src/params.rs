@@ -23,7 +23,12 @@ pub struct Bias {
 
 impl Bias {
     /// Table 3 of the paper: Δρ = −30 %, ΔC_L = +30 %, ΔC_D = +30 %, ΔIsp = −5 %.
-    pub const TABLE3: Bias = Bias { density: -0.30, lift: 0.30, drag: 0.30, isp: -0.05 };
+    pub const TABLE3: Bias = Bias {
+        density: -0.30,
+        lift: 0.30,
+        drag: 0.30,
+        isp: -0.05,
+    };
 
     /// The scale factors of (16) that reproduce this bias exactly in thrust, drag and lift:
     /// K_T = (1+Δρ)(1+ΔIsp), K_D = (1+Δρ)(1+ΔC_D), K_L = (1+Δρ)(1+ΔC_L).
@@ -52,7 +57,11 @@ pub struct ScaleFactors {
 
 impl ScaleFactors {
     /// The standard model: (16) with all factors 1 is (1).
-    pub const NOMINAL: ScaleFactors = ScaleFactors { thrust: 1.0, drag: 1.0, lift: 1.0 };
+    pub const NOMINAL: ScaleFactors = ScaleFactors {
+        thrust: 1.0,
+        drag: 1.0,
+        lift: 1.0,
+    };
 }
 
 impl Default for ScaleFactors {
@@ -70,16 +79,29 @@ pub struct ModelParams {
 
 impl ModelParams {
     /// The nominal model (1): no bias, unit factors.
-    pub const NOMINAL: ModelParams =
-        ModelParams { bias: Bias { density: 0.0, lift: 0.0, drag: 0.0, isp: 0.0 }, factors: ScaleFactors::NOMINAL };
+    pub const NOMINAL: ModelParams = ModelParams {
+        bias: Bias {
+            density: 0.0,
+            lift: 0.0,
+            drag: 0.0,
+            isp: 0.0,
+        },
+        factors: ScaleFactors::NOMINAL,
+    };
 
     /// The true vehicle as the plant flies it.
     pub fn truth(bias: Bias) -> Self {
-        ModelParams { bias, factors: ScaleFactors::NOMINAL }
+        ModelParams {
+            bias,
+            factors: ScaleFactors::NOMINAL,
+        }
     }
 
     /// The reference model (16) as the guidance nodes use it.
     pub fn reference(factors: ScaleFactors) -> Self {
-        ModelParams { bias: Bias::default(), factors }
+        ModelParams {
+            bias: Bias::default(),
+            factors,
+        }
     }
 }

@@ -37,7 +37,15 @@ impl Scaling {
 
     /// Units of the extended state [h, s, v, θ, m, φ, α].
     pub fn ext_state_units(&self) -> [f64; 7] {
-        [self.length_m, self.length_m, self.velocity_mps, 1.0, self.mass_kg, 1.0, 1.0]
+        [
+            self.length_m,
+            self.length_m,
+            self.velocity_mps,
+            1.0,
+            self.mass_kg,
+            1.0,
+            1.0,
+        ]
     }
 
     /// SI extended state to nondimensional.

@@ -32,7 +32,12 @@ impl Table2 {
 
     /// Parse a table from CSV text. `file` names it in errors; `column_variable` is the
     /// header's expected second grid name ("alpha_deg" or "phi").
-    pub fn parse(name: &str, file: &Path, text: &str, column_variable: &str) -> Result<Self, ModelError> {
+    pub fn parse(
+        name: &str,
+        file: &Path,
+        text: &str,
+        column_variable: &str,
+    ) -> Result<Self, ModelError> {
         let err = |line: usize, column: usize, message: String| ModelError::Table {
             file: file.to_path_buf(),
             line,
@@ -51,31 +56,61 @@ impl Table2 {
             None => return Err(err(1, 1, "empty file: expected a header row".into())),
         };
         if header.get(0) != Some("mach") {
-            return Err(err(1, 1, format!("header must start with `mach`, found `{}`", header.get(0).unwrap_or(""))));
+            return Err(err(
+                1,
+                1,
+                format!(
+                    "header must start with `mach`, found `{}`",
+                    header.get(0).unwrap_or("")
+                ),
+            ));
         }
         let mut column = Vec::new();
         for (j, cell) in header.iter().enumerate().skip(1) {
             let Some((var, value)) = cell.split_once('=') else {
-                return Err(err(1, j + 1, format!("header cell `{cell}` is not `{column_variable}=<value>`")));
+                return Err(err(
+                    1,
+                    j + 1,
+                    format!("header cell `{cell}` is not `{column_variable}=<value>`"),
+                ));
             };
             if var != column_variable {
-                return Err(err(1, j + 1, format!("header variable `{var}`, expected `{column_variable}`")));
+                return Err(err(
+                    1,
+                    j + 1,
+                    format!("header variable `{var}`, expected `{column_variable}`"),
+                ));
             }
             let v: f64 = value
                 .parse()
                 .map_err(|_| err(1, j + 1, format!("header value `{value}` is not a number")))?;
             if !v.is_finite() {
-                return Err(err(1, j + 1, format!("header value `{value}` is not finite")));
+                return Err(err(
+                    1,
+                    j + 1,
+                    format!("header value `{value}` is not finite"),
+                ));
             }
             if let Some(&prev) = column.last() {
                 if v <= prev {
-                    return Err(err(1, j + 1, format!("{column_variable} grid not increasing: {v} after {prev}")));
+                    return Err(err(
+                        1,
+                        j + 1,
+                        format!("{column_variable} grid not increasing: {v} after {prev}"),
+                    ));
                 }
             }
             column.push(v);
         }
         if column.len() < 2 {
-            return Err(err(1, 1, format!("need at least two `{column_variable}` columns, found {}", column.len())));
+            return Err(err(
+                1,
+                1,
+                format!(
+                    "need at least two `{column_variable}` columns, found {}",
+                    column.len()
+                ),
+            ));
         }
         let mut mach = Vec::new();
         let mut values = Vec::new();
@@ -90,11 +125,19 @@ impl Table2 {
             }
             if rec.len() != column.len() + 1 {
                 let col = rec.len().min(column.len() + 1) + 1;
-                let what = if rec.len() < column.len() + 1 { "missing" } else { "extra" };
+                let what = if rec.len() < column.len() + 1 {
+                    "missing"
+                } else {
+                    "extra"
+                };
                 return Err(err(
                     line,
                     col,
-                    format!("{what} cell: row has {} cells, header has {}", rec.len(), column.len() + 1),
+                    format!(
+                        "{what} cell: row has {} cells, header has {}",
+                        rec.len(),
+                        column.len() + 1
+                    ),
                 ));
             }
             let mut row = Vec::with_capacity(column.len());
@@ -108,7 +151,11 @@ impl Table2 {
                 if j == 0 {
                     if let Some(&prev) = mach.last() {
                         if v <= prev {
-                            return Err(err(line, 1, format!("Mach grid not increasing: {v} after {prev}")));
+                            return Err(err(
+                                line,
+                                1,
+                                format!("Mach grid not increasing: {v} after {prev}"),
+                            ));
                         }
                     }
                     mach.push(v);
@@ -119,7 +166,11 @@ impl Table2 {
             values.push(row);
         }
         if mach.len() < 2 {
-            return Err(err(1, 1, format!("need at least two Mach rows, found {}", mach.len())));
+            return Err(err(
+                1,
+                1,
+                format!("need at least two Mach rows, found {}", mach.len()),
+            ));
         }
         let spline = Spline2::new(&mach, &column, &values)
             .map_err(|e| err(1, 1, format!("cannot build the spline: {e}")))?;
@@ -135,8 +186,10 @@ impl Table2 {
 
     /// Read and parse a table file.
     pub fn load(name: &str, file: &Path, column_variable: &str) -> Result<Self, ModelError> {
-        let text = std::fs::read_to_string(file)
-            .map_err(|source| ModelError::Io { file: PathBuf::from(file), source })?;
+        let text = std::fs::read_to_string(file).map_err(|source| ModelError::Io {
+            file: PathBuf::from(file),
+            source,
+        })?;
         Self::parse(name, file, &text, column_variable)
     }
 }

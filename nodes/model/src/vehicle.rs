@@ -129,7 +129,10 @@ struct MissionSection {
 
 const DEFAULT_TOML: &str = include_str!("../data/vehicle.toml");
 const DEFAULT_FILES: [(&str, &str); 5] = [
-    ("atmosphere_us76.csv", include_str!("../data/atmosphere_us76.csv")),
+    (
+        "atmosphere_us76.csv",
+        include_str!("../data/atmosphere_us76.csv"),
+    ),
     ("cl.csv", include_str!("../data/cl.csv")),
     ("cd.csv", include_str!("../data/cd.csv")),
     ("ca.csv", include_str!("../data/ca.csv")),
@@ -164,27 +167,50 @@ impl Vehicle {
             DEFAULT_FILES
                 .iter()
                 .find(|(n, _)| *n == name)
-                .map(|(n, text)| (PathBuf::from(format!("<default vehicle>/{n}")), text.to_string()))
+                .map(|(n, text)| {
+                    (
+                        PathBuf::from(format!("<default vehicle>/{n}")),
+                        text.to_string(),
+                    )
+                })
                 .ok_or_else(|| ModelError::Io {
                     file: PathBuf::from(name),
-                    source: std::io::Error::new(std::io::ErrorKind::NotFound, "not part of the default vehicle"),
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "not part of the default vehicle",
+                    ),
                 })
         };
-        Self::from_text(Path::new("<default vehicle>/vehicle.toml"), DEFAULT_TOML, resolve)
-            .expect("the default vehicle data compiled into the crate is valid (tested)")
+        Self::from_text(
+            Path::new("<default vehicle>/vehicle.toml"),
+            DEFAULT_TOML,
+            resolve,
+        )
+        .expect("the default vehicle data compiled into the crate is valid (tested)")
     }
 
     /// Load a vehicle from a folder holding `vehicle.toml`, or from the path of a TOML file;
     /// table paths in it are relative to the TOML file's folder.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let toml_path = if path.is_dir() { path.join("vehicle.toml") } else { path.to_path_buf() };
-        let text = std::fs::read_to_string(&toml_path)
-            .map_err(|source| ModelError::Io { file: toml_path.clone(), source })?;
-        let dir = toml_path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let toml_path = if path.is_dir() {
+            path.join("vehicle.toml")
+        } else {
+            path.to_path_buf()
+        };
+        let text = std::fs::read_to_string(&toml_path).map_err(|source| ModelError::Io {
+            file: toml_path.clone(),
+            source,
+        })?;
+        let dir = toml_path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
         let resolve = |name: &str| -> Result<(PathBuf, String), ModelError> {
             let file = dir.join(name);
-            let text =
-                std::fs::read_to_string(&file).map_err(|source| ModelError::Io { file: file.clone(), source })?;
+            let text = std::fs::read_to_string(&file).map_err(|source| ModelError::Io {
+                file: file.clone(),
+                source,
+            })?;
             Ok((file, text))
         };
         Self::from_text(&toml_path, &text, resolve)
@@ -196,22 +222,30 @@ impl Vehicle {
         text: &str,
         resolve: impl Fn(&str) -> Result<(PathBuf, String), ModelError>,
     ) -> Result<Self, ModelError> {
-        let parsed: VehicleFile = toml::from_str(text)
-            .map_err(|e| ModelError::Parse { file: toml_path.to_path_buf(), message: e.to_string() })?;
-        let check = |section: &str, key: &str, ok: bool, message: String| -> Result<(), ModelError> {
-            if ok {
-                Ok(())
-            } else {
-                Err(ModelError::Config {
-                    file: toml_path.to_path_buf(),
-                    line: toml_key_line(text, section, key),
-                    key: format!("{section}.{key}"),
-                    message,
-                })
-            }
-        };
+        let parsed: VehicleFile = toml::from_str(text).map_err(|e| ModelError::Parse {
+            file: toml_path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let check =
+            |section: &str, key: &str, ok: bool, message: String| -> Result<(), ModelError> {
+                if ok {
+                    Ok(())
+                } else {
+                    Err(ModelError::Config {
+                        file: toml_path.to_path_buf(),
+                        line: toml_key_line(text, section, key),
+                        key: format!("{section}.{key}"),
+                        message,
+                    })
+                }
+            };
         let positive = |section: &str, key: &str, v: f64| {
-            check(section, key, v.is_finite() && v > 0.0, format!("must be a positive number, found {v}"))
+            check(
+                section,
+                key,
+                v.is_finite() && v > 0.0,
+                format!("must be a positive number, found {v}"),
+            )
         };
         let v = &parsed.vehicle;
         positive("vehicle", "m0", v.m0)?;
@@ -223,29 +257,90 @@ impl Vehicle {
         positive("environment", "g0", e.g0)?;
         let l = &parsed.limits;
         let ordered = |lo_key: &str, hi_key: &str, lo: f64, hi: f64| {
-            check("limits", hi_key, lo.is_finite() && hi.is_finite() && lo < hi, format!("must exceed `{lo_key}` ({lo}), found {hi}"))
+            check(
+                "limits",
+                hi_key,
+                lo.is_finite() && hi.is_finite() && lo < hi,
+                format!("must exceed `{lo_key}` ({lo}), found {hi}"),
+            )
         };
-        ordered("alpha_min_deg", "alpha_max_deg", l.alpha_min_deg, l.alpha_max_deg)?;
-        ordered("alpha_rate_min_deg_s", "alpha_rate_max_deg_s", l.alpha_rate_min_deg_s, l.alpha_rate_max_deg_s)?;
+        ordered(
+            "alpha_min_deg",
+            "alpha_max_deg",
+            l.alpha_min_deg,
+            l.alpha_max_deg,
+        )?;
+        ordered(
+            "alpha_rate_min_deg_s",
+            "alpha_rate_max_deg_s",
+            l.alpha_rate_min_deg_s,
+            l.alpha_rate_max_deg_s,
+        )?;
         ordered("phi_min", "phi_max", l.phi_min, l.phi_max)?;
-        ordered("phi_rate_min", "phi_rate_max", l.phi_rate_min, l.phi_rate_max)?;
+        ordered(
+            "phi_rate_min",
+            "phi_rate_max",
+            l.phi_rate_min,
+            l.phi_rate_max,
+        )?;
         ordered("mach_min", "mach_max", l.mach_min, l.mach_max)?;
-        check("limits", "phi_min", l.phi_min >= 0.0, format!("throttle cannot be negative, found {}", l.phi_min))?;
+        check(
+            "limits",
+            "phi_min",
+            l.phi_min >= 0.0,
+            format!("throttle cannot be negative, found {}", l.phi_min),
+        )?;
         positive("limits", "q_max", l.q_max)?;
         let m = &parsed.mission;
-        for (key, val) in [("h0", m.h0), ("v0", m.v0), ("theta0_deg", m.theta0_deg), ("s0", m.s0), ("hf", m.hf), ("mach_f", m.mach_f), ("theta_f_deg", m.theta_f_deg)] {
-            check("mission", key, val.is_finite(), format!("must be finite, found {val}"))?;
+        for (key, val) in [
+            ("h0", m.h0),
+            ("v0", m.v0),
+            ("theta0_deg", m.theta0_deg),
+            ("s0", m.s0),
+            ("hf", m.hf),
+            ("mach_f", m.mach_f),
+            ("theta_f_deg", m.theta_f_deg),
+        ] {
+            check(
+                "mission",
+                key,
+                val.is_finite(),
+                format!("must be finite, found {val}"),
+            )?;
         }
         positive("mission", "v0", m.v0)?;
-        check("mission", "theta0_deg", m.theta0_deg.abs() < 90.0, format!("must be within (-90, 90) deg, found {}", m.theta0_deg))?;
-        check("mission", "theta_f_deg", m.theta_f_deg.abs() < 90.0, format!("must be within (-90, 90) deg, found {}", m.theta_f_deg))?;
-        check("mission", "mach_f", m.mach_f > l.mach_min && m.mach_f <= l.mach_max, format!("must lie within the tables' Mach range ({}, {}], found {}", l.mach_min, l.mach_max, m.mach_f))?;
+        check(
+            "mission",
+            "theta0_deg",
+            m.theta0_deg.abs() < 90.0,
+            format!("must be within (-90, 90) deg, found {}", m.theta0_deg),
+        )?;
+        check(
+            "mission",
+            "theta_f_deg",
+            m.theta_f_deg.abs() < 90.0,
+            format!("must be within (-90, 90) deg, found {}", m.theta_f_deg),
+        )?;
+        check(
+            "mission",
+            "mach_f",
+            m.mach_f > l.mach_min && m.mach_f <= l.mach_max,
+            format!(
+                "must lie within the tables' Mach range ({}, {}], found {}",
+                l.mach_min, l.mach_max, m.mach_f
+            ),
+        )?;
 
         let (atm_file, atm_text) = resolve(&e.atmosphere)?;
         let atmosphere = Atmosphere::parse(&atm_file, &atm_text)?;
         let (h_lo, h_hi) = atmosphere.range_m();
         for (key, h) in [("h0", m.h0), ("hf", m.hf)] {
-            check("mission", key, h >= h_lo && h <= h_hi, format!("altitude {h} m is outside the atmosphere table [{h_lo}, {h_hi}] m"))?;
+            check(
+                "mission",
+                key,
+                h >= h_lo && h <= h_hi,
+                format!("altitude {h} m is outside the atmosphere table [{h_lo}, {h_hi}] m"),
+            )?;
         }
         let table = |name: &str, file: &str, col: &str| -> Result<Table2, ModelError> {
             let (path, text) = resolve(file)?;

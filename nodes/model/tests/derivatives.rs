@@ -19,7 +19,10 @@ fn random_point(rng: &mut ChaCha8Rng) -> ([f64; 7], [f64; 2]) {
         rng.random_range(0.1..1.95),
         rng.random_range(-2.5f64..20.5).to_radians(),
     ];
-    (x, [rng.random_range(-0.1..0.1), rng.random_range(-0.017..0.017)])
+    (
+        x,
+        [rng.random_range(-0.1..0.1), rng.random_range(-0.017..0.017)],
+    )
 }
 
 /// Relative comparison that tolerates entries that are zero to rounding.
@@ -33,7 +36,11 @@ fn dynamics_jacobian_by_dual_numbers_equals_central_differences() {
     let params = [
         ModelParams::NOMINAL,
         ModelParams::truth(Bias::TABLE3),
-        ModelParams::reference(ScaleFactors { thrust: 0.665, drag: 0.91, lift: 0.91 }),
+        ModelParams::reference(ScaleFactors {
+            thrust: 0.665,
+            drag: 0.91,
+            lift: 0.91,
+        }),
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut worst: f64 = 0.0;
@@ -46,8 +53,10 @@ fn dynamics_jacobian_by_dual_numbers_equals_central_differences() {
         let scale: Vec<f64> = f0.iter().map(|v| v.abs().max(1e-12)).collect();
         for j in 0..9 {
             // AD: seed input j.
-            let xd: [Dual64; 7] = std::array::from_fn(|i| Dual64::new(x[i], if i == j { 1.0 } else { 0.0 }));
-            let ud: [Dual64; 2] = std::array::from_fn(|i| Dual64::new(u[i], if i + 7 == j { 1.0 } else { 0.0 }));
+            let xd: [Dual64; 7] =
+                std::array::from_fn(|i| Dual64::new(x[i], if i == j { 1.0 } else { 0.0 }));
+            let ud: [Dual64; 2] =
+                std::array::from_fn(|i| Dual64::new(u[i], if i + 7 == j { 1.0 } else { 0.0 }));
             let ad = extended_derivatives(&veh, p, &xd, &ud);
             // Central difference with a step relative to the input's own size.
             let base = if j < 7 { x[j] } else { u[j - 7] };
@@ -55,7 +64,11 @@ fn dynamics_jacobian_by_dual_numbers_equals_central_differences() {
             let eval = |delta: f64| {
                 let mut xp = x;
                 let mut up = u;
-                if j < 7 { xp[j] += delta } else { up[j - 7] += delta }
+                if j < 7 {
+                    xp[j] += delta
+                } else {
+                    up[j - 7] += delta
+                }
                 extended_derivatives(&veh, p, &xp, &up)
             };
             let (fp, fm) = (eval(step), eval(-step));
@@ -75,7 +88,9 @@ fn dynamics_jacobian_by_dual_numbers_equals_central_differences() {
             }
         }
     }
-    println!("checked {checked} Jacobian entries at 200 random points: worst relative error {worst:.2e}");
+    println!(
+        "checked {checked} Jacobian entries at 200 random points: worst relative error {worst:.2e}"
+    );
 }
 
 #[test]
@@ -86,12 +101,22 @@ fn overload_derivatives_by_dual_numbers_equal_central_differences() {
     for _ in 0..100 {
         let (x, _) = random_point(&mut rng);
         let ny_of = |h: Dual64, v: Dual64, phi: Dual64, alpha: Dual64| {
-            let f = forces(&veh, &p, h, v, &Control { throttle: phi, alpha });
+            let f = forces(
+                &veh,
+                &p,
+                h,
+                v,
+                &Control {
+                    throttle: phi,
+                    alpha,
+                },
+            );
             overloads(&veh, &f, Dual64::from(x[4]), alpha)
         };
         let args = [x[0], x[2], x[5], x[6]];
         for j in 0..4 {
-            let d: [Dual64; 4] = std::array::from_fn(|i| Dual64::new(args[i], if i == j { 1.0 } else { 0.0 }));
+            let d: [Dual64; 4] =
+                std::array::from_fn(|i| Dual64::new(args[i], if i == j { 1.0 } else { 0.0 }));
             let (nx, ny) = ny_of(d[0], d[1], d[2], d[3]);
             let step = 1e-6 * args[j].abs().max(0.1);
             let at = |delta: f64| {
@@ -105,8 +130,16 @@ fn overload_derivatives_by_dual_numbers_equal_central_differences() {
             let fdy = (p1.1 - m1.1) / (2.0 * step);
             let sx = nx.re.abs() / args[j].abs().max(0.1) * 1e-3;
             let sy = ny.re.abs() / args[j].abs().max(0.1) * 1e-3;
-            assert!(close(nx.eps, fdx, sx, 1e-6), "dn_x/d arg{j}: AD {} FD {fdx}", nx.eps);
-            assert!(close(ny.eps, fdy, sy, 1e-6), "dn_y/d arg{j}: AD {} FD {fdy}", ny.eps);
+            assert!(
+                close(nx.eps, fdx, sx, 1e-6),
+                "dn_x/d arg{j}: AD {} FD {fdx}",
+                nx.eps
+            );
+            assert!(
+                close(ny.eps, fdy, sy, 1e-6),
+                "dn_y/d arg{j}: AD {} FD {fdy}",
+                ny.eps
+            );
         }
     }
 }

@@ -18,7 +18,10 @@ fn load_with(file: &str, edit: impl Fn(&str) -> String) -> Result<Vehicle, Model
     }
     Vehicle::from_text(&toml_path, &toml_text, |name| {
         let path = dir.join(name);
-        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { file: path.clone(), source })?;
+        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
+            file: path.clone(),
+            source,
+        })?;
         Ok((path, if name == file { edit(&text) } else { text }))
     })
 }
@@ -40,13 +43,27 @@ fn set_cell(text: &str, line: usize, col: usize, value: &str) -> String {
         .join("\n")
 }
 
-fn expect_table_error(result: Result<Vehicle, ModelError>, file: &str, line: usize, column: usize, needle: &str) {
+fn expect_table_error(
+    result: Result<Vehicle, ModelError>,
+    file: &str,
+    line: usize,
+    column: usize,
+    needle: &str,
+) {
     match result {
-        Err(ModelError::Table { file: f, line: l, column: c, message }) => {
+        Err(ModelError::Table {
+            file: f,
+            line: l,
+            column: c,
+            message,
+        }) => {
             let shown = format!("{}:{l}:{c}: {message}", f.display());
             assert!(f.ends_with(file), "wrong file in `{shown}`");
             assert_eq!((l, c), (line, column), "wrong position in `{shown}`");
-            assert!(message.contains(needle), "message `{message}` lacks `{needle}`");
+            assert!(
+                message.contains(needle),
+                "message `{message}` lacks `{needle}`"
+            );
         }
         other => panic!("expected a table error in {file}, got {other:?}"),
     }
@@ -64,7 +81,10 @@ fn default_vehicle_matches_the_shipped_files() {
     assert_eq!(embedded.limits, loaded.limits);
     // Table 1: Mach 8 at 45 km, where US76 gives a = 325.82 m/s (T = 264.16 K).
     let vf = embedded.terminal_velocity_mps();
-    assert!((vf - 8.0 * 325.82).abs() < 8.0 * 0.02, "terminal velocity {vf}");
+    assert!(
+        (vf - 8.0 * 325.82).abs() < 8.0 * 0.02,
+        "terminal velocity {vf}"
+    );
 }
 
 #[test]
@@ -123,28 +143,51 @@ fn wrong_headers_are_rejected() {
 #[test]
 fn scalar_file_errors_name_the_key_and_line() {
     // Unknown key: the TOML parser names it with its line.
-    let r = load_with("vehicle.toml", |t| t.replacen("k_s = 0.029", "k_s = 0.029\nk_z = 1.0", 1));
+    let r = load_with("vehicle.toml", |t| {
+        t.replacen("k_s = 0.029", "k_s = 0.029\nk_z = 1.0", 1)
+    });
     match r {
-        Err(ModelError::Parse { message, .. }) => assert!(message.contains("k_z") && message.contains("line"), "{message}"),
+        Err(ModelError::Parse { message, .. }) => assert!(
+            message.contains("k_z") && message.contains("line"),
+            "{message}"
+        ),
         other => panic!("expected a parse error, got {other:?}"),
     }
     // Wrong type.
-    let r = load_with("vehicle.toml", |t| t.replacen("m0 = 128000.0", "m0 = \"heavy\"", 1));
+    let r = load_with("vehicle.toml", |t| {
+        t.replacen("m0 = 128000.0", "m0 = \"heavy\"", 1)
+    });
     assert!(matches!(r, Err(ModelError::Parse { .. })), "{r:?}");
     // Out-of-range limit: alpha_max below alpha_min, reported at its own line.
-    let r = load_with("vehicle.toml", |t| t.replacen("alpha_max_deg = 21.0", "alpha_max_deg = -5.0", 1));
+    let r = load_with("vehicle.toml", |t| {
+        t.replacen("alpha_max_deg = 21.0", "alpha_max_deg = -5.0", 1)
+    });
     match r {
         Err(ModelError::Config { key, line, .. }) => {
             assert_eq!(key, "limits.alpha_max_deg");
             let text = std::fs::read_to_string(data_dir().join("vehicle.toml")).unwrap();
-            assert!(text.lines().nth(line - 1).unwrap().starts_with("alpha_max_deg"));
+            assert!(text
+                .lines()
+                .nth(line - 1)
+                .unwrap()
+                .starts_with("alpha_max_deg"));
         }
         other => panic!("expected a config error, got {other:?}"),
     }
     // Terminal Mach outside the tables.
-    let r = load_with("vehicle.toml", |t| t.replacen("mach_f = 8.0", "mach_f = 14.0", 1));
-    assert!(matches!(r, Err(ModelError::Config { ref key, .. }) if key == "mission.mach_f"), "{r:?}");
+    let r = load_with("vehicle.toml", |t| {
+        t.replacen("mach_f = 8.0", "mach_f = 14.0", 1)
+    });
+    assert!(
+        matches!(r, Err(ModelError::Config { ref key, .. }) if key == "mission.mach_f"),
+        "{r:?}"
+    );
     // A file that is not there.
-    let r = load_with("vehicle.toml", |t| t.replacen("\"cl.csv\"", "\"nope.csv\"", 1));
-    assert!(matches!(r, Err(ModelError::Io { ref file, .. }) if file.ends_with("nope.csv")), "{r:?}");
+    let r = load_with("vehicle.toml", |t| {
+        t.replacen("\"cl.csv\"", "\"nope.csv\"", 1)
+    });
+    assert!(
+        matches!(r, Err(ModelError::Io { ref file, .. }) if file.ends_with("nope.csv")),
+        "{r:?}"
+    );
 }

@@ -10,7 +10,12 @@ use std::sync::Arc;
 
 fn main() {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let ocp = Ocp::from_mission(veh.clone(), ScaleFactors::NOMINAL, &PlanningMargins::default()).unwrap();
+    let ocp = Ocp::from_mission(
+        veh.clone(),
+        ScaleFactors::NOMINAL,
+        &PlanningMargins::default(),
+    )
+    .unwrap();
     let guesses = [
         (60.0, 2.0, 5.0),
         (100.0, 2.0, 5.0),
@@ -23,10 +28,18 @@ fn main() {
         (120.0, 2.0, 10.0),
         (250.0, 1.0, 8.0),
     ];
-    println!("{:>8} {:>6} {:>6} | {:>12} {:>6} {:>6} {:>12} {:>10} {:>8}", "tf_guess", "phi", "alpha", "status", "iters", "QPs", "m_f [kg]", "t_f [s]", "time [s]");
+    println!(
+        "{:>8} {:>6} {:>6} | {:>12} {:>6} {:>6} {:>12} {:>10} {:>8}",
+        "tf_guess", "phi", "alpha", "status", "iters", "QPs", "m_f [kg]", "t_f [s]", "time [s]"
+    );
     for (tf, phi, alpha) in guesses {
         let mut tr = Transcription::new(ocp.clone(), Mesh::uniform(16, 6).unwrap());
-        let guess = ColdGuess { horizon_s: tf, throttle: phi, alpha_deg: alpha, ..Default::default() };
+        let guess = ColdGuess {
+            horizon_s: tf,
+            throttle: phi,
+            alpha_deg: alpha,
+            ..Default::default()
+        };
         let w0 = guess.vector(&tr);
         let r = solve(&mut tr, &w0, None, &SqpSettings::default());
         let last = tr.n_nodes - 1;

@@ -23,7 +23,13 @@ pub struct ColdGuess {
 
 impl Default for ColdGuess {
     fn default() -> Self {
-        ColdGuess { horizon_s: 150.0, throttle: 2.0, alpha_deg: 5.0, path_angle_peak_deg: 30.0, final_mass_fraction: 0.88 }
+        ColdGuess {
+            horizon_s: 150.0,
+            throttle: 2.0,
+            alpha_deg: 5.0,
+            path_angle_peak_deg: 30.0,
+            final_mass_fraction: 0.88,
+        }
     }
 }
 
@@ -41,7 +47,8 @@ impl ColdGuess {
         for (j, &s) in s_nodes.iter().enumerate() {
             let h = i0.h_m + s * (ocp.terminal.h_m - i0.h_m);
             let v = i0.v_mps + s * (v_f - i0.v_mps);
-            let theta = (1.0 - s) * i0.theta_rad + s * ocp.terminal.theta_rad
+            let theta = (1.0 - s) * i0.theta_rad
+                + s * ocp.terminal.theta_rad
                 + self.path_angle_peak_deg.to_radians() * (std::f64::consts::PI * s).sin();
             let m = i0.m_kg * (1.0 - s * (1.0 - self.final_mass_fraction));
             let t = s * self.horizon_s;
@@ -50,8 +57,20 @@ impl ColdGuess {
             }
             prev = Some((t, v, theta));
             let phi = i0.throttle.unwrap_or(self.throttle);
-            let alpha = if j == 0 { i0.alpha_rad.unwrap_or(self.alpha_deg.to_radians()) } else { self.alpha_deg.to_radians() };
-            let x = [h / u[0], range / u[1], v / u[2], theta, m / u[4], phi, alpha];
+            let alpha = if j == 0 {
+                i0.alpha_rad.unwrap_or(self.alpha_deg.to_radians())
+            } else {
+                self.alpha_deg.to_radians()
+            };
+            let x = [
+                h / u[0],
+                range / u[1],
+                v / u[2],
+                theta,
+                m / u[4],
+                phi,
+                alpha,
+            ];
             for r in 0..7 {
                 w[tr.x(j, r)] = x[r];
             }

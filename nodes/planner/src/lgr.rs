@@ -84,7 +84,14 @@ impl LgrInterval {
         support.push(1.0);
         let barycentric = barycentric_weights(&support);
         let diff = differentiation_matrix(n, &support, &barycentric);
-        Ok(Self { n, points, weights, support, barycentric, diff })
+        Ok(Self {
+            n,
+            points,
+            weights,
+            support,
+            barycentric,
+            diff,
+        })
     }
 
     /// Row `i` (collocation point τ_i) of the differentiation matrix: `n + 1` entries.
@@ -98,7 +105,11 @@ impl LgrInterval {
     /// Exact (a unit vector) when τ is a support point. Outside [−1, 1] this extrapolates.
     /// Panics if `out.len() != n + 1`.
     pub fn lagrange_row(&self, tau: f64, out: &mut [f64]) {
-        assert_eq!(out.len(), self.n + 1, "lagrange_row: out must have n + 1 entries");
+        assert_eq!(
+            out.len(),
+            self.n + 1,
+            "lagrange_row: out must have n + 1 entries"
+        );
         if let Some(i) = self.support.iter().position(|&x| x == tau) {
             out.fill(0.0);
             out[i] = 1.0;
@@ -115,7 +126,11 @@ impl LgrInterval {
     /// Value at τ of the polynomial through the `n + 1` support `values` (barycentric
     /// formula of the second kind; exact at support points). Panics on a length mismatch.
     pub fn interpolate(&self, values: &[f64], tau: f64) -> f64 {
-        assert_eq!(values.len(), self.n + 1, "interpolate: values must have n + 1 entries");
+        assert_eq!(
+            values.len(),
+            self.n + 1,
+            "interpolate: values must have n + 1 entries"
+        );
         if let Some(i) = self.support.iter().position(|&x| x == tau) {
             return values[i];
         }
@@ -135,7 +150,11 @@ impl LgrInterval {
     /// barycentrically (p' has degree n − 1, so this is exact), which stays accurate close
     /// to a node, unlike the divided-difference form. O(n²). Panics on a length mismatch.
     pub fn derivative_at(&self, values: &[f64], tau: f64) -> f64 {
-        assert_eq!(values.len(), self.n + 1, "derivative_at: values must have n + 1 entries");
+        assert_eq!(
+            values.len(),
+            self.n + 1,
+            "derivative_at: values must have n + 1 entries"
+        );
         if let Some(i) = self.support.iter().position(|&xi| xi == tau) {
             return self.nodal_derivative(values, i);
         }
@@ -151,7 +170,10 @@ impl LgrInterval {
     /// p'(τ_i) at support point i: Σ_{j≠i} (b_j/b_i)(f_j − f_i)/(τ_i − τ_j).
     fn nodal_derivative(&self, values: &[f64], i: usize) -> f64 {
         let (x, b) = (&self.support, &self.barycentric);
-        (0..x.len()).filter(|&j| j != i).map(|j| (b[j] / b[i]) * (values[j] - values[i]) / (x[i] - x[j])).sum()
+        (0..x.len())
+            .filter(|&j| j != i)
+            .map(|j| (b[j] / b[i]) * (values[j] - values[i]) / (x[i] - x[j]))
+            .sum()
     }
 }
 
@@ -206,7 +228,11 @@ fn lgr_weights(n: usize, points: &[f64]) -> Vec<f64> {
         let d2p = (2.0 * t * dp - k * (k + 1.0) * p) / (1.0 - t * t);
         let by_value = (dp / p).abs();
         let by_slope = (d2p / dp).abs();
-        w.push(if by_value <= by_slope { (1.0 - t) / (nf * nf * p * p) } else { 1.0 / ((1.0 - t) * dp * dp) });
+        w.push(if by_value <= by_slope {
+            (1.0 - t) / (nf * nf * p * p)
+        } else {
+            1.0 / ((1.0 - t) * dp * dp)
+        });
     }
     w
 }
@@ -215,7 +241,10 @@ fn lgr_weights(n: usize, points: &[f64]) -> Vec<f64> {
 fn barycentric_weights(x: &[f64]) -> Vec<f64> {
     let mut b: Vec<f64> = (0..x.len())
         .map(|j| {
-            let prod: f64 = (0..x.len()).filter(|&k| k != j).map(|k| x[j] - x[k]).product();
+            let prod: f64 = (0..x.len())
+                .filter(|&k| k != j)
+                .map(|k| x[j] - x[k])
+                .product();
             1.0 / prod
         })
         .collect();

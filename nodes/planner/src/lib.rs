@@ -5,11 +5,12 @@
 //! weights, barycentric interpolation, differentiation matrix); [`mesh`] holds the hp mesh
 //! over the normalised horizon and its recursive initialisation (7)–(9) between cycles.
 
+pub mod guess;
 pub mod lgr;
 pub mod mesh;
 pub mod problem;
 pub mod qp;
+pub mod solution;
 pub mod sparse;
 pub mod sqp;
 pub mod transcription;
-pub mod guess;

@@ -94,17 +94,26 @@ impl Mesh {
             return Err(MeshError::Empty);
         }
         if fractions.len() != degrees.len() {
-            return Err(MeshError::LengthMismatch { fractions: fractions.len(), degrees: degrees.len() });
+            return Err(MeshError::LengthMismatch {
+                fractions: fractions.len(),
+                degrees: degrees.len(),
+            });
         }
-        if let Some((index, &value)) = fractions.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0)) {
+        if let Some((index, &value)) = fractions
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v > 0.0))
+        {
             return Err(MeshError::BadFraction { index, value });
         }
         let sum: f64 = fractions.iter().sum();
         if (sum - 1.0).abs() > FRACTION_SUM_TOLERANCE {
             return Err(MeshError::FractionSum { sum });
         }
-        if let Some((index, &degree)) =
-            degrees.iter().enumerate().find(|(_, d)| !(MIN_POINTS..=MAX_POINTS).contains(*d))
+        if let Some((index, &degree)) = degrees
+            .iter()
+            .enumerate()
+            .find(|(_, d)| !(MIN_POINTS..=MAX_POINTS).contains(*d))
         {
             return Err(MeshError::DegreeOutOfRange { index, degree });
         }
@@ -137,7 +146,13 @@ impl Mesh {
             };
             tables.insert(d, table);
         }
-        Ok(Self { fractions, degrees, bounds, offsets, tables })
+        Ok(Self {
+            fractions,
+            degrees,
+            bounds,
+            offsets,
+            tables,
+        })
     }
 
     /// Number of intervals M.
@@ -186,7 +201,12 @@ impl Mesh {
         let mut s = Vec::with_capacity(self.node_count());
         for k in 0..self.interval_count() {
             let (a, b) = self.interval_bounds(k);
-            s.extend(self.lgr(k).points.iter().map(|&tau| a + 0.5 * (tau + 1.0) * (b - a)));
+            s.extend(
+                self.lgr(k)
+                    .points
+                    .iter()
+                    .map(|&tau| a + 0.5 * (tau + 1.0) * (b - a)),
+            );
         }
         s.push(1.0);
         s
@@ -194,7 +214,10 @@ impl Mesh {
 
     /// Absolute time of every node on the horizon [t0, tf].
     pub fn node_times(&self, t0: f64, tf: f64) -> Vec<f64> {
-        self.node_positions().into_iter().map(|s| t0 + s * (tf - t0)).collect()
+        self.node_positions()
+            .into_iter()
+            .map(|s| t0 + s * (tf - t0))
+            .collect()
     }
 
     /// Interval k containing s and the local τ ∈ [−1, 1] there.
@@ -210,7 +233,10 @@ impl Mesh {
         let tau = 2.0 * (s - a) / (b - a) - 1.0;
         let support = &self.lgr(k).support;
         let i = support.partition_point(|&x| x < tau);
-        let near = [i.checked_sub(1), Some(i)].into_iter().flatten().filter_map(|j| support.get(j));
+        let near = [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|j| support.get(j));
         for &x in near {
             if (tau - x).abs() <= NODE_SNAP {
                 return (k, x);
@@ -223,10 +249,15 @@ impl Mesh {
     /// interval the Lagrange polynomial through its N_k + 1 support nodes. Panics if
     /// `node_values.len() != node_count()`.
     pub fn interpolate(&self, node_values: &[f64], s: f64) -> f64 {
-        assert_eq!(node_values.len(), self.node_count(), "interpolate: one value per node");
+        assert_eq!(
+            node_values.len(),
+            self.node_count(),
+            "interpolate: one value per node"
+        );
         let (k, tau) = self.locate(s);
         let o = self.offsets[k];
-        self.lgr(k).interpolate(&node_values[o..=o + self.degrees[k]], tau)
+        self.lgr(k)
+            .interpolate(&node_values[o..=o + self.degrees[k]], tau)
     }
 
     /// The recursive mesh initialisation (7)–(9) for the cycle starting at `t_k`, this mesh
@@ -248,17 +279,33 @@ impl Mesh {
     /// is merged into interval n + 1 (which keeps its N); then M_k = M_{k−1} − n. If interval
     /// n is the last one, it is kept with N_k(1) = max(count, 1). Every boundary after t_k
     /// keeps its absolute time.
-    pub fn shift(&self, t_prev_start: f64, t_prev_final: f64, t_k: f64) -> Result<ShiftedMesh, MeshError> {
-        for (name, value) in [("t_prev_start", t_prev_start), ("t_prev_final", t_prev_final), ("t_k", t_k)] {
+    pub fn shift(
+        &self,
+        t_prev_start: f64,
+        t_prev_final: f64,
+        t_k: f64,
+    ) -> Result<ShiftedMesh, MeshError> {
+        for (name, value) in [
+            ("t_prev_start", t_prev_start),
+            ("t_prev_final", t_prev_final),
+            ("t_k", t_k),
+        ] {
             if !value.is_finite() {
                 return Err(MeshError::NonFiniteTime { name, value });
             }
         }
         if t_prev_final <= t_prev_start {
-            return Err(MeshError::EmptyHorizon { start: t_prev_start, end: t_prev_final });
+            return Err(MeshError::EmptyHorizon {
+                start: t_prev_start,
+                end: t_prev_final,
+            });
         }
         if !(t_prev_start..t_prev_final).contains(&t_k) {
-            return Err(MeshError::ShiftOutsideHorizon { t_k, start: t_prev_start, end: t_prev_final });
+            return Err(MeshError::ShiftOutsideHorizon {
+                t_k,
+                start: t_prev_start,
+                end: t_prev_final,
+            });
         }
         let old_span = t_prev_final - t_prev_start;
         let new_span = t_prev_final - t_k;
@@ -300,8 +347,11 @@ impl Mesh {
             (fr, deg, (n..m_old).collect())
         };
         let mesh = Mesh::with_tables(fractions, degrees, self.tables.clone())?;
-        let old_positions =
-            mesh.node_positions().into_iter().map(|s| (t_k + s * new_span - t_prev_start) / old_span).collect();
+        let old_positions = mesh
+            .node_positions()
+            .into_iter()
+            .map(|s| (t_k + s * new_span - t_prev_start) / old_span)
+            .collect();
         Ok(ShiftedMesh {
             mesh,
             t_start: t_k,
@@ -338,6 +388,9 @@ impl ShiftedMesh {
     /// Initial guess at every new node: the old piecewise polynomial (`old_node_values` on
     /// the mesh this was shifted from) evaluated at the nodes' old positions.
     pub fn resample(&self, old_mesh: &Mesh, old_node_values: &[f64]) -> Vec<f64> {
-        self.old_positions.iter().map(|&s| old_mesh.interpolate(old_node_values, s)).collect()
+        self.old_positions
+            .iter()
+            .map(|&s| old_mesh.interpolate(old_node_values, s))
+            .collect()
     }
 }

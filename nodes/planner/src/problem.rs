@@ -21,7 +21,10 @@ pub struct PlanningMargins {
 impl Default for PlanningMargins {
     /// No margin: the problem exactly as the paper states it.
     fn default() -> Self {
-        PlanningMargins { throttle_max: None, rate_fraction: 1.0 }
+        PlanningMargins {
+            throttle_max: None,
+            rate_fraction: 1.0,
+        }
     }
 }
 
@@ -60,7 +63,10 @@ impl PlanLimits {
         let (h_lo, h_hi) = veh.atmosphere.range_m();
         PlanLimits {
             throttle_min: l.throttle_min,
-            throttle_max: margins.throttle_max.unwrap_or(l.throttle_max).min(l.throttle_max),
+            throttle_max: margins
+                .throttle_max
+                .unwrap_or(l.throttle_max)
+                .min(l.throttle_max),
             alpha_min_rad: l.alpha_min_rad,
             alpha_max_rad: l.alpha_max_rad,
             throttle_rate_min: l.throttle_rate_min_per_s * r,
@@ -119,7 +125,12 @@ pub enum ProblemError {
     #[error("{what} is not finite ({value})")]
     NonFinite { what: &'static str, value: f64 },
     #[error("{what} = {value} is outside [{min}, {max}]")]
-    OutOfEnvelope { what: &'static str, value: f64, min: f64, max: f64 },
+    OutOfEnvelope {
+        what: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
     #[error("scale factor {what} = {value} must be positive")]
     BadFactor { what: &'static str, value: f64 },
     #[error("infeasible boundary condition: {0}")]
@@ -128,7 +139,11 @@ pub enum ProblemError {
 
 impl Ocp {
     /// The paper's off-board problem from the mission of the vehicle file (Table 1).
-    pub fn from_mission(vehicle: Arc<Vehicle>, factors: ScaleFactors, margins: &PlanningMargins) -> Result<Self, ProblemError> {
+    pub fn from_mission(
+        vehicle: Arc<Vehicle>,
+        factors: ScaleFactors,
+        margins: &PlanningMargins,
+    ) -> Result<Self, ProblemError> {
         let m = vehicle.mission;
         let initial = InitialState {
             t0_s: 0.0,
@@ -140,9 +155,19 @@ impl Ocp {
             throttle: None,
             alpha_rad: None,
         };
-        let terminal = TerminalState { h_m: m.hf_m, mach: m.mach_f, theta_rad: m.theta_f_rad };
+        let terminal = TerminalState {
+            h_m: m.hf_m,
+            mach: m.mach_f,
+            theta_rad: m.theta_f_rad,
+        };
         let limits = PlanLimits::new(&vehicle, margins);
-        let ocp = Ocp { vehicle, factors, initial, terminal, limits };
+        let ocp = Ocp {
+            vehicle,
+            factors,
+            initial,
+            terminal,
+            limits,
+        };
         ocp.validate()?;
         Ok(ocp)
     }
@@ -158,7 +183,11 @@ impl Ocp {
         let t = &self.terminal;
         let l = &self.limits;
         let finite = |what: &'static str, value: f64| {
-            if value.is_finite() { Ok(()) } else { Err(ProblemError::NonFinite { what, value }) }
+            if value.is_finite() {
+                Ok(())
+            } else {
+                Err(ProblemError::NonFinite { what, value })
+            }
         };
         for (what, v) in [
             ("initial t0", i.t0_s),
@@ -182,28 +211,81 @@ impl Ocp {
         if let Some(v) = i.alpha_rad {
             finite("initial angle of attack", v)?;
         }
-        for (what, value) in [("K_T", self.factors.thrust), ("K_D", self.factors.drag), ("K_L", self.factors.lift)] {
+        for (what, value) in [
+            ("K_T", self.factors.thrust),
+            ("K_D", self.factors.drag),
+            ("K_L", self.factors.lift),
+        ] {
             if value <= 0.0 {
                 return Err(ProblemError::BadFactor { what, value });
             }
         }
         let within = |what: &'static str, value: f64, min: f64, max: f64| {
-            if value >= min && value <= max { Ok(()) } else { Err(ProblemError::OutOfEnvelope { what, value, min, max }) }
+            if value >= min && value <= max {
+                Ok(())
+            } else {
+                Err(ProblemError::OutOfEnvelope {
+                    what,
+                    value,
+                    min,
+                    max,
+                })
+            }
         };
-        within("initial altitude [m]", i.h_m, l.altitude_min_m, l.altitude_max_m)?;
-        within("initial velocity [m/s]", i.v_mps, l.velocity_min_mps, l.velocity_max_mps)?;
-        within("initial path angle [rad]", i.theta_rad, -l.path_angle_max_rad, l.path_angle_max_rad)?;
-        within("initial mass [kg]", i.m_kg, l.mass_min_kg, self.vehicle.m0 * 1.5)?;
+        within(
+            "initial altitude [m]",
+            i.h_m,
+            l.altitude_min_m,
+            l.altitude_max_m,
+        )?;
+        within(
+            "initial velocity [m/s]",
+            i.v_mps,
+            l.velocity_min_mps,
+            l.velocity_max_mps,
+        )?;
+        within(
+            "initial path angle [rad]",
+            i.theta_rad,
+            -l.path_angle_max_rad,
+            l.path_angle_max_rad,
+        )?;
+        within(
+            "initial mass [kg]",
+            i.m_kg,
+            l.mass_min_kg,
+            self.vehicle.m0 * 1.5,
+        )?;
         if let Some(v) = i.throttle {
             within("initial throttle", v, l.throttle_min, l.throttle_max)?;
         }
         if let Some(v) = i.alpha_rad {
-            within("initial angle of attack [rad]", v, l.alpha_min_rad, l.alpha_max_rad)?;
+            within(
+                "initial angle of attack [rad]",
+                v,
+                l.alpha_min_rad,
+                l.alpha_max_rad,
+            )?;
         }
-        within("terminal altitude [m]", t.h_m, l.altitude_min_m, l.altitude_max_m)?;
-        within("terminal path angle [rad]", t.theta_rad, -l.path_angle_max_rad, l.path_angle_max_rad)?;
+        within(
+            "terminal altitude [m]",
+            t.h_m,
+            l.altitude_min_m,
+            l.altitude_max_m,
+        )?;
+        within(
+            "terminal path angle [rad]",
+            t.theta_rad,
+            -l.path_angle_max_rad,
+            l.path_angle_max_rad,
+        )?;
         let vf = self.terminal_velocity_mps();
-        within("terminal velocity [m/s]", vf, l.velocity_min_mps, l.velocity_max_mps)?;
+        within(
+            "terminal velocity [m/s]",
+            vf,
+            l.velocity_min_mps,
+            l.velocity_max_mps,
+        )?;
         if l.throttle_max <= l.throttle_min {
             return Err(ProblemError::Infeasible(format!(
                 "planning throttle range [{}, {}] is empty",

@@ -17,7 +17,9 @@
 
 use crate::sparse::PatternMatrix;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 
 pub struct QpWorkspace {
     n: usize,
@@ -49,7 +51,13 @@ pub struct QpSolution {
 }
 
 impl QpWorkspace {
-    pub fn new(n: usize, jac_eq: &PatternMatrix, jac_in: &PatternMatrix, hess: &PatternMatrix, fixed: Vec<usize>) -> Self {
+    pub fn new(
+        n: usize,
+        jac_eq: &PatternMatrix,
+        jac_in: &PatternMatrix,
+        hess: &PatternMatrix,
+        fixed: Vec<usize>,
+    ) -> Self {
         let m_eq = jac_eq.rows;
         let m_in = jac_in.rows;
         let nf = fixed.len();
@@ -85,14 +93,43 @@ impl QpWorkspace {
         let mut colptr = hess.csc.colptr.clone();
         let last = *colptr.last().unwrap_or(&0);
         colptr.resize(nx + 1, last);
-        let p = CscMatrix::new(nx, nx, colptr, hess.csc.rowval.clone(), hess.csc.nzval.clone());
-        let cones = vec![SupportedConeT::ZeroConeT(m_eq + nf), SupportedConeT::NonnegativeConeT(rows - m_eq - nf)];
-        QpWorkspace { n, m_eq, m_in, fixed, nx, a, p, q: vec![0.0; nx], b: vec![0.0; rows], cones, solver: None, last_ip_iterations: 0 }
+        let p = CscMatrix::new(
+            nx,
+            nx,
+            colptr,
+            hess.csc.rowval.clone(),
+            hess.csc.nzval.clone(),
+        );
+        let cones = vec![
+            SupportedConeT::ZeroConeT(m_eq + nf),
+            SupportedConeT::NonnegativeConeT(rows - m_eq - nf),
+        ];
+        QpWorkspace {
+            n,
+            m_eq,
+            m_in,
+            fixed,
+            nx,
+            a,
+            p,
+            q: vec![0.0; nx],
+            b: vec![0.0; rows],
+            cones,
+            solver: None,
+            last_ip_iterations: 0,
+        }
     }
 
     /// Load the matrices: H (upper triangle), J_E, J_I, and the objective gradient g with
     /// penalty ρ.
-    pub fn set_matrices(&mut self, hess: &PatternMatrix, jac_eq: &PatternMatrix, jac_in: &PatternMatrix, g: &[f64], rho: f64) {
+    pub fn set_matrices(
+        &mut self,
+        hess: &PatternMatrix,
+        jac_eq: &PatternMatrix,
+        jac_in: &PatternMatrix,
+        g: &[f64],
+        rho: f64,
+    ) {
         self.p.nzval.copy_from_slice(&hess.csc.nzval);
         let mut vals = Vec::with_capacity(self.a.contributions());
         vals.extend_from_slice(&jac_eq.csc.nzval);
@@ -112,7 +149,9 @@ impl QpWorkspace {
         self.q[..self.n].copy_from_slice(g);
         self.q[self.n..].iter_mut().for_each(|v| *v = rho);
         if let Some(s) = self.solver.as_mut() {
-            let ok = s.update_P(&self.p.nzval).is_ok() && s.update_A(&self.a.csc.nzval).is_ok() && s.update_q(&self.q).is_ok();
+            let ok = s.update_P(&self.p.nzval).is_ok()
+                && s.update_A(&self.a.csc.nzval).is_ok()
+                && s.update_q(&self.q).is_ok();
             if !ok {
                 self.solver = None;
             }
@@ -160,8 +199,15 @@ impl QpWorkspace {
                 .max_iter(100)
                 .build()
                 .map_err(|e| format!("QP settings: {e}"))?;
-            let s = DefaultSolver::new(&self.p, &self.q, &self.a.csc, &self.b, &self.cones, settings)
-                .map_err(|e| format!("QP setup: {e}"))?;
+            let s = DefaultSolver::new(
+                &self.p,
+                &self.q,
+                &self.a.csc,
+                &self.b,
+                &self.cones,
+                settings,
+            )
+            .map_err(|e| format!("QP setup: {e}"))?;
             self.solver = Some(s);
         }
         let s = self.solver.as_mut().expect("built above");

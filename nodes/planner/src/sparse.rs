@@ -22,8 +22,10 @@ impl PatternMatrix {
     /// Duplicate positions are summed. With `upper_only`, (r, c) with r > c is mirrored to
     /// (c, r) (for the upper triangle of a symmetric matrix, as Clarabel wants P).
     pub fn new(rows: usize, cols: usize, entries: &[(usize, usize)], upper_only: bool) -> Self {
-        let pos: Vec<(usize, usize)> =
-            entries.iter().map(|&(r, c)| if upper_only && r > c { (c, r) } else { (r, c) }).collect();
+        let pos: Vec<(usize, usize)> = entries
+            .iter()
+            .map(|&(r, c)| if upper_only && r > c { (c, r) } else { (r, c) })
+            .collect();
         let mut unique: Vec<(usize, usize)> = pos.iter().map(|&(r, c)| (c, r)).collect();
         unique.sort_unstable();
         unique.dedup();
@@ -39,11 +41,19 @@ impl PatternMatrix {
             .iter()
             .map(|&(r, c)| {
                 let range = colptr[c]..colptr[c + 1];
-                colptr[c] + rowval[range].binary_search(&r).expect("position recorded in the pattern")
+                colptr[c]
+                    + rowval[range]
+                        .binary_search(&r)
+                        .expect("position recorded in the pattern")
             })
             .collect();
         let nnz = rowval.len();
-        PatternMatrix { rows, cols, csc: CscMatrix::new(rows, cols, colptr, rowval, vec![0.0; nnz]), slot }
+        PatternMatrix {
+            rows,
+            cols,
+            csc: CscMatrix::new(rows, cols, colptr, rowval, vec![0.0; nnz]),
+            slot,
+        }
     }
 
     /// Number of contributions the pattern was built from.

@@ -61,7 +61,13 @@ impl Default for SqpSettings {
 
 impl SqpSettings {
     pub fn validate(&self) -> Result<(), String> {
-        let pos = |n: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("sqp.{n} must be positive, found {v}")) };
+        let pos = |n: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("sqp.{n} must be positive, found {v}"))
+            }
+        };
         pos("feasibility_tol", self.feasibility_tol)?;
         pos("stationarity_tol", self.stationarity_tol)?;
         pos("trust_radius", self.trust_radius)?;
@@ -144,12 +150,19 @@ fn max_violation(e: &Evaluation) -> f64 {
 }
 
 fn finite(e: &Evaluation) -> bool {
-    e.objective.is_finite() && e.c_eq.iter().all(|v| v.is_finite()) && e.c_ineq.iter().all(|v| v.is_finite())
+    e.objective.is_finite()
+        && e.c_eq.iter().all(|v| v.is_finite())
+        && e.c_ineq.iter().all(|v| v.is_finite())
 }
 
 /// Solve the transcribed problem from `w0` (projected onto the bounds first), with
 /// optional initial multipliers.
-pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64])>, settings: &SqpSettings) -> SqpResult {
+pub fn solve(
+    tr: &mut Transcription,
+    w0: &[f64],
+    lambda0: Option<(&[f64], &[f64])>,
+    settings: &SqpSettings,
+) -> SqpResult {
     let start = Instant::now();
     let mut times = PhaseTimes::default();
     let (lb, ub) = tr.bounds();
@@ -158,8 +171,16 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
     let fixed: Vec<usize> = (0..n).filter(|&i| lb[i] == ub[i]).collect();
     let g = tr.objective_gradient();
     let mut mult = match lambda0 {
-        Some((l, m)) if l.len() == tr.n_eq && m.len() == tr.n_ineq => Multipliers { lambda: l.to_vec(), mu: m.to_vec(), ..Default::default() },
-        _ => Multipliers { lambda: vec![0.0; tr.n_eq], mu: vec![0.0; tr.n_ineq], ..Default::default() },
+        Some((l, m)) if l.len() == tr.n_eq && m.len() == tr.n_ineq => Multipliers {
+            lambda: l.to_vec(),
+            mu: m.to_vec(),
+            ..Default::default()
+        },
+        _ => Multipliers {
+            lambda: vec![0.0; tr.n_eq],
+            mu: vec![0.0; tr.n_ineq],
+            ..Default::default()
+        },
     };
     let budget = settings.time_budget_s.map(Duration::from_secs_f64);
     let mut stats = SolveStats {
@@ -183,7 +204,12 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
     if !finite(&ev) {
         stats.status = SolveStatus::Diverged;
         stats.message = "the initial guess gives non-finite constraint values".into();
-        return SqpResult { w, lambda: mult.lambda, mu: mult.mu, stats };
+        return SqpResult {
+            w,
+            lambda: mult.lambda,
+            mu: mult.mu,
+            stats,
+        };
     }
     let mut qp: Option<QpWorkspace> = None;
     let mut rho = settings.penalty;
@@ -212,8 +238,16 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
             stats.max_violation = viol;
             stats.stationarity = stat;
             stats.objective = ev.objective;
-            let scale = 1.0 + mult.lambda.iter().chain(mult.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
-            if viol <= settings.feasibility_tol && stat <= settings.stationarity_tol * scale && iter > 0 {
+            let scale = 1.0
+                + mult
+                    .lambda
+                    .iter()
+                    .chain(mult.mu.iter())
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+            if viol <= settings.feasibility_tol
+                && stat <= settings.stationarity_tol * scale
+                && iter > 0
+            {
                 times.derivatives_s += t.elapsed().as_secs_f64();
                 stats.status = SolveStatus::Converged;
                 break;
@@ -224,15 +258,27 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
                     w[i] - lb[i] <= tol || ub[i] - w[i] <= tol
                 })
                 .collect();
-            let info = tr.hessian(&w, &mult.lambda, &mult.mu, settings.convexify, settings.eigen_floor, &active);
+            let info = tr.hessian(
+                &w,
+                &mult.lambda,
+                &mult.mu,
+                settings.convexify,
+                settings.eigen_floor,
+                &active,
+            );
             if info.fallback {
                 stats.hessian_fallbacks += 1;
             }
             if trace() {
-                eprintln!("sqp hessian: sigma {:.1e} fallback {} modified blocks {}", info.sigma, info.fallback, info.modified_blocks);
+                eprintln!(
+                    "sqp hessian: sigma {:.1e} fallback {} modified blocks {}",
+                    info.sigma, info.fallback, info.modified_blocks
+                );
             }
             times.derivatives_s += t.elapsed().as_secs_f64();
-            let ws = qp.get_or_insert_with(|| QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone()));
+            let ws = qp.get_or_insert_with(|| {
+                QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone())
+            });
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
             need_derivatives = false;
         }
@@ -275,9 +321,14 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
         let gd: f64 = g.iter().zip(d).map(|(a, b)| a * b).sum();
         let dhd: f64 = d.iter().zip(&hd).map(|(a, b)| a * b).sum();
         let viol0 = l1_violation(&ev);
-        let viol_lin = d_lin_eq.iter().map(|c| c.abs()).sum::<f64>() + d_lin_in.iter().map(|c| c.max(0.0)).sum::<f64>();
+        let viol_lin = d_lin_eq.iter().map(|c| c.abs()).sum::<f64>()
+            + d_lin_in.iter().map(|c| c.max(0.0)).sum::<f64>();
         // Penalty: exceed the QP's multipliers (the L1 merit is exact then).
-        let lam_max = sol.lambda.iter().chain(sol.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+        let lam_max = sol
+            .lambda
+            .iter()
+            .chain(sol.mu.iter())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
         if rho < 1.1 * lam_max {
             rho = (2.0 * rho).max(1.5 * lam_max);
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
@@ -287,20 +338,38 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
         if pred <= 1e-16 * merit0.abs().max(1.0) {
             // No decrease is predicted: stationary for the merit function at this radius.
             if max_violation(&ev) <= settings.feasibility_tol {
-                mult = Multipliers { lambda: sol.lambda.clone(), mu: sol.mu.clone(), nu_lo: sol.nu_lo.clone(), nu_hi: sol.nu_hi.clone() };
+                mult = Multipliers {
+                    lambda: sol.lambda.clone(),
+                    mu: sol.mu.clone(),
+                    nu_lo: sol.nu_lo.clone(),
+                    nu_hi: sol.nu_hi.clone(),
+                };
                 let stat = stationarity(tr, &w, &g, &mult, &lb, &ub);
                 stats.stationarity = stat;
-                let scale = 1.0 + mult.lambda.iter().chain(mult.mu.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+                let scale = 1.0
+                    + mult
+                        .lambda
+                        .iter()
+                        .chain(mult.mu.iter())
+                        .fold(0.0f64, |m, v| m.max(v.abs()));
                 // The QP model, with its trust region inactive or not, finds no descent at a
                 // feasible point: d = 0 solves it, so its multipliers certify first-order
                 // stationarity to the QP's accuracy. The measured residual is reported; it
                 // must still be small (the interior-point QP's multipliers are accurate to
                 // about 1e-8 relative, degenerate bounds amplify that).
-                stats.status = if stat <= 100.0 * settings.stationarity_tol * scale { SolveStatus::Converged } else { SolveStatus::Diverged };
-                stats.message = format!("QP finds no descent at a feasible point (stationarity {stat:.2e})");
+                stats.status = if stat <= 100.0 * settings.stationarity_tol * scale {
+                    SolveStatus::Converged
+                } else {
+                    SolveStatus::Diverged
+                };
+                stats.message =
+                    format!("QP finds no descent at a feasible point (stationarity {stat:.2e})");
             } else {
                 stats.status = SolveStatus::Infeasible;
-                stats.message = format!("no decrease of the violation predicted (max violation {:.2e})", max_violation(&ev));
+                stats.message = format!(
+                    "no decrease of the violation predicted (max violation {:.2e})",
+                    max_violation(&ev)
+                );
             }
             break;
         }
@@ -308,7 +377,11 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
         let te = Instant::now();
         let ev_trial = tr.evaluate(&trial);
         times.evaluate_s += te.elapsed().as_secs_f64();
-        let ratio = if finite(&ev_trial) { (merit0 - (ev_trial.objective + rho * l1_violation(&ev_trial))) / pred } else { f64::NEG_INFINITY };
+        let ratio = if finite(&ev_trial) {
+            (merit0 - (ev_trial.objective + rho * l1_violation(&ev_trial))) / pred
+        } else {
+            f64::NEG_INFINITY
+        };
         let mut accepted = None;
         let mut step_ratio = ratio;
         let mut step_norm = d_norm;
@@ -358,7 +431,12 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
             Some((wn, en)) => {
                 w = wn;
                 ev = en;
-                mult = Multipliers { lambda: sol.lambda, mu: sol.mu, nu_lo: sol.nu_lo, nu_hi: sol.nu_hi };
+                mult = Multipliers {
+                    lambda: sol.lambda,
+                    mu: sol.mu,
+                    nu_lo: sol.nu_lo,
+                    nu_hi: sol.nu_hi,
+                };
                 need_derivatives = true;
                 if step_ratio >= 0.5 && step_norm >= 0.8 * radius {
                     radius = (2.0 * radius).min(settings.trust_radius_max);
@@ -371,8 +449,14 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
                 radius = 0.25 * d_norm.min(radius);
                 if radius < settings.trust_radius_min {
                     let viol = max_violation(&ev);
-                    stats.status = if viol > settings.feasibility_tol { SolveStatus::Infeasible } else { SolveStatus::Diverged };
-                    stats.message = format!("trust region collapsed (radius {radius:.1e}, max violation {viol:.2e})");
+                    stats.status = if viol > settings.feasibility_tol {
+                        SolveStatus::Infeasible
+                    } else {
+                        SolveStatus::Diverged
+                    };
+                    stats.message = format!(
+                        "trust region collapsed (radius {radius:.1e}, max violation {viol:.2e})"
+                    );
                     break;
                 }
             }
@@ -387,7 +471,12 @@ pub fn solve(tr: &mut Transcription, w0: &[f64], lambda0: Option<(&[f64], &[f64]
     if stats.status == SolveStatus::IterationLimit && stats.message.is_empty() {
         stats.message = format!("{} iterations", stats.iterations);
     }
-    SqpResult { w, lambda: mult.lambda, mu: mult.mu, stats }
+    SqpResult {
+        w,
+        lambda: mult.lambda,
+        mu: mult.mu,
+        stats,
+    }
 }
 
 /// A variable this close to a bound (relative) counts as on it: the interior-point QP
@@ -419,7 +508,14 @@ fn trace() -> bool {
 /// ∞-norm of the Lagrangian gradient ∇f + J_Eᵀλ + J_Iᵀμ − ν_lo + ν_hi with the bound
 /// multipliers ν of the QP that produced w (fixed variables excluded), together with the
 /// complementarity of those bounds, max ν·(distance to the bound).
-pub fn stationarity(tr: &Transcription, w: &[f64], g: &[f64], m: &Multipliers, lb: &[f64], ub: &[f64]) -> f64 {
+pub fn stationarity(
+    tr: &Transcription,
+    w: &[f64],
+    g: &[f64],
+    m: &Multipliers,
+    lb: &[f64],
+    ub: &[f64],
+) -> f64 {
     let mut r = g.to_vec();
     tr.jac_eq.mul_t_add(&m.lambda, &mut r);
     tr.jac_ineq.mul_t_add(&m.mu, &mut r);
@@ -428,9 +524,14 @@ pub fn stationarity(tr: &Transcription, w: &[f64], g: &[f64], m: &Multipliers, l
         if lb[i] == ub[i] {
             continue;
         }
-        let (lo, hi) = (m.nu_lo.get(i).copied().unwrap_or(0.0), m.nu_hi.get(i).copied().unwrap_or(0.0));
+        let (lo, hi) = (
+            m.nu_lo.get(i).copied().unwrap_or(0.0),
+            m.nu_hi.get(i).copied().unwrap_or(0.0),
+        );
         let v = r[i] - lo + hi;
-        let comp = (lo * (w[i] - lb[i]).min(1.0)).abs().max((hi * (ub[i] - w[i]).min(1.0)).abs());
+        let comp = (lo * (w[i] - lb[i]).min(1.0))
+            .abs()
+            .max((hi * (ub[i] - w[i]).min(1.0)).abs());
         worst = worst.max(v.abs()).max(comp);
     }
     worst

@@ -235,8 +235,17 @@ impl Transcription {
     #[inline]
     fn rates<D: Scalar>(&self, y: &[D; 6]) -> [D; 5] {
         let u = &self.units;
-        let x = State { h: y[0] * u[0], s: D::from(0.0), v: y[1] * u[2], theta: y[2], m: y[3] * u[4] };
-        let c = Control { throttle: y[4], alpha: y[5] };
+        let x = State {
+            h: y[0] * u[0],
+            s: D::from(0.0),
+            v: y[1] * u[2],
+            theta: y[2],
+            m: y[3] * u[4],
+        };
+        let c = Control {
+            throttle: y[4],
+            alpha: y[5],
+        };
         let d = derivatives(&self.ocp.vehicle, &self.params, &x, &c);
         [
             d.h * (TIME_UNIT / u[0]),
@@ -275,17 +284,28 @@ impl Transcription {
                 for l in 0..=n {
                     acc += lgr.diff[jl * (n + 1) + l] * w[self.x(off + l, r)];
                 }
-                let rate = if r < 5 { f[r] } else { TIME_UNIT * RATE_UNITS[r - 5] * w[self.u(i, r - 5)] };
+                let rate = if r < 5 {
+                    f[r]
+                } else {
+                    TIME_UNIT * RATE_UNITS[r - 5] * w[self.u(i, r - 5)]
+                };
                 c_eq[7 * i + r] = acc - half * tt * rate;
             }
         }
         let last = self.n_nodes - 1;
         let base = 7 * self.n_coll;
-        c_eq[base] = (w[self.x(last, 0)] * self.units[0] - self.ocp.terminal.h_m) / TERMINAL_ALTITUDE_UNIT;
+        c_eq[base] =
+            (w[self.x(last, 0)] * self.units[0] - self.ocp.terminal.h_m) / TERMINAL_ALTITUDE_UNIT;
         c_eq[base + 1] = (w[self.x(last, 2)] * self.units[2] - self.v_f) / self.a_f;
         c_eq[base + 2] = (w[self.x(last, 3)] - self.ocp.terminal.theta_rad) / TERMINAL_ANGLE_UNIT;
-        let c_ineq = (0..self.n_nodes).map(|j| self.q_scaled(w[self.x(j, 0)], w[self.x(j, 2)])).collect();
-        Evaluation { objective: -w[self.x(last, 4)], c_eq, c_ineq }
+        let c_ineq = (0..self.n_nodes)
+            .map(|j| self.q_scaled(w[self.x(j, 0)], w[self.x(j, 2)]))
+            .collect();
+        Evaluation {
+            objective: -w[self.x(last, 4)],
+            c_eq,
+            c_ineq,
+        }
     }
 
     /// Gradient of the objective (dense).
@@ -333,13 +353,21 @@ impl Transcription {
                     let c = r - 5;
                     let scale = TIME_UNIT * RATE_UNITS[c];
                     out(row, self.u(i, c), -half * tt * scale);
-                    out(row, self.t(), -half * scale * w.map(|w| w[self.u(i, c)]).unwrap_or(0.0));
+                    out(
+                        row,
+                        self.t(),
+                        -half * scale * w.map(|w| w[self.u(i, c)]).unwrap_or(0.0),
+                    );
                 }
             }
         }
         let last = self.n_nodes - 1;
         let base = 7 * self.n_coll;
-        out(base, self.x(last, 0), self.units[0] / TERMINAL_ALTITUDE_UNIT);
+        out(
+            base,
+            self.x(last, 0),
+            self.units[0] / TERMINAL_ALTITUDE_UNIT,
+        );
         out(base + 1, self.x(last, 2), self.units[2] / self.a_f);
         out(base + 2, self.x(last, 3), 1.0 / TERMINAL_ANGLE_UNIT);
     }
@@ -409,7 +437,15 @@ impl Transcription {
     /// c = −Δs_k/2, the cross terms with T̃ are c Σ λ_r ∇F_r, and the rate rows add the
     /// bilinear T̃·Ũ terms c·TIME_UNIT·RATE_UNIT·λ. Returns the number of blocks
     /// whose curvature had to be modified.
-    pub fn hessian(&mut self, w: &[f64], lambda: &[f64], mu: &[f64], mode: Convexify, delta: f64, active: &[bool]) -> HessianInfo {
+    pub fn hessian(
+        &mut self,
+        w: &[f64],
+        lambda: &[f64],
+        mu: &[f64],
+        mode: Convexify,
+        delta: f64,
+        active: &[bool],
+    ) -> HessianInfo {
         if mode == Convexify::Augmented {
             let exact = self.hessian_blocks(w, lambda, mu, None, delta);
             let block_vals = exact.0;
@@ -429,24 +465,52 @@ impl Transcription {
                 self.hess.assemble(&vals);
                 if positive_definite(&self.hess.csc) {
                     self.sigma = sigma;
-                    return HessianInfo { modified_blocks: 0, sigma, fallback: false };
+                    return HessianInfo {
+                        modified_blocks: 0,
+                        sigma,
+                        fallback: false,
+                    };
                 }
                 sigma *= 10.0;
             }
-            let (mut vals, modified) = self.hessian_blocks(w, lambda, mu, Some(Convexify::Clip), delta);
+            let (mut vals, modified) =
+                self.hessian_blocks(w, lambda, mu, Some(Convexify::Clip), delta);
             vals.extend(std::iter::repeat_n(0.0, jtj.len() + self.n_var));
             self.hess.assemble(&vals);
-            return HessianInfo { modified_blocks: modified, sigma: 0.0, fallback: true };
+            return HessianInfo {
+                modified_blocks: modified,
+                sigma: 0.0,
+                fallback: true,
+            };
         }
         let (mut vals, modified) = self.hessian_blocks(w, lambda, mu, Some(mode), delta);
         let extra = self.hess.contributions() - vals.len();
         vals.extend(std::iter::repeat_n(0.0, extra));
         self.hess.assemble(&vals);
-        HessianInfo { modified_blocks: modified, sigma: 0.0, fallback: false }
+        HessianInfo {
+            modified_blocks: modified,
+            sigma: 0.0,
+            fallback: false,
+        }
+    }
+
+    /// The exact (unmodified) Hessian of the Lagrangian in the pattern (for checks).
+    pub fn exact_hessian(&mut self, w: &[f64], lambda: &[f64], mu: &[f64]) {
+        let (mut vals, _) = self.hessian_blocks(w, lambda, mu, None, 0.0);
+        let extra = self.hess.contributions() - vals.len();
+        vals.extend(std::iter::repeat_n(0.0, extra));
+        self.hess.assemble(&vals);
     }
 
     /// The per-node block values in pattern order; `mode` None keeps them exact.
-    fn hessian_blocks(&self, w: &[f64], lambda: &[f64], mu: &[f64], mode: Option<Convexify>, delta: f64) -> (Vec<f64>, usize) {
+    fn hessian_blocks(
+        &self,
+        w: &[f64],
+        lambda: &[f64],
+        mu: &[f64],
+        mode: Option<Convexify>,
+        delta: f64,
+    ) -> (Vec<f64>, usize) {
         let tt = w[self.t()];
         let mut vals = Vec::with_capacity(self.hess.contributions());
         let mut modified = 0;
@@ -524,7 +588,10 @@ impl Transcription {
 /// factorisation without regularisation has only positive pivots.
 fn positive_definite(upper: &clarabel::algebra::CscMatrix<f64>) -> bool {
     use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
-    let Ok(settings) = QDLDLSettingsBuilder::default().regularize_enable(false).build() else {
+    let Ok(settings) = QDLDLSettingsBuilder::default()
+        .regularize_enable(false)
+        .build()
+    else {
         return false;
     };
     match QDLDLFactorisation::new(upper, Some(settings)) {
@@ -535,7 +602,11 @@ fn positive_definite(upper: &clarabel::algebra::CscMatrix<f64>) -> bool {
 
 /// Make a symmetric block positive semidefinite by modifying its eigenvalues; returns
 /// whether any eigenvalue was changed.
-fn make_psd<const N: usize>(block: &mut nalgebra::SMatrix<f64, N, N>, mode: Convexify, delta: f64) -> bool {
+fn make_psd<const N: usize>(
+    block: &mut nalgebra::SMatrix<f64, N, N>,
+    mode: Convexify,
+    delta: f64,
+) -> bool {
     let scale = block.amax().max(1.0);
     let floor = delta * scale;
     let dynamic = nalgebra::DMatrix::from_fn(N, N, |a, b| block[(a, b)]);
@@ -553,7 +624,9 @@ fn make_psd<const N: usize>(block: &mut nalgebra::SMatrix<f64, N, N>, mode: Conv
         }
     }
     if changed {
-        let m = &eig.eigenvectors * nalgebra::DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
+        let m = &eig.eigenvectors
+            * nalgebra::DMatrix::from_diagonal(&vals)
+            * eig.eigenvectors.transpose();
         *block = nalgebra::SMatrix::<f64, N, N>::from_fn(|a, b| 0.5 * (m[(a, b)] + m[(b, a)]));
     }
     changed

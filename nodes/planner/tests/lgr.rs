@@ -17,7 +17,9 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 
 /// Sample points in [−1, 1] that are not support points.
 fn probes() -> Vec<f64> {
-    (0..41).map(|i| -0.995 + 1.99 * (i as f64 + 0.29) / 41.0).collect()
+    (0..41)
+        .map(|i| -0.995 + 1.99 * (i as f64 + 0.29) / 41.0)
+        .collect()
 }
 
 #[test]
@@ -26,7 +28,11 @@ fn lgr_points_and_weights_match_closed_forms_for_n_1_2_3() {
     let cases: [(usize, Vec<f64>, Vec<f64>); 3] = [
         (1, vec![-1.0], vec![2.0]),
         (2, vec![-1.0, 1.0 / 3.0], vec![0.5, 1.5]),
-        (3, vec![-1.0, (1.0 - s6) / 5.0, (1.0 + s6) / 5.0], vec![2.0 / 9.0, (16.0 + s6) / 18.0, (16.0 - s6) / 18.0]),
+        (
+            3,
+            vec![-1.0, (1.0 - s6) / 5.0, (1.0 + s6) / 5.0],
+            vec![2.0 / 9.0, (16.0 + s6) / 18.0, (16.0 - s6) / 18.0],
+        ),
     ];
     for (n, points, weights) in cases {
         let g = lgr(n);
@@ -105,9 +111,17 @@ fn lgr_points_and_weights_match_50_digit_reference_for_n_10_and_40() {
     for (n, table) in [(10, &REF_N10[..]), (40, &REF_N40[..])] {
         let g = lgr(n);
         for (i, &(t, w)) in table.iter().enumerate() {
-            assert!((g.points[i] - t).abs() <= 2e-16, "n={n}, i={i}: point {} vs {t}", g.points[i]);
+            assert!(
+                (g.points[i] - t).abs() <= 2e-16,
+                "n={n}, i={i}: point {} vs {t}",
+                g.points[i]
+            );
             // Measured worst relative weight error: 1.7e-15 (n = 10), 1.0e-14 (n = 40).
-            assert!((g.weights[i] - w).abs() <= 3e-14 * w, "n={n}, i={i}: weight {} vs {w}", g.weights[i]);
+            assert!(
+                (g.weights[i] - w).abs() <= 3e-14 * w,
+                "n={n}, i={i}: weight {} vs {w}",
+                g.weights[i]
+            );
         }
     }
 }
@@ -117,7 +131,10 @@ fn lgr_points_are_ascending_roots_of_p_nm1_plus_p_n_for_every_n_to_40() {
     for n in 1..=MAX_POINTS {
         let g = lgr(n);
         assert_eq!(g.points[0], -1.0, "n={n}");
-        assert!(g.points.windows(2).all(|w| w[0] < w[1]), "n={n}: not ascending");
+        assert!(
+            g.points.windows(2).all(|w| w[0] < w[1]),
+            "n={n}: not ascending"
+        );
         assert!(*g.points.last().unwrap() < 1.0, "n={n}");
         assert_eq!(g.support[..n], g.points[..]);
         for &t in &g.points {
@@ -126,10 +143,16 @@ fn lgr_points_are_ascending_roots_of_p_nm1_plus_p_n_for_every_n_to_40() {
             // A root to machine precision: |f| within a few ulps of |f'| · |τ| (the
             // residual a correctly rounded root leaves).
             let resid = (pm + p).abs() / ((dpm + dp).abs() * t.abs().max(1e-3));
-            assert!(resid < 4.0 * f64::EPSILON, "n={n}: τ={t}: relative residual {resid:e}");
+            assert!(
+                resid < 4.0 * f64::EPSILON,
+                "n={n}: τ={t}: relative residual {resid:e}"
+            );
         }
         let sum: f64 = g.weights.iter().sum();
-        assert!(g.weights.iter().all(|&w| w > 0.0), "n={n}: non-positive weight");
+        assert!(
+            g.weights.iter().all(|&w| w > 0.0),
+            "n={n}: non-positive weight"
+        );
         assert!((sum - 2.0).abs() < 4e-15, "n={n}: weights sum to {sum}");
     }
 }
@@ -141,7 +164,11 @@ fn monomial_integral(k: usize) -> (f64, f64) {
 }
 
 fn quadrature(g: &LgrInterval, f: impl Fn(f64) -> f64) -> f64 {
-    g.points.iter().zip(&g.weights).map(|(&t, &w)| w * f(t)).sum()
+    g.points
+        .iter()
+        .zip(&g.weights)
+        .map(|(&t, &w)| w * f(t))
+        .sum()
 }
 
 #[test]
@@ -177,10 +204,18 @@ fn lgr_quadrature_not_exact_for_degree_2n_minus_1() {
         // The monomial τ^{2n−1}: its error is the Radau kernel, which decays like ~4^{−n}.
         let (exact, scale) = monomial_integral(k);
         let rel_monomial = (quadrature(&g, |t| t.powi(k as i32)) - exact).abs() / scale;
-        eprintln!("n={n:2}: degree 2n−1 error: P_(2n−1) {rel_legendre:.2e}, τ^(2n−1) {rel_monomial:.2e}");
-        assert!(rel_legendre > 1e-3, "n={n}: P_(2n−1) integrated almost exactly: {rel_legendre:e}");
+        eprintln!(
+            "n={n:2}: degree 2n−1 error: P_(2n−1) {rel_legendre:.2e}, τ^(2n−1) {rel_monomial:.2e}"
+        );
+        assert!(
+            rel_legendre > 1e-3,
+            "n={n}: P_(2n−1) integrated almost exactly: {rel_legendre:e}"
+        );
         if n <= 12 {
-            assert!(rel_monomial > 1e-8, "n={n}: τ^(2n−1) integrated almost exactly: {rel_monomial:e}");
+            assert!(
+                rel_monomial > 1e-8,
+                "n={n}: τ^(2n−1) integrated almost exactly: {rel_monomial:e}"
+            );
         }
     }
 }
@@ -235,7 +270,10 @@ fn lgr_diff_rows_sum_to_zero() {
             let row = g.diff_row(i);
             let sum: f64 = row.iter().sum();
             let size = row.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            assert!(sum.abs() <= 1e-14 * size, "n={n}, row {i}: sum {sum:e} (size {size:e})");
+            assert!(
+                sum.abs() <= 1e-14 * size,
+                "n={n}, row {i}: sum {sum:e} (size {size:e})"
+            );
         }
     }
 }
@@ -257,7 +295,11 @@ fn lgr_interpolation_reproduces_polynomials_of_degree_up_to_n() {
                 worst = worst.max((p - exact).abs()).max((via_row - exact).abs());
             }
             for (j, &t) in g.support.iter().enumerate() {
-                assert_eq!(g.interpolate(&values, t), values[j], "n={n}: not exact at a support point");
+                assert_eq!(
+                    g.interpolate(&values, t),
+                    values[j],
+                    "n={n}: not exact at a support point"
+                );
             }
         }
         eprintln!("n={n:2}: interpolation worst error (|P_k| ≤ 1), degree ≤ n: {worst:.2e}");
@@ -302,7 +344,10 @@ fn lgr_derivative_at_matches_polynomial_derivatives_and_the_diff_matrix() {
             for i in 0..n {
                 let d: f64 = g.diff_row(i).iter().zip(&values).map(|(a, b)| a * b).sum();
                 let at = g.derivative_at(&values, g.points[i]);
-                assert!((d - at).abs() <= 1e-13 * size, "n={n}, i={i}: D row {d} vs derivative_at {at}");
+                assert!(
+                    (d - at).abs() <= 1e-13 * size,
+                    "n={n}, i={i}: D row {d} vs derivative_at {at}"
+                );
             }
         }
         eprintln!("n={n:2}: derivative_at worst relative error, degree ≤ n: {worst:.2e}");
@@ -313,7 +358,13 @@ fn lgr_derivative_at_matches_polynomial_derivatives_and_the_diff_matrix() {
 
 #[test]
 fn lgr_rejects_point_counts_outside_1_to_40() {
-    assert_eq!(LgrInterval::new(0), Err(LgrError::PointCountOutOfRange { n: 0 }));
-    assert_eq!(LgrInterval::new(41), Err(LgrError::PointCountOutOfRange { n: 41 }));
+    assert_eq!(
+        LgrInterval::new(0),
+        Err(LgrError::PointCountOutOfRange { n: 0 })
+    );
+    assert_eq!(
+        LgrInterval::new(41),
+        Err(LgrError::PointCountOutOfRange { n: 41 })
+    );
     assert!(LgrInterval::new(40).is_ok());
 }

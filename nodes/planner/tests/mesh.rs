@@ -14,7 +14,9 @@ const TF_PREV: f64 = 265.0;
 
 fn abs_bounds(mesh: &Mesh, t0: f64, tf: f64) -> Vec<f64> {
     let m = mesh.interval_count();
-    let mut v: Vec<f64> = (0..m).map(|k| t0 + mesh.interval_bounds(k).0 * (tf - t0)).collect();
+    let mut v: Vec<f64> = (0..m)
+        .map(|k| t0 + mesh.interval_bounds(k).0 * (tf - t0))
+        .collect();
     v.push(t0 + mesh.interval_bounds(m - 1).1 * (tf - t0));
     v
 }
@@ -22,7 +24,9 @@ fn abs_bounds(mesh: &Mesh, t0: f64, tf: f64) -> Vec<f64> {
 /// Old collocation points of interval `k` at or after `t` (the rule of step 3).
 fn old_points_not_before(mesh: &Mesh, k: usize, t: f64) -> usize {
     let times = mesh.node_times(T_PREV, TF_PREV);
-    (0..mesh.degrees()[k]).filter(|&j| times[mesh.offset(k) + j] >= t - 1e-9 * (TF_PREV - T_PREV)).count()
+    (0..mesh.degrees()[k])
+        .filter(|&j| times[mesh.offset(k) + j] >= t - 1e-9 * (TF_PREV - T_PREV))
+        .count()
 }
 
 /// Checks common to every shift: Σ I = 1, every new boundary is an old boundary (same
@@ -39,13 +43,21 @@ fn check_shift(old: &Mesh, shifted: &ShiftedMesh, t_k: f64) {
     // New boundary k + 1 is old boundary source_intervals[k] + 1 (the end of that interval).
     for k in 0..m_new {
         let old_end = old_b[shifted.source_intervals[k] + 1];
-        assert!((new_b[k + 1] - old_end).abs() <= 1e-12, "boundary {}: {} vs {old_end}", k + 1, new_b[k + 1]);
+        assert!(
+            (new_b[k + 1] - old_end).abs() <= 1e-12,
+            "boundary {}: {} vs {old_end}",
+            k + 1,
+            new_b[k + 1]
+        );
     }
     // Degrees after the first interval are copied.
     for k in 1..m_new {
         assert_eq!(new.degrees()[k], old.degrees()[shifted.source_intervals[k]]);
     }
-    assert_eq!(shifted.source_intervals.last(), Some(&(old.interval_count() - 1)));
+    assert_eq!(
+        shifted.source_intervals.last(),
+        Some(&(old.interval_count() - 1))
+    );
     // Old positions of the new nodes are the same absolute times.
     let new_times = new.node_times(t_k, TF_PREV);
     assert_eq!(shifted.old_positions.len(), new.node_count());
@@ -61,7 +73,10 @@ fn mesh_new_accepts_valid_fractions_and_reports_counts() {
     assert_eq!(m.degrees(), &[4, 6, 3, 8, 5]);
     assert_eq!(m.node_count(), 4 + 6 + 3 + 8 + 5 + 1);
     assert_eq!(m.collocation_count(), 26);
-    assert_eq!((0..=5).map(|k| m.offset(k)).collect::<Vec<_>>(), vec![0, 4, 10, 13, 21, 26]);
+    assert_eq!(
+        (0..=5).map(|k| m.offset(k)).collect::<Vec<_>>(),
+        vec![0, 4, 10, 13, 21, 26]
+    );
     assert_eq!(m.interval_bounds(0).0, 0.0);
     assert_eq!(m.interval_bounds(4).1, 1.0);
     for k in 0..4 {
@@ -77,28 +92,84 @@ fn mesh_uniform_has_equal_fractions() {
     assert_eq!(m.degrees(), &[7; 4]);
     assert_eq!(m.node_count(), 29);
     assert_eq!(Mesh::uniform(0, 5), Err(MeshError::Empty));
-    assert_eq!(Mesh::uniform(3, 0), Err(MeshError::DegreeOutOfRange { index: 0, degree: 0 }));
+    assert_eq!(
+        Mesh::uniform(3, 0),
+        Err(MeshError::DegreeOutOfRange {
+            index: 0,
+            degree: 0
+        })
+    );
 }
 
 #[test]
 fn mesh_new_rejects_each_invalid_input_with_its_typed_error() {
     assert_eq!(Mesh::new(vec![], vec![]), Err(MeshError::Empty));
-    assert_eq!(Mesh::new(vec![0.5, 0.5], vec![3]), Err(MeshError::LengthMismatch { fractions: 2, degrees: 1 }));
-    assert_eq!(Mesh::new(vec![], vec![3]), Err(MeshError::LengthMismatch { fractions: 0, degrees: 1 }));
-    assert_eq!(Mesh::new(vec![0.5, 0.0, 0.5], vec![3, 3, 3]), Err(MeshError::BadFraction { index: 1, value: 0.0 }));
-    assert_eq!(Mesh::new(vec![1.5, -0.5], vec![3, 3]), Err(MeshError::BadFraction { index: 1, value: -0.5 }));
+    assert_eq!(
+        Mesh::new(vec![0.5, 0.5], vec![3]),
+        Err(MeshError::LengthMismatch {
+            fractions: 2,
+            degrees: 1
+        })
+    );
+    assert_eq!(
+        Mesh::new(vec![], vec![3]),
+        Err(MeshError::LengthMismatch {
+            fractions: 0,
+            degrees: 1
+        })
+    );
+    assert_eq!(
+        Mesh::new(vec![0.5, 0.0, 0.5], vec![3, 3, 3]),
+        Err(MeshError::BadFraction {
+            index: 1,
+            value: 0.0
+        })
+    );
+    assert_eq!(
+        Mesh::new(vec![1.5, -0.5], vec![3, 3]),
+        Err(MeshError::BadFraction {
+            index: 1,
+            value: -0.5
+        })
+    );
     assert!(matches!(
         Mesh::new(vec![0.5, f64::NAN], vec![3, 3]),
         Err(MeshError::BadFraction { index: 1, value }) if value.is_nan()
     ));
-    assert!(matches!(Mesh::new(vec![f64::INFINITY, 0.5], vec![3, 3]), Err(MeshError::BadFraction { index: 0, .. })));
-    assert_eq!(Mesh::new(vec![0.5, 0.6], vec![3, 3]), Err(MeshError::FractionSum { sum: 1.1 }));
-    assert!(Mesh::new(vec![0.5, 0.5 + 5e-10], vec![3, 3]).is_ok(), "within 1e-9 is accepted");
-    assert!(matches!(Mesh::new(vec![0.5, 0.5 + 2e-9], vec![3, 3]), Err(MeshError::FractionSum { .. })));
-    assert_eq!(Mesh::new(vec![0.5, 0.5], vec![3, 41]), Err(MeshError::DegreeOutOfRange { index: 1, degree: 41 }));
-    assert_eq!(Mesh::new(vec![0.5, 0.5], vec![0, 3]), Err(MeshError::DegreeOutOfRange { index: 0, degree: 0 }));
+    assert!(matches!(
+        Mesh::new(vec![f64::INFINITY, 0.5], vec![3, 3]),
+        Err(MeshError::BadFraction { index: 0, .. })
+    ));
+    assert_eq!(
+        Mesh::new(vec![0.5, 0.6], vec![3, 3]),
+        Err(MeshError::FractionSum { sum: 1.1 })
+    );
+    assert!(
+        Mesh::new(vec![0.5, 0.5 + 5e-10], vec![3, 3]).is_ok(),
+        "within 1e-9 is accepted"
+    );
+    assert!(matches!(
+        Mesh::new(vec![0.5, 0.5 + 2e-9], vec![3, 3]),
+        Err(MeshError::FractionSum { .. })
+    ));
+    assert_eq!(
+        Mesh::new(vec![0.5, 0.5], vec![3, 41]),
+        Err(MeshError::DegreeOutOfRange {
+            index: 1,
+            degree: 41
+        })
+    );
+    assert_eq!(
+        Mesh::new(vec![0.5, 0.5], vec![0, 3]),
+        Err(MeshError::DegreeOutOfRange {
+            index: 0,
+            degree: 0
+        })
+    );
     // Messages name the offending index.
-    let msg = Mesh::new(vec![0.5, 0.5], vec![3, 41]).unwrap_err().to_string();
+    let msg = Mesh::new(vec![0.5, 0.5], vec![3, 41])
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("interval 1") && msg.contains("41"), "{msg}");
 }
 
@@ -115,7 +186,10 @@ fn mesh_node_positions_increase_strictly_and_agree_with_offsets() {
         // The first collocation point (τ = −1) is the interval's start ...
         assert_eq!(s[m.offset(k)], a);
         // ... its (N + 1)-th support point is the next interval's first node (or the last).
-        assert_eq!(s[m.offset(k) + m.degrees()[k]], if k + 1 < m.interval_count() { b } else { 1.0 });
+        assert_eq!(
+            s[m.offset(k) + m.degrees()[k]],
+            if k + 1 < m.interval_count() { b } else { 1.0 }
+        );
         for (j, &tau) in m.lgr(k).points.iter().enumerate() {
             let sj = s[m.offset(k) + j];
             assert!((sj - (a + 0.5 * (tau + 1.0) * (b - a))).abs() < 1e-15);
@@ -140,7 +214,10 @@ fn mesh_locate_maps_boundaries_to_the_interval_they_start() {
         let s = i as f64 / 1000.0;
         let (k, tau) = m.locate(s);
         let (a, b) = m.interval_bounds(k);
-        assert!((-1.0..=1.0).contains(&tau) && a <= s && s <= b, "s={s}: k={k}, τ={tau}");
+        assert!(
+            (-1.0..=1.0).contains(&tau) && a <= s && s <= b,
+            "s={s}: k={k}, τ={tau}"
+        );
     }
 }
 
@@ -152,7 +229,11 @@ fn piecewise_poly(m: &Mesh) -> impl Fn(f64) -> f64 + '_ {
             let (a, b) = m.interval_bounds(k);
             let n = m.degrees()[k] as i32;
             // p_k(s) = value(a) + (s − a) q_k(s), deg q_k = N_k − 1, coefficients varying with k.
-            let q = |x: f64| (0..n).map(|i| ((k + 1) as f64 * 0.37 + i as f64).sin() * x.powi(i)).sum::<f64>();
+            let q = |x: f64| {
+                (0..n)
+                    .map(|i| ((k + 1) as f64 * 0.37 + i as f64).sin() * x.powi(i))
+                    .sum::<f64>()
+            };
             let p = |x: f64| value + (x - a) * q(x - a) / (b - a);
             if s < b || k + 1 == m.interval_count() {
                 return p(s);
@@ -206,7 +287,11 @@ fn mesh_shift_inside_an_interior_interval_follows_7_8_and_step_3() {
     assert_eq!(sh.mesh.degrees(), &[kept, 8, 5]);
     // (9): I_k(1) = remainder over the new horizon, the others rescaled.
     let span = TF_PREV - t_k;
-    let expect = [(0.65 - 0.42) * 230.0 / span, 0.2 * 230.0 / span, 0.15 * 230.0 / span];
+    let expect = [
+        (0.65 - 0.42) * 230.0 / span,
+        0.2 * 230.0 / span,
+        0.15 * 230.0 / span,
+    ];
     for (a, b) in sh.mesh.fractions().iter().zip(expect) {
         assert!((a - b).abs() < 1e-14, "{a} vs {b}");
     }
@@ -259,7 +344,10 @@ fn mesh_shift_on_an_interval_boundary_drops_the_intervals_before_it() {
         // old intervals k.. unchanged.
         assert_eq!(sh.mesh.degrees(), &old.degrees()[k..], "boundary {k}");
         assert_eq!(sh.mesh.interval_count(), old.interval_count() - k);
-        assert_eq!(sh.source_intervals, (k..old.interval_count()).collect::<Vec<_>>());
+        assert_eq!(
+            sh.source_intervals,
+            (k..old.interval_count()).collect::<Vec<_>>()
+        );
     }
 }
 
@@ -305,17 +393,44 @@ fn mesh_shift_merges_a_sliver_or_pointless_remainder_into_the_next_interval() {
 #[test]
 fn mesh_shift_rejects_times_outside_the_previous_horizon_and_non_finite_inputs() {
     let m = sample_mesh();
-    assert!(matches!(m.shift(T_PREV, TF_PREV, T_PREV - 1e-9), Err(MeshError::ShiftOutsideHorizon { .. })));
-    assert!(matches!(m.shift(T_PREV, TF_PREV, TF_PREV), Err(MeshError::ShiftOutsideHorizon { .. })));
-    assert!(matches!(m.shift(T_PREV, TF_PREV, TF_PREV + 3.0), Err(MeshError::ShiftOutsideHorizon { .. })));
-    assert!(matches!(m.shift(T_PREV, T_PREV, T_PREV), Err(MeshError::EmptyHorizon { .. })));
-    assert!(matches!(m.shift(TF_PREV, T_PREV, 100.0), Err(MeshError::EmptyHorizon { .. })));
-    assert!(matches!(m.shift(f64::NAN, TF_PREV, 100.0), Err(MeshError::NonFiniteTime { name: "t_prev_start", .. })));
+    assert!(matches!(
+        m.shift(T_PREV, TF_PREV, T_PREV - 1e-9),
+        Err(MeshError::ShiftOutsideHorizon { .. })
+    ));
+    assert!(matches!(
+        m.shift(T_PREV, TF_PREV, TF_PREV),
+        Err(MeshError::ShiftOutsideHorizon { .. })
+    ));
+    assert!(matches!(
+        m.shift(T_PREV, TF_PREV, TF_PREV + 3.0),
+        Err(MeshError::ShiftOutsideHorizon { .. })
+    ));
+    assert!(matches!(
+        m.shift(T_PREV, T_PREV, T_PREV),
+        Err(MeshError::EmptyHorizon { .. })
+    ));
+    assert!(matches!(
+        m.shift(TF_PREV, T_PREV, 100.0),
+        Err(MeshError::EmptyHorizon { .. })
+    ));
+    assert!(matches!(
+        m.shift(f64::NAN, TF_PREV, 100.0),
+        Err(MeshError::NonFiniteTime {
+            name: "t_prev_start",
+            ..
+        })
+    ));
     assert!(matches!(
         m.shift(T_PREV, f64::INFINITY, 100.0),
-        Err(MeshError::NonFiniteTime { name: "t_prev_final", .. })
+        Err(MeshError::NonFiniteTime {
+            name: "t_prev_final",
+            ..
+        })
     ));
-    assert!(matches!(m.shift(T_PREV, TF_PREV, f64::NAN), Err(MeshError::NonFiniteTime { name: "t_k", .. })));
+    assert!(matches!(
+        m.shift(T_PREV, TF_PREV, f64::NAN),
+        Err(MeshError::NonFiniteTime { name: "t_k", .. })
+    ));
 }
 
 #[test]

@@ -71,7 +71,9 @@ impl PlantConfig {
             ("bias.isp", self.bias.isp),
         ] {
             if !(v.is_finite() && v > -1.0) {
-                return Err(format!("plant.{name} must be a finite relative bias above -1, found {v}"));
+                return Err(format!(
+                    "plant.{name} must be a finite relative bias above -1, found {v}"
+                ));
             }
         }
         for (name, v) in [
@@ -82,7 +84,9 @@ impl PlantConfig {
             ("noise.overload_g", self.noise.overload_g),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("plant.{name} must be a standard deviation >= 0, found {v}"));
+                return Err(format!(
+                    "plant.{name} must be a standard deviation >= 0, found {v}"
+                ));
             }
         }
         if !self.initial_throttle.is_finite() || !self.initial_alpha_deg.is_finite() {

@@ -5,11 +5,23 @@ use ascent_model::dynamics::{derivatives, Control, State};
 use ascent_model::{ModelParams, Vehicle};
 
 fn axpy(x: &State<f64>, k: &State<f64>, h: f64) -> State<f64> {
-    State { h: x.h + h * k.h, s: x.s + h * k.s, v: x.v + h * k.v, theta: x.theta + h * k.theta, m: x.m + h * k.m }
+    State {
+        h: x.h + h * k.h,
+        s: x.s + h * k.s,
+        v: x.v + h * k.v,
+        theta: x.theta + h * k.theta,
+        m: x.m + h * k.m,
+    }
 }
 
 /// One RK4 step of length `dt` from `x` with the command `u` held.
-pub fn rk4_step(veh: &Vehicle, p: &ModelParams, x: &State<f64>, u: &Control<f64>, dt: f64) -> State<f64> {
+pub fn rk4_step(
+    veh: &Vehicle,
+    p: &ModelParams,
+    x: &State<f64>,
+    u: &Control<f64>,
+    dt: f64,
+) -> State<f64> {
     let k1 = derivatives(veh, p, x, u);
     let k2 = derivatives(veh, p, &axpy(x, &k1, 0.5 * dt), u);
     let k3 = derivatives(veh, p, &axpy(x, &k2, 0.5 * dt), u);

@@ -8,9 +8,9 @@
 
 pub mod config;
 pub mod integrator;
-pub mod sim;
 #[cfg(feature = "node")]
 pub mod node;
+pub mod sim;
 #[cfg(feature = "node")]
 pub mod wire;
 

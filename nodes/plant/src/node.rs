@@ -17,7 +17,9 @@ use anyhow::{bail, Context};
 use ascent_model::Vehicle;
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
-use ascent_msgs::{Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl};
+use ascent_msgs::{
+    Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl,
+};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -45,9 +47,12 @@ pub struct PlantArgs {
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<PlantConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let cfg: PlantConfig = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    cfg.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let cfg: PlantConfig =
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    cfg.validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(cfg)
 }
 
@@ -84,11 +89,20 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     loop {
         let left = start_deadline.saturating_duration_since(Instant::now());
         if left.is_zero() {
-            bail!("plant: no Start on session/control within {} s", args.start_timeout_s);
+            bail!(
+                "plant: no Start on session/control within {} s",
+                args.start_timeout_s
+            );
         }
         match control.recv_timeout(left)? {
-            Some(SessionControl { action: SessionAction::Start, .. }) => break,
-            Some(SessionControl { action: SessionAction::Stop { reason }, .. }) => {
+            Some(SessionControl {
+                action: SessionAction::Start,
+                ..
+            }) => break,
+            Some(SessionControl {
+                action: SessionAction::Stop { reason },
+                ..
+            }) => {
                 tracing::info!(%reason, "stopped before start");
                 return Ok(());
             }
@@ -117,7 +131,11 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         }
         let deadline = Instant::now() + step_timeout;
         let cmd = loop {
-            if let Some(SessionControl { action: SessionAction::Stop { reason }, .. }) = control.try_recv()? {
+            if let Some(SessionControl {
+                action: SessionAction::Stop { reason },
+                ..
+            }) = control.try_recv()?
+            {
                 break 'flight format!("stopped by the launcher: {reason}");
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -132,7 +150,11 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                 Some(c) if c.step == k => break c,
                 Some(c) if c.step < k => stale += 1,
                 Some(c) => {
-                    tracing::warn!(step = c.step, expected = k, "command from the future ignored");
+                    tracing::warn!(
+                        step = c.step,
+                        expected = k,
+                        "command from the future ignored"
+                    );
                     stale += 1;
                 }
                 None => {}
@@ -171,8 +193,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     // 4. Stay until the launcher has what it needs (bounded).
     let linger = Instant::now() + Duration::from_secs(5);
     while Instant::now() < linger {
-        if let Some(SessionControl { action: SessionAction::Stop { .. }, .. }) =
-            control.recv_timeout(linger.saturating_duration_since(Instant::now()))?
+        if let Some(SessionControl {
+            action: SessionAction::Stop { .. },
+            ..
+        }) = control.recv_timeout(linger.saturating_duration_since(Instant::now()))?
         {
             break;
         }

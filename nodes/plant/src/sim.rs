@@ -69,17 +69,30 @@ impl Plant {
     /// A plant at the mission's initial state (Table 1) with the vehicle's take-off mass.
     pub fn new(vehicle: Arc<Vehicle>, cfg: PlantConfig) -> Result<Self, PlantError> {
         let m = &vehicle.mission;
-        let x0 = State { h: m.h0_m, s: m.s0_m, v: m.v0_mps, theta: m.theta0_rad, m: vehicle.m0 };
+        let x0 = State {
+            h: m.h0_m,
+            s: m.s0_m,
+            v: m.v0_mps,
+            theta: m.theta0_rad,
+            m: vehicle.m0,
+        };
         Self::with_state(vehicle, cfg, x0)
     }
 
     /// A plant from a given initial state.
-    pub fn with_state(vehicle: Arc<Vehicle>, cfg: PlantConfig, x0: State<f64>) -> Result<Self, PlantError> {
+    pub fn with_state(
+        vehicle: Arc<Vehicle>,
+        cfg: PlantConfig,
+        x0: State<f64>,
+    ) -> Result<Self, PlantError> {
         cfg.validate().map_err(PlantError::Config)?;
         if !x0.to_array().iter().all(|v| v.is_finite()) || x0.v <= 0.0 || x0.m <= 0.0 {
             return Err(PlantError::InitialState(x0));
         }
-        let command = Control { throttle: cfg.initial_throttle, alpha: cfg.initial_alpha_deg.to_radians() };
+        let command = Control {
+            throttle: cfg.initial_throttle,
+            alpha: cfg.initial_alpha_deg.to_radians(),
+        };
         Ok(Plant {
             params: ModelParams::truth(cfg.bias),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
@@ -150,7 +163,14 @@ impl Plant {
     pub fn truth(&self) -> TruthFrame {
         let x = self.state;
         let f = forces(&self.vehicle, &self.params, x.h, x.v, &self.command);
-        TruthFrame { step: self.step, t_s: self.time_s(), state: x, command: self.command, mach: f.mach, dynamic_pressure_pa: f.q }
+        TruthFrame {
+            step: self.step,
+            t_s: self.time_s(),
+            state: x,
+            command: self.command,
+            mach: f.mach,
+            dynamic_pressure_pa: f.q,
+        }
     }
 
     /// Set the command held over the next step: clamped to the Table 2 values (the
@@ -164,7 +184,11 @@ impl Plant {
             throttle: throttle.clamp(l.throttle_min, l.throttle_max),
             alpha: alpha_rad.clamp(l.alpha_min_rad, l.alpha_max_rad),
         };
-        let outcome = if c.throttle != throttle || c.alpha != alpha_rad { CommandOutcome::Clamped } else { CommandOutcome::Applied };
+        let outcome = if c.throttle != throttle || c.alpha != alpha_rad {
+            CommandOutcome::Clamped
+        } else {
+            CommandOutcome::Applied
+        };
         self.command = c;
         outcome
     }
@@ -177,7 +201,13 @@ impl Plant {
             x = rk4_step(&self.vehicle, &self.params, &x, &self.command, dt);
         }
         let t_next = (self.step + 1) as f64 * self.cfg.step_s;
-        let fail = |reason: String| Err(PlantError::OutOfEnvelope { step: self.step + 1, t_s: t_next, reason });
+        let fail = |reason: String| {
+            Err(PlantError::OutOfEnvelope {
+                step: self.step + 1,
+                t_s: t_next,
+                reason,
+            })
+        };
         if !x.to_array().iter().all(|v| v.is_finite()) {
             return fail(format!("state is not finite: {x:?}"));
         }
@@ -192,7 +222,10 @@ impl Plant {
         }
         let (_, h_max) = self.vehicle.atmosphere.range_m();
         if x.h > h_max {
-            return fail(format!("altitude {:.0} m above the atmosphere table ({h_max:.0} m)", x.h));
+            return fail(format!(
+                "altitude {:.0} m above the atmosphere table ({h_max:.0} m)",
+                x.h
+            ));
         }
         self.state = x;
         self.step += 1;

@@ -10,17 +10,26 @@ use std::sync::Arc;
 /// throttle (φ = 2, α = 4°), then φ = 0.8, α = 3°: a subsonic flight that stays in the
 /// envelope for 600 s (it ends near 7.5 km at Mach 0.9, having climbed through a 35° peak).
 fn scripted(t: f64) -> (f64, f64) {
-    if t < 3.0 { (2.0, 4f64.to_radians()) } else { (0.8, 3f64.to_radians()) }
+    if t < 3.0 {
+        (2.0, 4f64.to_radians())
+    } else {
+        (0.8, 3f64.to_radians())
+    }
 }
 
 fn fly(substeps: u32, duration_s: f64) -> Plant {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let cfg = PlantConfig { duration_s, substeps, ..Default::default() };
+    let cfg = PlantConfig {
+        duration_s,
+        substeps,
+        ..Default::default()
+    };
     let mut p = Plant::new(veh, cfg).unwrap();
     while !p.finished() {
         let (phi, alpha) = scripted(p.time_s());
         p.apply(phi, alpha);
-        p.advance().expect("the scripted flight stays in the envelope");
+        p.advance()
+            .expect("the scripted flight stays in the envelope");
     }
     p
 }
@@ -31,10 +40,19 @@ fn rk4_600s_open_loop_flight_agrees_with_a_ten_times_finer_step() {
     let fine = fly(10, 600.0).state().to_array();
     let names = ["h", "s", "v", "theta", "m"];
     // Scales: the state's own size (θ crosses zero, so an angle of 1 rad is its scale).
-    let scales = [coarse[0].abs(), coarse[1].abs(), coarse[2].abs(), 1.0, coarse[4].abs()];
+    let scales = [
+        coarse[0].abs(),
+        coarse[1].abs(),
+        coarse[2].abs(),
+        1.0,
+        coarse[4].abs(),
+    ];
     for i in 0..5 {
         let rel = (coarse[i] - fine[i]).abs() / scales[i];
-        println!("{:>5}: dt=0.01 s {:>16.6}  dt=0.001 s {:>16.6}  rel diff {rel:.2e}", names[i], coarse[i], fine[i]);
+        println!(
+            "{:>5}: dt=0.01 s {:>16.6}  dt=0.001 s {:>16.6}  rel diff {rel:.2e}",
+            names[i], coarse[i], fine[i]
+        );
         assert!(rel < 1e-6, "{}: relative difference {rel:e}", names[i]);
     }
 }
@@ -42,16 +60,30 @@ fn rk4_600s_open_loop_flight_agrees_with_a_ten_times_finer_step() {
 #[test]
 fn sensors_are_the_true_state_and_the_overloads_of_eq10() {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let cfg = PlantConfig { bias: Bias::TABLE3, initial_throttle: 2.0, initial_alpha_deg: 5.0, ..Default::default() };
+    let cfg = PlantConfig {
+        bias: Bias::TABLE3,
+        initial_throttle: 2.0,
+        initial_alpha_deg: 5.0,
+        ..Default::default()
+    };
     let mut p = Plant::new(veh.clone(), cfg).unwrap();
     for _ in 0..300 {
         p.advance().unwrap();
     }
     let x = p.state();
     let s = p.sensors();
-    assert_eq!((s.altitude_m, s.velocity_mps, s.mass_kg, s.range_m), (x.h, x.v, x.m, x.s));
+    assert_eq!(
+        (s.altitude_m, s.velocity_mps, s.mass_kg, s.range_m),
+        (x.h, x.v, x.m, x.s)
+    );
     // The overloads use the *true* (biased) forces.
-    let f = forces(&veh, &ModelParams::truth(Bias::TABLE3), x.h, x.v, &p.command());
+    let f = forces(
+        &veh,
+        &ModelParams::truth(Bias::TABLE3),
+        x.h,
+        x.v,
+        &p.command(),
+    );
     let (nx, ny) = overloads(&veh, &f, x.m, p.command().alpha);
     assert_eq!((s.overload_x, s.overload_y), (nx, ny));
     assert!(nx > 1.0, "full throttle gives a large axial overload: {nx}");
@@ -60,9 +92,20 @@ fn sensors_are_the_true_state_and_the_overloads_of_eq10() {
 #[test]
 fn sensor_noise_is_reproducible_by_seed_and_has_the_configured_spread() {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let noise = SensorNoise { altitude_m: 1.0, velocity_mps: 0.1, overload_g: 1e-3, ..Default::default() };
+    let noise = SensorNoise {
+        altitude_m: 1.0,
+        velocity_mps: 0.1,
+        overload_g: 1e-3,
+        ..Default::default()
+    };
     let run = |seed: u64| {
-        let cfg = PlantConfig { noise, seed, initial_throttle: 2.0, initial_alpha_deg: 4.0, ..Default::default() };
+        let cfg = PlantConfig {
+            noise,
+            seed,
+            initial_throttle: 2.0,
+            initial_alpha_deg: 4.0,
+            ..Default::default()
+        };
         let mut p = Plant::new(veh.clone(), cfg).unwrap();
         (0..2000)
             .map(|_| {
@@ -93,7 +136,10 @@ fn commands_are_clamped_to_table2_and_non_finite_ones_are_refused() {
     assert_eq!(p.command().alpha, veh.limits.alpha_max_rad);
     let held = p.command();
     assert_eq!(p.apply(f64::NAN, 0.0), CommandOutcome::RejectedNonFinite);
-    assert_eq!(p.apply(1.0, f64::INFINITY), CommandOutcome::RejectedNonFinite);
+    assert_eq!(
+        p.apply(1.0, f64::INFINITY),
+        CommandOutcome::RejectedNonFinite
+    );
     assert_eq!(p.command(), held, "the last valid command is held");
 }
 
@@ -115,8 +161,21 @@ fn leaving_the_envelope_ends_the_flight_with_a_reason() {
         other => panic!("unexpected {other:?}"),
     }
     // Bad settings are refused by name.
-    let bad = PlantConfig { step_s: -0.01, ..Default::default() };
-    assert!(matches!(Plant::new(veh.clone(), bad), Err(PlantError::Config(m)) if m.contains("step_s")));
-    let bad = PlantConfig { noise: SensorNoise { velocity_mps: f64::NAN, ..Default::default() }, ..Default::default() };
-    assert!(matches!(Plant::new(veh, bad), Err(PlantError::Config(m)) if m.contains("noise.velocity_mps")));
+    let bad = PlantConfig {
+        step_s: -0.01,
+        ..Default::default()
+    };
+    assert!(
+        matches!(Plant::new(veh.clone(), bad), Err(PlantError::Config(m)) if m.contains("step_s"))
+    );
+    let bad = PlantConfig {
+        noise: SensorNoise {
+            velocity_mps: f64::NAN,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    assert!(
+        matches!(Plant::new(veh, bad), Err(PlantError::Config(m)) if m.contains("noise.velocity_mps"))
+    );
 }

@@ -1,0 +1,228 @@
+//! The transcribed problem (6): exact derivatives, bad inputs, and the cold solve of the
+//! nominal case against the numbers the prototypes found (≈ 112.0 t, t_f ≈ 126 s).
+
+use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::guess::ColdGuess;
+use ascent_planner::mesh::{Mesh, MeshError};
+use ascent_planner::problem::{Ocp, PlanningMargins, ProblemError};
+use ascent_planner::solution::{interval_errors, open_loop_drift, Trajectory};
+use ascent_planner::sqp::{solve, SolveStatus, SqpSettings};
+use ascent_planner::transcription::Transcription;
+use std::sync::Arc;
+
+/// A mid-flight problem: every node of the default guess lies inside the tables' range
+/// (at h = 0 the atmosphere is clamped, where one-sided and central differences differ).
+fn nominal() -> Transcription {
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let mut ocp =
+        Ocp::from_mission(veh, ScaleFactors::NOMINAL, &PlanningMargins::default()).unwrap();
+    ocp.initial.h_m = 2_000.0;
+    ocp.initial.v_mps = 400.0;
+    ocp.initial.theta_rad = 0.2;
+    Transcription::new(ocp, Mesh::uniform(8, 5).unwrap())
+}
+
+/// A guess with the throttle inside the Isp table (φ = 2 is its edge, where it is clamped).
+fn interior_guess(tr: &Transcription) -> Vec<f64> {
+    ColdGuess {
+        throttle: 1.5,
+        ..Default::default()
+    }
+    .vector(tr)
+}
+
+/// A deterministic pseudo-random sequence in [-1, 1] (no extra dependency).
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+fn dense_column(m: &ascent_planner::sparse::PatternMatrix, c: usize) -> Vec<f64> {
+    let mut col = vec![0.0; m.rows];
+    for k in m.csc.colptr[c]..m.csc.colptr[c + 1] {
+        col[m.csc.rowval[k]] = m.csc.nzval[k];
+    }
+    col
+}
+
+#[test]
+fn constraint_jacobian_equals_central_differences() {
+    let mut tr = nominal();
+    let w = interior_guess(&tr);
+    tr.jacobians(&w);
+    let mut worst: f64 = 0.0;
+    for c in 0..tr.n_var {
+        let step = 1e-6 * (1.0 + w[c].abs());
+        let mut wp = w.clone();
+        wp[c] += step;
+        let mut wm = w.clone();
+        wm[c] -= step;
+        let (ep, em) = (tr.evaluate(&wp), tr.evaluate(&wm));
+        let col = dense_column(&tr.jac_eq, c);
+        for r in 0..tr.n_eq {
+            let fd = (ep.c_eq[r] - em.c_eq[r]) / (2.0 * step);
+            let err = (col[r] - fd).abs() / (1.0 + fd.abs());
+            worst = worst.max(err);
+            assert!(
+                err < 1e-6,
+                "dc_eq[{r}]/dw[{c}]: exact {} vs FD {fd}",
+                col[r]
+            );
+        }
+        let coli = dense_column(&tr.jac_ineq, c);
+        for r in 0..tr.n_ineq {
+            let fd = (ep.c_ineq[r] - em.c_ineq[r]) / (2.0 * step);
+            assert!(
+                (coli[r] - fd).abs() / (1.0 + fd.abs()) < 1e-6,
+                "dc_in[{r}]/dw[{c}]: {} vs {fd}",
+                coli[r]
+            );
+        }
+    }
+    println!(
+        "equality Jacobian: worst relative error {worst:.2e} over {} columns",
+        tr.n_var
+    );
+}
+
+#[test]
+fn lagrangian_hessian_equals_differences_of_the_lagrangian_gradient() {
+    let mut tr = nominal();
+    let w = interior_guess(&tr);
+    let mut seed = 3;
+    let lambda: Vec<f64> = (0..tr.n_eq).map(|_| lcg(&mut seed)).collect();
+    let mu: Vec<f64> = (0..tr.n_ineq).map(|_| lcg(&mut seed).abs()).collect();
+    let grad_l = |tr: &mut Transcription, w: &[f64]| {
+        tr.jacobians(w);
+        let mut g = tr.objective_gradient();
+        tr.jac_eq.mul_t_add(&lambda, &mut g);
+        tr.jac_ineq.mul_t_add(&mu, &mut g);
+        g
+    };
+    tr.exact_hessian(&w, &lambda, &mu);
+    let h = tr.hess.clone();
+    for trial in 0..5 {
+        let dir: Vec<f64> = (0..tr.n_var).map(|_| lcg(&mut seed)).collect();
+        let eps = 1e-6;
+        let wp: Vec<f64> = w.iter().zip(&dir).map(|(a, b)| a + eps * b).collect();
+        let wm: Vec<f64> = w.iter().zip(&dir).map(|(a, b)| a - eps * b).collect();
+        let (gp, gm) = (grad_l(&mut tr, &wp), grad_l(&mut tr, &wm));
+        // H d from the upper triangle.
+        let mut hd = vec![0.0; tr.n_var];
+        for c in 0..h.cols {
+            for k in h.csc.colptr[c]..h.csc.colptr[c + 1] {
+                let r = h.csc.rowval[k];
+                hd[r] += h.csc.nzval[k] * dir[c];
+                if r != c {
+                    hd[c] += h.csc.nzval[k] * dir[r];
+                }
+            }
+        }
+        let scale = hd.iter().fold(1e-3f64, |m, v| m.max(v.abs()));
+        for i in 0..tr.n_var {
+            let fd = (gp[i] - gm[i]) / (2.0 * eps);
+            assert!(
+                (hd[i] - fd).abs() <= 1e-5 * scale,
+                "trial {trial}, component {i}: H d = {} vs FD {fd}",
+                hd[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_problems_give_typed_errors() {
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let ocp = Ocp::from_mission(
+        veh.clone(),
+        ScaleFactors::NOMINAL,
+        &PlanningMargins::default(),
+    )
+    .unwrap();
+    let mut bad = ocp.clone();
+    bad.initial.v_mps = f64::NAN;
+    assert!(matches!(
+        bad.validate(),
+        Err(ProblemError::NonFinite {
+            what: "initial velocity",
+            ..
+        })
+    ));
+    let mut bad = ocp.clone();
+    bad.initial.h_m = 150_000.0;
+    assert!(matches!(
+        bad.validate(),
+        Err(ProblemError::OutOfEnvelope { .. })
+    ));
+    let mut bad = ocp.clone();
+    bad.factors.thrust = -1.0;
+    assert!(matches!(
+        bad.validate(),
+        Err(ProblemError::BadFactor { what: "K_T", .. })
+    ));
+    let mut bad = ocp.clone();
+    bad.terminal.h_m = 2_000.0; // Mach 8 at 2 km: q far above q_max
+    assert!(
+        matches!(bad.validate(), Err(ProblemError::Infeasible(_))),
+        "{:?}",
+        bad.validate()
+    );
+    assert!(matches!(
+        Mesh::new(vec![0.5, 0.4], vec![5, 5]),
+        Err(MeshError::FractionSum { .. })
+    ));
+}
+
+#[test]
+fn cold_solve_of_the_nominal_case_reaches_the_known_optimum() {
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let ocp = Ocp::from_mission(veh, ScaleFactors::NOMINAL, &PlanningMargins::default()).unwrap();
+    let mut tr = Transcription::new(ocp, Mesh::uniform(16, 6).unwrap());
+    let w0 = ColdGuess::default().vector(&tr);
+    let r = solve(&mut tr, &w0, None, &SqpSettings::default());
+    let traj = Trajectory::from_vector(&tr, &r.w);
+    println!("{:?}", r.stats);
+    assert_eq!(
+        r.stats.status,
+        SolveStatus::Converged,
+        "{}",
+        r.stats.message
+    );
+    assert!(r.stats.max_violation <= 1e-6);
+    let (mf, tf) = (traj.final_mass_kg(), traj.final_time_s());
+    println!("final mass {mf:.1} kg, t_f {tf:.2} s");
+    // The prototypes' optimum: 112.0 t at t_f ≈ 126 s (an independent interior-point solver).
+    assert!((mf - 112_000.0).abs() < 112.0, "final mass {mf}");
+    assert!((tf - 126.0).abs() < 3.0, "final time {tf}");
+    // Path constraints and bounds hold at every node.
+    assert!(traj
+        .throttle
+        .iter()
+        .all(|&p| (0.0..=2.0 + 1e-9).contains(&p)));
+    assert!(traj
+        .alpha_rad
+        .iter()
+        .all(|&a| (-3.0001f64.to_radians()..=21.0001f64.to_radians()).contains(&a)));
+    // Independent check: re-integrate each interval with its own control polynomial.
+    let errors = interval_errors(&tr, &traj, 40);
+    let worst = errors.iter().cloned().fold(0.0, f64::max);
+    println!(
+        "interval re-integration errors: {:?}",
+        errors
+            .iter()
+            .map(|e| format!("{e:.1e}"))
+            .collect::<Vec<_>>()
+    );
+    println!("worst interval error {worst:.2e} (16 x 6 mesh, not refined)");
+    let drift = open_loop_drift(&tr, &traj, 40);
+    println!(
+        "open-loop drift at t_f: h {:.0} m, s {:.0} m, v {:.1} m/s, theta {:.2} deg, m {:.1} kg",
+        drift[0],
+        drift[1],
+        drift[2],
+        drift[3].to_degrees(),
+        drift[4]
+    );
+}
