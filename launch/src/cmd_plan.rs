@@ -4,7 +4,6 @@
 use crate::launchfile::Launch;
 use anyhow::Context;
 use ascent_model::ScaleFactors;
-use ascent_planner::guess::ColdGuess;
 use ascent_planner::mesh::Mesh;
 use ascent_planner::problem::Ocp;
 use ascent_planner::solution::{interval_errors, open_loop_drift, Trajectory};

@@ -24,6 +24,8 @@ enum Command {
     },
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
+    /// Benchmarks (`ascent bench plan`): medians and percentiles on this machine.
+    Bench(ascent_launch::cmd_bench::BenchArgs),
     /// Solve the optimal ascent offline and write it as JSON.
     Plan(ascent_launch::cmd_plan::PlanArgs),
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
@@ -80,6 +82,7 @@ fn main() -> std::process::ExitCode {
                 )
             })
             .map_err(anyhow::Error::from),
+        Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),

@@ -14,3 +14,4 @@ pub mod solution;
 pub mod sparse;
 pub mod sqp;
 pub mod transcription;
+pub mod horizon;

@@ -137,6 +137,9 @@ pub struct SqpResult {
     pub w: Vec<f64>,
     pub lambda: Vec<f64>,
     pub mu: Vec<f64>,
+    /// Bound multipliers (lower, upper) of the last QP.
+    pub nu_lo: Vec<f64>,
+    pub nu_hi: Vec<f64>,
     pub stats: SolveStats,
 }
 
@@ -204,17 +207,15 @@ pub fn solve(
     if !finite(&ev) {
         stats.status = SolveStatus::Diverged;
         stats.message = "the initial guess gives non-finite constraint values".into();
-        return SqpResult {
-            w,
-            lambda: mult.lambda,
-            mu: mult.mu,
-            stats,
-        };
+        return SqpResult { w, lambda: mult.lambda, mu: mult.mu, nu_lo: vec![0.0; n], nu_hi: vec![0.0; n], stats };
     }
     let mut qp: Option<QpWorkspace> = None;
     let mut rho = settings.penalty;
     let mut radius = settings.trust_radius;
     let mut need_derivatives = true;
+    // σ of the augmented Hessian in force: the QP's equality multipliers are then those of
+    // the augmented Lagrangian, and λ + σ J d are the Lagrangian's own.
+    let mut sigma = 0.0;
     let mut d_lin_eq = vec![0.0; tr.n_eq];
     let mut d_lin_in = vec![0.0; tr.n_ineq];
     let mut hd = vec![0.0; n];
@@ -269,6 +270,7 @@ pub fn solve(
             if info.fallback {
                 stats.hessian_fallbacks += 1;
             }
+            sigma = info.sigma;
             if trace() {
                 eprintln!(
                     "sqp hessian: sigma {:.1e} fallback {} modified blocks {}",
@@ -296,7 +298,7 @@ pub fn solve(
         let sol = ws.solve();
         times.qp_s += t.elapsed().as_secs_f64();
         stats.qp_solves += 1;
-        let sol = match sol {
+        let mut sol = match sol {
             Ok(s) => s,
             Err(e) => {
                 radius *= 0.25;
@@ -309,6 +311,16 @@ pub fn solve(
                 continue;
             }
         };
+        // Box-row multipliers count as bound multipliers only where the box side is the
+        // variable's own bound; where it is the trust region they say nothing about KKT.
+        for i in 0..n {
+            if lb[i] - w[i] < -radius {
+                sol.nu_lo[i] = 0.0;
+            }
+            if ub[i] - w[i] > radius {
+                sol.nu_hi[i] = 0.0;
+            }
+        }
         let d = &sol.d;
         let d_norm = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         // Predicted decrease of the merit function by the QP model.
@@ -316,6 +328,11 @@ pub fn solve(
         tr.jac_eq.mul_add(d, &mut d_lin_eq);
         d_lin_in.copy_from_slice(&ev.c_ineq);
         tr.jac_ineq.mul_add(d, &mut d_lin_in);
+        if sigma > 0.0 {
+            for r in 0..tr.n_eq {
+                sol.lambda[r] += sigma * (d_lin_eq[r] - ev.c_eq[r]);
+            }
+        }
         hd.iter_mut().for_each(|v| *v = 0.0);
         sym_upper_mul_add(&tr.hess, d, &mut hd);
         let gd: f64 = g.iter().zip(d).map(|(a, b)| a * b).sum();
@@ -335,7 +352,7 @@ pub fn solve(
         }
         let pred = -(gd + 0.5 * dhd) + rho * (viol0 - viol_lin);
         let merit0 = ev.objective + rho * viol0;
-        if pred <= 1e-16 * merit0.abs().max(1.0) {
+        if pred <= 1e-16 * merit0.abs().max(1.0) && d_norm < 0.5 * radius {
             // No decrease is predicted: stationary for the merit function at this radius.
             if max_violation(&ev) <= settings.feasibility_tol {
                 mult = Multipliers {
@@ -373,6 +390,7 @@ pub fn solve(
             }
             break;
         }
+        let pred = if pred > 0.0 { pred } else { f64::MIN_POSITIVE };
         let trial = step_to(&w, d, &lb, &ub);
         let te = Instant::now();
         let ev_trial = tr.evaluate(&trial);
@@ -471,12 +489,8 @@ pub fn solve(
     if stats.status == SolveStatus::IterationLimit && stats.message.is_empty() {
         stats.message = format!("{} iterations", stats.iterations);
     }
-    SqpResult {
-        w,
-        lambda: mult.lambda,
-        mu: mult.mu,
-        stats,
-    }
+    let (nu_lo, nu_hi) = if mult.nu_lo.len() == n { (mult.nu_lo, mult.nu_hi) } else { (vec![0.0; n], vec![0.0; n]) };
+    SqpResult { w, lambda: mult.lambda, mu: mult.mu, nu_lo, nu_hi, stats }
 }
 
 /// A variable this close to a bound (relative) counts as on it: the interior-point QP

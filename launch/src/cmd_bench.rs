@@ -1,0 +1,150 @@
+//! `ascent bench plan`: the planner's speed and reliability — the cold (off-board) solve,
+//! then warm regenerations from mid-flight states perturbed from the nominal solution,
+//! printed as medians and percentiles. A benchmark, not a test: figures depend on the
+//! machine, which is named in the output.
+
+use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
+use ascent_planner::problem::InitialState;
+use ascent_planner::sqp::SolveStatus;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// What to benchmark.
+    #[arg(value_parser = ["plan"])]
+    pub what: String,
+    /// Number of warm regenerations per sweep.
+    #[arg(long, default_value_t = 50)]
+    pub cases: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Spread of the perturbations of one sweep.
+struct Sweep {
+    name: &'static str,
+    altitude_m: f64,
+    velocity_frac: f64,
+    path_angle_deg: f64,
+    factor_lo: f64,
+    factor_hi: f64,
+    /// How far along the current reference the state is taken [s] (a regeneration a few
+    /// seconds after the previous one).
+    advance_s: (f64, f64),
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[k]
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{cpu}, {} logical cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0))
+}
+
+pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+    println!("machine: {}", machine());
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let settings = PlannerSettings::default();
+    let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
+    let t = std::time::Instant::now();
+    let plan = planner.cold_start(ScaleFactors::NOMINAL)?.clone();
+    println!(
+        "cold solve: {:.0} ms, {} iterations, {} QPs, final mass {:.1} kg, t_f {:.2} s",
+        t.elapsed().as_secs_f64() * 1e3,
+        plan.stats.iterations,
+        plan.stats.qp_solves,
+        plan.trajectory.final_mass_kg(),
+        plan.tf_s()
+    );
+    let sweeps = [
+        Sweep { name: "in flight (tracker-size errors: 50 m, 1 %, 0.2 deg, factors 0.95-1.05)", altitude_m: 50.0, velocity_frac: 0.01, path_angle_deg: 0.2, factor_lo: 0.95, factor_hi: 1.05, advance_s: (3.0, 7.0) },
+        Sweep { name: "hard (2 km, 5 %, 1 deg, factors 0.7-1.3)", altitude_m: 2000.0, velocity_frac: 0.05, path_angle_deg: 1.0, factor_lo: 0.7, factor_hi: 1.3, advance_s: (3.0, 7.0) },
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    for sweep in &sweeps {
+        let mut times = Vec::new();
+        let mut iters = Vec::new();
+        let mut qps = Vec::new();
+        let mut ok = 0;
+        let mut failures: Vec<String> = Vec::new();
+        for _ in 0..args.cases {
+            // A state a few seconds along the nominal reference, started at a random time.
+            let t_k = rng.random_range(5.0..plan.tf_s() - 20.0);
+            let mut start = planner.current().expect("cold plan").clone();
+            // Re-base the previous plan at t_k − advance (as if regenerated then).
+            let advance = rng.random_range(sweep.advance_s.0..sweep.advance_s.1);
+            let _ = &mut start;
+            let tr = &plan.transcription;
+            let s = ((t_k + advance) - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
+            let at = |vals: &[f64]| tr.mesh.interpolate(vals, s);
+            let traj = &plan.trajectory;
+            let f = |lo: f64, hi: f64, rng: &mut ChaCha8Rng| rng.random_range(lo..hi);
+            let h = (at(&traj.h_m) + rng.random_range(-sweep.altitude_m..sweep.altitude_m)).max(0.0);
+            let state = InitialState {
+                t0_s: t_k + advance,
+                h_m: h,
+                s_m: at(&traj.s_m),
+                v_mps: at(&traj.v_mps) * (1.0 + rng.random_range(-sweep.velocity_frac..sweep.velocity_frac)),
+                theta_rad: at(&traj.theta_rad) + rng.random_range(-sweep.path_angle_deg..sweep.path_angle_deg).to_radians(),
+                m_kg: at(&traj.m_kg),
+                throttle: Some(at(&traj.throttle).clamp(0.0, 2.0)),
+                alpha_rad: Some(at(&traj.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),
+            };
+            let factors = ScaleFactors {
+                thrust: f(sweep.factor_lo, sweep.factor_hi, &mut rng),
+                drag: f(sweep.factor_lo, sweep.factor_hi, &mut rng),
+                lift: f(sweep.factor_lo, sweep.factor_hi, &mut rng),
+            };
+            let t = std::time::Instant::now();
+            let result = planner.warm_solve(state, factors);
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            times.push(ms);
+            match result {
+                Ok(p) => {
+                    ok += 1;
+                    iters.push(p.stats.iterations as f64);
+                    qps.push(p.stats.qp_solves as f64);
+                }
+                Err(e) => failures.push(format!("t = {:.1} s: {e}", t_k + advance)),
+            }
+        }
+        times.sort_by(|a, b| a.total_cmp(b));
+        iters.sort_by(|a, b| a.total_cmp(b));
+        qps.sort_by(|a, b| a.total_cmp(b));
+        println!("warm regeneration, {} — {} cases", sweep.name, args.cases);
+        println!(
+            "  converged {ok}/{} ({:.0} %); wall time ms: median {:.0}, p90 {:.0}, p99 {:.0}, max {:.0}",
+            args.cases,
+            100.0 * ok as f64 / args.cases as f64,
+            percentile(&times, 0.5),
+            percentile(&times, 0.9),
+            percentile(&times, 0.99),
+            times.last().copied().unwrap_or(f64::NAN)
+        );
+        println!(
+            "  iterations (converged): median {:.0}, p90 {:.0}, max {:.0}; QPs: median {:.0}, p90 {:.0}, max {:.0}",
+            percentile(&iters, 0.5),
+            percentile(&iters, 0.9),
+            iters.last().copied().unwrap_or(f64::NAN),
+            percentile(&qps, 0.5),
+            percentile(&qps, 0.9),
+            qps.last().copied().unwrap_or(f64::NAN)
+        );
+        for f in failures.iter().take(5) {
+            println!("  failed: {f}");
+        }
+    }
+    let _ = SolveStatus::Converged;
+    Ok(())
+}
