@@ -47,9 +47,18 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
-    format!("{cpu}, {} logical cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0))
+    format!(
+        "{cpu}, {} logical cores",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0)
+    )
 }
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
@@ -68,8 +77,24 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         plan.tf_s()
     );
     let sweeps = [
-        Sweep { name: "in flight (tracker-size errors: 50 m, 1 %, 0.2 deg, factors 0.95-1.05)", altitude_m: 50.0, velocity_frac: 0.01, path_angle_deg: 0.2, factor_lo: 0.95, factor_hi: 1.05, advance_s: (3.0, 7.0) },
-        Sweep { name: "hard (2 km, 5 %, 1 deg, factors 0.7-1.3)", altitude_m: 2000.0, velocity_frac: 0.05, path_angle_deg: 1.0, factor_lo: 0.7, factor_hi: 1.3, advance_s: (3.0, 7.0) },
+        Sweep {
+            name: "in flight (tracker-size errors: 50 m, 1 %, 0.2 deg, factors 0.95-1.05)",
+            altitude_m: 50.0,
+            velocity_frac: 0.01,
+            path_angle_deg: 0.2,
+            factor_lo: 0.95,
+            factor_hi: 1.05,
+            advance_s: (3.0, 7.0),
+        },
+        Sweep {
+            name: "hard (2 km, 5 %, 1 deg, factors 0.7-1.3)",
+            altitude_m: 2000.0,
+            velocity_frac: 0.05,
+            path_angle_deg: 1.0,
+            factor_lo: 0.7,
+            factor_hi: 1.3,
+            advance_s: (3.0, 7.0),
+        },
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     for sweep in &sweeps {
@@ -90,13 +115,18 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             let at = |vals: &[f64]| tr.mesh.interpolate(vals, s);
             let traj = &plan.trajectory;
             let f = |lo: f64, hi: f64, rng: &mut ChaCha8Rng| rng.random_range(lo..hi);
-            let h = (at(&traj.h_m) + rng.random_range(-sweep.altitude_m..sweep.altitude_m)).max(0.0);
+            let h =
+                (at(&traj.h_m) + rng.random_range(-sweep.altitude_m..sweep.altitude_m)).max(0.0);
             let state = InitialState {
                 t0_s: t_k + advance,
                 h_m: h,
                 s_m: at(&traj.s_m),
-                v_mps: at(&traj.v_mps) * (1.0 + rng.random_range(-sweep.velocity_frac..sweep.velocity_frac)),
-                theta_rad: at(&traj.theta_rad) + rng.random_range(-sweep.path_angle_deg..sweep.path_angle_deg).to_radians(),
+                v_mps: at(&traj.v_mps)
+                    * (1.0 + rng.random_range(-sweep.velocity_frac..sweep.velocity_frac)),
+                theta_rad: at(&traj.theta_rad)
+                    + rng
+                        .random_range(-sweep.path_angle_deg..sweep.path_angle_deg)
+                        .to_radians(),
                 m_kg: at(&traj.m_kg),
                 throttle: Some(at(&traj.throttle).clamp(0.0, 2.0)),
                 alpha_rad: Some(at(&traj.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),

@@ -45,6 +45,8 @@ enum Command {
 enum Node {
     /// The truth simulator and sensors.
     Plant(ascent_plant::node::PlantArgs),
+    /// The onboard planner (off-board solve, then regeneration every T_r).
+    Planner(ascent_planner::node::PlannerArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -86,6 +88,7 @@ fn main() -> std::process::ExitCode {
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
+        Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
         Command::Router { listen } => ascent_launch::router::run_forever(listen),
     };
     match result {

@@ -52,6 +52,9 @@ fn main() {
             r.w[tr.t()] * 100.0,
             r.stats.times.total_s
         );
-        println!("         {} (violation {:.1e}, stationarity {:.1e}, fallbacks {})", r.stats.message, r.stats.max_violation, r.stats.stationarity, r.stats.hessian_fallbacks);
+        println!(
+            "         {} (violation {:.1e}, stationarity {:.1e}, fallbacks {})",
+            r.stats.message, r.stats.max_violation, r.stats.stationarity, r.stats.hessian_fallbacks
+        );
     }
 }

@@ -41,7 +41,11 @@ impl Default for PlannerSettings {
             mesh_degree: 6,
             margins: PlanningMargins::default(),
             cold: SqpSettings::default(),
-            warm: SqpSettings { max_iterations: 60, time_budget_s: Some(2.0), ..SqpSettings::default() },
+            warm: SqpSettings {
+                max_iterations: 60,
+                time_budget_s: Some(2.0),
+                ..SqpSettings::default()
+            },
             guess: ColdGuess::default(),
             min_remaining_s: 10.0,
         }
@@ -77,7 +81,11 @@ pub enum PlanError {
     #[error("mesh: {0}")]
     Mesh(#[from] MeshError),
     #[error("the solve ended {status:?}: {message}")]
-    NotConverged { status: SolveStatus, message: String, stats: Box<SolveStats> },
+    NotConverged {
+        status: SolveStatus,
+        message: String,
+        stats: Box<SolveStats>,
+    },
     #[error("no previous plan to regenerate from")]
     NoPlan,
 }
@@ -101,7 +109,11 @@ pub struct RecedingPlanner {
 
 impl RecedingPlanner {
     pub fn new(vehicle: Arc<Vehicle>, settings: PlannerSettings) -> Self {
-        RecedingPlanner { vehicle, settings, current: None }
+        RecedingPlanner {
+            vehicle,
+            settings,
+            current: None,
+        }
     }
 
     pub fn current(&self) -> Option<&Plan> {
@@ -116,10 +128,20 @@ impl RecedingPlanner {
         let w0 = self.settings.guess.vector(&tr);
         let r = solve(&mut tr, &w0, None, &self.settings.cold);
         if r.stats.status != SolveStatus::Converged {
-            return Err(PlanError::NotConverged { status: r.stats.status, message: r.stats.message.clone(), stats: Box::new(r.stats) });
+            return Err(PlanError::NotConverged {
+                status: r.stats.status,
+                message: r.stats.message.clone(),
+                stats: Box::new(r.stats),
+            });
         }
         let trajectory = Trajectory::from_vector(&tr, &r.w);
-        self.current = Some(Plan { transcription: tr, w: r.w, trajectory, factors, stats: r.stats });
+        self.current = Some(Plan {
+            transcription: tr,
+            w: r.w,
+            trajectory,
+            factors,
+            stats: r.stats,
+        });
         Ok(self.current.as_ref().expect("just set"))
     }
 
@@ -150,7 +172,11 @@ impl RecedingPlanner {
     }
 
     /// Solve P_k warm from the current plan without replacing it.
-    pub fn warm_solve(&self, state: InitialState, factors: ScaleFactors) -> Result<Plan, PlanError> {
+    pub fn warm_solve(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Result<Plan, PlanError> {
         let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
         let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
         let mut ocp = prev.transcription.ocp.clone();
@@ -161,17 +187,31 @@ impl RecedingPlanner {
         let w0 = warm_vector(prev, &shifted, &tr);
         let r = solve(&mut tr, &w0, None, &self.settings.warm);
         if r.stats.status != SolveStatus::Converged {
-            return Err(PlanError::NotConverged { status: r.stats.status, message: r.stats.message.clone(), stats: Box::new(r.stats) });
+            return Err(PlanError::NotConverged {
+                status: r.stats.status,
+                message: r.stats.message.clone(),
+                stats: Box::new(r.stats),
+            });
         }
         let trajectory = Trajectory::from_vector(&tr, &r.w);
-        Ok(Plan { transcription: tr, w: r.w, trajectory, factors, stats: r.stats })
+        Ok(Plan {
+            transcription: tr,
+            w: r.w,
+            trajectory,
+            factors,
+            stats: r.stats,
+        })
     }
 }
 
 /// The recursive initialisation: the previous solution's node values interpolated onto
 /// the shifted mesh (its polynomials evaluated at the new nodes' old positions), the
 /// horizon t_f,k−1 − t_k, and the current state at the first node.
-pub fn warm_vector(prev: &Plan, shifted: &crate::mesh::ShiftedMesh, tr: &Transcription) -> Vec<f64> {
+pub fn warm_vector(
+    prev: &Plan,
+    shifted: &crate::mesh::ShiftedMesh,
+    tr: &Transcription,
+) -> Vec<f64> {
     let old = &prev.transcription;
     let old_mesh = &old.mesh;
     let mut w = vec![0.0; tr.n_var];
@@ -192,7 +232,15 @@ pub fn warm_vector(prev: &Plan, shifted: &crate::mesh::ShiftedMesh, tr: &Transcr
     }
     let u = tr.state_units();
     let s = &tr.ocp.initial;
-    let first = [Some(s.h_m / u[0]), Some(s.s_m / u[1]), Some(s.v_mps / u[2]), Some(s.theta_rad), Some(s.m_kg / u[4]), s.throttle, s.alpha_rad];
+    let first = [
+        Some(s.h_m / u[0]),
+        Some(s.s_m / u[1]),
+        Some(s.v_mps / u[2]),
+        Some(s.theta_rad),
+        Some(s.m_kg / u[4]),
+        s.throttle,
+        s.alpha_rad,
+    ];
     for (r, v) in first.iter().enumerate() {
         if let Some(v) = v {
             w[tr.x(0, r)] = *v;

@@ -6,12 +6,16 @@
 //! over the normalised horizon and its recursive initialisation (7)–(9) between cycles.
 
 pub mod guess;
+pub mod horizon;
 pub mod lgr;
 pub mod mesh;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod problem;
 pub mod qp;
 pub mod solution;
 pub mod sparse;
 pub mod sqp;
 pub mod transcription;
-pub mod horizon;
+#[cfg(feature = "node")]
+pub mod wire;

@@ -46,7 +46,7 @@ impl Default for SqpSettings {
         SqpSettings {
             max_iterations: 200,
             feasibility_tol: 1e-6,
-            stationarity_tol: 1e-6,
+            stationarity_tol: 1e-5,
             trust_radius: 1.0,
             trust_radius_max: 10.0,
             trust_radius_min: 1e-10,
@@ -131,6 +131,27 @@ pub struct SolveStats {
     pub message: String,
 }
 
+impl SolveStats {
+    /// Figures of a solve that did not run (or was skipped), with its reason.
+    pub fn not_run(status: SolveStatus, message: impl Into<String>) -> Self {
+        SolveStats {
+            status,
+            iterations: 0,
+            qp_solves: 0,
+            second_order_corrections: 0,
+            rejected_steps: 0,
+            hessian_fallbacks: 0,
+            max_violation: f64::INFINITY,
+            stationarity: f64::INFINITY,
+            objective: f64::NAN,
+            penalty: 0.0,
+            trust_radius: 0.0,
+            times: PhaseTimes::default(),
+            message: message.into(),
+        }
+    }
+}
+
 /// The result: the last accepted iterate with its multipliers.
 #[derive(Debug, Clone)]
 pub struct SqpResult {
@@ -207,7 +228,14 @@ pub fn solve(
     if !finite(&ev) {
         stats.status = SolveStatus::Diverged;
         stats.message = "the initial guess gives non-finite constraint values".into();
-        return SqpResult { w, lambda: mult.lambda, mu: mult.mu, nu_lo: vec![0.0; n], nu_hi: vec![0.0; n], stats };
+        return SqpResult {
+            w,
+            lambda: mult.lambda,
+            mu: mult.mu,
+            nu_lo: vec![0.0; n],
+            nu_hi: vec![0.0; n],
+            stats,
+        };
     }
     let mut qp: Option<QpWorkspace> = None;
     let mut rho = settings.penalty;
@@ -352,7 +380,9 @@ pub fn solve(
         }
         let pred = -(gd + 0.5 * dhd) + rho * (viol0 - viol_lin);
         let merit0 = ev.objective + rho * viol0;
-        if pred <= 1e-16 * merit0.abs().max(1.0) && d_norm < 0.5 * radius {
+        // pred ≥ 0 holds for the exact QP optimum (d = 0 is feasible for it); a tiny or
+        // negative value means the QP cannot improve on d = 0 to its own accuracy.
+        if pred <= 1e-12 * merit0.abs().max(1.0) && max_violation(&ev) <= settings.feasibility_tol {
             // No decrease is predicted: stationary for the merit function at this radius.
             if max_violation(&ev) <= settings.feasibility_tol {
                 mult = Multipliers {
@@ -489,8 +519,19 @@ pub fn solve(
     if stats.status == SolveStatus::IterationLimit && stats.message.is_empty() {
         stats.message = format!("{} iterations", stats.iterations);
     }
-    let (nu_lo, nu_hi) = if mult.nu_lo.len() == n { (mult.nu_lo, mult.nu_hi) } else { (vec![0.0; n], vec![0.0; n]) };
-    SqpResult { w, lambda: mult.lambda, mu: mult.mu, nu_lo, nu_hi, stats }
+    let (nu_lo, nu_hi) = if mult.nu_lo.len() == n {
+        (mult.nu_lo, mult.nu_hi)
+    } else {
+        (vec![0.0; n], vec![0.0; n])
+    };
+    SqpResult {
+        w,
+        lambda: mult.lambda,
+        mu: mult.mu,
+        nu_lo,
+        nu_hi,
+        stats,
+    }
 }
 
 /// A variable this close to a bound (relative) counts as on it: the interior-point QP

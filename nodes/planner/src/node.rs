@@ -1,0 +1,223 @@
+//! The planner as a bus node: on `Start` it solves the off-board reference from the launch
+//! state and publishes it (request 0); then, every `period_s` of simulated time, it
+//! regenerates from the newest `Estimate`, the newest `ModelFactors` and the command in
+//! force (`tracker/command`), and publishes the new `Reference` (valid from t_r + delay) and
+//! a `PlannerStatus` — or only the status when the solve fails, so the previous reference
+//! stands. Corrupt samples are counted and dropped by the subscribers.
+
+use crate::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
+use crate::problem::InitialState;
+use crate::wire::{reference_msg, status_msg, SENDER};
+use anyhow::{bail, Context};
+use ascent_model::{ScaleFactors, Vehicle};
+use ascent_msgs::bus::{Bus, BusConfig, Mode};
+use ascent_msgs::keys::{NodeName, SessionName, Topic};
+use ascent_msgs::{
+    Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, SessionAction, SessionControl,
+};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct PlannerArgs {
+    #[arg(long)]
+    pub session: String,
+    #[arg(long, required = true)]
+    pub connect: Vec<String>,
+    /// Planner settings (TOML, the fields of `PlannerSettings`); defaults if omitted.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Regeneration period T_r [s] of simulated time; 0 disables regeneration.
+    #[arg(long, default_value_t = 5.0)]
+    pub period_s: f64,
+    /// Planning delay d [s]: a reference planned from t_r applies from t_r + d.
+    #[arg(long, default_value_t = 1.0)]
+    pub delay_s: f64,
+    #[arg(long, default_value_t = 60.0)]
+    pub start_timeout_s: f64,
+}
+
+pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
+    let settings: PlannerSettings = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read", p.display()))?;
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+        }
+        None => PlannerSettings::default(),
+    };
+    settings
+        .cold
+        .validate()
+        .map_err(|e| anyhow::anyhow!("planner settings, cold: {e}"))?;
+    settings
+        .warm
+        .validate()
+        .map_err(|e| anyhow::anyhow!("planner settings, warm: {e}"))?;
+    anyhow::ensure!(
+        args.period_s >= 0.0 && args.period_s.is_finite(),
+        "--period-s must be >= 0"
+    );
+    anyhow::ensure!(
+        args.delay_s >= 0.0 && args.delay_s.is_finite(),
+        "--delay-s must be >= 0"
+    );
+    let vehicle = Arc::new(match &args.vehicle {
+        Some(p) => Vehicle::load(p)?,
+        None => Vehicle::default_vehicle(),
+    });
+    let session = SessionName::new(args.session.as_str())?;
+    let node = NodeName::new(SENDER)?;
+    let mut cfg = BusConfig::new(session).mode(Mode::Client);
+    for e in &args.connect {
+        cfg = cfg.connect(e.clone());
+    }
+    let bus = Bus::connect(cfg)?;
+    let mut references = bus.publisher(Topic::PlannerReference)?;
+    let mut statuses = bus.publisher(Topic::PlannerStatus)?;
+    let mut health = bus.publisher(Topic::NodeStatus(node.clone()))?;
+    let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
+    let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
+    let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
+    let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+    let _alive = bus.declare_alive(&node)?;
+
+    let deadline = Instant::now() + Duration::from_secs_f64(args.start_timeout_s);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            bail!(
+                "planner: no Start on session/control within {} s",
+                args.start_timeout_s
+            );
+        }
+        match control.recv_timeout(left)? {
+            Some(SessionControl {
+                action: SessionAction::Start,
+                ..
+            }) => break,
+            Some(SessionControl {
+                action: SessionAction::Stop { .. },
+                ..
+            }) => return Ok(()),
+            None => {}
+        }
+    }
+    let mut planner = RecedingPlanner::new(vehicle, settings);
+    let mut request = 0u64;
+    match planner.cold_start(ScaleFactors::NOMINAL) {
+        Ok(plan) => {
+            references.put(reference_msg(plan, request, 0.0, 0.0))?;
+            statuses.put(status_msg(
+                request,
+                0.0,
+                &plan.stats,
+                plan.trajectory.final_mass_kg(),
+                plan.tf_s(),
+            ))?;
+        }
+        Err(e) => {
+            health.put(NodeStatus {
+                header: Header::new(SENDER, 0.0),
+                node: SENDER.into(),
+                state: NodeState::Failed,
+                dropped_messages: 0,
+                last_error: e.to_string(),
+            })?;
+            bail!("planner: the off-board solve failed: {e}");
+        }
+    }
+    let mut factors = ScaleFactors::NOMINAL;
+    let mut command: Option<Command> = None;
+    let mut next_t = if args.period_s > 0.0 {
+        args.period_s
+    } else {
+        f64::INFINITY
+    };
+    loop {
+        if let Some(SessionControl {
+            action: SessionAction::Stop { .. },
+            ..
+        }) = control.try_recv()?
+        {
+            break;
+        }
+        while let Some(f) = factors_sub.try_recv()? {
+            factors = ScaleFactors {
+                thrust: f.k_thrust,
+                drag: f.k_drag,
+                lift: f.k_lift,
+            };
+        }
+        while let Some(c) = commands.try_recv()? {
+            command = Some(c);
+        }
+        let Some(est) = estimates.recv_timeout(Duration::from_millis(50))? else {
+            continue;
+        };
+        let t = est.header.sim_time_s;
+        if t + 1e-9 < next_t {
+            continue;
+        }
+        next_t += args.period_s * ((t - next_t) / args.period_s).floor().max(0.0) + args.period_s;
+        request += 1;
+        let state = InitialState {
+            t0_s: t,
+            h_m: est.altitude_m,
+            s_m: est.range_m,
+            v_mps: est.velocity_mps,
+            theta_rad: est.path_angle_rad,
+            m_kg: est.mass_kg,
+            throttle: command.as_ref().map(|c| c.throttle),
+            alpha_rad: command.as_ref().map(|c| c.alpha_rad),
+        };
+        match planner.regenerate(state, factors) {
+            Regeneration::Updated(stats) => {
+                let plan = planner.current().expect("updated");
+                references.put(reference_msg(plan, request, t, t + args.delay_s))?;
+                statuses.put(status_msg(
+                    request,
+                    t,
+                    &stats,
+                    plan.trajectory.final_mass_kg(),
+                    plan.tf_s(),
+                ))?;
+            }
+            Regeneration::Kept(err) => {
+                tracing::warn!(t, %err, "regeneration failed; the previous reference stands");
+                let stats = match &err {
+                    crate::horizon::PlanError::NotConverged { stats, .. } => (**stats).clone(),
+                    _ => crate::sqp::SolveStats::not_run(
+                        crate::sqp::SolveStatus::Diverged,
+                        err.to_string(),
+                    ),
+                };
+                statuses.put(status_msg(request, t, &stats, f64::NAN, f64::NAN))?;
+            }
+            Regeneration::Skipped(reason) => {
+                let skipped = crate::sqp::SolveStats::not_run(
+                    crate::sqp::SolveStatus::Converged,
+                    reason.clone(),
+                );
+                let mut st = status_msg(request, t, &skipped, f64::NAN, f64::NAN);
+                st.outcome = ascent_msgs::PlanOutcome::Skipped;
+                statuses.put(st)?;
+                next_t = f64::INFINITY;
+            }
+        }
+    }
+    health.put(NodeStatus {
+        header: Header::new(SENDER, 0.0),
+        node: SENDER.into(),
+        state: NodeState::Finished,
+        dropped_messages: estimates.dropped()
+            + factors_sub.dropped()
+            + commands.dropped()
+            + control.dropped(),
+        last_error: String::new(),
+    })?;
+    Ok(())
+}

@@ -1,0 +1,161 @@
+//! The planner as its own process on a real router: on Start it publishes the off-board
+//! reference; fed an estimate, factors and the command in force at t_r, it publishes a
+//! regenerated reference valid from t_r + d, with its PlannerStatus.
+
+mod common;
+
+use ascent_msgs::bus::AliveEvent;
+use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::{
+    Command, Estimate, EstimatorStatus, Header, ModelFactors, PlanOutcome, PlannerStatus,
+    Reference, SessionAction, SessionControl, TrackerStatus,
+};
+use std::time::{Duration, Instant};
+
+/// Linear interpolation of a reference channel at t (enough for a test state).
+fn at(r: &Reference, values: &[f64], t: f64) -> f64 {
+    let k = r.t_s.partition_point(|&x| x <= t).clamp(1, r.t_s.len() - 1);
+    let (t0, t1) = (r.t_s[k - 1], r.t_s[k]);
+    values[k - 1] + (values[k] - values[k - 1]) * (t - t0) / (t1 - t0)
+}
+
+#[test]
+fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
+    let dir = common::scratch_dir("planner_over_bus");
+    let (_router, endpoint) = common::start_router();
+    let session = "planner-bus";
+    let bus = common::client(session, &endpoint);
+    let references = bus
+        .subscriber::<Reference>(Topic::PlannerReference)
+        .unwrap();
+    let statuses = bus
+        .subscriber::<PlannerStatus>(Topic::PlannerStatus)
+        .unwrap();
+    let mut control = bus
+        .publisher::<SessionControl>(Topic::SessionControl)
+        .unwrap();
+    let mut estimates = bus.publisher::<Estimate>(Topic::EstimatorEstimate).unwrap();
+    let mut factors = bus
+        .publisher::<ModelFactors>(Topic::EstimatorFactors)
+        .unwrap();
+    let mut commands = bus.publisher::<Command>(Topic::TrackerCommand).unwrap();
+    let watch = bus.watch_alive().unwrap();
+    let _planner = common::spawn_node(
+        &[
+            "planner",
+            "--session",
+            session,
+            "--connect",
+            &endpoint,
+            "--period-s",
+            "5",
+            "--delay-s",
+            "1",
+        ],
+        &dir.join("planner.log"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "the planner's liveliness token never appeared"
+        );
+        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(100)).unwrap()
+        {
+            if n == NodeName::new("planner").unwrap() {
+                break;
+            }
+        }
+    }
+    control
+        .put(SessionControl {
+            header: Header::new("test", 0.0),
+            action: SessionAction::Start,
+        })
+        .unwrap();
+    let r0 = references
+        .recv_timeout(Duration::from_secs(60))
+        .unwrap()
+        .expect("the off-board reference");
+    let s0 = statuses
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("its status");
+    assert_eq!(
+        (r0.id, s0.request_id, s0.outcome),
+        (0, 0, PlanOutcome::Converged),
+        "{s0:?}"
+    );
+    let mf = *r0.mass_kg.last().unwrap();
+    assert!((mf - 112_000.0).abs() < 112.0, "off-board final mass {mf}");
+    assert_eq!(r0.valid_from_s, 0.0);
+
+    // The state at t = 5 s on the reference, a few metres off, as an estimator would report it.
+    let t = 5.0;
+    factors
+        .put(ModelFactors {
+            header: Header::new("test", t),
+            k_thrust: 1.0,
+            k_drag: 1.0,
+            k_lift: 1.0,
+            observations: 500,
+            converged: true,
+        })
+        .unwrap();
+    commands
+        .put(Command {
+            header: Header::new("test", t),
+            step: 500,
+            throttle: at(&r0, &r0.throttle, t),
+            alpha_rad: at(&r0, &r0.alpha_rad, t),
+            status: TrackerStatus::Tracking,
+        })
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    estimates
+        .put(Estimate {
+            header: Header::new("test", t),
+            step: 500,
+            altitude_m: at(&r0, &r0.altitude_m, t) + 3.0,
+            velocity_mps: at(&r0, &r0.velocity_mps, t) - 0.5,
+            path_angle_rad: at(&r0, &r0.path_angle_rad, t),
+            range_m: at(&r0, &r0.range_m, t),
+            mass_kg: at(&r0, &r0.mass_kg, t),
+            disturbance_v_mps2: 0.0,
+            disturbance_theta_mps2: 0.0,
+            status: EstimatorStatus::Ok,
+        })
+        .unwrap();
+    let s1 = statuses
+        .recv_timeout(Duration::from_secs(60))
+        .unwrap()
+        .expect("a status for the regeneration");
+    assert_eq!(s1.request_id, 1);
+    assert_eq!(s1.outcome, PlanOutcome::Converged, "{s1:?}");
+    let r1 = references
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("the regenerated reference");
+    assert_eq!(r1.id, 1);
+    assert_eq!((r1.planned_from_s, r1.valid_from_s), (5.0, 6.0));
+    assert!(
+        (r1.t_s[0] - 5.0).abs() < 1e-9,
+        "the new horizon starts at t_r"
+    );
+    assert!(
+        r1.mesh_fractions.len() <= r0.mesh_fractions.len(),
+        "(8): the shifted mesh drops the intervals flown"
+    );
+    println!(
+        "regeneration: {} iterations, {} QPs, {:.0} ms, final mass {:.1} kg",
+        s1.iterations, s1.qp_solves, s1.solve_time_ms, s1.final_mass_kg
+    );
+    control
+        .put(SessionControl {
+            header: Header::new("test", t),
+            action: SessionAction::Stop {
+                reason: "done".into(),
+            },
+        })
+        .unwrap();
+}
