@@ -6,8 +6,14 @@ use anyhow::Context;
 use ascent_model::ScaleFactors;
 use ascent_planner::mesh::Mesh;
 use ascent_planner::problem::Ocp;
+use ascent_planner::refine::{solve_refined, RefineSettings};
 use ascent_planner::solution::{interval_errors, open_loop_drift, Trajectory};
-use ascent_planner::sqp::solve;
+use ascent_planner::sqp::{solve, SolveStats};
+
+struct Solved {
+    w: Vec<f64>,
+    stats: SolveStats,
+}
 use ascent_planner::transcription::Transcription;
 use serde_json::json;
 use std::path::PathBuf;
@@ -21,6 +27,9 @@ pub struct PlanArgs {
     /// h_m,s_m,v_mps,theta_deg,m_kg,phi,alpha_deg,t_s
     #[arg(long, value_delimiter = ',', num_args = 8, allow_hyphen_values = true)]
     pub from_state: Option<Vec<f64>>,
+    /// Refine the mesh (hp) until every interval's re-integration error is below this.
+    #[arg(long)]
+    pub refine: Option<f64>,
     /// Where to write the solution (JSON).
     #[arg(long, default_value = "plan.json")]
     pub out: PathBuf,
@@ -43,13 +52,37 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
         ocp.validate().context("--from-state")?;
     }
     let mesh = Mesh::uniform(cfg.mesh_intervals, cfg.mesh_degree)?;
-    let mut tr = Transcription::new(ocp, mesh);
     let mut guess = cfg.guess;
     if let Some(s) = &args.from_state {
         guess.path_angle_peak_deg = guess.path_angle_peak_deg.max(s[3]);
     }
-    let w0 = guess.vector(&tr);
-    let r = solve(&mut tr, &w0, None, &cfg.sqp);
+    let w0 = guess.vector(&Transcription::new(ocp.clone(), mesh.clone()));
+    let (tr, r, passes) = match args.refine {
+        Some(tol) => {
+            anyhow::ensure!(
+                tol.is_finite() && tol > 0.0,
+                "--refine must be a positive tolerance"
+            );
+            let settings = RefineSettings {
+                tolerance: tol,
+                ..Default::default()
+            };
+            let (tr, w, stats, passes) = solve_refined(ocp, mesh, &w0, &cfg.sqp, &settings)?;
+            (tr, Solved { w, stats }, passes)
+        }
+        None => {
+            let mut tr = Transcription::new(ocp, mesh);
+            let r = solve(&mut tr, &w0, None, &cfg.sqp);
+            (
+                tr,
+                Solved {
+                    w: r.w,
+                    stats: r.stats,
+                },
+                Vec::new(),
+            )
+        }
+    };
     let traj = Trajectory::from_vector(&tr, &r.w);
     let errors = interval_errors(&tr, &traj, 40);
     let drift = open_loop_drift(&tr, &traj, 40);
@@ -65,6 +98,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
         "stats": r.stats,
         "mesh": { "intervals": tr.mesh.interval_count(), "fractions": tr.mesh.fractions(), "degrees": tr.mesh.degrees() },
         "interval_errors": errors,
+        "refinement_passes": passes,
         "open_loop_drift": { "h_m": drift[0], "s_m": drift[1], "v_mps": drift[2], "theta_deg": drift[3].to_degrees(), "m_kg": drift[4] },
         "trajectory": {
             "t_s": traj.t_s, "h_m": traj.h_m, "s_m": traj.s_m, "v_mps": traj.v_mps,

@@ -13,6 +13,7 @@ pub mod mesh;
 pub mod node;
 pub mod problem;
 pub mod qp;
+pub mod refine;
 pub mod solution;
 pub mod sparse;
 pub mod sqp;

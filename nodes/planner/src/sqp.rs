@@ -382,7 +382,10 @@ pub fn solve(
         let merit0 = ev.objective + rho * viol0;
         // pred ≥ 0 holds for the exact QP optimum (d = 0 is feasible for it); a tiny or
         // negative value means the QP cannot improve on d = 0 to its own accuracy.
-        if pred <= 1e-12 * merit0.abs().max(1.0) && max_violation(&ev) <= settings.feasibility_tol {
+        if pred <= 1e-12 * merit0.abs().max(1.0)
+            && max_violation(&ev) <= settings.feasibility_tol
+            && d_norm < 0.5 * radius
+        {
             // No decrease is predicted: stationary for the merit function at this radius.
             if max_violation(&ev) <= settings.feasibility_tol {
                 mult = Multipliers {
