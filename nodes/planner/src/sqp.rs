@@ -541,12 +541,16 @@ pub fn solve(
 /// approaches bounds without reaching them, so steps are snapped onto a bound within it.
 const ACTIVE_BOUND_TOL: f64 = 1e-7;
 
-/// w + d projected on the bounds, snapping onto a bound within [`ACTIVE_BOUND_TOL`].
+/// w + d projected on the bounds. A component that the QP (an interior-point method)
+/// brings within [`ACTIVE_BOUND_TOL`] of a bound is put on it — but only if that moves it
+/// no more than its own step: the defects' differentiation matrix amplifies any unplanned
+/// move by its large entries, and a snap larger than a tiny trust-region step would make
+/// the merit rise where the model predicts a decrease.
 fn step_to(w: &[f64], d: &[f64], lb: &[f64], ub: &[f64]) -> Vec<f64> {
     (0..w.len())
         .map(|i| {
             let v = (w[i] + d[i]).clamp(lb[i], ub[i]);
-            let tol = ACTIVE_BOUND_TOL * (1.0 + v.abs());
+            let tol = (ACTIVE_BOUND_TOL * (1.0 + v.abs())).min(1e-3 * d[i].abs());
             if v - lb[i] <= tol {
                 lb[i]
             } else if ub[i] - v <= tol {
