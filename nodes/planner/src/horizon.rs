@@ -57,6 +57,9 @@ impl Default for PlannerSettings {
 pub struct Plan {
     pub transcription: Transcription,
     pub w: Vec<f64>,
+    /// Multipliers of the equality (defect, terminal) and inequality rows.
+    pub lambda: Vec<f64>,
+    pub mu: Vec<f64>,
     pub trajectory: Trajectory,
     pub factors: ScaleFactors,
     pub stats: SolveStats,
@@ -138,6 +141,8 @@ impl RecedingPlanner {
         self.current = Some(Plan {
             transcription: tr,
             w: r.w,
+            lambda: r.lambda,
+            mu: r.mu,
             trajectory,
             factors,
             stats: r.stats,
@@ -185,7 +190,8 @@ impl RecedingPlanner {
         ocp.validate()?;
         let mut tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);
-        let r = solve(&mut tr, &w0, None, &self.settings.warm);
+        let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
+        let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         if r.stats.status != SolveStatus::Converged {
             return Err(PlanError::NotConverged {
                 status: r.stats.status,
@@ -197,6 +203,8 @@ impl RecedingPlanner {
         Ok(Plan {
             transcription: tr,
             w: r.w,
+            lambda: r.lambda,
+            mu: r.mu,
             trajectory,
             factors,
             stats: r.stats,
@@ -249,4 +257,41 @@ pub fn warm_vector(
     let _ = RATE_UNITS;
     w[tr.t()] = (shifted.t_final - shifted.t_start) / TIME_UNIT;
     w
+}
+
+/// Multipliers for the warm start. An interval the shift keeps whole has the same absolute
+/// length, degree and defect functions (Δs_k T̃ is unchanged), so its defect multipliers
+/// carry over; the partial first interval starts from zero; the terminal rows carry over.
+pub fn warm_multipliers(
+    prev: &Plan,
+    shifted: &crate::mesh::ShiftedMesh,
+    tr: &Transcription,
+) -> (Vec<f64>, Vec<f64>) {
+    let old = &prev.transcription;
+    let mut lambda = vec![0.0; tr.n_eq];
+    let mut mu = vec![0.0; tr.n_ineq];
+    if prev.lambda.len() != old.n_eq {
+        return (lambda, mu);
+    }
+    let first_whole = if shifted.merged_sliver { 0 } else { 1 };
+    for k in first_whole..tr.mesh.interval_count() {
+        let src = shifted.source_intervals[k];
+        let n = tr.mesh.degrees()[k];
+        if old.mesh.degrees()[src] != n {
+            continue;
+        }
+        let (o_new, o_old) = (tr.mesh.offset(k), old.mesh.offset(src));
+        for j in 0..n {
+            for r in 0..7 {
+                lambda[7 * (o_new + j) + r] = prev.lambda[7 * (o_old + j) + r];
+            }
+            if prev.mu.len() == old.n_ineq {
+                mu[o_new + j] = prev.mu[o_old + j];
+            }
+        }
+    }
+    for r in 0..3 {
+        lambda[7 * tr.n_coll + r] = prev.lambda[7 * old.n_coll + r];
+    }
+    (lambda, mu)
 }
