@@ -25,16 +25,17 @@ fn main() {
         theta_rad: at(&x.theta_rad),
         m_kg: at(&x.m_kg),
         throttle: Some(at(&x.throttle).min(2.0)),
-        alpha_rad: Some(at(&x.alpha_rad)),
+        alpha_rad: Some(at(&x.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),
     };
     match p.warm_solve(st, ScaleFactors::NOMINAL) {
         Ok(w) => println!(
-            "ok: {:?} {} it {} qp {:.0} ms m_f {:.1}",
+            "ok: {:?} {} it {} qp {:.0} ms m_f {:.1} {:?}",
             w.stats.status,
             w.stats.iterations,
             w.stats.qp_solves,
             w.stats.times.total_s * 1e3,
-            w.trajectory.final_mass_kg()
+            w.trajectory.final_mass_kg(),
+            w.stats.times
         ),
         Err(e) => println!("failed: {e}"),
     }

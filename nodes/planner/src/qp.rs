@@ -22,6 +22,8 @@ use clarabel::solver::{
 };
 
 pub struct QpWorkspace {
+    /// With L1 slacks (always feasible) or without (smaller; may be infeasible).
+    elastic: bool,
     n: usize,
     m_eq: usize,
     m_in: usize,
@@ -57,25 +59,31 @@ impl QpWorkspace {
         jac_in: &PatternMatrix,
         hess: &PatternMatrix,
         fixed: Vec<usize>,
+        elastic: bool,
     ) -> Self {
         let m_eq = jac_eq.rows;
         let m_in = jac_in.rows;
         let nf = fixed.len();
-        let nx = n + 2 * m_eq + m_in;
+        let n_slack = if elastic { 2 * m_eq + m_in } else { 0 };
+        let nx = n + n_slack;
         let (col_p, col_n, col_t) = (n, n + m_eq, n + 2 * m_eq);
         let mut entries = Vec::new();
         push_pattern(&mut entries, jac_eq, 0);
-        for i in 0..m_eq {
-            entries.push((i, col_p + i));
-            entries.push((i, col_n + i));
+        if elastic {
+            for i in 0..m_eq {
+                entries.push((i, col_p + i));
+                entries.push((i, col_n + i));
+            }
         }
         for (k, &i) in fixed.iter().enumerate() {
             entries.push((m_eq + k, i));
         }
         let r_in = m_eq + nf;
         push_pattern(&mut entries, jac_in, r_in);
-        for i in 0..m_in {
-            entries.push((r_in + i, col_t + i));
+        if elastic {
+            for i in 0..m_in {
+                entries.push((r_in + i, col_t + i));
+            }
         }
         let r_lo = r_in + m_in;
         let r_hi = r_lo + n;
@@ -84,10 +92,10 @@ impl QpWorkspace {
             entries.push((r_lo + i, i));
             entries.push((r_hi + i, i));
         }
-        for k in 0..(2 * m_eq + m_in) {
+        for k in 0..n_slack {
             entries.push((r_sl + k, n + k));
         }
-        let rows = r_sl + 2 * m_eq + m_in;
+        let rows = r_sl + n_slack;
         let a = PatternMatrix::new(rows, nx, &entries, false);
         // P: the Hessian's pattern, padded with empty columns for the slacks.
         let mut colptr = hess.csc.colptr.clone();
@@ -105,6 +113,7 @@ impl QpWorkspace {
             SupportedConeT::NonnegativeConeT(rows - m_eq - nf),
         ];
         QpWorkspace {
+            elastic,
             n,
             m_eq,
             m_in,
@@ -133,18 +142,24 @@ impl QpWorkspace {
         self.p.nzval.copy_from_slice(&hess.csc.nzval);
         let mut vals = Vec::with_capacity(self.a.contributions());
         vals.extend_from_slice(&jac_eq.csc.nzval);
-        for _ in 0..self.m_eq {
-            vals.push(-1.0);
-            vals.push(1.0);
+        if self.elastic {
+            for _ in 0..self.m_eq {
+                vals.push(-1.0);
+                vals.push(1.0);
+            }
         }
         vals.extend(std::iter::repeat_n(1.0, self.fixed.len()));
         vals.extend_from_slice(&jac_in.csc.nzval);
-        vals.extend(std::iter::repeat_n(-1.0, self.m_in));
+        if self.elastic {
+            vals.extend(std::iter::repeat_n(-1.0, self.m_in));
+        }
         for _ in 0..self.n {
             vals.push(-1.0);
             vals.push(1.0);
         }
-        vals.extend(std::iter::repeat_n(-1.0, 2 * self.m_eq + self.m_in));
+        if self.elastic {
+            vals.extend(std::iter::repeat_n(-1.0, 2 * self.m_eq + self.m_in));
+        }
         self.a.assemble(&vals);
         self.q[..self.n].copy_from_slice(g);
         self.q[self.n..].iter_mut().for_each(|v| *v = rho);

@@ -39,6 +39,9 @@ pub struct SqpSettings {
     pub second_order_correction: bool,
     /// Wall-time budget; running out of it is a status, not an error.
     pub time_budget_s: Option<f64>,
+    /// Try the QP without elastic slacks first (half the size), the elastic one only when
+    /// it is infeasible.
+    pub plain_qp_first: bool,
 }
 
 impl Default for SqpSettings {
@@ -55,6 +58,7 @@ impl Default for SqpSettings {
             eigen_floor: 1e-6,
             second_order_correction: true,
             time_budget_s: None,
+            plain_qp_first: false,
         }
     }
 }
@@ -237,7 +241,10 @@ pub fn solve(
             stats,
         };
     }
+    // The plain QP (no slacks: about half the size) is tried first; when its linearised
+    // constraints cannot be met inside the trust region, the elastic one takes over.
     let mut qp: Option<QpWorkspace> = None;
+    let mut qp_plain: Option<QpWorkspace> = None;
     let mut rho = settings.penalty;
     let mut radius = settings.trust_radius;
     let mut need_derivatives = true;
@@ -307,12 +314,15 @@ pub fn solve(
             }
             times.derivatives_s += t.elapsed().as_secs_f64();
             let ws = qp.get_or_insert_with(|| {
-                QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone())
+                QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), true)
             });
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            let wp = qp_plain.get_or_insert_with(|| {
+                QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), false)
+            });
+            wp.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
             need_derivatives = false;
         }
-        let ws = qp.as_mut().expect("built with the derivatives");
         for i in 0..n {
             lo[i] = (lb[i] - w[i]).max(-radius);
             hi[i] = (ub[i] - w[i]).min(radius);
@@ -321,9 +331,27 @@ pub fn solve(
                 hi[i] = 0.0;
             }
         }
-        ws.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
         let t = Instant::now();
-        let sol = ws.solve();
+        let mut sol = Err(String::new());
+        if settings.plain_qp_first {
+            let wp = qp_plain.as_mut().expect("built with the derivatives");
+            wp.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
+            sol = wp.solve();
+            stats.qp_solves += usize::from(sol.is_err());
+        }
+        let elastic = sol.is_err();
+        let ws = if elastic {
+            qp.as_mut()
+        } else {
+            qp_plain.as_mut()
+        }
+        .expect("built with the derivatives");
+        if elastic {
+            // ρ may have risen since its matrices were loaded.
+            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            ws.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
+            sol = ws.solve();
+        }
         times.qp_s += t.elapsed().as_secs_f64();
         stats.qp_solves += 1;
         let mut sol = match sol {
