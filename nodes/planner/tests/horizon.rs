@@ -1,0 +1,117 @@
+//! The receding-horizon planner: warm regeneration from a state on the current reference,
+//! the fallback on a bad request, the terminal-phase rule; and the hp refinement rule.
+
+use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::horizon::{PlanError, PlannerSettings, RecedingPlanner, Regeneration};
+use ascent_planner::mesh::Mesh;
+use ascent_planner::problem::InitialState;
+use ascent_planner::refine::{next_mesh, RefineSettings};
+use std::sync::Arc;
+
+fn state_on(planner: &RecedingPlanner, t: f64, dh: f64, dv: f64) -> InitialState {
+    let plan = planner.current().unwrap();
+    let tr = &plan.transcription;
+    let s = (t - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
+    let x = &plan.trajectory;
+    let at = |v: &[f64]| tr.mesh.interpolate(v, s);
+    InitialState {
+        t0_s: t,
+        h_m: at(&x.h_m) + dh,
+        s_m: at(&x.s_m),
+        v_mps: at(&x.v_mps) + dv,
+        theta_rad: at(&x.theta_rad),
+        m_kg: at(&x.m_kg),
+        throttle: Some(at(&x.throttle).clamp(0.0, 2.0)),
+        alpha_rad: Some(at(&x.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),
+    }
+}
+
+#[test]
+fn regenerations_along_the_reference_converge_and_shrink_the_mesh() {
+    let mut p = RecedingPlanner::new(
+        Arc::new(Vehicle::default_vehicle()),
+        PlannerSettings::default(),
+    );
+    let m0 = p
+        .cold_start(ScaleFactors::NOMINAL)
+        .unwrap()
+        .trajectory
+        .final_mass_kg();
+    let intervals0 = p.current().unwrap().mesh().interval_count();
+    for (k, t) in [5.0, 10.0, 15.0, 20.0].into_iter().enumerate() {
+        let st = state_on(&p, t, 2.0, -0.3);
+        match p.regenerate(st, ScaleFactors::NOMINAL) {
+            Regeneration::Updated(stats) => {
+                println!(
+                    "t = {t}: {} iterations, {} QPs, {:.0} ms",
+                    stats.iterations,
+                    stats.qp_solves,
+                    stats.times.total_s * 1e3
+                );
+            }
+            other => panic!("regeneration {k} at t = {t}: {other:?}"),
+        }
+        let plan = p.current().unwrap();
+        assert!((plan.t0_s() - t).abs() < 1e-12);
+        assert!(
+            (plan.trajectory.h_m[0] - st.h_m).abs() < 1e-6,
+            "the plan starts from the given state"
+        );
+    }
+    let plan = p.current().unwrap();
+    assert!(
+        plan.mesh().interval_count() < intervals0,
+        "(8): intervals flown are dropped"
+    );
+    // Nearly the same optimum as the off-board plan (the shift moves it slightly).
+    assert!(
+        (plan.trajectory.final_mass_kg() - m0).abs() < 0.001 * m0,
+        "{} vs {m0}",
+        plan.trajectory.final_mass_kg()
+    );
+}
+
+#[test]
+fn a_bad_request_keeps_the_previous_plan_and_the_terminal_phase_is_skipped() {
+    let mut p = RecedingPlanner::new(
+        Arc::new(Vehicle::default_vehicle()),
+        PlannerSettings::default(),
+    );
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    let tf = p.current().unwrap().tf_s();
+    let mut bad = state_on(&p, 10.0, 0.0, 0.0);
+    bad.v_mps = f64::NAN;
+    assert!(matches!(
+        p.regenerate(bad, ScaleFactors::NOMINAL),
+        Regeneration::Kept(PlanError::Problem(_))
+    ));
+    assert_eq!(p.current().unwrap().t0_s(), 0.0, "the previous plan stands");
+    let late = state_on(&p, tf - 5.0, 0.0, 0.0);
+    assert!(matches!(
+        p.regenerate(late, ScaleFactors::NOMINAL),
+        Regeneration::Skipped(_)
+    ));
+}
+
+#[test]
+fn refinement_raises_degrees_or_splits_only_where_the_error_is_too_large() {
+    let mesh = Mesh::new(vec![0.25, 0.25, 0.5], vec![6, 6, 10]).unwrap();
+    let s = RefineSettings {
+        tolerance: 1e-6,
+        max_degree: 12,
+        min_degree: 4,
+        ..Default::default()
+    };
+    // Interval 0 is fine, 1 needs a few more points, 2 cannot get them under the cap: split.
+    let next = next_mesh(&mesh, &[1e-7, 1e-5, 1e-2], &s)
+        .unwrap()
+        .expect("refined");
+    assert_eq!(next.degrees()[0], 6);
+    assert!(next.degrees()[1] > 6 && next.degrees()[1] <= 12);
+    assert!(next.interval_count() > 3, "{:?}", next.degrees());
+    assert!((next.fractions().iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    assert!(
+        next_mesh(&mesh, &[1e-7, 1e-8, 1e-9], &s).unwrap().is_none(),
+        "nothing to refine"
+    );
+}
