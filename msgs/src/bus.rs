@@ -69,6 +69,9 @@ pub enum BusError {
         missing: Vec<String>,
         waited: Duration,
     },
+    /// A wait ran out; `what` names what was waited for.
+    #[error("no {what} within {waited:?}")]
+    Timeout { what: String, waited: Duration },
     /// A session or node name is unusable in a key expression.
     #[error(transparent)]
     Key(#[from] KeyError),
@@ -655,5 +658,37 @@ impl AliveWatch {
                 }));
             }
         }
+    }
+}
+
+/// What a node learns while waiting for the session to begin.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StartOutcome {
+    Start,
+    /// The launcher stopped the session before it began.
+    Stopped(String),
+}
+
+/// Wait on `session/control` for `Start` (or an early `Stop`); the error names the node
+/// and what it waited for.
+pub fn wait_for_start(
+    control: &TypedSubscriber<crate::SessionControl>,
+    node: &str,
+    timeout: Duration,
+) -> Result<StartOutcome, BusError> {
+    let deadline = Instant::now() + timeout;
+    match control.recv_deadline(deadline)? {
+        Some(crate::SessionControl {
+            action: crate::SessionAction::Start,
+            ..
+        }) => Ok(StartOutcome::Start),
+        Some(crate::SessionControl {
+            action: crate::SessionAction::Stop { reason },
+            ..
+        }) => Ok(StartOutcome::Stopped(reason)),
+        None => Err(BusError::Timeout {
+            what: format!("Start for {node} on {}", control.key_expr()),
+            waited: timeout,
+        }),
     }
 }

@@ -93,6 +93,16 @@ pub enum PlanError {
     NoPlan,
 }
 
+impl PlanError {
+    fn not_converged(stats: SolveStats) -> Self {
+        PlanError::NotConverged {
+            status: stats.status,
+            message: stats.message.clone(),
+            stats: Box::new(stats),
+        }
+    }
+}
+
 /// What a regeneration request led to.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Regeneration {
@@ -131,11 +141,7 @@ impl RecedingPlanner {
         let w0 = self.settings.guess.vector(&tr);
         let r = solve(&mut tr, &w0, None, &self.settings.cold);
         if r.stats.status != SolveStatus::Converged {
-            return Err(PlanError::NotConverged {
-                status: r.stats.status,
-                message: r.stats.message.clone(),
-                stats: Box::new(r.stats),
-            });
+            return Err(PlanError::not_converged(r.stats));
         }
         let trajectory = Trajectory::from_vector(&tr, &r.w);
         self.current = Some(Plan {
@@ -193,11 +199,7 @@ impl RecedingPlanner {
         let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         if r.stats.status != SolveStatus::Converged {
-            return Err(PlanError::NotConverged {
-                status: r.stats.status,
-                message: r.stats.message.clone(),
-                stats: Box::new(r.stats),
-            });
+            return Err(PlanError::not_converged(r.stats));
         }
         let trajectory = Trajectory::from_vector(&tr, &r.w);
         Ok(Plan {

@@ -10,14 +10,14 @@ use crate::problem::InitialState;
 use crate::wire::{reference_msg, status_msg, SENDER};
 use anyhow::{bail, Context};
 use ascent_model::{ScaleFactors, Vehicle};
-use ascent_msgs::bus::{Bus, BusConfig, Mode};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, Mode, StartOutcome};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
 use ascent_msgs::{
     Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, SessionAction, SessionControl,
 };
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct PlannerArgs {
@@ -85,26 +85,9 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
     let _alive = bus.declare_alive(&node)?;
 
-    let deadline = Instant::now() + Duration::from_secs_f64(args.start_timeout_s);
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        if left.is_zero() {
-            bail!(
-                "planner: no Start on session/control within {} s",
-                args.start_timeout_s
-            );
-        }
-        match control.recv_timeout(left)? {
-            Some(SessionControl {
-                action: SessionAction::Start,
-                ..
-            }) => break,
-            Some(SessionControl {
-                action: SessionAction::Stop { .. },
-                ..
-            }) => return Ok(()),
-            None => {}
-        }
+    let timeout = Duration::from_secs_f64(args.start_timeout_s);
+    if let StartOutcome::Stopped(_) = wait_for_start(&control, SENDER, timeout)? {
+        return Ok(());
     }
     let mut planner = RecedingPlanner::new(vehicle, settings);
     let mut request = 0u64;

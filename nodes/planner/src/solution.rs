@@ -90,6 +90,37 @@ fn rk4(
     }
 }
 
+/// The command φ(t), α(t) inside one interval: its own Lagrange polynomials through the
+/// interval's support nodes (φ and α are states of the extended system).
+struct IntervalControl<'a> {
+    lgr: &'a crate::lgr::LgrInterval,
+    phi: Vec<f64>,
+    alpha: Vec<f64>,
+    t_a: f64,
+    t_b: f64,
+}
+
+impl<'a> IntervalControl<'a> {
+    fn new(tr: &'a Transcription, traj: &Trajectory, k: usize) -> Self {
+        let (n, off) = (tr.mesh.degrees()[k], tr.mesh.offset(k));
+        IntervalControl {
+            lgr: tr.mesh.lgr(k),
+            phi: (0..=n).map(|l| traj.throttle[off + l]).collect(),
+            alpha: (0..=n).map(|l| traj.alpha_rad[off + l]).collect(),
+            t_a: traj.t_s[off],
+            t_b: traj.t_s[off + n],
+        }
+    }
+
+    fn at(&self, t: f64) -> Control<f64> {
+        let tau = 2.0 * (t - self.t_a) / (self.t_b - self.t_a) - 1.0;
+        Control {
+            throttle: self.lgr.interpolate(&self.phi, tau),
+            alpha: self.lgr.interpolate(&self.alpha, tau),
+        }
+    }
+}
+
 /// Relative error of each mesh interval: integrate (1)/(16) across the interval from the
 /// solution's state at its start, with φ(t), α(t) from the interval's own polynomial, and
 /// compare with the collocated states at every node of the interval,
@@ -101,15 +132,9 @@ pub fn interval_errors(tr: &Transcription, traj: &Trajectory, substeps: usize) -
     for k in 0..mesh.interval_count() {
         let n = mesh.degrees()[k];
         let off = mesh.offset(k);
-        let lgr = mesh.lgr(k);
-        let phi: Vec<f64> = (0..=n).map(|l| traj.throttle[off + l]).collect();
-        let alpha: Vec<f64> = (0..=n).map(|l| traj.alpha_rad[off + l]).collect();
-        let (t_a, t_b) = (traj.t_s[off], traj.t_s[off + n]);
-        let tau_of = |t: f64| 2.0 * (t - t_a) / (t_b - t_a) - 1.0;
-        let control = |t: f64| Control {
-            throttle: lgr.interpolate(&phi, tau_of(t)),
-            alpha: lgr.interpolate(&alpha, tau_of(t)),
-        };
+        let t_a = traj.t_s[off];
+        let ic = IntervalControl::new(tr, traj, k);
+        let control = |t: f64| ic.at(t);
         let mut x = State {
             h: traj.h_m[off],
             s: traj.s_m[off],
@@ -180,15 +205,9 @@ pub fn open_loop_drift(tr: &Transcription, traj: &Trajectory, substeps: usize) -
     for k in 0..mesh.interval_count() {
         let n = mesh.degrees()[k];
         let off = mesh.offset(k);
-        let lgr = mesh.lgr(k);
-        let phi: Vec<f64> = (0..=n).map(|l| traj.throttle[off + l]).collect();
-        let alpha: Vec<f64> = (0..=n).map(|l| traj.alpha_rad[off + l]).collect();
         let (t_a, t_b) = (traj.t_s[off], traj.t_s[off + n]);
-        let tau_of = |t: f64| 2.0 * (t - t_a) / (t_b - t_a) - 1.0;
-        let control = |t: f64| Control {
-            throttle: lgr.interpolate(&phi, tau_of(t)),
-            alpha: lgr.interpolate(&alpha, tau_of(t)),
-        };
+        let ic = IntervalControl::new(tr, traj, k);
+        let control = |t: f64| ic.at(t);
         let steps = substeps * n;
         let dt = (t_b - t_a) / steps as f64;
         let mut t = t_a;

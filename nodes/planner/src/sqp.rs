@@ -211,21 +211,9 @@ pub fn solve(
         },
     };
     let budget = settings.time_budget_s.map(Duration::from_secs_f64);
-    let mut stats = SolveStats {
-        status: SolveStatus::IterationLimit,
-        iterations: 0,
-        qp_solves: 0,
-        second_order_corrections: 0,
-        rejected_steps: 0,
-        hessian_fallbacks: 0,
-        max_violation: f64::INFINITY,
-        stationarity: f64::INFINITY,
-        objective: f64::NAN,
-        penalty: settings.penalty,
-        trust_radius: settings.trust_radius,
-        times,
-        message: String::new(),
-    };
+    let mut stats = SolveStats::not_run(SolveStatus::IterationLimit, "");
+    stats.penalty = settings.penalty;
+    stats.trust_radius = settings.trust_radius;
     let t = Instant::now();
     let mut ev = tr.evaluate(&w);
     times.evaluate_s += t.elapsed().as_secs_f64();

@@ -15,7 +15,7 @@ use crate::sim::{CommandOutcome, Plant, PlantError};
 use crate::wire::{sensors_msg, truth_msg, SENDER};
 use anyhow::{bail, Context};
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{Bus, BusConfig, Mode};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, Mode, StartOutcome};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
 use ascent_msgs::{
     Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl,
@@ -85,29 +85,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     tracing::info!(session = %args.session, "plant ready");
 
     // 2. Start.
-    let start_deadline = Instant::now() + Duration::from_secs_f64(args.start_timeout_s);
-    loop {
-        let left = start_deadline.saturating_duration_since(Instant::now());
-        if left.is_zero() {
-            bail!(
-                "plant: no Start on session/control within {} s",
-                args.start_timeout_s
-            );
-        }
-        match control.recv_timeout(left)? {
-            Some(SessionControl {
-                action: SessionAction::Start,
-                ..
-            }) => break,
-            Some(SessionControl {
-                action: SessionAction::Stop { reason },
-                ..
-            }) => {
-                tracing::info!(%reason, "stopped before start");
-                return Ok(());
-            }
-            None => {}
-        }
+    let timeout = Duration::from_secs_f64(args.start_timeout_s);
+    if let StartOutcome::Stopped(reason) = wait_for_start(&control, SENDER, timeout)? {
+        tracing::info!(%reason, "stopped before start");
+        return Ok(());
     }
     status_pub.put(NodeStatus {
         header: Header::new(SENDER, 0.0),
