@@ -41,9 +41,12 @@ impl Default for PlannerSettings {
             mesh_degree: 6,
             margins: PlanningMargins::default(),
             cold: SqpSettings::default(),
+            // Measured with `ascent bench plan`: from a warm start the inertia shift lowers
+            // the share of converged regenerations, from a cold guess it raises it.
             warm: SqpSettings {
                 max_iterations: 60,
                 time_budget_s: Some(2.0),
+                inertia_shift: false,
                 ..SqpSettings::default()
             },
             guess: ColdGuess::default(),

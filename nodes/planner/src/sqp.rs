@@ -39,6 +39,9 @@ pub struct SqpSettings {
     pub second_order_correction: bool,
     /// Wall-time budget; running out of it is a status, not an error.
     pub time_budget_s: Option<f64>,
+    /// When no σ makes the augmented Hessian positive definite, shift its diagonal by
+    /// τ = 1e-4, 1e-3, … (inertia correction) before falling back to clipped blocks.
+    pub inertia_shift: bool,
     /// Try the QP without elastic slacks first (half the size), the elastic one only when
     /// it is infeasible.
     pub plain_qp_first: bool,
@@ -59,6 +62,7 @@ impl Default for SqpSettings {
             second_order_correction: true,
             time_budget_s: None,
             plain_qp_first: false,
+            inertia_shift: true,
         }
     }
 }
@@ -289,6 +293,7 @@ pub fn solve(
                 settings.convexify,
                 settings.eigen_floor,
                 &active,
+                settings.inertia_shift,
             );
             if info.fallback {
                 stats.hessian_fallbacks += 1;

@@ -445,6 +445,7 @@ impl Transcription {
         mode: Convexify,
         delta: f64,
         active: &[bool],
+        inertia_shift: bool,
     ) -> HessianInfo {
         if mode == Convexify::Augmented {
             let exact = self.hessian_blocks(w, lambda, mu, None, delta);
@@ -472,6 +473,25 @@ impl Transcription {
                     };
                 }
                 sigma *= 10.0;
+            }
+            // Inertia correction: with a moderate σ, shift the diagonal by τ until P is
+            // positive definite (the exact curvature, uniformly regularised).
+            let sigma = (sigma / 1e4).max(1e-2);
+            let mut tau = 1e-4;
+            for _ in 0..if inertia_shift { 7 } else { 0 } {
+                let mut vals = block_vals.clone();
+                vals.extend(jtj.iter().map(|v| sigma * v));
+                vals.extend((0..self.n_var).map(|i| if active[i] { sigma + tau } else { tau }));
+                self.hess.assemble(&vals);
+                if positive_definite(&self.hess.csc) {
+                    self.sigma = sigma;
+                    return HessianInfo {
+                        modified_blocks: 0,
+                        sigma,
+                        fallback: false,
+                    };
+                }
+                tau *= 10.0;
             }
             let (mut vals, modified) =
                 self.hessian_blocks(w, lambda, mu, Some(Convexify::Clip), delta);
