@@ -29,7 +29,7 @@ impl Default for RefineSettings {
     fn default() -> Self {
         RefineSettings {
             tolerance: 1e-6,
-            max_passes: 8,
+            max_passes: 12,
             min_degree: 4,
             max_degree: 12,
             substeps: 40,

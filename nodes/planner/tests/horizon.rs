@@ -115,3 +115,43 @@ fn refinement_raises_degrees_or_splits_only_where_the_error_is_too_large() {
         "nothing to refine"
     );
 }
+
+#[test]
+fn hp_refinement_brings_every_interval_error_below_the_tolerance() {
+    use ascent_planner::guess::ColdGuess;
+    use ascent_planner::problem::{Ocp, PlanningMargins};
+    use ascent_planner::refine::solve_refined;
+    use ascent_planner::sqp::{SolveStatus, SqpSettings};
+    use ascent_planner::transcription::Transcription;
+    let ocp = Ocp::from_mission(
+        Arc::new(Vehicle::default_vehicle()),
+        ScaleFactors::NOMINAL,
+        &PlanningMargins::default(),
+    )
+    .unwrap();
+    let mesh = Mesh::uniform(16, 6).unwrap();
+    let w0 = ColdGuess::default().vector(&Transcription::new(ocp.clone(), mesh.clone()));
+    let settings = RefineSettings {
+        tolerance: 1e-4,
+        ..Default::default()
+    };
+    let (_, _, stats, passes) =
+        solve_refined(ocp, mesh, &w0, &SqpSettings::default(), &settings).unwrap();
+    for p in &passes {
+        println!(
+            "{} intervals, {} nodes: max interval error {:.2e}, m_f {:.1} kg",
+            p.intervals, p.nodes, p.max_error, p.final_mass_kg
+        );
+    }
+    let last = passes.last().unwrap();
+    assert_eq!(stats.status, SolveStatus::Converged);
+    assert!(last.max_error <= 1e-4, "{:.2e}", last.max_error);
+    assert!(
+        passes[0].max_error > 1e-3,
+        "the coarse mesh needed refining"
+    );
+    assert!(
+        (last.final_mass_kg - passes[0].final_mass_kg).abs() < 10.0,
+        "the optimum moves little"
+    );
+}
