@@ -4,13 +4,12 @@
 
 mod common;
 
-use ascent_msgs::bus::AliveEvent;
-use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::keys::Topic;
 use ascent_msgs::{
     Command, Estimate, EstimatorStatus, Header, ModelFactors, PlanOutcome, PlannerStatus,
     Reference, SessionAction, SessionControl, TrackerStatus,
 };
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Linear interpolation of a reference channel at t (enough for a test state).
 fn at(r: &Reference, values: &[f64], t: f64) -> f64 {
@@ -54,19 +53,7 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
         ],
         &dir.join("planner.log"),
     );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        assert!(
-            Instant::now() < deadline,
-            "the planner's liveliness token never appeared"
-        );
-        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(100)).unwrap()
-        {
-            if n == NodeName::new("planner").unwrap() {
-                break;
-            }
-        }
-    }
+    common::wait_alive(&watch, "planner");
     control
         .put(SessionControl {
             header: Header::new("test", 0.0),

@@ -5,8 +5,7 @@
 mod common;
 
 use ascent_model::{Bias, Vehicle};
-use ascent_msgs::bus::AliveEvent;
-use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::keys::Topic;
 use ascent_msgs::{
     Command, Header, NodeState, NodeStatus, PlantDone, Sensors, SessionAction, SessionControl,
     TrackerStatus,
@@ -85,19 +84,7 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
         ],
         &dir.join("plant.log"),
     );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        assert!(
-            Instant::now() < deadline,
-            "the plant's liveliness token never appeared"
-        );
-        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(100)).unwrap()
-        {
-            if n == NodeName::new("plant").unwrap() {
-                break;
-            }
-        }
-    }
+    common::wait_alive(&watch, "plant");
     control
         .put(SessionControl {
             header: Header::new("test", 0.0),

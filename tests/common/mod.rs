@@ -2,7 +2,7 @@
 //! processes, and client sessions.
 #![allow(dead_code)]
 
-use ascent_msgs::bus::{Bus, BusConfig, Mode};
+use ascent_msgs::bus::{AliveEvent, AliveWatch, Bus, BusConfig, Mode};
 use ascent_msgs::keys::SessionName;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -85,4 +85,21 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// Wait (bounded) until `node`'s liveliness token appears.
+pub fn wait_alive(watch: &AliveWatch, node: &str) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "the liveliness token of `{node}` never appeared"
+        );
+        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(100)).unwrap()
+        {
+            if n.as_str() == node {
+                return;
+            }
+        }
+    }
 }

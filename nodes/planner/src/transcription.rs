@@ -458,27 +458,19 @@ impl Transcription {
                     }
                 }
             }
+            // P = H + σ (J_EᵀJ_E + Σ_active e_i e_iᵀ) + τ I, tried first for growing σ with
+            // τ = δ, then (inertia correction) for a moderate σ and growing τ.
+            let mut attempts: Vec<(f64, f64)> = Vec::new();
             let mut sigma = (self.sigma * 0.1).max(1e-2);
             for _ in 0..8 {
-                let mut vals = block_vals.clone();
-                vals.extend(jtj.iter().map(|v| sigma * v));
-                vals.extend((0..self.n_var).map(|i| if active[i] { sigma + delta } else { delta }));
-                self.hess.assemble(&vals);
-                if positive_definite(&self.hess.csc) {
-                    self.sigma = sigma;
-                    return HessianInfo {
-                        modified_blocks: 0,
-                        sigma,
-                        fallback: false,
-                    };
-                }
+                attempts.push((sigma, delta));
                 sigma *= 10.0;
             }
-            // Inertia correction: with a moderate σ, shift the diagonal by τ until P is
-            // positive definite (the exact curvature, uniformly regularised).
-            let sigma = (sigma / 1e4).max(1e-2);
-            let mut tau = 1e-4;
-            for _ in 0..if inertia_shift { 7 } else { 0 } {
+            if inertia_shift {
+                let moderate = (sigma / 1e4).max(1e-2);
+                attempts.extend((0..7).map(|k| (moderate, 1e-4 * 10f64.powi(k))));
+            }
+            for (sigma, tau) in attempts {
                 let mut vals = block_vals.clone();
                 vals.extend(jtj.iter().map(|v| sigma * v));
                 vals.extend((0..self.n_var).map(|i| if active[i] { sigma + tau } else { tau }));
@@ -491,7 +483,6 @@ impl Transcription {
                         fallback: false,
                     };
                 }
-                tau *= 10.0;
             }
             let (mut vals, modified) =
                 self.hessian_blocks(w, lambda, mu, Some(Convexify::Clip), delta);
