@@ -2,11 +2,12 @@
 //! (22) with the dynamic compensation (20) gives the desired accelerations (a_v, a_θ) of
 //! (19); [`inversion`] solves (19) for the command (φ, α) within Table 2's values and rates.
 //!
-//! Pure library: the reference point (h, v, θ and their rates) is an input; evaluating the
-//! reference trajectory is not done here.
+//! [`reference`] evaluates the planner's reference at any t with its collocation
+//! polynomials. Pure library: no bus.
 
 pub mod inversion;
 pub mod law;
+pub mod reference;
 
 pub use inversion::{invert, Inversion, InversionError, InversionSettings, InversionStatus};
 pub use law::{desired_accelerations, LawError, LawSettings, ReferencePoint};
