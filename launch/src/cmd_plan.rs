@@ -15,6 +15,7 @@ struct Solved {
     stats: SolveStats,
 }
 use ascent_planner::transcription::Transcription;
+use crate::figures::Panel;
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -109,8 +110,24 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     });
     std::fs::write(&args.out, serde_json::to_string_pretty(&out)?)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let svg = args.out.with_extension("svg");
+    let xy = |v: &[f64], scale: f64| traj.t_s.iter().zip(v).map(|(t, y)| (*t, y * scale)).collect::<Vec<_>>();
+    let deg = 180.0 / std::f64::consts::PI;
+    crate::figures::write_panels(
+        &svg,
+        "t [s]",
+        &[
+            Panel { title: "altitude", y_label: "h [km]", series: vec![("h", xy(&traj.h_m, 1e-3))] },
+            Panel { title: "velocity", y_label: "v [m/s]", series: vec![("v", xy(&traj.v_mps, 1.0))] },
+            Panel { title: "path angle", y_label: "theta [deg]", series: vec![("theta", xy(&traj.theta_rad, deg))] },
+            Panel { title: "mass", y_label: "m [t]", series: vec![("m", xy(&traj.m_kg, 1e-3))] },
+            Panel { title: "throttle", y_label: "phi", series: vec![("phi", xy(&traj.throttle, 1.0))] },
+            Panel { title: "angle of attack", y_label: "alpha [deg]", series: vec![("alpha", xy(&traj.alpha_rad, deg))] },
+        ],
+        2,
+    )?;
     println!(
-        "{:?}: final mass {:.1} kg, t_f {:.2} s, {} iterations, {} QPs, {:.0} ms; worst interval error {:.1e}; written to {}",
+        "{:?}: final mass {:.1} kg, t_f {:.2} s, {} iterations, {} QPs, {:.0} ms; worst interval error {:.1e}; written to {} (plot: {})",
         r.stats.status,
         traj.final_mass_kg(),
         traj.final_time_s(),
@@ -118,7 +135,8 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
         r.stats.qp_solves,
         r.stats.times.total_s * 1e3,
         errors.iter().cloned().fold(0.0, f64::max),
-        args.out.display()
+        args.out.display(),
+        args.out.with_extension("svg").display()
     );
     Ok(())
 }

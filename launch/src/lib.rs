@@ -5,6 +5,7 @@
 pub mod cmd_bench;
 pub mod cmd_plan;
 pub mod cmd_vehicle;
+pub mod figures;
 pub mod launchfile;
 pub mod router;
 pub mod session;

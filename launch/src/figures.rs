@@ -1,0 +1,66 @@
+//! Figures as SVG (plotters' SVG backend: no system fonts needed).
+
+use anyhow::Context;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// One panel: a title, the y label, and named series of (x, y).
+pub struct Panel<'a> {
+    pub title: &'a str,
+    pub y_label: &'a str,
+    pub series: Vec<(&'a str, Vec<(f64, f64)>)>,
+}
+
+/// Panels stacked in a grid of `cols` columns, sharing the x label.
+pub fn write_panels(path: &Path, x_label: &str, panels: &[Panel], cols: usize) -> anyhow::Result<()> {
+    let rows = panels.len().div_ceil(cols);
+    let root = SVGBackend::new(path, (520 * cols as u32, 300 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let areas = root.split_evenly((rows, cols));
+    let colors = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
+    for (panel, area) in panels.iter().zip(areas.iter()) {
+        let pts = panel.series.iter().flat_map(|(_, s)| s.iter());
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for &(x, y) in pts {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        if !(x0.is_finite() && y0.is_finite()) {
+            continue;
+        }
+        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        let mut chart = ChartBuilder::on(area)
+            .caption(panel.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(panel.y_label)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        for (i, (name, s)) in panel.series.iter().enumerate() {
+            let c = colors[i % colors.len()];
+            chart
+                .draw_series(LineSeries::new(s.iter().copied(), c.stroke_width(2)))
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .label(*name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+        }
+        if panel.series.len() > 1 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    }
+    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
