@@ -10,15 +10,17 @@ use ascent_planner::refine::{solve_refined, RefineSettings};
 use ascent_planner::solution::{interval_errors, open_loop_drift, Trajectory};
 use ascent_planner::sqp::{solve, SolveStats};
 
+use crate::figures::Panel;
+use ascent_planner::transcription::Transcription;
+use serde_json::json;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// A solve's result, refined or not.
 struct Solved {
     w: Vec<f64>,
     stats: SolveStats,
 }
-use ascent_planner::transcription::Transcription;
-use crate::figures::Panel;
-use serde_json::json;
-use std::path::PathBuf;
-use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
 pub struct PlanArgs {
@@ -111,18 +113,48 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     std::fs::write(&args.out, serde_json::to_string_pretty(&out)?)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let svg = args.out.with_extension("svg");
-    let xy = |v: &[f64], scale: f64| traj.t_s.iter().zip(v).map(|(t, y)| (*t, y * scale)).collect::<Vec<_>>();
+    let xy = |v: &[f64], scale: f64| {
+        traj.t_s
+            .iter()
+            .zip(v)
+            .map(|(t, y)| (*t, y * scale))
+            .collect::<Vec<_>>()
+    };
     let deg = 180.0 / std::f64::consts::PI;
     crate::figures::write_panels(
         &svg,
         "t [s]",
         &[
-            Panel { title: "altitude", y_label: "h [km]", series: vec![("h", xy(&traj.h_m, 1e-3))] },
-            Panel { title: "velocity", y_label: "v [m/s]", series: vec![("v", xy(&traj.v_mps, 1.0))] },
-            Panel { title: "path angle", y_label: "theta [deg]", series: vec![("theta", xy(&traj.theta_rad, deg))] },
-            Panel { title: "mass", y_label: "m [t]", series: vec![("m", xy(&traj.m_kg, 1e-3))] },
-            Panel { title: "throttle", y_label: "phi", series: vec![("phi", xy(&traj.throttle, 1.0))] },
-            Panel { title: "angle of attack", y_label: "alpha [deg]", series: vec![("alpha", xy(&traj.alpha_rad, deg))] },
+            Panel {
+                title: "altitude",
+                y_label: "h [km]",
+                series: vec![("h", xy(&traj.h_m, 1e-3))],
+            },
+            Panel {
+                title: "velocity",
+                y_label: "v [m/s]",
+                series: vec![("v", xy(&traj.v_mps, 1.0))],
+            },
+            Panel {
+                title: "path angle",
+                y_label: "theta [deg]",
+                series: vec![("theta", xy(&traj.theta_rad, deg))],
+            },
+            Panel {
+                title: "mass",
+                y_label: "m [t]",
+                series: vec![("m", xy(&traj.m_kg, 1e-3))],
+            },
+            Panel {
+                title: "throttle",
+                y_label: "phi",
+                series: vec![("phi", xy(&traj.throttle, 1.0))],
+            },
+            Panel {
+                title: "angle of attack",
+                y_label: "alpha [deg]",
+                series: vec![("alpha", xy(&traj.alpha_rad, deg))],
+            },
         ],
         2,
     )?;

@@ -12,7 +12,12 @@ pub struct Panel<'a> {
 }
 
 /// Panels stacked in a grid of `cols` columns, sharing the x label.
-pub fn write_panels(path: &Path, x_label: &str, panels: &[Panel], cols: usize) -> anyhow::Result<()> {
+pub fn write_panels(
+    path: &Path,
+    x_label: &str,
+    panels: &[Panel],
+    cols: usize,
+) -> anyhow::Result<()> {
     let rows = panels.len().div_ceil(cols);
     let root = SVGBackend::new(path, (520 * cols as u32, 300 * rows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -20,7 +25,12 @@ pub fn write_panels(path: &Path, x_label: &str, panels: &[Panel], cols: usize) -
     let colors = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
     for (panel, area) in panels.iter().zip(areas.iter()) {
         let pts = panel.series.iter().flat_map(|(_, s)| s.iter());
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut x0, mut x1, mut y0, mut y1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         for &(x, y) in pts {
             x0 = x0.min(x);
             x1 = x1.max(x);
@@ -61,6 +71,7 @@ pub fn write_panels(path: &Path, x_label: &str, panels: &[Panel], cols: usize) -
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
     }
-    root.present().with_context(|| format!("cannot write {}", path.display()))?;
+    root.present()
+        .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
