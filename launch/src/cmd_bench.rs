@@ -6,7 +6,6 @@
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
 use ascent_planner::problem::InitialState;
-use ascent_planner::sqp::SolveStatus;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
@@ -31,9 +30,6 @@ struct Sweep {
     path_angle_deg: f64,
     factor_lo: f64,
     factor_hi: f64,
-    /// How far along the current reference the state is taken [s] (a regeneration a few
-    /// seconds after the previous one).
-    advance_s: (f64, f64),
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -84,7 +80,6 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             path_angle_deg: 0.2,
             factor_lo: 0.95,
             factor_hi: 1.05,
-            advance_s: (3.0, 7.0),
         },
         Sweep {
             name: "hard (2 km, 5 %, 1 deg, factors 0.7-1.3)",
@@ -93,7 +88,6 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             path_angle_deg: 1.0,
             factor_lo: 0.7,
             factor_hi: 1.3,
-            advance_s: (3.0, 7.0),
         },
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
@@ -104,21 +98,18 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         let mut ok = 0;
         let mut failures: Vec<String> = Vec::new();
         for _ in 0..args.cases {
-            // A state a few seconds along the nominal reference, started at a random time.
+            // A state on the off-board reference at a random time, perturbed; the warm start
+            // is the (7)-(9) shift of that reference to t_k.
             let t_k = rng.random_range(5.0..plan.tf_s() - 20.0);
-            let mut start = planner.current().expect("cold plan").clone();
-            // Re-base the previous plan at t_k − advance (as if regenerated then).
-            let advance = rng.random_range(sweep.advance_s.0..sweep.advance_s.1);
-            let _ = &mut start;
             let tr = &plan.transcription;
-            let s = ((t_k + advance) - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
+            let s = (t_k - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
             let at = |vals: &[f64]| tr.mesh.interpolate(vals, s);
             let traj = &plan.trajectory;
             let f = |lo: f64, hi: f64, rng: &mut ChaCha8Rng| rng.random_range(lo..hi);
             let h =
                 (at(&traj.h_m) + rng.random_range(-sweep.altitude_m..sweep.altitude_m)).max(0.0);
             let state = InitialState {
-                t0_s: t_k + advance,
+                t0_s: t_k,
                 h_m: h,
                 s_m: at(&traj.s_m),
                 v_mps: at(&traj.v_mps)
@@ -146,7 +137,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     iters.push(p.stats.iterations as f64);
                     qps.push(p.stats.qp_solves as f64);
                 }
-                Err(e) => failures.push(format!("t = {:.1} s: {e}", t_k + advance)),
+                Err(e) => failures.push(format!("t = {:.1} s: {e}", t_k)),
             }
         }
         times.sort_by(|a, b| a.total_cmp(b));
@@ -175,6 +166,5 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             println!("  failed: {f}");
         }
     }
-    let _ = SolveStatus::Converged;
     Ok(())
 }

@@ -13,7 +13,7 @@ use crate::mesh::{Mesh, MeshError};
 use crate::problem::{InitialState, Ocp, PlanningMargins, ProblemError};
 use crate::solution::Trajectory;
 use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
-use crate::transcription::{Transcription, RATE_UNITS, TIME_UNIT};
+use crate::transcription::{Transcription, TIME_UNIT};
 use ascent_model::{ScaleFactors, Vehicle};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -164,7 +164,7 @@ impl RecedingPlanner {
         let Some(prev) = self.current.as_ref() else {
             return Regeneration::Kept(PlanError::NoPlan);
         };
-        let (t_prev0, t_prevf) = (prev.t0_s(), prev.tf_s());
+        let t_prevf = prev.tf_s();
         if t_prevf - state.t0_s < self.settings.min_remaining_s {
             return Regeneration::Skipped(format!(
                 "terminal phase: t_f - t = {:.1} s < {:.1} s",
@@ -178,10 +178,7 @@ impl RecedingPlanner {
                 self.current = Some(plan);
                 Regeneration::Updated(stats)
             }
-            Err(e) => {
-                let _ = (t_prev0, t_prevf);
-                Regeneration::Kept(e)
-            }
+            Err(e) => Regeneration::Kept(e),
         }
     }
 
@@ -259,7 +256,6 @@ pub fn warm_vector(
             w[tr.x(0, r)] = *v;
         }
     }
-    let _ = RATE_UNITS;
     w[tr.t()] = (shifted.t_final - shifted.t_start) / TIME_UNIT;
     w
 }
