@@ -147,6 +147,15 @@ pub struct BusConfig {
 }
 
 impl BusConfig {
+    /// A node's configuration: client of the router(s) at `endpoints`, in `session`.
+    pub fn client(session: &str, endpoints: &[String]) -> Result<Self, BusError> {
+        let mut cfg = Self::new(SessionName::new(session)?).mode(Mode::Client);
+        for e in endpoints {
+            cfg = cfg.connect(e.clone());
+        }
+        Ok(cfg)
+    }
+
     /// Defaults: peer, no endpoints, multicast scouting off, no credentials:
     /// a session that only talks to itself until endpoints are added.
     pub fn new(session: SessionName) -> Self {

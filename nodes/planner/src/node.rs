@@ -10,8 +10,8 @@ use crate::problem::InitialState;
 use crate::wire::{reference_msg, status_msg, SENDER};
 use anyhow::{bail, Context};
 use ascent_model::{ScaleFactors, Vehicle};
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, Mode, StartOutcome};
-use ascent_msgs::keys::{NodeName, SessionName, Topic};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
+use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, SessionAction, SessionControl,
 };
@@ -69,13 +69,8 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     });
-    let session = SessionName::new(args.session.as_str())?;
     let node = NodeName::new(SENDER)?;
-    let mut cfg = BusConfig::new(session).mode(Mode::Client);
-    for e in &args.connect {
-        cfg = cfg.connect(e.clone());
-    }
-    let bus = Bus::connect(cfg)?;
+    let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
     let mut references = bus.publisher(Topic::PlannerReference)?;
     let mut statuses = bus.publisher(Topic::PlannerStatus)?;
     let mut health = bus.publisher(Topic::NodeStatus(node.clone()))?;

@@ -15,8 +15,8 @@ use crate::sim::{CommandOutcome, Plant, PlantError};
 use crate::wire::{sensors_msg, truth_msg, SENDER};
 use anyhow::{bail, Context};
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, Mode, StartOutcome};
-use ascent_msgs::keys::{NodeName, SessionName, Topic};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
+use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl,
 };
@@ -68,13 +68,8 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     });
     let mut plant = Plant::new(vehicle, cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
 
-    let session = SessionName::new(args.session.as_str())?;
     let node = NodeName::new(SENDER)?;
-    let mut bus_cfg = BusConfig::new(session).mode(Mode::Client);
-    for e in &args.connect {
-        bus_cfg = bus_cfg.connect(e.clone());
-    }
-    let bus = Bus::connect(bus_cfg)?;
+    let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
     let mut sensors_pub = bus.publisher(Topic::PlantSensors)?;
     let mut truth_pub = bus.publisher(Topic::PlantTruth)?;
     let mut done_pub = bus.publisher(Topic::PlantDone)?;
