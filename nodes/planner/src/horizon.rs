@@ -69,6 +69,27 @@ pub struct Plan {
 }
 
 impl Plan {
+    /// The plan of a converged solve; any other outcome is the error.
+    fn from_solve(
+        transcription: Transcription,
+        r: crate::sqp::SqpResult,
+        factors: ScaleFactors,
+    ) -> Result<Self, PlanError> {
+        if r.stats.status != SolveStatus::Converged {
+            return Err(PlanError::not_converged(r.stats));
+        }
+        let trajectory = Trajectory::from_vector(&transcription, &r.w);
+        Ok(Plan {
+            transcription,
+            w: r.w,
+            lambda: r.lambda,
+            mu: r.mu,
+            trajectory,
+            factors,
+            stats: r.stats,
+        })
+    }
+
     pub fn t0_s(&self) -> f64 {
         self.transcription.ocp.initial.t0_s
     }
@@ -143,19 +164,7 @@ impl RecedingPlanner {
         let mut tr = Transcription::new(ocp, mesh);
         let w0 = self.settings.guess.vector(&tr);
         let r = solve(&mut tr, &w0, None, &self.settings.cold);
-        if r.stats.status != SolveStatus::Converged {
-            return Err(PlanError::not_converged(r.stats));
-        }
-        let trajectory = Trajectory::from_vector(&tr, &r.w);
-        self.current = Some(Plan {
-            transcription: tr,
-            w: r.w,
-            lambda: r.lambda,
-            mu: r.mu,
-            trajectory,
-            factors,
-            stats: r.stats,
-        });
+        self.current = Some(Plan::from_solve(tr, r, factors)?);
         Ok(self.current.as_ref().expect("just set"))
     }
 
@@ -198,19 +207,7 @@ impl RecedingPlanner {
         let w0 = warm_vector(prev, &shifted, &tr);
         let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
-        if r.stats.status != SolveStatus::Converged {
-            return Err(PlanError::not_converged(r.stats));
-        }
-        let trajectory = Trajectory::from_vector(&tr, &r.w);
-        Ok(Plan {
-            transcription: tr,
-            w: r.w,
-            lambda: r.lambda,
-            mu: r.mu,
-            trajectory,
-            factors,
-            stats: r.stats,
-        })
+        Plan::from_solve(tr, r, factors)
     }
 }
 

@@ -121,6 +121,30 @@ impl<'a> IntervalControl<'a> {
     }
 }
 
+/// `steps` RK4 steps from t0 to t1 with the command `control(t)`.
+fn sweep(
+    p: &ModelParams,
+    tr: &Transcription,
+    mut x: State<f64>,
+    control: &dyn Fn(f64) -> Control<f64>,
+    t0: f64,
+    t1: f64,
+    steps: usize,
+) -> State<f64> {
+    let dt = (t1 - t0) / steps as f64;
+    for i in 0..steps {
+        let t = t0 + i as f64 * dt;
+        x = rk4(
+            p,
+            tr,
+            &x,
+            (control(t), control(t + 0.5 * dt), control(t + dt)),
+            dt,
+        );
+    }
+    x
+}
+
 /// Relative error of each mesh interval: integrate (1)/(16) across the interval from the
 /// solution's state at its start, with φ(t), α(t) from the interval's own polynomial, and
 /// compare with the collocated states at every node of the interval,
@@ -160,17 +184,7 @@ pub fn interval_errors(tr: &Transcription, traj: &Trajectory, substeps: usize) -
         let mut t = t_a;
         for l in 1..=n {
             let t_next = traj.t_s[off + l];
-            let dt = (t_next - t) / substeps as f64;
-            for _ in 0..substeps {
-                x = rk4(
-                    &p,
-                    tr,
-                    &x,
-                    (control(t), control(t + 0.5 * dt), control(t + dt)),
-                    dt,
-                );
-                t += dt;
-            }
+            x = sweep(&p, tr, x, &control, t, t_next, substeps);
             t = t_next;
             let col = [
                 traj.h_m[off + l],
@@ -209,18 +223,7 @@ pub fn open_loop_drift(tr: &Transcription, traj: &Trajectory, substeps: usize) -
         let ic = IntervalControl::new(tr, traj, k);
         let control = |t: f64| ic.at(t);
         let steps = substeps * n;
-        let dt = (t_b - t_a) / steps as f64;
-        let mut t = t_a;
-        for _ in 0..steps {
-            x = rk4(
-                &p,
-                tr,
-                &x,
-                (control(t), control(t + 0.5 * dt), control(t + dt)),
-                dt,
-            );
-            t += dt;
-        }
+        x = sweep(&p, tr, x, &control, t_a, t_b, steps);
     }
     let last = traj.t_s.len() - 1;
     let end = [

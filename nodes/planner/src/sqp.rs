@@ -266,12 +266,7 @@ pub fn solve(
             stats.max_violation = viol;
             stats.stationarity = stat;
             stats.objective = ev.objective;
-            let scale = 1.0
-                + mult
-                    .lambda
-                    .iter()
-                    .chain(mult.mu.iter())
-                    .fold(0.0f64, |m, v| m.max(v.abs()));
+            let scale = mult.scale();
             if viol <= settings.feasibility_tol
                 && stat <= settings.stationarity_tol * scale
                 && iter > 0
@@ -417,12 +412,7 @@ pub fn solve(
                 };
                 let stat = stationarity(tr, &w, &g, &mult, &lb, &ub);
                 stats.stationarity = stat;
-                let scale = 1.0
-                    + mult
-                        .lambda
-                        .iter()
-                        .chain(mult.mu.iter())
-                        .fold(0.0f64, |m, v| m.max(v.abs()));
+                let scale = mult.scale();
                 // The QP model, with its trust region inactive or not, finds no descent at a
                 // feasible point: d = 0 solves it, so its multipliers certify first-order
                 // stationarity to the QP's accuracy. The measured residual is reported; it
@@ -627,6 +617,17 @@ pub struct Multipliers {
     pub mu: Vec<f64>,
     pub nu_lo: Vec<f64>,
     pub nu_hi: Vec<f64>,
+}
+
+impl Multipliers {
+    /// 1 + max |λ, μ|: the scale the stationarity tolerance is relative to.
+    pub fn scale(&self) -> f64 {
+        1.0 + self
+            .lambda
+            .iter()
+            .chain(self.mu.iter())
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    }
 }
 
 /// y += H d for H stored as its upper triangle.
