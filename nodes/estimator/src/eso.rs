@@ -278,6 +278,27 @@ impl Eso {
         }
     }
 
+    /// One step with no measurement: the model plus the learned disturbance, no correction
+    /// terms (ż1 = z2 sin z3, ż2 = f_v + z4, ż3 = f_θ + z5/z2, ż4 = ż5 = 0), at mass `m`.
+    pub fn coast(&mut self, veh: &Vehicle, m: f64, u: &Control<f64>) -> EsoStatus {
+        if !(m > 0.0 && u.throttle.is_finite() && u.alpha.is_finite()) {
+            return EsoStatus::Rejected;
+        }
+        let s = &self.settings;
+        let zv = self.z[1].max(s.v_min_mps);
+        let (fv, ft) = self.model(veh, &self.factors, m, u);
+        let mut z = self.z;
+        z[0] += s.step_s * self.z[1] * self.z[2].sin();
+        z[1] += s.step_s * (fv + self.z[3]);
+        z[2] = (z[2] + s.step_s * (ft + self.z[4] / zv)).clamp(-s.theta_max_rad, s.theta_max_rad);
+        if !z.iter().all(|x| x.is_finite()) {
+            return EsoStatus::Rejected;
+        }
+        self.z = z;
+        self.last = Some((*u, m));
+        EsoStatus::Updated
+    }
+
     /// Use new scale factors in f_v, f_θ. z4 and z5 are shifted by minus the change of the
     /// model accelerations at the estimate (with the last step's mass and command), so
     /// f_v + z4 and f_θ + z5/z2 are unchanged at this instant. Before the first step there is

@@ -10,9 +10,11 @@
 //! give) and the command applied over the step; the physics is `ascent-model`'s.
 
 pub mod eso;
+pub mod estimator;
 pub mod fal;
 pub mod rls;
 
+pub use estimator::{Estimator, EstimatorHealth, EstimatorOutput, EstimatorSettings};
 pub use eso::{Eso, EsoError, EsoEstimate, EsoSettings, EsoStatus};
 pub use fal::fal;
 pub use rls::{Rls, RlsError, RlsSettings, RlsStatus};
@@ -23,6 +25,8 @@ pub struct Measurement {
     pub altitude_m: f64,
     pub velocity_mps: f64,
     pub mass_kg: f64,
+    /// Downrange distance [m] (passed through to the planner; not used by the observer).
+    pub range_m: f64,
     /// Axial body-axis overload n_x of (10) [G0].
     pub overload_x: f64,
     /// Normal body-axis overload n_y of (10) [G0].
@@ -35,6 +39,7 @@ impl Measurement {
             self.altitude_m,
             self.velocity_mps,
             self.mass_kg,
+            self.range_m,
             self.overload_x,
             self.overload_y,
         ]

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 fn meas(s: &SensorFrame) -> Measurement {
     Measurement {
+        range_m: s.range_m,
         altitude_m: s.altitude_m,
         velocity_mps: s.velocity_mps,
         mass_kg: s.mass_kg,
@@ -176,6 +177,7 @@ fn set_factors_shifts_the_disturbance_so_the_total_rate_is_unchanged() {
 fn eso_rejects_non_finite_measurements_and_settings_name_the_field() {
     let veh = Vehicle::default_vehicle();
     let y = Measurement {
+        range_m: 0.0,
         altitude_m: 0.0,
         velocity_mps: 80.0,
         mass_kg: 128000.0,

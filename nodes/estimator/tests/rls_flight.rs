@@ -18,6 +18,7 @@ fn command(t: f64) -> Control<f64> {
 
 fn meas(s: &SensorFrame) -> Measurement {
     Measurement {
+        range_m: s.range_m,
         altitude_m: s.altitude_m,
         velocity_mps: s.velocity_mps,
         mass_kg: s.mass_kg,

@@ -200,6 +200,14 @@ impl RecedingPlanner {
         let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
         let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
         let mut ocp = prev.transcription.ocp.clone();
+        // The command in force may lie outside the plan's margins (the tracker may use the
+        // full Table 2 throttle): the plan starts from it clamped into its own limits.
+        let l = ocp.limits;
+        let state = InitialState {
+            throttle: state.throttle.map(|p| p.clamp(l.throttle_min, l.throttle_max)),
+            alpha_rad: state.alpha_rad.map(|a| a.clamp(l.alpha_min_rad, l.alpha_max_rad)),
+            ..state
+        };
         ocp.initial = state;
         ocp.factors = factors;
         ocp.validate()?;

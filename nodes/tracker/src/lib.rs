@@ -8,6 +8,9 @@
 pub mod inversion;
 pub mod law;
 pub mod reference;
+pub mod tracker;
 
 pub use inversion::{invert, Inversion, InversionError, InversionSettings, InversionStatus};
 pub use law::{desired_accelerations, LawError, LawSettings, ReferencePoint};
+pub use reference::{ReferenceError, ReferenceSample, ReferenceTrajectory, Validity};
+pub use tracker::{Tracker, TrackerOutput, TrackerSettings, TrackerState};

@@ -3,6 +3,7 @@
 //! N_k + 1 support nodes (its LGR points and the next interval's first node), and its time
 //! derivative is that polynomial's derivative, dτ/dt = 2 / (Δs_k (t_f − t_0)).
 
+use ascent_model::ScaleFactors;
 use ascent_planner::mesh::{Mesh, MeshError};
 
 /// Why a reference cannot be used.
@@ -56,6 +57,8 @@ pub struct ReferenceTrajectory {
     channels: [Vec<f64>; 6],
     pub valid_from_s: f64,
     pub valid_until_s: f64,
+    /// The scale factors of (16) the plan was made with (for the model feed-forward).
+    pub factors: ScaleFactors,
 }
 
 impl ReferenceTrajectory {
@@ -117,7 +120,14 @@ impl ReferenceTrajectory {
             channels,
             valid_from_s,
             valid_until_s,
+            factors: ScaleFactors::NOMINAL,
         })
+    }
+
+    /// The same reference, planned with `factors`.
+    pub fn with_factors(mut self, factors: ScaleFactors) -> Self {
+        self.factors = factors;
+        self
     }
 
     pub fn start_s(&self) -> f64 {

@@ -1,0 +1,277 @@
+//! The tracker as one object, stepped once per control period: it holds the newest valid
+//! reference, evaluates it at t, applies the law (22) with the compensation (20), and inverts
+//! (19) for the command within Table 2's values and rates. The tracker node and in-process
+//! sessions both use it, so they compute the same commands.
+//!
+//! References: [`Tracker::offer`] queues a reference until its `valid_from`; at each step the
+//! newest (highest id) reference whose `valid_from` has passed becomes active. Past its
+//! `valid_until` the active one is still flown (clamped to its end) and the status says
+//! `Stale`. With no reference at all the last command is held (`NoReference`).
+//!
+//! Feed-forward: v̇_ref and θ̇_ref are the model rates (16) at the reference point with the
+//! factors the reference was planned with — smoother than the polynomial derivative
+//! (NUMERICS-NOTES). Disturbance feed-forward: z4, z5 pass a first-order low-pass of time
+//! constant [`TrackerSettings::disturbance_filter_s`] before (20), so sensor noise amplified
+//! by the observer's high gains does not drive α into its rate limit.
+//!
+//! Faults (a non-finite estimate, an inversion that cannot be posed) give `Fault` and the last
+//! valid command, clamped — never a panic.
+
+use crate::inversion::{invert, InversionSettings, InversionStatus};
+use crate::law::{desired_accelerations, LawSettings, ReferencePoint};
+use crate::reference::{ReferenceSample, ReferenceTrajectory, Validity};
+use ascent_estimator::EsoEstimate;
+use ascent_model::dynamics::{derivatives, Control, State};
+use ascent_model::{ModelParams, ScaleFactors, Vehicle};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerSettings {
+    pub law: LawSettings,
+    pub inversion: InversionSettings,
+    /// Control period [s] (the rate limits act over it). Default 0.01.
+    pub step_s: f64,
+    /// Time constant of the low-pass on z4, z5 [s]; 0 = unfiltered. Default 0.5.
+    pub disturbance_filter_s: f64,
+    /// Command held before any reference arrives. Default φ = 1, α = 0. The first command
+    /// computed from a reference starts from the reference's (φ, α) instead.
+    pub initial_command: Control<f64>,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        TrackerSettings {
+            law: LawSettings::default(),
+            inversion: InversionSettings::default(),
+            step_s: 0.01,
+            disturbance_filter_s: 0.5,
+            initial_command: Control {
+                throttle: 1.0,
+                alpha: 0.0,
+            },
+        }
+    }
+}
+
+impl TrackerSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        self.law.validate().map_err(|e| e.to_string())?;
+        if !(self.step_s.is_finite() && self.step_s > 0.0) {
+            return Err(format!("tracker.step_s must be > 0, found {}", self.step_s));
+        }
+        if !(self.disturbance_filter_s.is_finite() && self.disturbance_filter_s >= 0.0) {
+            return Err(format!(
+                "tracker.disturbance_filter_s must be >= 0, found {}",
+                self.disturbance_filter_s
+            ));
+        }
+        if !(self.initial_command.throttle.is_finite() && self.initial_command.alpha.is_finite()) {
+            return Err("tracker.initial_command must be finite".into());
+        }
+        Ok(())
+    }
+}
+
+/// What the tracker did at one step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackerState {
+    Tracking,
+    NoReference,
+    StaleReference,
+    /// Tracking, but the inversion hit a bound (values or rates).
+    Saturated { throttle: bool, alpha: bool },
+    Fault,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerOutput {
+    pub command: Control<f64>,
+    pub state: TrackerState,
+    /// The active reference's id and its sample at t.
+    pub reference: Option<(u64, ReferenceSample)>,
+    /// Desired (a_v, a_θ) [m/s²] and what the command achieves minus them.
+    pub desired: [f64; 2],
+    pub residual: [f64; 2],
+}
+
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    settings: TrackerSettings,
+    active: Option<ReferenceTrajectory>,
+    queued: Vec<ReferenceTrajectory>,
+    last: Control<f64>,
+    /// A command has been computed from a reference (before that `last` is the hold value).
+    commanded: bool,
+    filtered: Option<[f64; 2]>,
+}
+
+impl Tracker {
+    pub fn new(settings: TrackerSettings) -> Result<Self, String> {
+        settings.validate()?;
+        Ok(Tracker {
+            settings,
+            active: None,
+            queued: Vec::new(),
+            last: settings.initial_command,
+            commanded: false,
+            filtered: None,
+        })
+    }
+
+    pub fn settings(&self) -> &TrackerSettings {
+        &self.settings
+    }
+
+    /// The id of the reference in force, if any.
+    pub fn active_id(&self) -> Option<u64> {
+        self.active.as_ref().map(|r| r.id)
+    }
+
+    /// Queue a reference. Refused (false) if it is not newer than every one already held.
+    pub fn offer(&mut self, r: ReferenceTrajectory) -> bool {
+        let newest = self
+            .queued
+            .iter()
+            .map(|q| q.id)
+            .chain(self.active_id())
+            .max();
+        if newest.is_some_and(|id| r.id <= id) {
+            return false;
+        }
+        self.queued.push(r);
+        true
+    }
+
+    fn promote(&mut self, t: f64) {
+        if let Some(i) = self
+            .queued
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.valid_from_s <= t + 1e-9)
+            .max_by_key(|(_, r)| r.id)
+            .map(|(i, _)| i)
+        {
+            let r = self.queued.swap_remove(i);
+            let id = r.id;
+            self.active = Some(r);
+            self.queued.retain(|q| q.id > id);
+        }
+    }
+
+    /// The command for [t, t + step] from the estimate at t, the measured mass and the
+    /// current factors.
+    pub fn step(
+        &mut self,
+        veh: &Vehicle,
+        t: f64,
+        est: &EsoEstimate,
+        mass_kg: f64,
+        factors: &ScaleFactors,
+    ) -> TrackerOutput {
+        self.promote(t);
+        let hold = |last, state, reference| TrackerOutput {
+            command: last,
+            state,
+            reference,
+            desired: [f64::NAN; 2],
+            residual: [f64::NAN; 2],
+        };
+        let Some(r) = self.active.as_ref() else {
+            return hold(self.last, TrackerState::NoReference, None);
+        };
+        let sample = r.at(t);
+        let plan_factors = r.factors;
+        let reference = Some((r.id, sample));
+        if !self.commanded {
+            // The first command starts from the reference's own controls: the off-board plan
+            // leaves (φ, α) at t0 free, so the rate limits apply from there.
+            self.last = Control {
+                throttle: sample.throttle,
+                alpha: sample.alpha_rad,
+            };
+            self.commanded = true;
+        }
+        let est_ok = [
+            est.h_m,
+            est.v_mps,
+            est.theta_rad,
+            est.dist_v_mps2,
+            est.dist_theta_mps2,
+            mass_kg,
+        ]
+        .iter()
+        .all(|x| x.is_finite());
+        if !est_ok || est.v_mps <= 0.0 || mass_kg <= 0.0 {
+            return hold(self.last, TrackerState::Fault, reference);
+        }
+        // Model feed-forward at the reference point (16) with the plan's factors.
+        let xr = State {
+            h: sample.h_m,
+            s: 0.0,
+            v: sample.v_mps,
+            theta: sample.theta_rad,
+            m: sample.m_kg,
+        };
+        let ur = Control {
+            throttle: sample.throttle,
+            alpha: sample.alpha_rad,
+        };
+        let rates = derivatives(veh, &ModelParams::reference(plan_factors), &xr, &ur);
+        let point = ReferencePoint {
+            h_m: sample.h_m,
+            v_mps: sample.v_mps,
+            theta_rad: sample.theta_rad,
+            v_dot_mps2: rates.v,
+            theta_dot_rad_s: rates.theta,
+        };
+        // Low-pass on the disturbance feed-forward.
+        let z = [est.dist_v_mps2, est.dist_theta_mps2];
+        let tau = self.settings.disturbance_filter_s;
+        let zf = match self.filtered {
+            Some(f) if tau > 0.0 => {
+                let a = self.settings.step_s / (tau + self.settings.step_s);
+                [f[0] + a * (z[0] - f[0]), f[1] + a * (z[1] - f[1])]
+            }
+            _ => z,
+        };
+        self.filtered = Some(zf);
+        let est_f = EsoEstimate {
+            dist_v_mps2: zf[0],
+            dist_theta_mps2: zf[1],
+            ..*est
+        };
+        let Ok((a_v, a_theta)) = desired_accelerations(veh, &self.settings.law, &est_f, &point)
+        else {
+            return hold(self.last, TrackerState::Fault, reference);
+        };
+        let prev = Some((self.last, self.settings.step_s));
+        let inv = match invert(
+            veh,
+            factors,
+            est.h_m,
+            est.v_mps,
+            mass_kg,
+            a_v,
+            a_theta,
+            prev,
+            &self.settings.inversion,
+        ) {
+            Ok(inv) => inv,
+            Err(_) => return hold(self.last, TrackerState::Fault, reference),
+        };
+        self.last = inv.command;
+        let state = match (sample.validity, inv.status) {
+            (Validity::Stale, _) => TrackerState::StaleReference,
+            (_, InversionStatus::Saturated { throttle, alpha }) => {
+                TrackerState::Saturated { throttle, alpha }
+            }
+            _ => TrackerState::Tracking,
+        };
+        TrackerOutput {
+            command: inv.command,
+            state,
+            reference,
+            desired: [a_v, a_theta],
+            residual: inv.residual,
+        }
+    }
+}
