@@ -20,7 +20,7 @@ fn main() -> anyhow::Result<()> {
     let margin = PlanningMargins { throttle_max: Some(1.9), rate_fraction: 0.8 };
     if let Ok(b) = std::env::var("BUDGET") { cfg.planner.warm.time_budget_s = b.parse().ok(); }
     if let Ok(b) = std::env::var("ITERS") { cfg.planner.warm.max_iterations = b.parse().unwrap(); }
-    if let Ok(b) = std::env::var("TAU") { cfg.tracker.disturbance_filter_s = b.parse().unwrap(); }
+    if let Ok(b) = std::env::var("TAU") { cfg.tracker.accel_filter_s = b.parse().unwrap(); }
     match case.as_str() {
         "nominal" => {}
         "margin" => cfg.planner.margins = margin,
@@ -36,6 +36,11 @@ fn main() -> anyhow::Result<()> {
         "noise" => {
             cfg.plant.noise = SensorNoise { altitude_m: 1.0, velocity_mps: 0.1, ..Default::default() };
             cfg.plant.seed = 7;
+        }
+        "noise-margin" => {
+            cfg.plant.noise = SensorNoise { altitude_m: 1.0, velocity_mps: 0.1, ..Default::default() };
+            cfg.plant.seed = 7;
+            cfg.planner.margins = margin;
         }
         other => anyhow::bail!("unknown case {other}"),
     }

@@ -23,30 +23,7 @@ use ascent_tracker::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState
 use serde::Serialize;
 use std::sync::Arc;
 
-/// Regeneration schedule.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Regen {
-    /// T_r [s].
-    pub period_s: f64,
-    /// Planning delay d [s]: the reference planned from t_r applies from t_r + d.
-    pub delay_s: f64,
-    /// An early first regeneration at this time [s] (once the factors have been identified,
-    /// about 0.5 s in), before the periodic ones: the off-board plan was made with the
-    /// nominal model, and under a large bias waiting T_r for the first correction can leave
-    /// a state from which no ascent is feasible (NUMERICS-NOTES). `None`: periodic only.
-    pub first_s: Option<f64>,
-}
-
-impl Regen {
-    /// The regeneration time following `t` (the first one when `t` is `None`).
-    pub fn next_after(&self, t: Option<f64>) -> f64 {
-        match (t, self.first_s) {
-            (None, Some(f)) => f,
-            (None, None) => self.period_s,
-            (Some(t), _) => ((t / self.period_s + 1e-9).floor() + 1.0) * self.period_s,
-        }
-    }
-}
+pub use ascent_planner::schedule::Schedule as Regen;
 
 #[derive(Debug, Clone)]
 pub struct LoopConfig {
@@ -264,7 +241,7 @@ pub fn run(
         };
         // Regeneration from the estimate at t_r.
         if let (Some(r), Some(tn)) = (cfg.regeneration, next_regen) {
-            if t + 1e-9 >= tn {
+            if Regen::is_due(t, tn) {
                 request += 1;
                 next_regen = Some(r.next_after(Some(t)));
                 let state = initial_state(t, &est, u_prev.unwrap_or(tracker.settings().initial_command));

@@ -62,6 +62,48 @@ pub struct LaunchFile {
     pub script: Option<ScriptSection>,
     #[serde(default)]
     pub planner: PlannerSection,
+    /// Closed-loop guidance (used when there is no `[script]`).
+    #[serde(default)]
+    pub guidance: GuidanceSection,
+    #[serde(default)]
+    pub estimator: ascent_estimator::node::EstimatorConfig,
+    #[serde(default)]
+    pub tracker: ascent_tracker::node::TrackerConfig,
+}
+
+/// `[guidance]`: regeneration on/off and its schedule (paper: T_r = 5 s).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuidanceSection {
+    #[serde(default = "yes")]
+    pub regeneration: bool,
+    #[serde(default = "default_period")]
+    pub period_s: f64,
+    #[serde(default = "one_f")]
+    pub delay_s: f64,
+    /// Early first regeneration [s] (see `ascent_planner::schedule::Schedule`).
+    pub first_s: Option<f64>,
+}
+
+fn yes() -> bool {
+    true
+}
+fn default_period() -> f64 {
+    5.0
+}
+fn one_f() -> f64 {
+    1.0
+}
+
+impl Default for GuidanceSection {
+    fn default() -> Self {
+        GuidanceSection {
+            regeneration: true,
+            period_s: default_period(),
+            delay_s: one_f(),
+            first_s: None,
+        }
+    }
 }
 
 /// The planner's settings (`[planner]`), all with defaults.
@@ -102,7 +144,10 @@ impl Default for PlannerSection {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
+    /// Every node its own process on the bus; the plant waits for each command.
     Lockstep,
+    /// The same libraries stepped in one process, no bus (fast; campaigns).
+    Inprocess,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -308,6 +353,34 @@ impl Launch {
                 "must be at least 1".into(),
             ));
         }
+        let g = &spec.guidance;
+        if spec.script.is_none() && g.regeneration {
+            if let Err(m) = (ascent_planner::schedule::Schedule {
+                period_s: g.period_s,
+                delay_s: g.delay_s,
+                first_s: g.first_s,
+            })
+            .validate()
+            {
+                let key = m.split_whitespace().next().unwrap_or("period_s").to_string();
+                return Err(invalid("guidance", &key, m));
+            }
+            if g.delay_s >= g.period_s {
+                return Err(invalid(
+                    "guidance",
+                    "delay_s",
+                    format!("must be below period_s ({} s), found {}", g.period_s, g.delay_s),
+                ));
+            }
+        }
+        if let Err(m) = spec.tracker.settings().validate() {
+            let key = m.split(['.', ' ', ':']).nth(1).unwrap_or("").to_string();
+            return Err(invalid("tracker", &key, m));
+        }
+        if let Err(m) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
+            let key = m.split(['.', ' ', ':']).nth(1).unwrap_or("").to_string();
+            return Err(invalid("estimator", &key, m));
+        }
         let vehicle_path = spec
             .vehicle
             .path
@@ -341,6 +414,56 @@ impl Launch {
             seed: s.seed,
             initial_throttle: phi0,
             initial_alpha_deg: alpha0,
+        }
+    }
+
+    /// The planner's settings. In lockstep and in-process sessions the regenerations have
+    /// no wall-clock budget (results must not depend on the machine); iteration limits bound
+    /// them instead.
+    pub fn planner_settings(&self) -> ascent_planner::horizon::PlannerSettings {
+        let p = &self.spec.planner;
+        let d = ascent_planner::horizon::PlannerSettings::default();
+        ascent_planner::horizon::PlannerSettings {
+            mesh_intervals: p.mesh_intervals,
+            mesh_degree: p.mesh_degree,
+            margins: p.margins,
+            cold: p.sqp,
+            warm: ascent_planner::sqp::SqpSettings {
+                time_budget_s: None,
+                ..d.warm
+            },
+            guess: p.guess,
+            ..d
+        }
+    }
+
+    /// The regeneration schedule, `None` when regeneration is off.
+    pub fn schedule(&self) -> Option<ascent_planner::schedule::Schedule> {
+        let g = &self.spec.guidance;
+        g.regeneration.then_some(ascent_planner::schedule::Schedule {
+            period_s: g.period_s,
+            delay_s: g.delay_s,
+            first_s: g.first_s,
+        })
+    }
+
+    /// The in-process closed loop of this launch file.
+    pub fn loop_config(&self) -> crate::closed_loop::LoopConfig {
+        let estimator = self.spec.estimator.settings();
+        let mut tracker = self.spec.tracker.settings();
+        tracker.step_s = self.spec.session.step_s;
+        crate::closed_loop::LoopConfig {
+            plant: self.plant_config(),
+            estimator: ascent_estimator::EstimatorSettings {
+                eso: ascent_estimator::EsoSettings {
+                    step_s: self.spec.session.step_s,
+                    ..estimator.eso
+                },
+                ..estimator
+            },
+            tracker,
+            planner: self.planner_settings(),
+            regeneration: self.schedule(),
         }
     }
 

@@ -4,6 +4,9 @@
 
 pub mod closed_loop;
 pub mod cmd_bench;
+pub mod cmd_run;
+pub mod guidance;
+pub mod report;
 pub mod cmd_plan;
 pub mod cmd_vehicle;
 pub mod figures;

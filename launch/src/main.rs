@@ -21,6 +21,9 @@ enum Command {
         /// Attach to this router instead of opening the embedded one (e.g. tcp/10.0.0.2:7447).
         #[arg(long)]
         connect: Option<String>,
+        /// Step the same libraries in this process, without the bus.
+        #[arg(long)]
+        in_process: bool,
     },
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
@@ -47,6 +50,10 @@ enum Node {
     Plant(ascent_plant::node::PlantArgs),
     /// The onboard planner (off-board solve, then regeneration every T_r).
     Planner(ascent_planner::node::PlannerArgs),
+    /// The extended state observer and RLS on the scale factors.
+    Estimator(ascent_estimator::node::EstimatorArgs),
+    /// The ADRC tracker (with the lockstep planning gate).
+    Tracker(ascent_tracker::node::TrackerArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -63,18 +70,15 @@ fn main() -> std::process::ExitCode {
             launch_file,
             out,
             connect,
-        } => (|| {
-            let launch = ascent_launch::launchfile::Launch::load(&launch_file)?;
-            let opts = ascent_launch::session::RunOptions {
-                out_dir: out,
-                connect,
-                progress: true,
-                ..Default::default()
-            };
-            let summary = ascent_launch::session::run_session(&launch, &opts)?;
-            ascent_launch::session::print_summary(&summary);
-            Ok(())
-        })(),
+            in_process,
+        } => ascent_launch::cmd_run::run(&ascent_launch::cmd_run::RunRequest {
+            launch_file,
+            out,
+            connect,
+            in_process,
+            quiet: false,
+        })
+        .map(|_| ()),
         Command::Validate { launch_file } => ascent_launch::launchfile::Launch::load(&launch_file)
             .map(|l| {
                 println!(
@@ -89,6 +93,8 @@ fn main() -> std::process::ExitCode {
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
         Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
+        Command::Node(Node::Estimator(args)) => ascent_estimator::node::run(&args),
+        Command::Node(Node::Tracker(args)) => ascent_tracker::node::run(&args),
         Command::Router { listen } => ascent_launch::router::run_forever(listen),
     };
     match result {

@@ -12,6 +12,8 @@
 pub mod eso;
 pub mod estimator;
 pub mod fal;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod rls;
 
 pub use estimator::{Estimator, EstimatorHealth, EstimatorOutput, EstimatorSettings};

@@ -15,6 +15,8 @@ use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, SessionAction, SessionControl,
 };
+use crate::schedule::Schedule;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -36,6 +38,12 @@ pub struct PlannerArgs {
     /// Planning delay d [s]: a reference planned from t_r applies from t_r + d.
     #[arg(long, default_value_t = 1.0)]
     pub delay_s: f64,
+    /// An early first regeneration at this time [s] (see `schedule::Schedule`).
+    #[arg(long)]
+    pub first_s: Option<f64>,
+    /// How long to wait for the factors and the command that go with a due estimate [s].
+    #[arg(long, default_value_t = 30.0)]
+    pub step_timeout_s: f64,
     #[arg(long, default_value_t = 60.0)]
     pub start_timeout_s: f64,
 }
@@ -108,12 +116,37 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             bail!("planner: the off-board solve failed: {e}");
         }
     }
-    let mut factors = ScaleFactors::NOMINAL;
-    let mut command: Option<Command> = None;
-    let mut next_t = if args.period_s > 0.0 {
-        args.period_s
-    } else {
-        f64::INFINITY
+    let schedule = (args.period_s > 0.0).then_some(Schedule {
+        period_s: args.period_s,
+        delay_s: args.delay_s,
+        first_s: args.first_s,
+    });
+    if let Some(s) = &schedule {
+        s.validate().map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
+    }
+    let mut next_due = schedule.map(|s| s.next_after(None));
+    let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
+    // Factors by time and commands by step, so a regeneration uses exactly those of its
+    // step whatever order the samples arrive in (lockstep determinism).
+    let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
+    let mut commands_at: BTreeMap<u64, Command> = BTreeMap::new();
+    let drain = |factors_at: &mut BTreeMap<u64, ScaleFactors>,
+                     commands_at: &mut BTreeMap<u64, Command>|
+     -> anyhow::Result<()> {
+        while let Some(f) = factors_sub.try_recv()? {
+            factors_at.insert(
+                f.header.sim_time_s.to_bits(),
+                ScaleFactors {
+                    thrust: f.k_thrust,
+                    drag: f.k_drag,
+                    lift: f.k_lift,
+                },
+            );
+        }
+        while let Some(c) = commands.try_recv()? {
+            commands_at.insert(c.step, c);
+        }
+        Ok(())
     };
     loop {
         if let Some(SessionControl {
@@ -123,24 +156,43 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         {
             break;
         }
-        while let Some(f) = factors_sub.try_recv()? {
-            factors = ScaleFactors {
-                thrust: f.k_thrust,
-                drag: f.k_drag,
-                lift: f.k_lift,
-            };
-        }
-        while let Some(c) = commands.try_recv()? {
-            command = Some(c);
-        }
+        drain(&mut factors_at, &mut commands_at)?;
         let Some(est) = estimates.recv_timeout(Duration::from_millis(50))? else {
             continue;
         };
         let t = est.header.sim_time_s;
-        if t + 1e-9 < next_t {
+        let (Some(sched), Some(due)) = (schedule, next_due) else {
+            factors_at.clear();
+            commands_at.clear();
+            continue;
+        };
+        if !Schedule::is_due(t, due) {
+            factors_at.retain(|&bits, _| f64::from_bits(bits) >= t);
+            commands_at.retain(|&k, _| k + 1 >= est.step);
             continue;
         }
-        next_t += args.period_s * ((t - next_t) / args.period_s).floor().max(0.0) + args.period_s;
+        next_due = Some(sched.next_after(Some(t)));
+        // The factors of this frame and the command in force over the last step.
+        let deadline = std::time::Instant::now() + step_timeout;
+        let (factors, command) = loop {
+            drain(&mut factors_at, &mut commands_at)?;
+            let f = factors_at.get(&t.to_bits()).copied();
+            let c = match est.step {
+                0 => Some(None),
+                k => commands_at.get(&(k - 1)).map(|c| Some(c.clone())),
+            };
+            if let (Some(f), Some(c)) = (f, c) {
+                break (f, c);
+            }
+            if std::time::Instant::now() >= deadline {
+                bail!(
+                    "planner: no ModelFactors for t = {t} s or Command for step {} within {} s",
+                    est.step.saturating_sub(1),
+                    args.step_timeout_s
+                );
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        };
         request += 1;
         let state = InitialState {
             t0_s: t,
@@ -183,7 +235,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 let mut st = status_msg(request, t, &skipped, f64::NAN, f64::NAN);
                 st.outcome = ascent_msgs::PlanOutcome::Skipped;
                 statuses.put(st)?;
-                next_t = f64::INFINITY;
+                next_due = None;
             }
         }
     }

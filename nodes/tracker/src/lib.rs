@@ -7,6 +7,8 @@
 
 pub mod inversion;
 pub mod law;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod reference;
 pub mod tracker;
 

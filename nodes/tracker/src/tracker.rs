@@ -10,9 +10,11 @@
 //!
 //! Feed-forward: v̇_ref and θ̇_ref are the model rates (16) at the reference point with the
 //! factors the reference was planned with — smoother than the polynomial derivative
-//! (NUMERICS-NOTES). Disturbance feed-forward: z4, z5 pass a first-order low-pass of time
-//! constant [`TrackerSettings::disturbance_filter_s`] before (20), so sensor noise amplified
-//! by the observer's high gains does not drive α into its rate limit.
+//! (NUMERICS-NOTES). The desired accelerations of (20) pass a first-order low-pass of time
+//! constant [`TrackerSettings::accel_filter_s`]: with sensor noise the observer's high gains
+//! put noise on z2..z5, and unfiltered it drives α into its rate limit most of the flight
+//! (87 % with σ_h = 1 m, σ_v = 0.1 m/s; filtering z4, z5 alone did not help: the θ loop
+//! reacts to the noise of z3).
 //!
 //! Faults (a non-finite estimate, an inversion that cannot be posed) give `Fault` and the last
 //! valid command, clamped — never a panic.
@@ -30,8 +32,9 @@ pub struct TrackerSettings {
     pub inversion: InversionSettings,
     /// Control period [s] (the rate limits act over it). Default 0.01.
     pub step_s: f64,
-    /// Time constant of the low-pass on z4, z5 [s]; 0 = unfiltered. Default 0.5.
-    pub disturbance_filter_s: f64,
+    /// Time constant of the low-pass on the desired accelerations (a_v, a_θ) [s];
+    /// 0 = unfiltered. Default 0.3.
+    pub accel_filter_s: f64,
     /// Command held before any reference arrives. Default φ = 1, α = 0. The first command
     /// computed from a reference starts from the reference's (φ, α) instead.
     pub initial_command: Control<f64>,
@@ -43,7 +46,7 @@ impl Default for TrackerSettings {
             law: LawSettings::default(),
             inversion: InversionSettings::default(),
             step_s: 0.01,
-            disturbance_filter_s: 0.5,
+            accel_filter_s: 0.3,
             initial_command: Control {
                 throttle: 1.0,
                 alpha: 0.0,
@@ -58,10 +61,10 @@ impl TrackerSettings {
         if !(self.step_s.is_finite() && self.step_s > 0.0) {
             return Err(format!("tracker.step_s must be > 0, found {}", self.step_s));
         }
-        if !(self.disturbance_filter_s.is_finite() && self.disturbance_filter_s >= 0.0) {
+        if !(self.accel_filter_s.is_finite() && self.accel_filter_s >= 0.0) {
             return Err(format!(
-                "tracker.disturbance_filter_s must be >= 0, found {}",
-                self.disturbance_filter_s
+                "tracker.accel_filter_s must be >= 0, found {}",
+                self.accel_filter_s
             ));
         }
         if !(self.initial_command.throttle.is_finite() && self.initial_command.alpha.is_finite()) {
@@ -223,26 +226,20 @@ impl Tracker {
             v_dot_mps2: rates.v,
             theta_dot_rad_s: rates.theta,
         };
-        // Low-pass on the disturbance feed-forward.
-        let z = [est.dist_v_mps2, est.dist_theta_mps2];
-        let tau = self.settings.disturbance_filter_s;
-        let zf = match self.filtered {
-            Some(f) if tau > 0.0 => {
-                let a = self.settings.step_s / (tau + self.settings.step_s);
-                [f[0] + a * (z[0] - f[0]), f[1] + a * (z[1] - f[1])]
-            }
-            _ => z,
-        };
-        self.filtered = Some(zf);
-        let est_f = EsoEstimate {
-            dist_v_mps2: zf[0],
-            dist_theta_mps2: zf[1],
-            ..*est
-        };
-        let Ok((a_v, a_theta)) = desired_accelerations(veh, &self.settings.law, &est_f, &point)
-        else {
+        let Ok((a_v, a_theta)) = desired_accelerations(veh, &self.settings.law, est, &point) else {
             return hold(self.last, TrackerState::Fault, reference);
         };
+        // Low-pass on the desired accelerations (the observer's noise, amplified by its high
+        // gains, reaches them through z2..z5).
+        let tau = self.settings.accel_filter_s;
+        let [a_v, a_theta] = match self.filtered {
+            Some(f) if tau > 0.0 => {
+                let a = self.settings.step_s / (tau + self.settings.step_s);
+                [f[0] + a * (a_v - f[0]), f[1] + a * (a_theta - f[1])]
+            }
+            _ => [a_v, a_theta],
+        };
+        self.filtered = Some([a_v, a_theta]);
         let prev = Some((self.last, self.settings.step_s));
         let inv = match invert(
             veh,

@@ -1,0 +1,70 @@
+//! `ascent run <launch file>`: the open-loop scripted session (a `[script]`), or the closed
+//! loop — every node its own process on the bus (lockstep), or in process.
+
+use crate::closed_loop;
+use crate::launchfile::{Launch, Mode};
+use crate::report::{write_run, Summary};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+pub struct RunRequest {
+    pub launch_file: PathBuf,
+    pub out: Option<PathBuf>,
+    pub connect: Option<String>,
+    /// Override the launch file's mode with in-process stepping.
+    pub in_process: bool,
+    pub quiet: bool,
+}
+
+pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
+    let launch = Launch::load(&req.launch_file)?;
+    if launch.spec.script.is_some() {
+        let opts = crate::session::RunOptions {
+            out_dir: req.out.clone(),
+            connect: req.connect.clone(),
+            progress: !req.quiet,
+            ..Default::default()
+        };
+        let summary = crate::session::run_session(&launch, &opts)?;
+        crate::session::print_summary(&summary);
+        return Ok(None);
+    }
+    let name = launch.spec.session.name.clone();
+    let run_dir = req.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    let in_process = req.in_process || launch.spec.session.mode == Mode::Inprocess;
+    let summary = if in_process {
+        run_in_process(&launch, &run_dir, req.quiet)?
+    } else {
+        crate::guidance::run_over_bus(&launch, &run_dir, req.connect.as_deref(), req.quiet)?
+    };
+    if !req.quiet {
+        summary.print();
+    }
+    Ok(Some(summary))
+}
+
+pub fn run_in_process(launch: &Launch, run_dir: &std::path::Path, quiet: bool) -> anyhow::Result<Summary> {
+    let wall = Instant::now();
+    let vehicle = Arc::new(launch.vehicle.clone());
+    let mut last = 0.0;
+    let result = closed_loop::run(vehicle, &launch.loop_config(), |row| {
+        if !quiet && row.t_s >= last + 10.0 {
+            last = row.t_s;
+            eprint!("\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s", row.t_s, row.h_m, row.v_mps);
+        }
+    })?;
+    if !quiet {
+        eprintln!();
+    }
+    let summary = Summary::new(
+        &launch.spec.session.name,
+        "inprocess",
+        launch.vehicle.m0,
+        &result,
+        wall.elapsed().as_secs_f64(),
+        run_dir,
+    );
+    write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
+    Ok(summary)
+}

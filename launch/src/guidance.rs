@@ -1,0 +1,332 @@
+//! The closed-loop guidance session over the bus: the embedded router (or an external one),
+//! the four nodes — plant, estimator, tracker, planner — each its own process (`ascent node
+//! <name>`), supervised; the launcher records what crosses the bus and scores the flight.
+//!
+//! The flight ends at the t_f of the reference in force (the newest whose `valid_from` has
+//! passed): the launcher interpolates the true state to t_f between the two bracketing
+//! steps, stops the session, and keeps the rows up to that step — so the rows do not depend
+//! on how quickly `Stop` reaches the plant. A plant that ends first (duration, envelope) ends
+//! the session as not completed. A node that exits early ends it with its name, exit code
+//! and last log lines.
+
+use crate::closed_loop::{terminal_error, LoopResult, RegenRecord, StepRow};
+use crate::launchfile::Launch;
+use crate::report::{write_run, Summary};
+use crate::session::free_loopback_port;
+use crate::supervisor::NodeProcess;
+use anyhow::{bail, Context};
+use ascent_msgs::bus::{AliveEvent, Bus, BusConfig, Mode};
+use ascent_msgs::keys::{NodeName, SessionName, Topic};
+use ascent_msgs::{
+    Command, Estimate, Header, ModelFactors, PlanOutcome, PlannerStatus, PlantDone, Reference,
+    SessionAction, SessionControl, Truth,
+};
+use ascent_tracker::node::reference_from_msg;
+use ascent_tracker::ReferenceTrajectory;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+const NODES: [&str; 4] = ["plant", "estimator", "tracker", "planner"];
+
+fn outcome_name(s: &PlannerStatus) -> String {
+    match s.outcome {
+        PlanOutcome::Converged => "converged".into(),
+        PlanOutcome::Skipped => format!("skipped: {}", s.message),
+        o => format!("{o:?}").to_lowercase(),
+    }
+}
+
+pub fn run_over_bus(
+    launch: &Launch,
+    run_dir: &Path,
+    connect: Option<&str>,
+    quiet: bool,
+) -> anyhow::Result<Summary> {
+    let spec = &launch.spec;
+    let name = spec.session.name.clone();
+    std::fs::create_dir_all(run_dir)
+        .with_context(|| format!("cannot create the run folder {}", run_dir.display()))?;
+    let write = |file: &str, text: String| -> anyhow::Result<String> {
+        let p = run_dir.join(file);
+        std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
+        Ok(p.display().to_string())
+    };
+    let plant_toml = write("plant.toml", toml::to_string(&launch.plant_config())?)?;
+    let mut est_cfg = spec.estimator;
+    est_cfg.step_s = spec.session.step_s;
+    let estimator_toml = write("estimator.toml", toml::to_string(&est_cfg)?)?;
+    let mut trk_cfg = spec.tracker;
+    trk_cfg.step_s = spec.session.step_s;
+    let tracker_toml = write("tracker.toml", toml::to_string(&trk_cfg)?)?;
+    let planner_toml = write("planner.toml", toml::to_string(&launch.planner_settings())?)?;
+
+    let session = SessionName::new(name.as_str())?;
+    let (bus, endpoint) = match connect {
+        Some(e) => (
+            Bus::connect(BusConfig::new(session).mode(Mode::Client).connect(e.to_string()))?,
+            e.to_string(),
+        ),
+        None => {
+            let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port()?);
+            (
+                Bus::connect(BusConfig::new(session).mode(Mode::Router).listen(endpoint.clone()))?,
+                endpoint,
+            )
+        }
+    };
+    let truth_sub = bus.subscriber::<Truth>(Topic::PlantTruth)?;
+    let est_sub = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
+    let fac_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
+    let cmd_sub = bus.subscriber::<Command>(Topic::TrackerCommand)?;
+    let ref_sub = bus.subscriber::<Reference>(Topic::PlannerReference)?;
+    let status_sub = bus.subscriber::<PlannerStatus>(Topic::PlannerStatus)?;
+    let done_sub = bus.subscriber::<PlantDone>(Topic::PlantDone)?;
+    let mut control = bus.publisher(Topic::SessionControl)?;
+    let watch = bus.watch_alive()?;
+
+    let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
+    let schedule = launch.schedule();
+    let sched_args = |v: &mut Vec<String>| {
+        match &schedule {
+            Some(s) => {
+                v.extend(["--period-s".into(), s.period_s.to_string(), "--delay-s".into(), s.delay_s.to_string()]);
+                if let Some(f) = s.first_s {
+                    v.extend(["--first-s".into(), f.to_string()]);
+                }
+            }
+            None => v.extend(["--period-s".into(), "0".into()]),
+        }
+    };
+    let mut procs = Vec::new();
+    for node in NODES {
+        let mut args: Vec<String> = vec![
+            "node".into(),
+            node.into(),
+            "--session".into(),
+            name.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+        ];
+        match node {
+            // The plant waits for each command; the planning gate may hold it for a solve.
+            "plant" => args.extend(["--config".into(), plant_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + 120.0).to_string()]),
+            "estimator" => args.extend(["--config".into(), estimator_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + 120.0).to_string()]),
+            "tracker" => {
+                args.extend(["--config".into(), tracker_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + 110.0).to_string()]);
+                sched_args(&mut args);
+            }
+            _ => {
+                args.extend(["--config".into(), planner_toml.clone()]);
+                sched_args(&mut args);
+            }
+        }
+        if let Some(v) = &launch.vehicle_path {
+            args.extend(["--vehicle".into(), v.display().to_string()]);
+        }
+        procs.push(NodeProcess::spawn(node, &exe, &args, Some(&run_dir.join(format!("{node}.log"))))?);
+    }
+    let check_deaths = |procs: &mut Vec<NodeProcess>| -> anyhow::Result<()> {
+        for p in procs.iter_mut() {
+            if let Some(e) = p.death_report() {
+                return Err(e);
+            }
+        }
+        Ok(())
+    };
+    // Every node's liveliness token.
+    let mut alive: Vec<&str> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while alive.len() < NODES.len() {
+        check_deaths(&mut procs)?;
+        if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(20))? {
+            if let Some(x) = NODES.iter().find(|x| NodeName::new(**x).ok().as_ref() == Some(&n)) {
+                if !alive.contains(x) {
+                    alive.push(x);
+                }
+            }
+        }
+        if Instant::now() > deadline {
+            let missing: Vec<_> = NODES.iter().filter(|n| !alive.contains(n)).collect();
+            bail!("nodes {missing:?} did not show their liveliness tokens within 60 s");
+        }
+    }
+
+    let wall = Instant::now();
+    control.put(SessionControl { header: Header::new("launcher", 0.0), action: SessionAction::Start })?;
+    let mut truths: Vec<Truth> = Vec::new();
+    let mut estimates: BTreeMap<u64, Estimate> = BTreeMap::new();
+    let mut factors: BTreeMap<u64, ModelFactors> = BTreeMap::new();
+    let mut commands: BTreeMap<u64, Command> = BTreeMap::new();
+    let mut references: Vec<(Reference, ReferenceTrajectory)> = Vec::new();
+    let mut regens: Vec<RegenRecord> = Vec::new();
+    let mut end: Option<(f64, f64, f64, f64, f64)> = None;
+    let ended;
+    let mut last_seen = Instant::now();
+    let stall = Duration::from_secs_f64(spec.session.step_timeout_s + 150.0);
+    let mut last_progress = 0.0;
+    loop {
+        check_deaths(&mut procs)?;
+        while let Some(r) = ref_sub.try_recv()? {
+            match reference_from_msg(&r) {
+                Ok(rt) => references.push((r, rt)),
+                Err(e) => tracing::warn!(id = r.id, %e, "launcher: reference refused"),
+            }
+        }
+        while let Some(s) = status_sub.try_recv()? {
+            regens.push(RegenRecord {
+                request: s.request_id,
+                t_s: s.planned_from_s,
+                status: outcome_name(&s),
+                solve_ms: s.solve_time_ms,
+                iterations: s.iterations as usize,
+                qp_solves: s.qp_solves as usize,
+                final_time_s: s.final_time_s,
+                final_mass_kg: s.final_mass_kg,
+                message: s.message.clone(),
+            });
+        }
+        while let Some(e) = est_sub.try_recv()? {
+            estimates.insert(e.step, e);
+        }
+        while let Some(f) = fac_sub.try_recv()? {
+            factors.insert(f.header.sequence, f);
+        }
+        while let Some(c) = cmd_sub.try_recv()? {
+            commands.insert(c.step, c);
+        }
+        if let Some(d) = done_sub.try_recv()? {
+            ended = format!("the plant ended the flight first: {}", d.reason);
+            break;
+        }
+        let Some(t) = truth_sub.recv_timeout(Duration::from_millis(20))? else {
+            if last_seen.elapsed() > stall {
+                bail!("no Truth from the plant for {stall:?}");
+            }
+            continue;
+        };
+        last_seen = Instant::now();
+        let now = t.header.sim_time_s;
+        if !quiet && now >= last_progress + 10.0 {
+            last_progress = now;
+            eprint!("\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s  regenerations {}", now, t.altitude_m, t.velocity_mps, regens.len());
+        }
+        let tf = references
+            .iter()
+            .filter(|(_, r)| r.valid_from_s <= now + 1e-9)
+            .max_by_key(|(m, _)| m.id)
+            .map(|(_, r)| r.final_s())
+            .unwrap_or(f64::INFINITY);
+        if now >= tf - 1e-9 {
+            let prev = truths.last().unwrap_or(&t);
+            let dt = t.header.sim_time_s - prev.header.sim_time_s;
+            let w = if dt > 0.0 { ((tf - prev.header.sim_time_s) / dt).clamp(0.0, 1.0) } else { 1.0 };
+            let lerp = |a: f64, b: f64| a + w * (b - a);
+            end = Some((tf, lerp(prev.altitude_m, t.altitude_m), lerp(prev.velocity_mps, t.velocity_mps), lerp(prev.path_angle_rad, t.path_angle_rad), lerp(prev.mass_kg, t.mass_kg)));
+            ended = format!("reached the reference's final time {tf:.2} s");
+            truths.push(t);
+            break;
+        }
+        truths.push(t);
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    if !quiet {
+        eprintln!();
+    }
+    control.put(SessionControl {
+        header: Header::new("launcher", truths.last().map_or(0.0, |t| t.header.sim_time_s)),
+        action: SessionAction::Stop { reason: ended.clone() },
+    })?;
+    // Late samples of the last steps.
+    let settle = Instant::now() + Duration::from_millis(300);
+    while Instant::now() < settle {
+        while let Some(e) = est_sub.try_recv()? {
+            estimates.insert(e.step, e);
+        }
+        while let Some(f) = fac_sub.try_recv()? {
+            factors.insert(f.header.sequence, f);
+        }
+        while let Some(c) = cmd_sub.try_recv()? {
+            commands.insert(c.step, c);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for p in procs.iter_mut() {
+        p.finish(Duration::from_secs(10));
+    }
+    regens.sort_by_key(|r| r.request);
+
+    // Rows at the control rate (the steps at which the whole loop ran).
+    let veh = &launch.vehicle;
+    let dt = spec.session.step_s;
+    let alpha_rate = veh.limits.alpha_rate_max_rad_s.min(-veh.limits.alpha_rate_min_rad_s);
+    let mut rows = Vec::new();
+    let mut prev_alpha: Option<f64> = None;
+    let (mut max_q, mut limited_n) = (0.0f64, 0usize);
+    for t in &truths {
+        let k = t.step;
+        let (Some(e), Some(c)) = (estimates.get(&k), commands.get(&k)) else { continue };
+        // ModelFactors are published once per estimate: sequence k + 1.
+        let f = factors.get(&(k + 1));
+        let now = t.header.sim_time_s;
+        if end.is_some_and(|(tf, ..)| now >= tf - 1e-9) {
+            break;
+        }
+        max_q = max_q.max(t.dynamic_pressure_pa);
+        let r = references
+            .iter()
+            .filter(|(_, r)| r.valid_from_s <= now + 1e-9)
+            .max_by_key(|(m, _)| m.id);
+        let sample = r.map(|(m, rt)| (m.id as i64, rt.at(now)));
+        let limited = prev_alpha.is_some_and(|a| (c.alpha_rad - a).abs() >= alpha_rate * dt * (1.0 - 1e-9));
+        limited_n += limited as usize;
+        prev_alpha = Some(c.alpha_rad);
+        rows.push(StepRow {
+            t_s: now,
+            h_m: t.altitude_m,
+            s_m: t.range_m,
+            v_mps: t.velocity_mps,
+            theta_deg: t.path_angle_rad.to_degrees(),
+            m_kg: t.mass_kg,
+            mach: t.mach,
+            q_pa: t.dynamic_pressure_pa,
+            throttle: c.throttle,
+            alpha_deg: c.alpha_rad.to_degrees(),
+            est_h_m: e.altitude_m,
+            est_v_mps: e.velocity_mps,
+            est_theta_deg: e.path_angle_rad.to_degrees(),
+            est_dist_v_mps2: e.disturbance_v_mps2,
+            est_dist_theta_mps2: e.disturbance_theta_mps2,
+            k_thrust: f.map_or(f64::NAN, |f| f.k_thrust),
+            k_drag: f.map_or(f64::NAN, |f| f.k_drag),
+            k_lift: f.map_or(f64::NAN, |f| f.k_lift),
+            ref_id: sample.map_or(-1, |s| s.0),
+            ref_h_m: sample.map_or(f64::NAN, |s| s.1.h_m),
+            ref_v_mps: sample.map_or(f64::NAN, |s| s.1.v_mps),
+            ref_theta_deg: sample.map_or(f64::NAN, |s| s.1.theta_rad.to_degrees()),
+            tracker: format!("{:?}", c.status),
+            alpha_rate_limited: limited,
+        });
+    }
+    let completed = end.is_some();
+    let (final_time_s, h, v, th, m) = end.unwrap_or_else(|| {
+        let t = truths.last().expect("at least one truth frame");
+        (t.header.sim_time_s, t.altitude_m, t.velocity_mps, t.path_angle_rad, t.mass_kg)
+    });
+    let n = rows.len().max(1) as f64;
+    let result = LoopResult {
+        terminal_error: terminal_error(veh, h, v, th),
+        rows,
+        regenerations: regens,
+        ended,
+        completed,
+        final_time_s,
+        final_mass_kg: m,
+        max_dynamic_pressure_pa: max_q,
+        alpha_rate_limited_share: limited_n as f64 / n,
+        throttle_saturated_share: f64::NAN,
+    };
+    let summary = Summary::new(&name, "lockstep", veh.m0, &result, wall_s, run_dir);
+    write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
+    Ok(summary)
+}

@@ -1,0 +1,176 @@
+//! What a guidance run leaves: `summary.json`, `run.csv` (truth, estimate, factors, command
+//! and reference at the control rate) and the analogues of the paper's Figures 3–7 as SVG.
+//! In-process and bus sessions both fill a [`Run`] and write it here.
+
+use crate::closed_loop::{RegenRecord, StepRow, TerminalError};
+use crate::figures::{write_panels, Panel};
+use anyhow::Context;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A regeneration as `summary.json` lists it.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegenSummary {
+    pub request: u64,
+    pub t_s: f64,
+    pub solve_ms: f64,
+    pub iterations: usize,
+    pub status: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub session: String,
+    pub mode: String,
+    pub completed: bool,
+    pub end_reason: String,
+    pub final_time_s: f64,
+    pub terminal_error: TerminalError,
+    pub final_mass_kg: f64,
+    pub fuel_used_kg: f64,
+    pub max_dynamic_pressure_pa: f64,
+    /// The regenerations (request 0 is the off-board solve).
+    pub regenerations: Vec<RegenSummary>,
+    pub regeneration_solve_ms_median: f64,
+    pub regeneration_solve_ms_max: f64,
+    pub failed_regenerations: usize,
+    pub alpha_rate_limited_share: f64,
+    pub wall_time_s: f64,
+    pub real_time_factor: f64,
+    pub run_dir: PathBuf,
+}
+
+impl Summary {
+    pub fn new(
+        session: &str,
+        mode: &str,
+        m0: f64,
+        result: &crate::closed_loop::LoopResult,
+        wall_time_s: f64,
+        run_dir: &Path,
+    ) -> Self {
+        let regens: Vec<&RegenRecord> = result
+            .regenerations
+            .iter()
+            .filter(|r| r.request > 0 && !r.status.starts_with("skipped"))
+            .collect();
+        let mut ms: Vec<f64> = regens.iter().map(|r| r.solve_ms).collect();
+        ms.sort_by(f64::total_cmp);
+        Summary {
+            session: session.into(),
+            mode: mode.into(),
+            completed: result.completed,
+            end_reason: result.ended.clone(),
+            final_time_s: result.final_time_s,
+            terminal_error: result.terminal_error,
+            final_mass_kg: result.final_mass_kg,
+            fuel_used_kg: m0 - result.final_mass_kg,
+            max_dynamic_pressure_pa: result.max_dynamic_pressure_pa,
+            regenerations: result
+                .regenerations
+                .iter()
+                .map(|r| RegenSummary {
+                    request: r.request,
+                    t_s: r.t_s,
+                    solve_ms: r.solve_ms,
+                    iterations: r.iterations,
+                    status: r.status.clone(),
+                })
+                .collect(),
+            regeneration_solve_ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
+            regeneration_solve_ms_max: ms.last().copied().unwrap_or(f64::NAN),
+            failed_regenerations: regens.iter().filter(|r| r.status != "converged").count(),
+            alpha_rate_limited_share: result.alpha_rate_limited_share,
+            wall_time_s,
+            real_time_factor: result.final_time_s / wall_time_s.max(1e-9),
+            run_dir: run_dir.to_path_buf(),
+        }
+    }
+
+    pub fn print(&self) {
+        let e = &self.terminal_error;
+        println!("session `{}` ({}): {}", self.session, self.mode, self.end_reason);
+        println!("  terminal error       Δh {:+.3} m   Δv {:+.3} m/s   Δθ {:+.4} deg", e.altitude_m, e.velocity_mps, e.path_angle_deg);
+        println!("  final time           {:.2} s", self.final_time_s);
+        println!("  final mass           {:.1} kg (fuel used {:.1} kg)", self.final_mass_kg, self.fuel_used_kg);
+        println!("  max dynamic pressure {:.1} kPa", self.max_dynamic_pressure_pa / 1e3);
+        let n = self.regenerations.iter().filter(|r| r.request > 0 && !r.status.starts_with("skipped")).count();
+        println!(
+            "  regenerations        {n} (failed {}), solve time median {:.0} ms, max {:.0} ms",
+            self.failed_regenerations, self.regeneration_solve_ms_median, self.regeneration_solve_ms_max
+        );
+        println!("  α at its rate limit  {:.1} % of the steps", 100.0 * self.alpha_rate_limited_share);
+        println!("  wall time            {:.2} s ({:.1}x real time)", self.wall_time_s, self.real_time_factor);
+        println!("  run folder           {}", self.run_dir.display());
+    }
+}
+
+/// Write summary.json, run.csv and the figures.
+pub fn write_run(dir: &Path, summary: &Summary, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(summary)?)?;
+    let mut w = csv::Writer::from_path(dir.join("run.csv")).context("cannot create run.csv")?;
+    for r in rows {
+        w.serialize(r)?;
+    }
+    w.flush()?;
+    let mut f = std::fs::File::create(dir.join("regenerations.json"))?;
+    f.write_all(serde_json::to_string_pretty(regens)?.as_bytes())?;
+    figures(dir, rows, regens)
+}
+
+fn series(rows: &[StepRow], f: impl Fn(&StepRow) -> f64) -> Vec<(f64, f64)> {
+    // Every 10th row is plenty for a figure (and keeps the SVG small).
+    rows.iter().step_by(10).map(|r| (r.t_s, f(r))).filter(|p| p.1.is_finite()).collect()
+}
+
+/// The paper's Figures 3–7: trajectory, controls, dynamic pressure, planner CPU time,
+/// estimation errors.
+pub fn figures(dir: &Path, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::Result<()> {
+    write_panels(
+        &dir.join("fig3_trajectory.svg"),
+        "t [s]",
+        &[
+            Panel { title: "altitude", y_label: "h [km]", series: vec![("flown", series(rows, |r| r.h_m / 1e3)), ("reference", series(rows, |r| r.ref_h_m / 1e3))] },
+            Panel { title: "velocity", y_label: "v [m/s]", series: vec![("flown", series(rows, |r| r.v_mps)), ("reference", series(rows, |r| r.ref_v_mps))] },
+            Panel { title: "flight-path angle", y_label: "θ [deg]", series: vec![("flown", series(rows, |r| r.theta_deg)), ("reference", series(rows, |r| r.ref_theta_deg))] },
+            Panel { title: "mass", y_label: "m [t]", series: vec![("flown", series(rows, |r| r.m_kg / 1e3))] },
+        ],
+        2,
+    )?;
+    write_panels(
+        &dir.join("fig4_controls.svg"),
+        "t [s]",
+        &[
+            Panel { title: "throttle", y_label: "φ", series: vec![("command", series(rows, |r| r.throttle))] },
+            Panel { title: "angle of attack", y_label: "α [deg]", series: vec![("command", series(rows, |r| r.alpha_deg))] },
+        ],
+        2,
+    )?;
+    write_panels(
+        &dir.join("fig5_dynamic_pressure.svg"),
+        "t [s]",
+        &[Panel { title: "dynamic pressure", y_label: "q [kPa]", series: vec![("flown", series(rows, |r| r.q_pa / 1e3))] }],
+        1,
+    )?;
+    let cpu: Vec<(f64, f64)> = regens.iter().filter(|r| r.request > 0 && r.solve_ms > 0.0).map(|r| (r.t_s, r.solve_ms)).collect();
+    write_panels(
+        &dir.join("fig6_planner_time.svg"),
+        "t_r [s]",
+        &[Panel { title: "solve time per regeneration", y_label: "ms", series: vec![("solve", cpu)] }],
+        1,
+    )?;
+    write_panels(
+        &dir.join("fig7_estimation.svg"),
+        "t [s]",
+        &[
+            Panel { title: "altitude estimation error", y_label: "z1 − h [m]", series: vec![("ESO", series(rows, |r| r.est_h_m - r.h_m))] },
+            Panel { title: "velocity estimation error", y_label: "z2 − v [m/s]", series: vec![("ESO", series(rows, |r| r.est_v_mps - r.v_mps))] },
+            Panel { title: "path-angle estimation error", y_label: "z3 − θ [deg]", series: vec![("ESO", series(rows, |r| r.est_theta_deg - r.theta_deg))] },
+            Panel { title: "scale factors", y_label: "K", series: vec![("K_T", series(rows, |r| r.k_thrust)), ("K_D", series(rows, |r| r.k_drag)), ("K_L", series(rows, |r| r.k_lift))] },
+        ],
+        2,
+    )?;
+    Ok(())
+}
