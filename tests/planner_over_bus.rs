@@ -89,10 +89,11 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
             converged: true,
         })
         .unwrap();
+    // The command in force over the last step (499 → 500), as the tracker published it.
     commands
         .put(Command {
-            header: Header::new("test", t),
-            step: 500,
+            header: Header::new("test", t - 0.01),
+            step: 499,
             throttle: at(&r0, &r0.throttle, t),
             alpha_rad: at(&r0, &r0.alpha_rad, t),
             status: TrackerStatus::Tracking,

@@ -346,7 +346,7 @@ fn row(
         ref_h_m: rh,
         ref_v_mps: rv,
         ref_theta_deg: rt,
-        tracker: format!("{:?}", out.state),
+        tracker: out.state.name().to_string(),
         alpha_rate_limited: limited,
     }
 }

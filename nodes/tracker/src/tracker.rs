@@ -85,6 +85,19 @@ pub enum TrackerState {
     Fault,
 }
 
+impl TrackerState {
+    /// The name the wire's `TrackerStatus` gives this state (records use it).
+    pub fn name(&self) -> &'static str {
+        match self {
+            TrackerState::Tracking => "Tracking",
+            TrackerState::NoReference => "NoReference",
+            TrackerState::StaleReference => "StaleReference",
+            TrackerState::Saturated { .. } => "Saturated",
+            TrackerState::Fault => "Fault",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerOutput {
     pub command: Control<f64>,

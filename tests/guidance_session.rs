@@ -1,0 +1,65 @@
+//! The closed-loop guidance session of `ascent run` over the real bus: plant, estimator,
+//! tracker and planner each their own process, lockstep with the planning gate. Checks:
+//! the flight completes within the terminal tolerances; two lockstep runs — one on the
+//! embedded router, one whose nodes attach to a separately started router (as from other
+//! hosts) — write byte-identical records; and in-process stepping of the same libraries
+//! writes the same records too.
+mod common;
+
+use common::{ascent_exe, scratch_dir, start_router};
+use std::path::Path;
+use std::process::Command;
+
+fn run(args: &[&str], out: &Path) -> serde_json::Value {
+    let o = Command::new(ascent_exe())
+        .arg("run")
+        .args(args)
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .expect("run ascent");
+    assert!(
+        o.status.success(),
+        "ascent run {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
+    let dir = scratch_dir("guidance_session");
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    let a = run(&[file], &dir.join("embedded"));
+    let (_router, endpoint) = start_router();
+    let b = run(&[file, "--connect", &endpoint], &dir.join("external"));
+    let c = run(&[file, "--in-process"], &dir.join("inprocess"));
+    for s in [&a, &b, &c] {
+        assert_eq!(s["completed"], true, "{s:#}");
+        let e = &s["terminal_error"];
+        let (dh, dv, dt) = (
+            e["altitude_m"].as_f64().unwrap(),
+            e["velocity_mps"].as_f64().unwrap(),
+            e["path_angle_deg"].as_f64().unwrap(),
+        );
+        // Table 5's worst case: 0.153 m, 0.72 m/s, 0.066°.
+        assert!(dh.abs() < 0.153 && dv.abs() < 0.72 && dt.abs() < 0.066, "{e}");
+        assert_eq!(s["failed_regenerations"], 0, "{s:#}");
+        let regens = s["regenerations"].as_array().unwrap();
+        assert!(regens.len() > 20, "{} regenerations", regens.len());
+    }
+    let csv = |d: &str| std::fs::read(dir.join(d).join("run.csv")).unwrap();
+    assert!(csv("embedded").len() > 100_000);
+    assert!(csv("embedded") == csv("external"), "two lockstep runs differ");
+    assert!(csv("embedded") == csv("inprocess"), "lockstep and in-process differ");
+    for fig in [
+        "fig3_trajectory.svg",
+        "fig4_controls.svg",
+        "fig5_dynamic_pressure.svg",
+        "fig6_planner_time.svg",
+        "fig7_estimation.svg",
+    ] {
+        assert!(dir.join("embedded").join(fig).exists(), "{fig}");
+    }
+}
