@@ -4,6 +4,7 @@
 
 pub mod closed_loop;
 pub mod cmd_bench;
+pub mod cmd_report;
 pub mod cmd_run;
 pub mod guidance;
 pub mod report;

@@ -25,6 +25,8 @@ enum Command {
         #[arg(long)]
         in_process: bool,
     },
+    /// Fly a set of launch files and print their terminal errors beside the paper's Tables 5-6.
+    Report(ascent_launch::cmd_report::ReportArgs),
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
     /// Benchmarks (`ascent bench plan`): medians and percentiles on this machine.
@@ -88,6 +90,7 @@ fn main() -> std::process::ExitCode {
                 )
             })
             .map_err(anyhow::Error::from),
+        Command::Report(args) => ascent_launch::cmd_report::run_report(&args),
         Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
