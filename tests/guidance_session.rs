@@ -27,6 +27,18 @@ fn run(args: &[&str], out: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
+/// (topic, log time, payload) of every message of a run's record.mcap.
+fn record(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
+    let bytes = std::fs::read(dir.join("record.mcap")).expect("record.mcap");
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+        })
+        .collect()
+}
+
 #[test]
 fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
     let dir = scratch_dir("guidance_session");
@@ -53,6 +65,29 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
     assert!(csv("embedded").len() > 100_000);
     assert!(csv("embedded") == csv("external"), "two lockstep runs differ");
     assert!(csv("embedded") == csv("inprocess"), "lockstep and in-process differ");
+    // The MCAP records: the same messages in the same order, byte for byte, except the
+    // planner's wall-clock solve time.
+    let ra = record(&dir.join("embedded"));
+    let rb = record(&dir.join("external"));
+    assert!(ra.len() > 50_000, "{} messages", ra.len());
+    assert_eq!(ra.len(), rb.len());
+    for (i, (a, b)) in ra.iter().zip(&rb).enumerate() {
+        assert_eq!(a.0, b.0, "message {i}: topic");
+        assert_eq!(a.1, b.1, "message {i} on {}: log time", a.0);
+        if a.0.ends_with("planner/status") {
+            let mut x = ascent_msgs::codec::decode::<ascent_msgs::PlannerStatus>(&a.2).unwrap();
+            let mut y = ascent_msgs::codec::decode::<ascent_msgs::PlannerStatus>(&b.2).unwrap();
+            x.solve_time_ms = 0.0;
+            y.solve_time_ms = 0.0;
+            assert_eq!(x, y, "message {i}");
+        } else {
+            assert!(a.2 == b.2, "message {i} on {} differs", a.0);
+        }
+    }
+    let topics: std::collections::BTreeSet<&str> = ra.iter().map(|m| m.0.as_str()).collect();
+    for t in ["plant/sensors", "plant/truth", "estimator/estimate", "estimator/factors", "tracker/command", "planner/reference", "planner/status", "session/control"] {
+        assert!(topics.iter().any(|k| k.ends_with(t)), "no {t} in the record: {topics:?}");
+    }
     for fig in [
         "fig3_trajectory.svg",
         "fig4_controls.svg",

@@ -84,6 +84,7 @@ pub fn run_over_bus(
     let done_sub = bus.subscriber::<PlantDone>(Topic::PlantDone)?;
     let mut control = bus.publisher(Topic::SessionControl)?;
     let watch = bus.watch_alive()?;
+    let recorder = crate::record::Recorder::start(&bus)?;
 
     let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
     let schedule = launch.schedule();
@@ -233,8 +234,10 @@ pub fn run_over_bus(
     if !quiet {
         eprintln!();
     }
+    // The last step flown by the whole loop: the record ends there.
+    let t_end = truths.last().map_or(0.0, |t| t.header.sim_time_s);
     control.put(SessionControl {
-        header: Header::new("launcher", truths.last().map_or(0.0, |t| t.header.sim_time_s)),
+        header: Header::new("launcher", t_end),
         action: SessionAction::Stop { reason: ended.clone() },
     })?;
     // Late samples of the last steps.
@@ -255,6 +258,7 @@ pub fn run_over_bus(
         p.finish(Duration::from_secs(10));
     }
     regens.sort_by_key(|r| r.request);
+    let record = recorder.finish(&run_dir.join("record.mcap"), end.map(|_| t_end))?;
 
     // Rows at the control rate (the steps at which the whole loop ran).
     let veh = &launch.vehicle;
@@ -326,7 +330,8 @@ pub fn run_over_bus(
         alpha_rate_limited_share: limited_n as f64 / n,
         throttle_saturated_share: f64::NAN,
     };
-    let summary = Summary::new(&name, "lockstep", veh.m0, &result, wall_s, run_dir);
+    let mut summary = Summary::new(&name, "lockstep", veh.m0, &result, wall_s, run_dir);
+    summary.record = Some(record);
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

@@ -12,6 +12,7 @@ pub mod cmd_plan;
 pub mod cmd_vehicle;
 pub mod figures;
 pub mod launchfile;
+pub mod record;
 pub mod router;
 pub mod session;
 pub mod supervisor;

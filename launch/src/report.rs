@@ -39,6 +39,8 @@ pub struct Summary {
     pub wall_time_s: f64,
     pub real_time_factor: f64,
     pub run_dir: PathBuf,
+    /// The MCAP record of every message (bus sessions).
+    pub record: Option<crate::record::RecordStats>,
 }
 
 impl Summary {
@@ -85,6 +87,7 @@ impl Summary {
             wall_time_s,
             real_time_factor: result.final_time_s / wall_time_s.max(1e-9),
             run_dir: run_dir.to_path_buf(),
+            record: None,
         }
     }
 
@@ -102,6 +105,9 @@ impl Summary {
         );
         println!("  α at its rate limit  {:.1} % of the steps", 100.0 * self.alpha_rate_limited_share);
         println!("  wall time            {:.2} s ({:.1}x real time)", self.wall_time_s, self.real_time_factor);
+        if let Some(r) = &self.record {
+            println!("  record               record.mcap: {} messages on {} channels, {:.1} MB", r.messages, r.channels, r.bytes as f64 / 1e6);
+        }
         println!("  run folder           {}", self.run_dir.display());
     }
 }

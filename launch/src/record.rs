@@ -1,0 +1,143 @@
+//! The session record: every sample published under `ascent/<session>/**`, written at the end
+//! of the session as an MCAP file (the robotics ecosystem's log format; Foxglove and the
+//! `mcap` CLI read it).
+//!
+//! One MCAP channel per key, one schema per message type (named by the type, e.g.
+//! `ascent.Sensors`; encoding `ascent-bincode`, its data the pointer to `msgs/WIRE.md`). The
+//! payloads are the exact bytes that crossed the bus, undecodable ones included. Messages are
+//! written in a canonical order — simulated time, then key, then sequence number (read from
+//! the common header, WIRE.md) — with log and publish time = simulated time, so two lockstep
+//! runs of one launch file give the same record; only `PlannerStatus.solve_time_ms`, a wall-
+//! clock measurement, differs between runs. The record ends with the flight's last step.
+
+use anyhow::Context;
+use ascent_msgs::bus::Bus;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::mpsc;
+use zenoh::Wait;
+
+struct Sample {
+    key: String,
+    encoding: String,
+    payload: Vec<u8>,
+}
+
+pub struct Recorder {
+    rx: mpsc::Receiver<Sample>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// (sequence, sim time) of an encoded message, from its header (WIRE.md: u16 schema
+/// version, u64 sequence, f64 simulated time, little-endian).
+pub fn header_fields(payload: &[u8]) -> Option<(u64, f64)> {
+    let seq = u64::from_le_bytes(payload.get(2..10)?.try_into().ok()?);
+    let t = f64::from_le_bytes(payload.get(10..18)?.try_into().ok()?);
+    Some((seq, t))
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RecordStats {
+    pub messages: usize,
+    pub channels: usize,
+    pub bytes: u64,
+}
+
+impl Recorder {
+    /// Start recording every sample of the bus's session.
+    pub fn start(bus: &Bus) -> anyhow::Result<Self> {
+        let (tx, rx) = mpsc::channel();
+        let key = format!("ascent/{}/**", bus.session_name());
+        let subscriber = bus
+            .zenoh()
+            .declare_subscriber(key.clone())
+            .callback(move |s: zenoh::sample::Sample| {
+                let _ = tx.send(Sample {
+                    key: s.key_expr().as_str().to_string(),
+                    encoding: s.encoding().to_string(),
+                    payload: s.payload().to_bytes().into_owned(),
+                });
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("record: cannot subscribe to {key}: {e}"))?;
+        Ok(Recorder {
+            rx,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Stop and write the MCAP file. With `until`, the record ends with the flight: samples
+    /// stamped later (the steps the plant flew before `Stop` reached it, its `PlantDone`)
+    /// are left out, so the record does not depend on how fast `Stop` travelled.
+    pub fn finish(self, path: &Path, until: Option<f64>) -> anyhow::Result<RecordStats> {
+        drop(self._subscriber);
+        let mut samples: Vec<Sample> = self
+            .rx
+            .try_iter()
+            .filter(|s| match (until, header_fields(&s.payload)) {
+                (Some(end), Some((_, t))) => t <= end + 1e-9,
+                _ => true,
+            })
+            .collect();
+        let key_of = |s: &Sample| {
+            let (seq, t) = header_fields(&s.payload).unwrap_or((u64::MAX, f64::INFINITY));
+            (t, s.key.clone(), seq)
+        };
+        samples.sort_by(|a, b| {
+            let (ta, ka, sa) = key_of(a);
+            let (tb, kb, sb) = key_of(b);
+            ta.total_cmp(&tb).then(ka.cmp(&kb)).then(sa.cmp(&sb)).then(a.payload.cmp(&b.payload))
+        });
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(file))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut channels: BTreeMap<(String, String), u16> = BTreeMap::new();
+        let mut bytes = 0u64;
+        for (i, s) in samples.iter().enumerate() {
+            let type_name = s
+                .encoding
+                .split(';')
+                .nth(1)
+                .and_then(|schema| schema.split('/').next())
+                .unwrap_or("unknown")
+                .to_string();
+            let id = match channels.get(&(s.key.clone(), type_name.clone())) {
+                Some(id) => *id,
+                None => {
+                    let schema = w
+                        .add_schema(
+                            &type_name,
+                            "ascent-bincode",
+                            b"bincode 2.0.1 legacy configuration; see msgs/WIRE.md",
+                        )
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                    let id = w
+                        .add_channel(schema, &s.key, &s.encoding, &BTreeMap::new())
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                    channels.insert((s.key.clone(), type_name), id);
+                    id
+                }
+            };
+            let (seq, t) = header_fields(&s.payload).unwrap_or((0, 0.0));
+            let ns = if t.is_finite() && t >= 0.0 { (t * 1e9).round() as u64 } else { 0 };
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence: (seq & 0xffff_ffff) as u32,
+                    log_time: ns,
+                    publish_time: ns,
+                },
+                &s.payload,
+            )
+            .map_err(|e| anyhow::anyhow!("{}: message {i}: {e}", path.display()))?;
+            bytes += s.payload.len() as u64;
+        }
+        w.finish().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(RecordStats {
+            messages: samples.len(),
+            channels: channels.len(),
+            bytes,
+        })
+    }
+}
