@@ -12,9 +12,16 @@ use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
-    /// What to benchmark.
-    #[arg(value_parser = ["plan"])]
+    /// What to benchmark: `plan` (the planner), or `session` (whole lockstep multi-process
+    /// sessions of `--launch`, every regeneration included, against in-process stepping).
+    #[arg(value_parser = ["plan", "session"])]
     pub what: String,
+    /// The launch file of `bench session`.
+    #[arg(long, default_value = "launch/paper/table3.toml")]
+    pub launch: std::path::PathBuf,
+    /// Sessions per mode for `bench session`.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
     /// Number of warm regenerations per sweep.
     #[arg(long, default_value_t = 50)]
     pub cases: usize,
@@ -59,6 +66,9 @@ fn machine() -> String {
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!("machine: {}", machine());
+    if args.what == "session" {
+        return bench_session(args);
+    }
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let settings = PlannerSettings::default();
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
@@ -166,5 +176,47 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             println!("  failed: {f}");
         }
     }
+    Ok(())
+}
+
+/// Wall time and real-time factor of whole sessions, over the bus (lockstep, four node
+/// processes, the embedded router) and in process.
+fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
+    let launch = crate::launchfile::Launch::load(&args.launch)?;
+    let out = std::env::temp_dir().join(format!("ascent-bench-{}", std::process::id()));
+    for (mode, in_process) in [("lockstep, 4 processes", false), ("in process", true)] {
+        let mut wall = Vec::new();
+        let mut line = String::new();
+        for i in 0..args.runs {
+            let dir = out.join(format!("{i}"));
+            let s = if in_process {
+                crate::cmd_run::run_in_process(&launch, &dir, true)?
+            } else {
+                crate::guidance::run_over_bus(&launch, &dir, None, true)?
+            };
+            wall.push(s.wall_time_s);
+            line = format!(
+                "flight {:.1} s, {} regenerations (failed {}), solve median {:.0} ms, max {:.0} ms, completed {}",
+                s.final_time_s,
+                s.regenerations.len().saturating_sub(1),
+                s.failed_regenerations,
+                s.regeneration_solve_ms_median,
+                s.regeneration_solve_ms_max,
+                s.completed
+            );
+            let rtf = s.final_time_s / s.wall_time_s;
+            println!("  {mode} run {i}: {:.2} s wall ({rtf:.1}x real time)", s.wall_time_s);
+        }
+        wall.sort_by(f64::total_cmp);
+        println!(
+            "{} — {mode}: wall time median {:.2} s, min {:.2} s, max {:.2} s over {} runs; {line}",
+            launch.spec.session.name,
+            percentile(&wall, 0.5),
+            wall[0],
+            wall[wall.len() - 1],
+            wall.len()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
     Ok(())
 }
