@@ -98,3 +98,29 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         assert!(dir.join("embedded").join(fig).exists(), "{fig}");
     }
 }
+
+#[test]
+fn realtime_session_runs_the_planner_asynchronously_to_the_tracker() {
+    let dir = scratch_dir("realtime_session");
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/examples/realtime.toml");
+    let s = run(&[file], &dir);
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["completed"], true, "{s:#}");
+    let e = &s["terminal_error"];
+    assert!(e["altitude_m"].as_f64().unwrap().abs() < 5.0, "{e}");
+    assert!(e["velocity_mps"].as_f64().unwrap().abs() < 5.0, "{e}");
+    assert!(e["path_angle_deg"].as_f64().unwrap().abs() < 0.1, "{e}");
+    // The references arrive when their solves end, in simulated time t_r + latency × speed:
+    // not held to t_r + d as in lockstep, and at times unrelated to the regeneration grid.
+    let regens = s["regenerations"].as_array().unwrap();
+    let lags: Vec<f64> = regens
+        .iter()
+        .filter(|r| r["request"].as_u64().unwrap() > 0 && r["status"] == "converged")
+        .map(|r| r["received_at_s"].as_f64().unwrap() - r["t_s"].as_f64().unwrap())
+        .collect();
+    println!("reference latencies in simulated time: {lags:.2?}");
+    assert!(lags.len() > 10);
+    assert!(lags.iter().all(|l| *l > 0.0), "a reference cannot arrive before it is planned");
+    let spread = lags.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - lags.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(spread > 0.05, "latencies vary with the solves: {lags:?}");
+}

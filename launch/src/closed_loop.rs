@@ -69,7 +69,11 @@ pub struct StepRow {
 #[derive(Debug, Clone, Serialize)]
 pub struct RegenRecord {
     pub request: u64,
+    /// t_r: the time planned from.
     pub t_s: f64,
+    /// Simulated time at which the result reached the launcher (in process: t_r; lockstep:
+    /// before t_r + d; realtime: t_r plus the solve's latency × speed).
+    pub received_at_s: f64,
     pub status: String,
     pub solve_ms: f64,
     pub iterations: usize,
@@ -140,6 +144,7 @@ fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> 
     RegenRecord {
         request,
         t_s: t,
+        received_at_s: t,
         status,
         solve_ms: stats.as_ref().map_or(0.0, |s| s.times.total_s * 1e3),
         iterations: stats.as_ref().map_or(0, |s| s.iterations),

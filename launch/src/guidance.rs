@@ -87,6 +87,7 @@ pub fn run_over_bus(
     let recorder = crate::record::Recorder::start(&bus)?;
 
     let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
+    let realtime = (spec.session.mode == crate::launchfile::Mode::Realtime).then_some(spec.session.speed);
     let schedule = launch.schedule();
     let sched_args = |v: &mut Vec<String>| {
         match &schedule {
@@ -124,6 +125,13 @@ pub fn run_over_bus(
         }
         if let Some(v) = &launch.vehicle_path {
             args.extend(["--vehicle".into(), v.display().to_string()]);
+        }
+        if let Some(speed) = realtime {
+            match node {
+                "plant" => args.extend(["--realtime-speed".into(), speed.to_string()]),
+                "tracker" => args.push("--no-gate".into()),
+                _ => args.push("--realtime".into()),
+            }
         }
         procs.push(NodeProcess::spawn(node, &exe, &args, Some(&run_dir.join(format!("{node}.log"))))?);
     }
@@ -174,8 +182,10 @@ pub fn run_over_bus(
                 Err(e) => tracing::warn!(id = r.id, %e, "launcher: reference refused"),
             }
         }
+        let now_sim = truths.last().map_or(0.0, |t| t.header.sim_time_s);
         while let Some(s) = status_sub.try_recv()? {
             regens.push(RegenRecord {
+                received_at_s: now_sim,
                 request: s.request_id,
                 t_s: s.planned_from_s,
                 status: outcome_name(&s),
@@ -330,7 +340,8 @@ pub fn run_over_bus(
         alpha_rate_limited_share: limited_n as f64 / n,
         throttle_saturated_share: f64::NAN,
     };
-    let mut summary = Summary::new(&name, "lockstep", veh.m0, &result, wall_s, run_dir);
+    let mode = if realtime.is_some() { "realtime" } else { "lockstep" };
+    let mut summary = Summary::new(&name, mode, veh.m0, &result, wall_s, run_dir);
     summary.record = Some(record);
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)

@@ -148,6 +148,9 @@ pub enum Mode {
     Lockstep,
     /// The same libraries stepped in one process, no bus (fast; campaigns).
     Inprocess,
+    /// Every node its own process; the plant paces simulated time at `speed` × wall time and
+    /// never waits; references apply when they arrive (the planner's real latency).
+    Realtime,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -163,6 +166,9 @@ pub struct SessionSection {
     pub seed: u64,
     #[serde(default = "default_timeout")]
     pub step_timeout_s: f64,
+    /// Realtime mode: simulated seconds per wall-clock second.
+    #[serde(default = "one_f")]
+    pub speed: f64,
 }
 
 fn default_mode() -> Mode {
@@ -259,6 +265,7 @@ impl Launch {
             ("duration_s", s.duration_s),
             ("step_s", s.step_s),
             ("step_timeout_s", s.step_timeout_s),
+            ("speed", s.speed),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(
@@ -419,7 +426,7 @@ impl Launch {
 
     /// The planner's settings. In lockstep and in-process sessions the regenerations have
     /// no wall-clock budget (results must not depend on the machine); iteration limits bound
-    /// them instead.
+    /// them instead. In realtime sessions the budget is T_r of simulated time in wall time.
     pub fn planner_settings(&self) -> ascent_planner::horizon::PlannerSettings {
         let p = &self.spec.planner;
         let d = ascent_planner::horizon::PlannerSettings::default();
@@ -429,7 +436,9 @@ impl Launch {
             margins: p.margins,
             cold: p.sqp,
             warm: ascent_planner::sqp::SqpSettings {
-                time_budget_s: None,
+                // Realtime: a solve must end before the next regeneration is due.
+                time_budget_s: (self.spec.session.mode == Mode::Realtime)
+                    .then(|| self.spec.guidance.period_s / self.spec.session.speed),
                 ..d.warm
             },
             guess: p.guess,

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 pub struct RegenSummary {
     pub request: u64,
     pub t_s: f64,
+    pub received_at_s: f64,
     pub solve_ms: f64,
     pub iterations: usize,
     pub status: String,
@@ -75,6 +76,7 @@ impl Summary {
                 .map(|r| RegenSummary {
                     request: r.request,
                     t_s: r.t_s,
+                    received_at_s: r.received_at_s,
                     solve_ms: r.solve_ms,
                     iterations: r.iterations,
                     status: r.status.clone(),

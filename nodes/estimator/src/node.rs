@@ -43,6 +43,9 @@ pub struct EstimatorArgs {
     /// How long to wait for the next sensor frame, and for a step's command [s].
     #[arg(long, default_value_t = 30.0)]
     pub step_timeout_s: f64,
+    /// Realtime mode: never wait for a step's command; use the newest one received.
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 /// The launch file's `[estimator]` section: gains of section IV and the switches.
@@ -208,6 +211,11 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                 if let Some(u) = cmds.get(&step) {
                     return Ok(Some(*u));
                 }
+                if args.realtime {
+                    // The newest command at or before `step`, else the newest at all.
+                    let u = cmds.range(..=step).next_back().or(cmds.iter().next_back());
+                    return Ok(u.map(|(_, u)| *u));
+                }
                 if Instant::now() >= deadline {
                     bail!("estimator: no Command for step {step} on tracker/command within {} s", args.step_timeout_s);
                 }
@@ -223,7 +231,9 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             coasted += 1;
         }
         let u = if k == 0 { None } else { need(k - 1, &mut cmds)? };
-        cmds.retain(|&s, _| s + 1 >= k);
+        // Keep the newest command even when older than k − 1 (realtime holds it).
+        let newest = cmds.keys().next_back().copied();
+        cmds.retain(|&s, _| s + 1 >= k || Some(s) == newest);
         let y = measurement(&frame);
         if let Some(out) = est.update(&vehicle, Some(&y), u.as_ref()) {
             let (f, e) = messages(k, frame.header.sim_time_s, &out);

@@ -44,6 +44,10 @@ pub struct PlannerArgs {
     /// How long to wait for the factors and the command that go with a due estimate [s].
     #[arg(long, default_value_t = 30.0)]
     pub step_timeout_s: f64,
+    /// Realtime mode: plan from the newest estimate with the newest factors and command,
+    /// without waiting for those of its step.
+    #[arg(long)]
+    pub realtime: bool,
     #[arg(long, default_value_t = 60.0)]
     pub start_timeout_s: f64,
 }
@@ -157,9 +161,15 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             break;
         }
         drain(&mut factors_at, &mut commands_at)?;
-        let Some(est) = estimates.recv_timeout(Duration::from_millis(50))? else {
+        let Some(mut est) = estimates.recv_timeout(Duration::from_millis(50))? else {
             continue;
         };
+        if args.realtime {
+            // Samples queued while the last solve ran are old: take the newest.
+            while let Some(e) = estimates.try_recv()? {
+                est = e;
+            }
+        }
         let t = est.header.sim_time_s;
         let (Some(sched), Some(due)) = (schedule, next_due) else {
             factors_at.clear();
@@ -167,8 +177,10 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             continue;
         };
         if !Schedule::is_due(t, due) {
-            factors_at.retain(|&bits, _| f64::from_bits(bits) >= t);
-            commands_at.retain(|&k, _| k + 1 >= est.step);
+            // Keep those of this step and later, and the newest of each (realtime holds it).
+            let (nf, nc) = (factors_at.keys().next_back().copied(), commands_at.keys().next_back().copied());
+            factors_at.retain(|&bits, _| f64::from_bits(bits) >= t || Some(bits) == nf);
+            commands_at.retain(|&k, _| k + 1 >= est.step || Some(k) == nc);
             continue;
         }
         next_due = Some(sched.next_after(Some(t)));
@@ -176,11 +188,15 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         let deadline = std::time::Instant::now() + step_timeout;
         let (factors, command) = loop {
             drain(&mut factors_at, &mut commands_at)?;
-            let f = factors_at.get(&t.to_bits()).copied();
-            let c = match est.step {
+            let mut f = factors_at.get(&t.to_bits()).copied();
+            let mut c = match est.step {
                 0 => Some(None),
                 k => commands_at.get(&(k - 1)).map(|c| Some(c.clone())),
             };
+            if args.realtime {
+                f = f.or(factors_at.values().next_back().copied()).or(Some(ScaleFactors::NOMINAL));
+                c = c.or(Some(commands_at.values().next_back().cloned()));
+            }
             if let (Some(f), Some(c)) = (f, c) {
                 break (f, c);
             }

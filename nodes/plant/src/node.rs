@@ -44,6 +44,10 @@ pub struct PlantArgs {
     /// How long to wait for each step's command [s].
     #[arg(long, default_value_t = 10.0)]
     pub step_timeout_s: f64,
+    /// Realtime mode: pace simulated time at this many times wall time and never wait for a
+    /// command — the newest one received is held (lockstep when absent).
+    #[arg(long)]
+    pub realtime_speed: Option<f64>,
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<PlantConfig> {
@@ -76,6 +80,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     let mut status_pub = bus.publisher(Topic::NodeStatus(node.clone()))?;
     let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+    let planner_status = bus.subscriber::<ascent_msgs::PlannerStatus>(Topic::PlannerStatus)?;
     let _alive = bus.declare_alive(&node)?;
     tracing::info!(session = %args.session, "plant ready");
 
@@ -93,7 +98,25 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         last_error: String::new(),
     })?;
 
-    // 3. Lockstep.
+    // 3. Lockstep (or realtime).
+    if let Some(x) = args.realtime_speed {
+        anyhow::ensure!(x.is_finite() && x > 0.0, "--realtime-speed must be > 0, found {x}");
+    }
+    if args.realtime_speed.is_some() {
+        // Realtime: take off once the off-board reference exists (request 0's status), as a
+        // vehicle would; in lockstep the tracker's gate does this.
+        let deadline = Instant::now() + timeout;
+        loop {
+            match planner_status.recv_timeout(Duration::from_millis(50))? {
+                Some(s) if s.request_id == 0 => break,
+                _ => {}
+            }
+            if Instant::now() >= deadline {
+                bail!("plant: no off-board reference (planner/status request 0) within {} s", args.start_timeout_s);
+            }
+        }
+    }
+    let wall_start = Instant::now();
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     let mut stale = 0u64;
     let mut refused = 0u64;
@@ -104,6 +127,39 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         sensors_pub.put(sensors_msg(&plant.sensors()))?;
         if plant.finished() {
             break format!("duration {} s flown", plant.config().duration_s);
+        }
+        if let Some(speed) = args.realtime_speed {
+            // Realtime: the newest command, if any, then wait for the wall clock.
+            if let Some(SessionControl {
+                action: SessionAction::Stop { reason },
+                ..
+            }) = control.try_recv()?
+            {
+                break 'flight format!("stopped by the launcher: {reason}");
+            }
+            let mut newest: Option<Command> = None;
+            while let Some(c) = commands.try_recv()? {
+                if newest.as_ref().is_none_or(|n| c.step >= n.step) {
+                    newest = Some(c);
+                }
+            }
+            if let Some(c) = newest {
+                if plant.apply(c.throttle, c.alpha_rad) == CommandOutcome::RejectedNonFinite {
+                    refused += 1;
+                }
+            }
+            let due = wall_start + Duration::from_secs_f64((plant.time_s() + plant.config().step_s) / speed);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            match plant.advance() {
+                Ok(()) => continue,
+                Err(PlantError::OutOfEnvelope { reason, .. }) => {
+                    last_error = reason.clone();
+                    break format!("left the envelope: {reason}");
+                }
+                Err(e) => bail!("plant: {e}"),
+            }
         }
         let deadline = Instant::now() + step_timeout;
         let cmd = loop {
