@@ -133,7 +133,18 @@ pub fn run_over_bus(
                 _ => args.push("--realtime".into()),
             }
         }
-        procs.push(NodeProcess::spawn(node, &exe, &args, Some(&run_dir.join(format!("{node}.log"))))?);
+        let log = run_dir.join(format!("{node}.log"));
+        match spec.nodes.get(node) {
+            None => procs.push(NodeProcess::spawn(node, &exe, &args, Some(&log))?),
+            Some(n) if n.external => tracing::info!(node, "external: waiting for its liveliness token"),
+            Some(n) => {
+                // A command in any language: the same options as the built-in node.
+                let cmd = n.command.as_ref().expect("validated: a command");
+                let mut full: Vec<String> = cmd[1..].to_vec();
+                full.extend(args[2..].iter().cloned());
+                procs.push(NodeProcess::spawn(node, Path::new(&cmd[0]), &full, Some(&log))?);
+            }
+        }
     }
     let check_deaths = |procs: &mut Vec<NodeProcess>| -> anyhow::Result<()> {
         for p in procs.iter_mut() {
@@ -145,7 +156,8 @@ pub fn run_over_bus(
     };
     // Every node's liveliness token.
     let mut alive: Vec<&str> = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(60);
+    let startup = if spec.nodes.values().any(|n| n.external) { 300 } else { 60 };
+    let deadline = Instant::now() + Duration::from_secs(startup);
     while alive.len() < NODES.len() {
         check_deaths(&mut procs)?;
         if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(20))? {
@@ -157,7 +169,7 @@ pub fn run_over_bus(
         }
         if Instant::now() > deadline {
             let missing: Vec<_> = NODES.iter().filter(|n| !alive.contains(n)).collect();
-            bail!("nodes {missing:?} did not show their liveliness tokens within 60 s");
+            bail!("nodes {missing:?} did not show their liveliness tokens within {startup} s");
         }
     }
 

@@ -69,6 +69,22 @@ pub struct LaunchFile {
     pub estimator: ascent_estimator::node::EstimatorConfig,
     #[serde(default)]
     pub tracker: ascent_tracker::node::TrackerConfig,
+    /// How each node runs (`[nodes.<name>]`); built in (`ascent node <name>`) if absent.
+    #[serde(default)]
+    pub nodes: std::collections::BTreeMap<String, NodeSpec>,
+}
+
+/// `[nodes.<name>]`: a node given as a command to spawn (any language; the launcher appends
+/// `--session S --connect ENDPOINT --config FILE` and the node's schedule options, as for
+/// the built-in node), or as external (started by someone else: the launcher only waits for
+/// its liveliness token `ascent/<session>/alive/<name>`).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSpec {
+    /// Program and leading arguments, e.g. `["python3", "python/estimator_node.py"]`.
+    pub command: Option<Vec<String>>,
+    #[serde(default)]
+    pub external: bool,
 }
 
 /// `[guidance]`: regeneration on/off and its schedule (paper: T_r = 5 s).
@@ -242,9 +258,17 @@ impl Launch {
             file: file.to_path_buf(),
             message: e.to_string(),
         })?;
+        // The key's line, else its section header's line.
+        let line_of = |section: &str, key: &str| match toml_key_line(text, section, key) {
+            0 => text
+                .lines()
+                .position(|l| l.trim() == format!("[{section}]"))
+                .map_or(0, |i| i + 1),
+            n => n,
+        };
         let invalid = |section: &str, key: &str, message: String| LaunchError::Invalid {
             file: file.to_path_buf(),
-            line: toml_key_line(text, section, key),
+            line: line_of(section, key),
             key: format!("{section}.{key}"),
             message,
         };
@@ -359,6 +383,26 @@ impl Launch {
                 "mesh_intervals",
                 "must be at least 1".into(),
             ));
+        }
+        for (name, n) in &spec.nodes {
+            if !["plant", "estimator", "tracker", "planner"].contains(&name.as_str()) {
+                return Err(invalid(
+                    &format!("nodes.{name}"),
+                    "command",
+                    format!("unknown node `{name}`: the nodes are plant, estimator, tracker, planner"),
+                ));
+            }
+            match (&n.command, n.external) {
+                (Some(c), false) if !c.is_empty() => {}
+                (None, true) => {}
+                _ => {
+                    return Err(invalid(
+                        &format!("nodes.{name}"),
+                        if n.external { "external" } else { "command" },
+                        "give either a non-empty `command` or `external = true`".into(),
+                    ))
+                }
+            }
         }
         let g = &spec.guidance;
         if spec.script.is_none() && g.regeneration {
