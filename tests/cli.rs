@@ -90,7 +90,7 @@ fn validate_names_file_line_and_key_of_a_bad_launch_file() {
     );
     // (file, text, key named, line of the fault)
     let cases = [
-        ("unknown_key.toml", "[session]\nname = \"x\"\nduration_s = 10.0\nspeed = 3\n", "speed", 4),
+        ("unknown_key.toml", "[session]\nname = \"x\"\nduration_s = 10.0\nsped = 3\n", "sped", 4),
         ("bad_step.toml", "[session]\nname = \"x\"\nduration_s = 10.0\nstep_s = -1.0\n", "session.step_s", 4),
         ("bad_noise.toml", "[session]\nname = \"x\"\nduration_s = 10.0\n[plant]\nnoise = { velocity_mps = -0.1 }\n", "noise.velocity_mps", 5),
     ];

@@ -29,10 +29,11 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
-    #[error("{file}: cannot read: {source}")]
+    // Causes are part of the messages, not `source`s, so chained reports print them once.
+    #[error("{file}: cannot read: {error}")]
     Io {
         file: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The TOML parser's message carries the line, column and key.
     #[error("{file}: {message}")]
@@ -44,10 +45,10 @@ pub enum LaunchError {
         key: String,
         message: String,
     },
-    #[error("{file}: vehicle: {source}")]
+    #[error("{file}: vehicle: {error}")]
     Vehicle {
         file: PathBuf,
-        source: ascent_model::ModelError,
+        error: ascent_model::ModelError,
     },
 }
 
@@ -246,9 +247,9 @@ pub struct Launch {
 
 impl Launch {
     pub fn load(file: &Path) -> Result<Self, LaunchError> {
-        let text = std::fs::read_to_string(file).map_err(|source| LaunchError::Io {
+        let text = std::fs::read_to_string(file).map_err(|error| LaunchError::Io {
             file: file.to_path_buf(),
-            source,
+            error,
         })?;
         Self::parse(file, &text)
     }
@@ -438,9 +439,9 @@ impl Launch {
             .as_ref()
             .map(|p| file.parent().unwrap_or(Path::new(".")).join(p));
         let vehicle = match &vehicle_path {
-            Some(p) => Vehicle::load(p).map_err(|source| LaunchError::Vehicle {
+            Some(p) => Vehicle::load(p).map_err(|error| LaunchError::Vehicle {
                 file: file.to_path_buf(),
-                source,
+                error,
             })?,
             None => Vehicle::default_vehicle(),
         };

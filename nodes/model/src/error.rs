@@ -5,11 +5,12 @@ use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    #[error("{file}: cannot read: {source}")]
+    // The I/O error is part of the message, not a `source`: chained reports (anyhow's
+    // `{:#}`) would print it twice.
+    #[error("{file}: cannot read: {error}")]
     Io {
         file: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A table cell, header or grid value is wrong.
     #[error("{file}:{line}:{column}: {message}")]

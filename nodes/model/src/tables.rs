@@ -186,9 +186,9 @@ impl Table2 {
 
     /// Read and parse a table file.
     pub fn load(name: &str, file: &Path, column_variable: &str) -> Result<Self, ModelError> {
-        let text = std::fs::read_to_string(file).map_err(|source| ModelError::Io {
+        let text = std::fs::read_to_string(file).map_err(|error| ModelError::Io {
             file: PathBuf::from(file),
-            source,
+            error,
         })?;
         Self::parse(name, file, &text, column_variable)
     }

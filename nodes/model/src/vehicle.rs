@@ -175,7 +175,7 @@ impl Vehicle {
                 })
                 .ok_or_else(|| ModelError::Io {
                     file: PathBuf::from(name),
-                    source: std::io::Error::new(
+                    error: std::io::Error::new(
                         std::io::ErrorKind::NotFound,
                         "not part of the default vehicle",
                     ),
@@ -197,9 +197,9 @@ impl Vehicle {
         } else {
             path.to_path_buf()
         };
-        let text = std::fs::read_to_string(&toml_path).map_err(|source| ModelError::Io {
+        let text = std::fs::read_to_string(&toml_path).map_err(|error| ModelError::Io {
             file: toml_path.clone(),
-            source,
+            error,
         })?;
         let dir = toml_path
             .parent()
@@ -207,9 +207,9 @@ impl Vehicle {
             .unwrap_or_default();
         let resolve = |name: &str| -> Result<(PathBuf, String), ModelError> {
             let file = dir.join(name);
-            let text = std::fs::read_to_string(&file).map_err(|source| ModelError::Io {
+            let text = std::fs::read_to_string(&file).map_err(|error| ModelError::Io {
                 file: file.clone(),
-                source,
+                error,
             })?;
             Ok((file, text))
         };

@@ -18,9 +18,9 @@ fn load_with(file: &str, edit: impl Fn(&str) -> String) -> Result<Vehicle, Model
     }
     Vehicle::from_text(&toml_path, &toml_text, |name| {
         let path = dir.join(name);
-        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
+        let text = std::fs::read_to_string(&path).map_err(|error| ModelError::Io {
             file: path.clone(),
-            source,
+            error,
         })?;
         Ok((path, if name == file { edit(&text) } else { text }))
     })
