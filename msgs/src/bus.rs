@@ -14,7 +14,7 @@ use std::marker::PhantomData;
 use std::path::PathBuf;
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use thiserror::Error;
@@ -390,19 +390,32 @@ impl Bus {
     }
 
     fn subscribe<M: Message>(&self, key_expr: String) -> Result<TypedSubscriber<M>, BusError> {
-        let subscriber = self
-            .zenoh
-            .declare_subscriber(key_expr.clone())
-            .wait()
-            .map_err(zenoh_err(format!("declaring a subscriber on {key_expr}")))?;
-        Ok(TypedSubscriber {
-            subscriber,
-            key_expr,
+        let (tx, rx) = std::sync::mpsc::channel();
+        let filter = Arc::new(SampleFilter {
             expected_encoding: Encoding::APPLICATION_OCTET_STREAM
                 .with_schema(codec::encoding_schema::<M>()),
             dropped: AtomicU64::new(0),
             last_error: Mutex::new(None),
-            _message: PhantomData,
+        });
+        let f = filter.clone();
+        let subscriber = self
+            .zenoh
+            .declare_subscriber(key_expr.clone())
+            .callback(move |sample: Sample| {
+                // Checked here, on Zenoh's receiving thread: only valid messages are queued,
+                // so a flood of bad samples can neither fill the queue nor hold up the
+                // session (and with it every other subscriber of the node).
+                if let Some(m) = f.accept::<M>(&sample) {
+                    let _ = tx.send(m);
+                }
+            })
+            .wait()
+            .map_err(zenoh_err(format!("declaring a subscriber on {key_expr}")))?;
+        Ok(TypedSubscriber {
+            _subscriber: subscriber,
+            rx,
+            key_expr,
+            filter,
         })
     }
 
@@ -510,94 +523,42 @@ impl<M: Message> TypedPublisher<M> {
 /// Receives messages of type `M`; drops (and counts, and logs) every sample
 /// that is not a valid `M`.
 ///
-/// The channel is Zenoh's default FIFO (bounded): a subscriber that is not
-/// drained eventually holds up its publishers, as `Block` congestion control
-/// intends.
+/// Samples are checked as they arrive (wrong encoding, undecodable, wrong version, invalid
+/// content), on Zenoh's receiving thread; only valid messages are queued, in an unbounded
+/// FIFO. A node that does not read a subscriber for a while (waiting for `Start`, solving)
+/// therefore never holds up its Zenoh session, whatever arrives on that key.
 #[derive(Debug)]
 pub struct TypedSubscriber<M: Message> {
-    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    _subscriber: Subscriber<()>,
+    rx: std::sync::mpsc::Receiver<M>,
     key_expr: String,
+    filter: Arc<SampleFilter>,
+}
+
+/// The check every sample of a subscriber passes, with its counters.
+#[derive(Debug)]
+struct SampleFilter {
     expected_encoding: Encoding,
     dropped: AtomicU64,
     last_error: Mutex<Option<MsgError>>,
-    _message: PhantomData<fn() -> M>,
 }
 
-impl<M: Message> TypedSubscriber<M> {
-    /// The next valid message, waiting up to `timeout`; `Ok(None)` on timeout.
-    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<M>, BusError> {
-        self.recv_deadline(Instant::now() + timeout)
-    }
-
-    /// The next valid message, waiting until `deadline`; `Ok(None)` then.
-    pub fn recv_deadline(&self, deadline: Instant) -> Result<Option<M>, BusError> {
-        loop {
-            let sample = self
-                .subscriber
-                .recv_deadline(deadline)
-                .map_err(|_| self.disconnected())?;
-            match sample {
-                None => return Ok(None),
-                Some(sample) => {
-                    if let Some(m) = self.accept(&sample) {
-                        return Ok(Some(m));
-                    }
-                }
-            }
-        }
-    }
-
-    /// The next valid message already received, without waiting.
-    pub fn try_recv(&self) -> Result<Option<M>, BusError> {
-        loop {
-            match self
-                .subscriber
-                .try_recv()
-                .map_err(|_| self.disconnected())?
-            {
-                None => return Ok(None),
-                Some(sample) => {
-                    if let Some(m) = self.accept(&sample) {
-                        return Ok(Some(m));
-                    }
-                }
-            }
-        }
-    }
-
-    /// Samples dropped so far (wrong encoding, undecodable, wrong version,
-    /// invalid content, delete samples).
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
-
-    /// Why the most recent sample was dropped.
-    pub fn last_error(&self) -> Option<MsgError> {
-        self.last_error.lock().map(|e| e.clone()).unwrap_or(None)
-    }
-
-    pub fn key_expr(&self) -> &str {
-        &self.key_expr
-    }
-
-    fn disconnected(&self) -> BusError {
-        BusError::Disconnected {
-            key_expr: self.key_expr.clone(),
-        }
-    }
-
-    fn accept(&self, sample: &Sample) -> Option<M> {
-        match self.check(sample) {
+impl SampleFilter {
+    fn accept<M: Message>(&self, sample: &Sample) -> Option<M> {
+        match self.check::<M>(sample) {
             Ok(m) => Some(m),
             Err(error) => {
                 let dropped = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
-                tracing::warn!(
-                    key_expr = %sample.key_expr(),
-                    type_name = M::TYPE_NAME,
-                    reason = %error,
-                    dropped,
-                    "dropped a bad sample"
-                );
+                // The first few, then every 1000th: a flood must not flood the log too.
+                if dropped <= 10 || dropped % 1000 == 0 {
+                    tracing::warn!(
+                        key_expr = %sample.key_expr(),
+                        type_name = M::TYPE_NAME,
+                        reason = %error,
+                        dropped,
+                        "dropped a bad sample"
+                    );
+                }
                 if let Ok(mut last) = self.last_error.lock() {
                     *last = Some(error);
                 }
@@ -606,7 +567,7 @@ impl<M: Message> TypedSubscriber<M> {
         }
     }
 
-    fn check(&self, sample: &Sample) -> Result<M, MsgError> {
+    fn check<M: Message>(&self, sample: &Sample) -> Result<M, MsgError> {
         if sample.kind() == SampleKind::Delete {
             return Err(MsgError::Undecodable {
                 type_name: M::TYPE_NAME,
@@ -621,6 +582,53 @@ impl<M: Message> TypedSubscriber<M> {
             });
         }
         codec::decode::<M>(&sample.payload().to_bytes())
+    }
+}
+
+impl<M: Message> TypedSubscriber<M> {
+    /// The next valid message, waiting up to `timeout`; `Ok(None)` on timeout.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<M>, BusError> {
+        self.recv_deadline(Instant::now() + timeout)
+    }
+
+    /// The next valid message, waiting until `deadline`; `Ok(None)` then.
+    pub fn recv_deadline(&self, deadline: Instant) -> Result<Option<M>, BusError> {
+        let wait = deadline.saturating_duration_since(Instant::now());
+        match self.rx.recv_timeout(wait) {
+            Ok(m) => Ok(Some(m)),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Ok(None),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Err(self.disconnected()),
+        }
+    }
+
+    /// The next valid message already received, without waiting.
+    pub fn try_recv(&self) -> Result<Option<M>, BusError> {
+        match self.rx.try_recv() {
+            Ok(m) => Ok(Some(m)),
+            Err(std::sync::mpsc::TryRecvError::Empty) => Ok(None),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => Err(self.disconnected()),
+        }
+    }
+
+    /// Samples dropped so far (wrong encoding, undecodable, wrong version,
+    /// invalid content, delete samples).
+    pub fn dropped(&self) -> u64 {
+        self.filter.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Why the most recent sample was dropped.
+    pub fn last_error(&self) -> Option<MsgError> {
+        self.filter.last_error.lock().map(|e| e.clone()).unwrap_or(None)
+    }
+
+    pub fn key_expr(&self) -> &str {
+        &self.key_expr
+    }
+
+    fn disconnected(&self) -> BusError {
+        BusError::Disconnected {
+            key_expr: self.key_expr.clone(),
+        }
     }
 }
 
