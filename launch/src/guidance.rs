@@ -62,6 +62,36 @@ pub fn run_over_bus(
     let planner_toml = write("planner.toml", toml::to_string(&launch.planner_settings())?)?;
 
     let session = SessionName::new(name.as_str())?;
+    // Access control: a fresh password per node, the router's dictionary and ACL.
+    let secure = spec.bus.access_control;
+    if secure && connect.is_some() {
+        bail!("[bus] access_control configures the embedded router; it cannot be combined with --connect");
+    }
+    let mut node_env: BTreeMap<&str, Vec<(String, String)>> = BTreeMap::new();
+    let mut router_cfg = BusConfig::new(session.clone()).mode(Mode::Router);
+    if secure {
+        use rand::Rng;
+        let mut rng = rand::rng();
+        let mut dict = String::new();
+        for node in NODES {
+            let password: String = (0..24).map(|_| rng.sample(rand::distr::Alphanumeric) as char).collect();
+            dict.push_str(&format!("{node}:{password}\n"));
+            node_env.insert(node, vec![
+                (ascent_msgs::bus::ENV_USER.to_string(), node.to_string()),
+                (ascent_msgs::bus::ENV_PASSWORD.to_string(), password),
+            ]);
+        }
+        let path = run_dir.join("credentials.txt");
+        std::fs::write(&path, dict).with_context(|| format!("cannot write {}", path.display()))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))?;
+        }
+        router_cfg = router_cfg
+            .accept_credentials_file(path)
+            .zenoh_override("access_control", ascent_msgs::acl::access_control_json5(&session, &NODES));
+    }
     let (bus, endpoint) = match connect {
         Some(e) => (
             Bus::connect(BusConfig::new(session).mode(Mode::Client).connect(e.to_string()))?,
@@ -69,12 +99,11 @@ pub fn run_over_bus(
         ),
         None => {
             let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port()?);
-            (
-                Bus::connect(BusConfig::new(session).mode(Mode::Router).listen(endpoint.clone()))?,
-                endpoint,
-            )
+            (Bus::connect(router_cfg.listen(endpoint.clone()))?, endpoint)
         }
     };
+    // Where the session's bus is (for monitors and tests).
+    write("bus.json", serde_json::json!({ "endpoint": endpoint, "session": name, "access_control": secure }).to_string())?;
     let truth_sub = bus.subscriber::<Truth>(Topic::PlantTruth)?;
     let est_sub = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
     let fac_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
@@ -135,14 +164,14 @@ pub fn run_over_bus(
         }
         let log = run_dir.join(format!("{node}.log"));
         match spec.nodes.get(node) {
-            None => procs.push(NodeProcess::spawn(node, &exe, &args, Some(&log))?),
+            None => procs.push(NodeProcess::spawn_with_env(node, &exe, &args, node_env.get(node).map_or(&[][..], |v| v), Some(&log))?),
             Some(n) if n.external => tracing::info!(node, "external: waiting for its liveliness token"),
             Some(n) => {
                 // A command in any language: the same options as the built-in node.
                 let cmd = n.command.as_ref().expect("validated: a command");
                 let mut full: Vec<String> = cmd[1..].to_vec();
                 full.extend(args[2..].iter().cloned());
-                procs.push(NodeProcess::spawn(node, Path::new(&cmd[0]), &full, Some(&log))?);
+                procs.push(NodeProcess::spawn_with_env(node, Path::new(&cmd[0]), &full, node_env.get(node).map_or(&[][..], |v| v), Some(&log))?);
             }
         }
     }

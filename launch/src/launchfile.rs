@@ -70,6 +70,8 @@ pub struct LaunchFile {
     pub estimator: ascent_estimator::node::EstimatorConfig,
     #[serde(default)]
     pub tracker: ascent_tracker::node::TrackerConfig,
+    #[serde(default)]
+    pub bus: BusSection,
     /// How each node runs (`[nodes.<name>]`); built in (`ascent node <name>`) if absent.
     #[serde(default)]
     pub nodes: std::collections::BTreeMap<String, NodeSpec>,
@@ -86,6 +88,18 @@ pub struct NodeSpec {
     pub command: Option<Vec<String>>,
     #[serde(default)]
     pub external: bool,
+}
+
+/// `[bus]`: the embedded router's security.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusSection {
+    /// User/password authentication of every node (fresh random passwords per session,
+    /// given to the spawned nodes in their environment) and Zenoh access control on the
+    /// router: each node may publish only its own keys (`ascent_msgs::acl`). Embedded
+    /// router only. Default off.
+    #[serde(default)]
+    pub access_control: bool,
 }
 
 /// `[guidance]`: regeneration on/off and its schedule (paper: T_r = 5 s).

@@ -26,8 +26,20 @@ impl NodeProcess {
         args: &[String],
         log_file: Option<&Path>,
     ) -> anyhow::Result<Self> {
+        Self::spawn_with_env(name, program, args, &[], log_file)
+    }
+
+    /// As [`NodeProcess::spawn`], with extra environment variables (credentials).
+    pub fn spawn_with_env(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        env: &[(String, String)],
+        log_file: Option<&Path>,
+    ) -> anyhow::Result<Self> {
         let mut child = Command::new(program)
             .args(args)
+            .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())

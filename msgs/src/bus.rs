@@ -104,6 +104,10 @@ impl Mode {
     }
 }
 
+/// Environment variables a node's credentials are read from ([`BusConfig::client`]).
+pub const ENV_USER: &str = "ASCENT_BUS_USER";
+pub const ENV_PASSWORD: &str = "ASCENT_BUS_PASSWORD";
+
 /// User name and password for Zenoh's `usrpwd` authentication.
 #[derive(Clone, PartialEq, Eq)]
 pub struct Credentials {
@@ -148,10 +152,20 @@ pub struct BusConfig {
 
 impl BusConfig {
     /// A node's configuration: client of the router(s) at `endpoints`, in `session`.
+    ///
+    /// Credentials come from the environment when both `ASCENT_BUS_USER` and
+    /// `ASCENT_BUS_PASSWORD` are set (the launcher sets them for the nodes it spawns when the
+    /// session has access control; the environment keeps them off the command line).
     pub fn client(session: &str, endpoints: &[String]) -> Result<Self, BusError> {
         let mut cfg = Self::new(SessionName::new(session)?).mode(Mode::Client);
         for e in endpoints {
             cfg = cfg.connect(e.clone());
+        }
+        if let (Ok(user), Ok(password)) = (
+            std::env::var(ENV_USER),
+            std::env::var(ENV_PASSWORD),
+        ) {
+            cfg = cfg.credentials(user, password);
         }
         Ok(cfg)
     }

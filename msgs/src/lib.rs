@@ -59,6 +59,7 @@ macro_rules! message {
 }
 pub(crate) use message;
 
+pub mod acl;
 pub mod bus;
 pub mod codec;
 mod command;

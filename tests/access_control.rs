@@ -1,0 +1,172 @@
+//! Access control on the bus (`[bus] access_control = true`): the embedded router requires
+//! user/password authentication and lets each node publish only its own keys. During a
+//! lockstep session, an intruder without credentials, and one authenticated with the
+//! estimator's credentials, each try to inject a `Command` for every step of the flight
+//! (throttle 0: the vehicle would fall back to the runway). Both are refused — the first
+//! cannot even open a session with the router — and the flight is exactly the clean one.
+mod common;
+
+use ascent_msgs::bus::{Bus, BusConfig, Mode};
+use ascent_msgs::keys::{SessionName, Topic};
+use ascent_msgs::{Command, Header, TrackerStatus};
+use common::{ascent_exe, scratch_dir};
+use std::path::Path;
+use std::process::Command as Process;
+use std::time::{Duration, Instant};
+
+fn wait_for(path: &Path) -> String {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Ok(t) = std::fs::read_to_string(path) {
+            if !t.is_empty() {
+                return t;
+            }
+        }
+        assert!(Instant::now() < deadline, "{} never appeared", path.display());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Once the flight is under way (a `Sensors` frame seen), a `Command` for every later step.
+fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
+    let sensors = bus.subscriber::<ascent_msgs::Sensors>(Topic::PlantSensors).map_err(|e| e.to_string())?;
+    let mut p = bus.publisher::<Command>(Topic::TrackerCommand).map_err(|e| e.to_string())?;
+    let first = sensors
+        .recv_timeout(Duration::from_secs(60))
+        .map_err(|e| e.to_string())?
+        .ok_or("no Sensors frame within 60 s")?;
+    let mut n = 0;
+    for step in first.step + 20..14_000u64 {
+        p.put(Command {
+            header: Header::new(who, step as f64 * 0.01),
+            step,
+            throttle: 0.0,
+            alpha_rad: -0.05,
+            status: TrackerStatus::Tracking,
+        })
+        .map_err(|e| e.to_string())?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+#[test]
+fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
+    let dir = scratch_dir("access_control");
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    let text = std::fs::read_to_string(src).unwrap().replace("name = \"nominal\"", "name = \"guarded\"")
+        + "\n[bus]\naccess_control = true\n";
+    let file = dir.join("guarded.toml");
+    std::fs::write(&file, text).unwrap();
+    let clean = dir.join("clean");
+    let o = Process::new(ascent_exe())
+        .args(["run", file.to_str().unwrap(), "--in-process", "--out", clean.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let out = dir.join("guarded");
+    let mut child = Process::new(ascent_exe())
+        .args(["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
+    let endpoint = bus["endpoint"].as_str().unwrap().to_string();
+    assert_eq!(bus["access_control"], true);
+    let creds = wait_for(&out.join("credentials.txt"));
+    let estimator_password = creds
+        .lines()
+        .find_map(|l| l.strip_prefix("estimator:"))
+        .expect("the estimator's credentials")
+        .to_string();
+    let session = SessionName::new("guarded").unwrap();
+
+    // 1. No credentials: the router refuses the session (or, if it opened, every put).
+    let anonymous = Bus::connect(BusConfig::new(session.clone()).mode(Mode::Client).connect(endpoint.clone()));
+    let anonymous_outcome = match &anonymous {
+        Err(e) => format!("session refused: {e}"),
+        Ok(b) => format!("session opened, {:?} commands put", inject(b, "intruder")),
+    };
+    println!("anonymous intruder: {anonymous_outcome}");
+
+    // 2. Authenticated as the estimator, publishing the tracker's key.
+    let foreign = Bus::connect(
+        BusConfig::new(session)
+            .mode(Mode::Client)
+            .connect(endpoint)
+            .credentials("estimator", estimator_password),
+    )
+    .expect("the estimator's credentials open a session");
+    let foreign_outcome = inject(&foreign, "estimator");
+    assert!(foreign_outcome.is_ok(), "{foreign_outcome:?}");
+    println!("authenticated estimator publishing tracker/command: {foreign_outcome:?}");
+
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "the guarded session failed: {err}");
+    let csv = |d: &Path| std::fs::read(d.join("run.csv")).unwrap();
+    assert!(csv(&out) == csv(&clean), "the injections changed the flight");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["completed"], true);
+    // The record holds no command from anyone but the tracker.
+    let bytes = std::fs::read(out.join("record.mcap")).unwrap();
+    let senders: std::collections::BTreeSet<String> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("tracker/command"))
+        .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
+        .map(|c| c.header.sender)
+        .collect();
+    assert_eq!(senders.into_iter().collect::<Vec<_>>(), vec!["tracker".to_string()]);
+}
+
+/// The control experiment: the same injection against the same session without access
+/// control changes the flight — so the test above can fail.
+#[test]
+fn without_access_control_the_same_injection_changes_the_flight() {
+    let dir = scratch_dir("access_control_off");
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    let text = std::fs::read_to_string(src).unwrap().replace("name = \"nominal\"", "name = \"open\"");
+    let file = dir.join("open.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("open");
+    let mut child = Process::new(ascent_exe())
+        .args(["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
+    let intruder = Bus::connect(
+        BusConfig::new(SessionName::new("open").unwrap())
+            .mode(Mode::Client)
+            .connect(bus["endpoint"].as_str().unwrap().to_string()),
+    )
+    .expect("an open router accepts anyone");
+    inject(&intruder, "intruder").unwrap();
+    let _ = child.wait();
+    let bytes = std::fs::read(out.join("record.mcap")).unwrap();
+    let intruded = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("tracker/command"))
+        .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
+        .filter(|c| c.header.sender == "intruder")
+        .count();
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    println!("open session: {intruded} intruder commands recorded; {}", s["end_reason"]);
+    assert!(intruded > 0, "the intruder's commands did not reach the session");
+    let clean = dir.join("clean");
+    let o = Process::new(ascent_exe())
+        .args(["run", file.to_str().unwrap(), "--in-process", "--out", clean.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let csv = |d: &Path| std::fs::read(d.join("run.csv")).unwrap();
+    // The plant flew some of the intruder's commands (the regenerations may still bring the
+    // vehicle to the target, later): the flight is not the clean one.
+    assert!(csv(&out) != csv(&clean), "the injection changed nothing");
+}
