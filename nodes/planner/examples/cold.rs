@@ -32,7 +32,12 @@ fn main() {
         "{:>8} {:>6} {:>6} | {:>12} {:>6} {:>6} {:>12} {:>10} {:>8}",
         "tf_guess", "phi", "alpha", "status", "iters", "QPs", "m_f [kg]", "t_f [s]", "time [s]"
     );
-    for (tf, phi, alpha) in guesses {
+    // `-- 4` runs the fifth guess only.
+    let only: Option<usize> = std::env::args().nth(1).map(|a| a.parse().unwrap());
+    for (k, &(tf, phi, alpha)) in guesses.iter().enumerate() {
+        if only.is_some_and(|o| o != k) {
+            continue;
+        }
         let mut tr = Transcription::new(ocp.clone(), Mesh::uniform(16, 6).unwrap());
         let guess = ColdGuess {
             horizon_s: tf,
@@ -53,8 +58,14 @@ fn main() {
             r.stats.times.total_s
         );
         println!(
-            "         {} (violation {:.1e}, stationarity {:.1e}, fallbacks {})",
-            r.stats.message, r.stats.max_violation, r.stats.stationarity, r.stats.hessian_fallbacks
+            "         {} (violation {:.1e}, stationarity {:.1e}, fallbacks {}, rho {:.1e}, rejected {}, qp {:.2} s)",
+            r.stats.message,
+            r.stats.max_violation,
+            r.stats.stationarity,
+            r.stats.hessian_fallbacks,
+            r.stats.penalty,
+            r.stats.rejected_steps,
+            r.stats.times.qp_s
         );
     }
 }
