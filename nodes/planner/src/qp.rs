@@ -50,6 +50,9 @@ pub struct QpSolution {
     pub nu_lo: Vec<f64>,
     pub nu_hi: Vec<f64>,
     pub status: SolverStatus,
+    /// Clarabel's objective ½xᵀPx + qᵀx and its primal/dual residuals.
+    pub objective: f64,
+    pub residuals: (f64, f64),
 }
 
 impl QpWorkspace {
@@ -173,6 +176,17 @@ impl QpWorkspace {
         }
     }
 
+    /// Replace the objective's linear term only: gradient g, penalty ρ on the slacks.
+    pub fn set_gradient(&mut self, g: &[f64], rho: f64) {
+        self.q[..self.n].copy_from_slice(g);
+        self.q[self.n..].iter_mut().for_each(|v| *v = rho);
+        if let Some(s) = self.solver.as_mut() {
+            if s.update_q(&self.q).is_err() {
+                self.solver = None;
+            }
+        }
+    }
+
     /// Load the right-hand side: constraint values (or their second-order-corrected
     /// replacements) and the step box lo ≤ d ≤ hi.
     pub fn set_rhs(&mut self, c_eq: &[f64], c_in: &[f64], lo: &[f64], hi: &[f64]) {
@@ -243,6 +257,8 @@ impl QpWorkspace {
             nu_lo: sol.z[r_lo..r_lo + self.n].to_vec(),
             nu_hi: sol.z[r_hi..r_hi + self.n].to_vec(),
             status,
+            objective: sol.obj_val,
+            residuals: (sol.r_prim, sol.r_dual),
         })
     }
 

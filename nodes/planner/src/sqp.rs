@@ -6,6 +6,8 @@
 //! compare the actual decrease of φ(w) = f(w) + ρ (‖c_E‖₁ + ‖max(0, c_I)‖₁) with the QP
 //! model's prediction; accept, or try the second-order correction (the same QP with
 //! right-hand side c(w+d) − J d: only b changes), or shrink the trust region.
+//! Acceptance is nonmonotone (the reference merit is the worst of the last few accepted
+//! iterates), and ρ is raised by steering when a QP step keeps its linearised violation.
 //! Termination requires feasibility (max scaled violation ≤ tol) and stationarity of the
 //! Lagrangian projected on the bounds, not a small step.
 
@@ -45,6 +47,8 @@ pub struct SqpSettings {
     /// Try the QP without elastic slacks first (half the size), the elastic one only when
     /// it is infeasible.
     pub plain_qp_first: bool,
+    /// Accepted iterates the nonmonotone acceptance test looks back on (0: monotone).
+    pub nonmonotone_memory: usize,
 }
 
 impl Default for SqpSettings {
@@ -63,6 +67,7 @@ impl Default for SqpSettings {
             time_budget_s: None,
             plain_qp_first: false,
             inertia_shift: true,
+            nonmonotone_memory: 5,
         }
     }
 }
@@ -237,15 +242,35 @@ pub fn solve(
     // constraints cannot be met inside the trust region, the elastic one takes over.
     let mut qp: Option<QpWorkspace> = None;
     let mut qp_plain: Option<QpWorkspace> = None;
-    let mut rho = settings.penalty;
+    // The L1 merit is exact only for ρ above the multipliers: start above the given ones,
+    // or the first QP (solved with a too small ρ) trades feasibility for objective.
+    let lam0_max = mult
+        .lambda
+        .iter()
+        .chain(mult.mu.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut rho = settings.penalty.max(1.5 * lam0_max);
+    if trace() {
+        eprintln!("sqp start: rho {rho:.2} (initial multipliers up to {lam0_max:.2e})");
+    }
     let mut radius = settings.trust_radius;
     let mut need_derivatives = true;
+    // Penalty raises by steering since the last derivatives.
+    let mut steering = 0;
     // σ of the augmented Hessian in force: the QP's equality multipliers are then those of
     // the augmented Lagrangian, and λ + σ J d are the Lagrangian's own.
     let mut sigma = 0.0;
     let mut d_lin_eq = vec![0.0; tr.n_eq];
     let mut d_lin_in = vec![0.0; tr.n_ineq];
     let mut hd = vec![0.0; n];
+    // (objective, L1 violation) of the latest accepted iterates, for the nonmonotone test.
+    let mut history: Vec<(f64, f64)> = Vec::new();
+    // Variables on a bound at w (their steps get the σ term of the augmented Hessian).
+    let mut active = vec![false; n];
+    // g + σ J_Eᵀ c_E: with P = H + σ J_EᵀJ_E the QP objective carries ½σ|c_E + J_E d|²,
+    // which vanishes where the linearised equalities hold (the QP step is then the exact-
+    // Hessian one) and, unlike ½σ|J_E d|², never resists a step towards feasibility.
+    let mut g_aug = g.clone();
     let mut lo = vec![0.0; n];
     let mut hi = vec![0.0; n];
 
@@ -275,7 +300,7 @@ pub fn solve(
                 stats.status = SolveStatus::Converged;
                 break;
             }
-            let active: Vec<bool> = (0..n)
+            active = (0..n)
                 .map(|i| {
                     let tol = 1e-6 * (1.0 + w[i].abs());
                     w[i] - lb[i] <= tol || ub[i] - w[i] <= tol
@@ -294,22 +319,24 @@ pub fn solve(
                 stats.hessian_fallbacks += 1;
             }
             sigma = info.sigma;
+            g_aug = augmented_gradient(tr, &g, sigma, &ev.c_eq);
             if trace() {
                 eprintln!(
-                    "sqp hessian: sigma {:.1e} fallback {} modified blocks {}",
-                    info.sigma, info.fallback, info.modified_blocks
+                    "sqp hessian: sigma {:.1e} tau {:.1e} fallback {} modified blocks {}",
+                    info.sigma, info.tau, info.fallback, info.modified_blocks
                 );
             }
             times.derivatives_s += t.elapsed().as_secs_f64();
             let ws = qp.get_or_insert_with(|| {
                 QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), true)
             });
-            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
             let wp = qp_plain.get_or_insert_with(|| {
                 QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), false)
             });
-            wp.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            wp.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
             need_derivatives = false;
+            steering = 0;
         }
         for i in 0..n {
             lo[i] = (lb[i] - w[i]).max(-radius);
@@ -336,7 +363,7 @@ pub fn solve(
         .expect("built with the derivatives");
         if elastic {
             // ρ may have risen since its matrices were loaded.
-            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
             ws.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
             sol = ws.solve();
         }
@@ -345,6 +372,9 @@ pub fn solve(
         let mut sol = match sol {
             Ok(s) => s,
             Err(e) => {
+                if trace() {
+                    eprintln!("sqp {iter:>3}: {e} (radius {radius:.2e}, rho {rho:.2})");
+                }
                 radius *= 0.25;
                 stats.rejected_steps += 1;
                 if radius < settings.trust_radius_min {
@@ -372,15 +402,22 @@ pub fn solve(
         tr.jac_eq.mul_add(d, &mut d_lin_eq);
         d_lin_in.copy_from_slice(&ev.c_ineq);
         tr.jac_ineq.mul_add(d, &mut d_lin_in);
+        // The QP's multipliers λ' belong to its augmented objective: the Lagrangian's
+        // own are λ = λ' + σ (c_E + J_E d).
         if sigma > 0.0 {
             for r in 0..tr.n_eq {
-                sol.lambda[r] += sigma * (d_lin_eq[r] - ev.c_eq[r]);
+                sol.lambda[r] += sigma * d_lin_eq[r];
             }
         }
         hd.iter_mut().for_each(|v| *v = 0.0);
         sym_upper_mul_add(&tr.hess, d, &mut hd);
         let gd: f64 = g.iter().zip(d).map(|(a, b)| a * b).sum();
-        let dhd: f64 = d.iter().zip(&hd).map(|(a, b)| a * b).sum();
+        // The model's curvature without the augmentation σ(|J_E d|² + Σ_active d_i²), which
+        // is not part of the L1 merit: dᵀ(H + τI)d.
+        let jd2: f64 = d_lin_eq.iter().zip(&ev.c_eq).map(|(a, c)| (a - c) * (a - c)).sum();
+        let act2: f64 = (0..n).filter(|&i| active[i]).map(|i| d[i] * d[i]).sum();
+        let dhd: f64 =
+            d.iter().zip(&hd).map(|(a, b)| a * b).sum::<f64>() - sigma * (jd2 + act2);
         let viol0 = l1_violation(&ev);
         let viol_lin = d_lin_eq.iter().map(|c| c.abs()).sum::<f64>()
             + d_lin_in.iter().map(|c| c.max(0.0)).sum::<f64>();
@@ -390,11 +427,34 @@ pub fn solve(
             .iter()
             .chain(sol.mu.iter())
             .fold(0.0f64, |m, v| m.max(v.abs()));
-        if rho < 1.1 * lam_max {
+        // Where slacks are active their multipliers sit at ±ρ and the σ-correction of λ is
+        // not a multiplier estimate: only a step that meets its linearisation updates ρ.
+        let lin_feasible = viol_lin <= 1e-7 + 1e-6 * viol0;
+        if lin_feasible && rho < 1.1 * lam_max {
             rho = (2.0 * rho).max(1.5 * lam_max);
-            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, rho);
+            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
+        } else if !lin_feasible
+            && viol_lin > 0.9 * viol0
+            && steering < MAX_STEERING
+            && rho < RHO_MAX
+        {
+            // Steering (Byrd, Nocedal & Waltz): a step that keeps (nearly) all of the
+            // linearised violation was bought with objective because ρ is too small for the
+            // L1 merit to be exact; raise ρ and solve again (only q changes).
+            rho = (10.0 * rho).min(RHO_MAX);
+            steering += 1;
+            if trace() {
+                eprintln!("sqp {iter:>3}: steering, rho -> {rho:.1e} (linearised violation {viol_lin:.2e} of {viol0:.2e})");
+            }
+            continue;
         }
         let pred = -(gd + 0.5 * dhd) + rho * (viol0 - viol_lin);
+        if trace() {
+            eprintln!(
+                "sqp qp: {:?} elastic {elastic} gd {gd:.3e} dHd {dhd:.3e} viol0 {viol0:.3e} viol_lin {viol_lin:.3e} lam_max {lam_max:.2e} obj {:.4e} model {:.4e} res {:?} ip {}",
+                sol.status, sol.objective, gd + 0.5 * dhd + rho * viol_lin, sol.residuals, ws.last_ip_iterations
+            );
+        }
         let merit0 = ev.objective + rho * viol0;
         // pred ≥ 0 holds for the exact QP optimum (d = 0 is feasible for it); a tiny or
         // negative value means the QP cannot improve on d = 0 to its own accuracy.
@@ -439,8 +499,19 @@ pub fn solve(
         let te = Instant::now();
         let ev_trial = tr.evaluate(&trial);
         times.evaluate_s += te.elapsed().as_secs_f64();
+        // Nonmonotone acceptance (Toint): the reference is the largest merit of the last
+        // accepted iterates (at today's ρ), so a step may raise the merit for a while; the
+        // full steps far from the solution, spoilt by the constraints' curvature, then pass.
+        let merit_ref = history
+            .iter()
+            .map(|(f, v)| f + rho * v)
+            .fold(merit0, f64::max);
+        let ratio_of = |e: &Evaluation| {
+            let m = e.objective + rho * l1_violation(e);
+            ((merit0 - m) / pred).max((merit_ref - m) / (merit_ref - merit0 + pred))
+        };
         let ratio = if finite(&ev_trial) {
-            (merit0 - (ev_trial.objective + rho * l1_violation(&ev_trial))) / pred
+            ratio_of(&ev_trial)
         } else {
             f64::NEG_INFINITY
         };
@@ -460,8 +531,10 @@ pub fn solve(
             tr.jac_ineq.mul_add(d, &mut jdi);
             c_in.iter_mut().zip(&jdi).for_each(|(c, j)| *c -= j);
             ws.set_rhs(&c_eq, &c_in, &lo, &hi);
+            ws.set_gradient(&augmented_gradient(tr, &g, sigma, &c_eq), rho);
             let t = Instant::now();
             let soc = ws.solve();
+            ws.set_gradient(&g_aug, rho);
             times.qp_s += t.elapsed().as_secs_f64();
             stats.qp_solves += 1;
             stats.second_order_corrections += 1;
@@ -471,7 +544,7 @@ pub fn solve(
                 let ev2 = tr.evaluate(&trial2);
                 times.evaluate_s += te.elapsed().as_secs_f64();
                 if finite(&ev2) {
-                    let ratio2 = (merit0 - (ev2.objective + rho * l1_violation(&ev2))) / pred;
+                    let ratio2 = ratio_of(&ev2);
                     if ratio2 >= 0.1 {
                         step_ratio = ratio2;
                         step_norm = soc.d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -493,6 +566,12 @@ pub fn solve(
             Some((wn, en)) => {
                 w = wn;
                 ev = en;
+                if history.len() == settings.nonmonotone_memory {
+                    history.remove(0);
+                }
+                if settings.nonmonotone_memory > 0 {
+                    history.push((ev.objective, l1_violation(&ev)));
+                }
                 mult = Multipliers {
                     lambda: sol.lambda,
                     mu: sol.mu,
@@ -547,6 +626,10 @@ pub fn solve(
         stats,
     }
 }
+
+/// Most steering raises of ρ per linearisation, and the largest ρ they reach.
+const MAX_STEERING: usize = 3;
+const RHO_MAX: f64 = 1e4;
 
 /// A variable this close to a bound (relative) counts as on it: the interior-point QP
 /// approaches bounds without reaching them, so steps are snapped onto a bound within it.
@@ -628,6 +711,16 @@ impl Multipliers {
             .chain(self.mu.iter())
             .fold(0.0f64, |m, v| m.max(v.abs()))
     }
+}
+
+/// g + σ J_Eᵀ c_E.
+fn augmented_gradient(tr: &Transcription, g: &[f64], sigma: f64, c_eq: &[f64]) -> Vec<f64> {
+    let mut q = g.to_vec();
+    if sigma > 0.0 {
+        let sc: Vec<f64> = c_eq.iter().map(|c| sigma * c).collect();
+        tr.jac_eq.mul_t_add(&sc, &mut q);
+    }
+    q
 }
 
 /// y += H d for H stored as its upper triangle.

@@ -33,6 +33,12 @@ pub const TERMINAL_ANGLE_UNIT: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// The nonlinear variables of a node's dynamics, in the order of the Hessian blocks.
 const NL: [usize; 6] = [0, 2, 3, 4, 5, 6]; // h, v, θ, m, φ, α
 
+/// Largest σ of the augmented Hessian; beyond it only the shift τ I grows.
+const SIGMA_MAX: f64 = 1e4;
+/// Range of the inertia shift τ.
+const TAU_MIN: f64 = 1e-4;
+const TAU_MAX: f64 = 1e6;
+
 /// How the per-node Hessian blocks are made positive semidefinite for the QP solver.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Convexify {
@@ -43,8 +49,9 @@ pub enum Convexify {
     /// Keep the exact Hessian H and add σ (J_EᵀJ_E + Σ_active e_i e_iᵀ): on the null space
     /// of the equality constraints (and the active bounds) the QP's curvature is then
     /// exactly the reduced Hessian, so the QP step is the exact-Hessian SQP step whenever
-    /// the reduced Hessian is positive definite. σ grows until an LDLᵀ factorisation shows
-    /// P positive definite; if no σ does, the blocks are clipped instead.
+    /// the reduced Hessian is positive definite (the SQP centres the term, ½σ|c_E + J_E d|²).
+    /// σ grows until an LDLᵀ factorisation shows P positive definite; with the inertia
+    /// shift, σ stops at 1e4 and τ I grows instead; if nothing works the blocks are clipped.
     Augmented,
 }
 
@@ -57,6 +64,8 @@ pub struct HessianInfo {
     pub sigma: f64,
     /// The augmentation failed and the blocks were clipped.
     pub fallback: bool,
+    /// Inertia shift τ added to the diagonal (δ when none was needed).
+    pub tau: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -79,6 +88,8 @@ pub struct Transcription {
     jac_rows: Vec<Vec<(usize, usize)>>,
     /// σ of the last successful augmentation (the next assembly starts from σ/10).
     sigma: f64,
+    /// τ of the last successful inertia shift (0: none was needed).
+    tau: f64,
     /// Terminal velocity [m/s] and speed of sound at h_f [m/s].
     v_f: f64,
     a_f: f64,
@@ -126,6 +137,7 @@ impl Transcription {
             hess: PatternMatrix::new(0, 0, &[], true),
             jac_rows: Vec::new(),
             sigma: 1.0,
+            tau: 0.0,
             v_f,
             a_f,
         };
@@ -462,13 +474,26 @@ impl Transcription {
             // τ = δ, then (inertia correction) for a moderate σ and growing τ.
             let mut attempts: Vec<(f64, f64)> = Vec::new();
             let mut sigma = (self.sigma * 0.1).max(1e-2);
-            for _ in 0..8 {
-                attempts.push((sigma, delta));
-                sigma *= 10.0;
-            }
             if inertia_shift {
-                let moderate = (sigma / 1e4).max(1e-2);
-                attempts.extend((0..7).map(|k| (moderate, 1e-4 * 10f64.powi(k))));
+                // Inertia control: σ only up to SIGMA_MAX (beyond it P is so badly scaled
+                // that the QP solver fails), then τ I grows from a tenth of the last τ
+                // that worked. A reduced Hessian that is indefinite on the null space of
+                // J_E needs τ > 0 whatever σ is; clipping each block instead discards
+                // curvature the step needs (the iterations crawl).
+                while sigma <= SIGMA_MAX {
+                    attempts.push((sigma, delta));
+                    sigma *= 10.0;
+                }
+                let mut tau = (self.tau * 0.1).max(TAU_MIN);
+                while tau <= TAU_MAX {
+                    attempts.push((SIGMA_MAX, tau));
+                    tau *= 4.0;
+                }
+            } else {
+                for _ in 0..8 {
+                    attempts.push((sigma, delta));
+                    sigma *= 10.0;
+                }
             }
             for (sigma, tau) in attempts {
                 let mut vals = block_vals.clone();
@@ -477,10 +502,14 @@ impl Transcription {
                 self.hess.assemble(&vals);
                 if positive_definite(&self.hess.csc) {
                     self.sigma = sigma;
+                    // Only a successful shift is remembered: the next assembly starts
+                    // from a tenth of it, so τ decays back to δ once curvature is fine.
+                    self.tau = if tau > delta { tau } else { 0.0 };
                     return HessianInfo {
                         modified_blocks: 0,
                         sigma,
                         fallback: false,
+                        tau,
                     };
                 }
             }
@@ -492,6 +521,7 @@ impl Transcription {
                 modified_blocks: modified,
                 sigma: 0.0,
                 fallback: true,
+                tau: 0.0,
             };
         }
         let (mut vals, modified) = self.hessian_blocks(w, lambda, mu, Some(mode), delta);
@@ -502,6 +532,7 @@ impl Transcription {
             modified_blocks: modified,
             sigma: 0.0,
             fallback: false,
+            tau: 0.0,
         }
     }
 
