@@ -54,8 +54,8 @@ fn main() {
         ("hard", 2000.0, 0.05, 1.0, 0.7, 1.3),
     ] {
         let (mut times, mut qps) = (Vec::new(), Vec::new());
-        let (mut ok, mut ev, mut de, mut qp) = (0, 0.0, 0.0, 0.0);
-        for _ in 0..cases {
+        let (mut ok, mut ev, mut de, mut qp, mut nqp) = (0, 0.0, 0.0, 0.0, 0);
+        for case in 0..cases {
             let t_k = lcg(&mut seed, 5.0, plan.tf_s() - 20.0);
             let tr = &plan.transcription;
             let s = (t_k - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
@@ -76,6 +76,10 @@ fn main() {
                 drag: lcg(&mut seed, flo, fhi),
                 lift: lcg(&mut seed, flo, fhi),
             };
+            // SWEEP_CASE=k: solve only case k of each sweep (the others still draw numbers).
+            if std::env::var("SWEEP_CASE").is_ok_and(|k| k.parse::<usize>().unwrap() != case) {
+                continue;
+            }
             let t = std::time::Instant::now();
             let r = p.warm_solve(st, f);
             times.push(t.elapsed().as_secs_f64() * 1e3);
@@ -86,15 +90,19 @@ fn main() {
                     ev += w.stats.times.evaluate_s;
                     de += w.stats.times.derivatives_s;
                     qp += w.stats.times.qp_s;
+                    nqp += w.stats.qp_solves;
                 }
-                Err(e) => println!("  failed t = {t_k:.1}: {e}"),
+                Err(e) => println!("  failed case {case}, t = {t_k:.1}: {e}"),
             }
+        }
+        if times.is_empty() {
+            continue;
         }
         times.sort_by(|a, b| a.total_cmp(b));
         qps.sort_by(|a, b| a.total_cmp(b));
         let n = qps.len().max(1) as f64;
         println!(
-            "{name}: {ok}/{cases}; ms median {:.0} p90 {:.0} p99 {:.0}; QPs median {:.0} p90 {:.0}; per converged solve: eval {:.1} ms, deriv {:.1} ms, qp {:.1} ms",
+            "{name}: {ok}/{cases}; ms median {:.0} p90 {:.0} p99 {:.0}; QPs median {:.0} p90 {:.0}; per converged solve: eval {:.1} ms, deriv {:.1} ms, qp {:.1} ms ({:.1} ms per QP)",
             pct(&times, 0.5),
             pct(&times, 0.9),
             pct(&times, 0.99),
@@ -102,7 +110,8 @@ fn main() {
             if qps.is_empty() { f64::NAN } else { pct(&qps, 0.9) },
             1e3 * ev / n,
             1e3 * de / n,
-            1e3 * qp / n
+            1e3 * qp / n,
+            1e3 * qp / nqp.max(1) as f64
         );
     }
 }

@@ -42,11 +42,13 @@ impl Default for PlannerSettings {
             margins: PlanningMargins::default(),
             cold: SqpSettings::default(),
             // Measured with `ascent bench plan`: from a warm start the inertia shift lowers
-            // the share of converged regenerations, from a cold guess it raises it.
+            // the share of converged regenerations, from a cold guess it raises it; the
+            // rate proximal term (needed from cold guesses) costs a warm start QPs.
             warm: SqpSettings {
                 max_iterations: 60,
                 time_budget_s: Some(2.0),
                 inertia_shift: false,
+                rate_proximal: 0.0,
                 ..SqpSettings::default()
             },
             guess: ColdGuess::default(),

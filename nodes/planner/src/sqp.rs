@@ -49,6 +49,12 @@ pub struct SqpSettings {
     pub plain_qp_first: bool,
     /// Accepted iterates the nonmonotone acceptance test looks back on (0: monotone).
     pub nonmonotone_memory: usize,
+    /// Largest weight κ of the proximal term ½ min(κ, stationarity) |d_u|² on the rate
+    /// steps (augmented mode). The rates φ̇, α̇ enter the defects linearly and have no
+    /// curvature of their own: where φ sits on its bound (the optimum) their steps are
+    /// undetermined and run to the trust region, and the SQP crawls. The weight vanishes
+    /// with the stationarity measure, so the fast local convergence is kept. 0: off.
+    pub rate_proximal: f64,
 }
 
 impl Default for SqpSettings {
@@ -68,6 +74,7 @@ impl Default for SqpSettings {
             plain_qp_first: false,
             inertia_shift: true,
             nonmonotone_memory: 5,
+            rate_proximal: 1e-2,
         }
     }
 }
@@ -88,6 +95,12 @@ impl SqpSettings {
         pos("trust_radius_min", self.trust_radius_min)?;
         pos("penalty", self.penalty)?;
         pos("eigen_floor", self.eigen_floor)?;
+        if !(self.rate_proximal.is_finite() && self.rate_proximal >= 0.0) {
+            return Err(format!(
+                "sqp.rate_proximal must be non-negative, found {}",
+                self.rate_proximal
+            ));
+        }
         if self.max_iterations == 0 {
             return Err("sqp.max_iterations must be at least 1".into());
         }
@@ -314,6 +327,7 @@ pub fn solve(
                 settings.eigen_floor,
                 &active,
                 settings.inertia_shift,
+                settings.rate_proximal.min(stat),
             );
             if info.fallback {
                 stats.hessian_fallbacks += 1;
@@ -397,6 +411,17 @@ pub fn solve(
         }
         let d = &sol.d;
         let d_norm = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if trace() {
+            let k = (0..n).max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs())).unwrap_or(0);
+            let what = if k == tr.t() {
+                "T".to_string()
+            } else if k >= tr.u(0, 0) {
+                format!("u{} at {}", (k - tr.u(0, 0)) % 2, (k - tr.u(0, 0)) / 2)
+            } else {
+                format!("x{} at {}", k % 7, k / 7)
+            };
+            eprintln!("sqp step: largest component {what}: {:+.3e}; dT {:+.3e}", d[k], d[tr.t()]);
+        }
         // Predicted decrease of the merit function by the QP model.
         d_lin_eq.copy_from_slice(&ev.c_eq);
         tr.jac_eq.mul_add(d, &mut d_lin_eq);

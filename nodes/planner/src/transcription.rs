@@ -447,8 +447,9 @@ impl Transcription {
     /// (h, v, θ, m, φ, α, φ̇, α̇, T̃) — the arrowhead, T̃ shared by all blocks — and for the
     /// final node a 2×2 block from q. The dynamics' curvature is c T̃ Σ λ_r ∇²F_r with
     /// c = −Δs_k/2, the cross terms with T̃ are c Σ λ_r ∇F_r, and the rate rows add the
-    /// bilinear T̃·Ũ terms c·TIME_UNIT·RATE_UNIT·λ. Returns the number of blocks
-    /// whose curvature had to be modified.
+    /// bilinear T̃·Ũ terms c·TIME_UNIT·RATE_UNIT·λ. In the augmented mode `prox` is added
+    /// to the diagonal of the rate variables. Returns the number of blocks whose curvature
+    /// had to be modified.
     pub fn hessian(
         &mut self,
         w: &[f64],
@@ -458,6 +459,7 @@ impl Transcription {
         delta: f64,
         active: &[bool],
         inertia_shift: bool,
+        prox: f64,
     ) -> HessianInfo {
         if mode == Convexify::Augmented {
             let exact = self.hessian_blocks(w, lambda, mu, None, delta);
@@ -498,7 +500,16 @@ impl Transcription {
             for (sigma, tau) in attempts {
                 let mut vals = block_vals.clone();
                 vals.extend(jtj.iter().map(|v| sigma * v));
-                vals.extend((0..self.n_var).map(|i| if active[i] { sigma + tau } else { tau }));
+                // Diagonal: σ on the active bounds, τ, and the proximal weight on the rates.
+                let rates = self.u(0, 0)..self.t();
+                vals.extend((0..self.n_var).map(|i| {
+                    let p = if rates.contains(&i) { prox } else { 0.0 };
+                    if active[i] {
+                        sigma + tau + p
+                    } else {
+                        tau + p
+                    }
+                }));
                 self.hess.assemble(&vals);
                 if positive_definite(&self.hess.csc) {
                     self.sigma = sigma;
