@@ -36,6 +36,9 @@ fn main() {
     if std::env::var_os("WARM_PLAIN").is_some() {
         p.settings.warm.plain_qp_first = true;
     }
+    if let Ok(v) = std::env::var("WARM_PROX") {
+        p.settings.warm.rate_proximal = v.parse().unwrap();
+    }
     if std::env::var_os("WARM_SHIFT").is_some() {
         p.settings.warm.inertia_shift = true;
     }
@@ -85,6 +88,12 @@ fn main() {
             times.push(t.elapsed().as_secs_f64() * 1e3);
             match r {
                 Ok(w) => {
+                    if w.stats.qp_solves > 8 {
+                        println!(
+                            "  slow case {case}, t = {t_k:.1}: {} iterations, {} QPs, {} rejected",
+                            w.stats.iterations, w.stats.qp_solves, w.stats.rejected_steps
+                        );
+                    }
                     ok += 1;
                     qps.push(w.stats.qp_solves as f64);
                     ev += w.stats.times.evaluate_s;

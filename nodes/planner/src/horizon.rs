@@ -43,12 +43,16 @@ impl Default for PlannerSettings {
             cold: SqpSettings::default(),
             // Measured with `ascent bench plan`: from a warm start the inertia shift lowers
             // the share of converged regenerations, from a cold guess it raises it; the
-            // rate proximal term (needed from cold guesses) costs a warm start QPs.
+            // rate proximal term (needed from cold guesses) costs a warm start QPs. A warm
+            // start's multipliers (max ≈ 0.5) belong to the previous problem: with ρ = 1 the
+            // first steps of perturbed regenerations trade violation for mass; ρ = 4 saves
+            // about one QP per regeneration (in-flight median 4 → 3 QPs).
             warm: SqpSettings {
                 max_iterations: 60,
                 time_budget_s: Some(2.0),
                 inertia_shift: false,
                 rate_proximal: 0.0,
+                penalty: 4.0,
                 ..SqpSettings::default()
             },
             guess: ColdGuess::default(),

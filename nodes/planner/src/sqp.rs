@@ -628,6 +628,23 @@ pub fn solve(
             }
         }
     }
+    if trace() {
+        let k = (0..tr.n_eq).max_by(|&a, &b| ev.c_eq[a].abs().total_cmp(&ev.c_eq[b].abs()));
+        let j = (0..tr.n_ineq).max_by(|&a, &b| ev.c_ineq[a].total_cmp(&ev.c_ineq[b]));
+        if let (Some(k), Some(j)) = (k, j) {
+            let what = if k >= 7 * tr.n_coll {
+                format!("terminal row {}", k - 7 * tr.n_coll)
+            } else {
+                format!("defect of state {} at node {}", k % 7, k / 7)
+            };
+            eprintln!(
+                "sqp end: largest equality violation {:.2e} ({what}), largest q violation {:.2e} at node {j}; T {:.3}",
+                ev.c_eq[k].abs(),
+                ev.c_ineq[j],
+                w[tr.t()]
+            );
+        }
+    }
     stats.penalty = rho;
     stats.trust_radius = radius;
     stats.max_violation = max_violation(&ev);
