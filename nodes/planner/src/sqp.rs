@@ -270,8 +270,8 @@ pub fn solve(
     let mut need_derivatives = true;
     // Penalty raises by steering since the last derivatives.
     let mut steering = 0;
-    // σ of the augmented Hessian in force: the QP's equality multipliers are then those of
-    // the augmented Lagrangian, and λ + σ J d are the Lagrangian's own.
+    // σ of the augmented Hessian in force: the QP's equality multipliers λ' are then those
+    // of its augmented objective, and λ' + σ (c_E + J_E d) are the Lagrangian's own.
     let mut sigma = 0.0;
     let mut d_lin_eq = vec![0.0; tr.n_eq];
     let mut d_lin_in = vec![0.0; tr.n_ineq];
