@@ -39,6 +39,9 @@ fn main() {
     if let Ok(v) = std::env::var("WARM_PROX") {
         p.settings.warm.rate_proximal = v.parse().unwrap();
     }
+    if std::env::var_os("WARM_CLIP").is_some() {
+        p.settings.warm.convexify = ascent_planner::transcription::Convexify::Clip;
+    }
     if std::env::var_os("WARM_SHIFT").is_some() {
         p.settings.warm.inertia_shift = true;
     }
