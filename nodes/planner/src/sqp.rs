@@ -341,14 +341,16 @@ pub fn solve(
                 );
             }
             times.derivatives_s += t.elapsed().as_secs_f64();
-            let ws = qp.get_or_insert_with(|| {
+            // The elastic QP's matrices are loaded just before it is solved (ρ may change).
+            qp.get_or_insert_with(|| {
                 QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), true)
             });
-            ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
-            let wp = qp_plain.get_or_insert_with(|| {
-                QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), false)
-            });
-            wp.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
+            if settings.plain_qp_first {
+                let wp = qp_plain.get_or_insert_with(|| {
+                    QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), false)
+                });
+                wp.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
+            }
             need_derivatives = false;
             steering = 0;
         }
