@@ -38,7 +38,7 @@ fn main() {
     let lo: Vec<f64> = (0..n).map(|i| (lb[i] - r.w[i]).max(-1.0)).collect();
     let hi: Vec<f64> = (0..n).map(|i| (ub[i] - r.w[i]).min(1.0)).collect();
     let g = tr.objective_gradient();
-    println!("sigma {:.1e}", info.sigma);
+    println!("sigma {:.1e}; nnz: P {}, J_E {}", info.sigma, tr.hess.csc.nzval.len(), tr.jac_eq.csc.nzval.len());
     for elastic in [true, false] {
         let mut ws = QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), elastic);
         ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, 4.0);
