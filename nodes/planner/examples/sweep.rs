@@ -39,6 +39,9 @@ fn main() {
     if let Ok(v) = std::env::var("WARM_PROX") {
         p.settings.warm.rate_proximal = v.parse().unwrap();
     }
+    if let Ok(v) = std::env::var("WARM_NM") {
+        p.settings.warm.nonmonotone_memory = v.parse().unwrap();
+    }
     if std::env::var_os("WARM_CLIP").is_some() {
         p.settings.warm.convexify = ascent_planner::transcription::Convexify::Clip;
     }

@@ -593,10 +593,10 @@ pub fn solve(
             Some((wn, en)) => {
                 w = wn;
                 ev = en;
-                if history.len() == settings.nonmonotone_memory {
-                    history.remove(0);
-                }
                 if settings.nonmonotone_memory > 0 {
+                    if history.len() == settings.nonmonotone_memory {
+                        history.remove(0);
+                    }
                     history.push((ev.objective, l1_violation(&ev)));
                 }
                 mult = Multipliers {

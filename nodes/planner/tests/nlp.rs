@@ -226,3 +226,23 @@ fn cold_solve_of_the_nominal_case_reaches_the_known_optimum() {
         drift[4]
     );
 }
+
+#[test]
+fn monotone_acceptance_and_settings_validation() {
+    // nonmonotone_memory = 0 is the plain monotone test (it once indexed an empty history).
+    let mut tr = nominal();
+    let w0 = interior_guess(&tr);
+    let settings = SqpSettings {
+        nonmonotone_memory: 0,
+        max_iterations: 5,
+        ..SqpSettings::default()
+    };
+    let r = solve(&mut tr, &w0, None, &settings);
+    assert!(r.stats.iterations >= 1 && r.w.iter().all(|v| v.is_finite()));
+    let bad = SqpSettings {
+        rate_proximal: -1.0,
+        ..SqpSettings::default()
+    };
+    assert!(bad.validate().is_err());
+    assert!(SqpSettings::default().validate().is_ok());
+}
