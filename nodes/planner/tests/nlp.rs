@@ -246,3 +246,28 @@ fn monotone_acceptance_and_settings_validation() {
     assert!(bad.validate().is_err());
     assert!(SqpSettings::default().validate().is_ok());
 }
+
+#[test]
+fn cold_solves_from_guesses_that_used_to_fail_reach_the_optimum() {
+    // (300 s, φ 2, α 5°) hit the iteration limit at 110.9 t and (150 s, φ 1.5, α 2°)
+    // diverged before the globalisation work (centred augmentation, steering, nonmonotone
+    // acceptance, rate proximal term).
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let ocp = Ocp::from_mission(veh, ScaleFactors::NOMINAL, &PlanningMargins::default()).unwrap();
+    for (tf, phi, alpha) in [(300.0, 2.0, 5.0), (150.0, 1.5, 2.0)] {
+        let mut tr = Transcription::new(ocp.clone(), Mesh::uniform(16, 6).unwrap());
+        let guess = ColdGuess {
+            horizon_s: tf,
+            throttle: phi,
+            alpha_deg: alpha,
+            ..Default::default()
+        };
+        let w0 = guess.vector(&tr);
+        let r = solve(&mut tr, &w0, None, &SqpSettings::default());
+        let traj = Trajectory::from_vector(&tr, &r.w);
+        println!("guess ({tf}, {phi}, {alpha}): {:?}", r.stats);
+        assert_eq!(r.stats.status, SolveStatus::Converged, "{}", r.stats.message);
+        let mf = traj.final_mass_kg();
+        assert!((mf - 112_018.0).abs() < 112.0, "final mass {mf}");
+    }
+}
