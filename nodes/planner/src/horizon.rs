@@ -4,6 +4,15 @@
 //! state as its first node — and keeps the previous reference when a solve fails or runs
 //! out of its time budget (the paper's rule).
 //!
+//! Recovery: when the factors jump (the off-board plan was made with the nominal model and
+//! RLS identifies a large bias), the optimum can move far — under the Table 3 bias t_f grows
+//! from 132 s to about 285 s — and a warm solve from the old plan stalls in the flat valley
+//! between the two (the trust region stays small and the augmented Hessian is indefinite on
+//! the way). A failed warm solve is then retried as a continuation from the old plan's
+//! factors and predicted state to the new ones ([`ContinuationSettings`]), each step warm
+//! from the last; its cost is bounded by iteration counts only, so that lockstep sessions
+//! stay deterministic.
+//!
 //! Terminal-phase rule: close to t_f the horizon collapses and the problem loses its
 //! freedom, so no regeneration is attempted once t_f − t_k < `min_remaining_s`; the last
 //! reference then flies the vehicle to the end.
@@ -32,6 +41,55 @@ pub struct PlannerSettings {
     pub guess: ColdGuess,
     /// No regeneration once t_f − t_k is below this [s].
     pub min_remaining_s: f64,
+    /// The fallback when the warm solve fails.
+    pub continuation: ContinuationSettings,
+}
+
+/// A continuation on the problem's data, tried when the plain warm solve fails: the factors
+/// and the first node move from those of the current plan (its factors, its state at t_k)
+/// to the requested ones by a fraction a ∈ (0, 1], each step warm from the last. A step
+/// that converges doubles the next one; one that ends feasible but not stationary (the
+/// iteration limit in the flat valley) still hands its iterate on — it is a warm start,
+/// never a plan; any other outcome halves the step. Only a converged solve at a = 1 is a
+/// plan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContinuationSettings {
+    pub enabled: bool,
+    /// First step of a.
+    pub first_step: f64,
+    pub max_step: f64,
+    /// Largest step after one that ended unconverged: far from an optimum the flat valley
+    /// lets t_f overshoot (under Table 3, a jump from a = 0.75 to 1 led to t_f ≈ 380 s
+    /// instead of 285 s, and hundreds of iterations to come back).
+    pub carried_step: f64,
+    /// Below this step the continuation gives up.
+    pub min_step: f64,
+    /// Largest max. violation of a non-converged iterate that is handed on.
+    pub carry_violation: f64,
+    /// SQP settings of every step. No time budget: the outcome must not depend on wall time.
+    pub sqp: SqpSettings,
+    /// SQP iterations of all steps together.
+    pub max_total_iterations: usize,
+}
+
+impl Default for ContinuationSettings {
+    fn default() -> Self {
+        ContinuationSettings {
+            enabled: true,
+            first_step: 0.25,
+            max_step: 0.5,
+            carried_step: 0.1,
+            min_step: 1.0 / 64.0,
+            carry_violation: 1e-4,
+            sqp: SqpSettings {
+                max_iterations: 150,
+                inertia_shift: false,
+                ..SqpSettings::default()
+            },
+            max_total_iterations: 1500,
+        }
+    }
 }
 
 impl Default for PlannerSettings {
@@ -51,6 +109,7 @@ impl Default for PlannerSettings {
             },
             guess: ColdGuess::default(),
             min_remaining_s: 10.0,
+            continuation: ContinuationSettings::default(),
         }
     }
 }
@@ -181,7 +240,13 @@ impl RecedingPlanner {
                 self.settings.min_remaining_s
             ));
         }
-        match self.warm_solve(state, factors) {
+        let result = match self.warm_solve(state, factors) {
+            Err(PlanError::NotConverged { stats, .. }) if self.settings.continuation.enabled => {
+                self.continuation(state, factors, *stats)
+            }
+            other => other,
+        };
+        match result {
             Ok(plan) => {
                 let stats = plan.stats.clone();
                 self.current = Some(plan);
@@ -197,26 +262,192 @@ impl RecedingPlanner {
         state: InitialState,
         factors: ScaleFactors,
     ) -> Result<Plan, PlanError> {
-        let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
-        let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
-        let mut ocp = prev.transcription.ocp.clone();
-        // The command in force may lie outside the plan's margins (the tracker may use the
-        // full Table 2 throttle): the plan starts from it clamped into its own limits.
-        let l = ocp.limits;
-        let state = InitialState {
-            throttle: state.throttle.map(|p| p.clamp(l.throttle_min, l.throttle_max)),
-            alpha_rad: state.alpha_rad.map(|a| a.clamp(l.alpha_min_rad, l.alpha_max_rad)),
-            ..state
-        };
-        ocp.initial = state;
-        ocp.factors = factors;
-        ocp.validate()?;
-        let mut tr = Transcription::new(ocp, shifted.mesh.clone());
-        let w0 = warm_vector(prev, &shifted, &tr);
-        let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
+        let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors)?;
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         Plan::from_solve(tr, r, factors)
     }
+
+    /// The transcription of P_k on the shifted mesh with its warm start (7)-(9): decision
+    /// vector and multipliers.
+    #[allow(clippy::type_complexity)]
+    fn warm_start(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
+        let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
+        let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
+        let mut ocp = prev.transcription.ocp.clone();
+        ocp.initial = clamp_command(&ocp.limits, state);
+        ocp.factors = factors;
+        ocp.validate()?;
+        let tr = Transcription::new(ocp, shifted.mesh.clone());
+        let w0 = warm_vector(prev, &shifted, &tr);
+        let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
+        Ok((tr, w0, lambda0, mu0))
+    }
+
+    /// The continuation of [`ContinuationSettings`] from the current plan to `state` and
+    /// `factors`; `first` is the failed plain warm solve (its figures are added in).
+    fn continuation(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+        first: SolveStats,
+    ) -> Result<Plan, PlanError> {
+        let cs = self.settings.continuation;
+        let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
+        // a = 0: the current plan's own factors and its state at t_k (where the warm start
+        // is exact but for the mesh shift).
+        let (from_factors, from_state) = (prev.factors, self.predicted_state(state));
+        let limits = prev.transcription.ocp.limits;
+        let (from_state, state) = (clamp_command(&limits, from_state), clamp_command(&limits, state));
+        let (tr0, mut w, mut lambda, mut mu) = self.warm_start(from_state, from_factors)?;
+        // `total` adds the failed warm solve for the record; the cap counts the
+        // continuation's own iterations only (the warm solve may have stopped on wall time).
+        let mut total = first.clone();
+        let (mut a, mut step, mut steps, mut iterations) = (0.0f64, cs.first_step, 0usize, 0usize);
+        let mut last = first;
+        while iterations < cs.max_total_iterations && step >= cs.min_step {
+            let a_try = (a + step).min(1.0);
+            let mut ocp = tr0.ocp.clone();
+            ocp.factors = blend_factors(from_factors, factors, a_try);
+            ocp.initial = blend_state(&from_state, &state, a_try);
+            ocp.validate()?;
+            let mut tr = Transcription::new(ocp, tr0.mesh.clone());
+            // w's first node still holds the previous step's state: put this step's there.
+            let w0 = with_first_node(&tr, &w);
+            let sqp = SqpSettings {
+                max_iterations: cs.sqp.max_iterations.min(cs.max_total_iterations - iterations),
+                ..cs.sqp
+            };
+            let r = solve(&mut tr, &w0, Some((&lambda, &mu)), &sqp);
+            steps += 1;
+            iterations += r.stats.iterations;
+            add_work(&mut total, &r.stats);
+            let converged = r.stats.status == SolveStatus::Converged;
+            let carried = converged
+                || (r.stats.status == SolveStatus::IterationLimit
+                    && r.stats.max_violation <= cs.carry_violation
+                    && r.w.iter().all(|v| v.is_finite()));
+            if converged && a_try >= 1.0 {
+                let mut stats = r.stats.clone();
+                stats.iterations = total.iterations;
+                stats.qp_solves = total.qp_solves;
+                stats.second_order_corrections = total.second_order_corrections;
+                stats.rejected_steps = total.rejected_steps;
+                stats.hessian_fallbacks = total.hessian_fallbacks;
+                stats.times = total.times;
+                stats.message = format!("continuation: {steps} steps after the warm solve failed");
+                return Plan::from_solve(tr, crate::sqp::SqpResult { stats, ..r }, factors);
+            }
+            if carried {
+                (w, lambda, mu) = (r.w, r.lambda, r.mu);
+                a = a_try;
+                step = if converged {
+                    (2.0 * step).min(cs.max_step)
+                } else {
+                    step.min(cs.carried_step)
+                };
+            } else {
+                step *= 0.5;
+            }
+            last = r.stats;
+        }
+        last.iterations = total.iterations;
+        last.qp_solves = total.qp_solves;
+        last.times = total.times;
+        last.message = format!(
+            "continuation stopped at a = {a:.3} after {steps} steps: {}",
+            last.message
+        );
+        Err(PlanError::not_converged(last))
+    }
+
+    /// The current plan's state and command at `state.t0_s` (interpolated), with the
+    /// command fixed where `state` fixes it.
+    fn predicted_state(&self, state: InitialState) -> InitialState {
+        let Some(p) = self.current.as_ref() else {
+            return state;
+        };
+        let s = ((state.t0_s - p.t0_s()) / (p.tf_s() - p.t0_s())).clamp(0.0, 1.0);
+        let x = &p.trajectory;
+        let at = |v: &[f64]| p.mesh().interpolate(v, s);
+        InitialState {
+            t0_s: state.t0_s,
+            h_m: at(&x.h_m),
+            s_m: at(&x.s_m),
+            v_mps: at(&x.v_mps),
+            theta_rad: at(&x.theta_rad),
+            m_kg: at(&x.m_kg),
+            throttle: state.throttle.map(|_| at(&x.throttle)),
+            alpha_rad: state.alpha_rad.map(|_| at(&x.alpha_rad)),
+        }
+    }
+}
+
+/// The command in force may lie outside the plan's margins (the tracker may use the full
+/// Table 2 throttle): the plan starts from it clamped into its own limits.
+fn clamp_command(l: &crate::problem::PlanLimits, state: InitialState) -> InitialState {
+    InitialState {
+        throttle: state.throttle.map(|p| p.clamp(l.throttle_min, l.throttle_max)),
+        alpha_rad: state.alpha_rad.map(|a| a.clamp(l.alpha_min_rad, l.alpha_max_rad)),
+        ..state
+    }
+}
+
+fn blend_factors(a0: ScaleFactors, a1: ScaleFactors, a: f64) -> ScaleFactors {
+    let l = |x: f64, y: f64| x + a * (y - x);
+    ScaleFactors {
+        thrust: l(a0.thrust, a1.thrust),
+        drag: l(a0.drag, a1.drag),
+        lift: l(a0.lift, a1.lift),
+    }
+}
+
+/// The first node blended; a command fixed in `x1` stays fixed (the plan's limits clamp
+/// both ends alike, so the blend is inside them).
+fn blend_state(x0: &InitialState, x1: &InitialState, a: f64) -> InitialState {
+    let l = |x: f64, y: f64| x + a * (y - x);
+    let lo = |x: Option<f64>, y: Option<f64>| match (x, y) {
+        (Some(x), Some(y)) => Some(l(x, y)),
+        (_, y) => y,
+    };
+    InitialState {
+        t0_s: x1.t0_s,
+        h_m: l(x0.h_m, x1.h_m),
+        s_m: l(x0.s_m, x1.s_m),
+        v_mps: l(x0.v_mps, x1.v_mps),
+        theta_rad: l(x0.theta_rad, x1.theta_rad),
+        m_kg: l(x0.m_kg, x1.m_kg),
+        throttle: lo(x0.throttle, x1.throttle),
+        alpha_rad: lo(x0.alpha_rad, x1.alpha_rad),
+    }
+}
+
+/// `w` with its first node set to the problem's initial state (the fixed values).
+fn with_first_node(tr: &Transcription, w: &[f64]) -> Vec<f64> {
+    let (lb, ub) = tr.bounds();
+    let mut w = w.to_vec();
+    for r in 0..7 {
+        let i = tr.x(0, r);
+        if lb[i] == ub[i] {
+            w[i] = lb[i];
+        }
+    }
+    w
+}
+
+fn add_work(total: &mut SolveStats, s: &SolveStats) {
+    total.iterations += s.iterations;
+    total.qp_solves += s.qp_solves;
+    total.second_order_corrections += s.second_order_corrections;
+    total.rejected_steps += s.rejected_steps;
+    total.hessian_fallbacks += s.hessian_fallbacks;
+    total.times.evaluate_s += s.times.evaluate_s;
+    total.times.derivatives_s += s.times.derivatives_s;
+    total.times.qp_s += s.times.qp_s;
+    total.times.total_s += s.times.total_s;
 }
 
 /// The recursive initialisation: the previous solution's node values interpolated onto
