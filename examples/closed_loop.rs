@@ -59,5 +59,19 @@ fn main() -> anyhow::Result<()> {
     let failed = r.regenerations.iter().filter(|g| g.status != "converged").count();
     println!("  regenerations {} (not converged {failed})", r.regenerations.len());
     for g in r.regenerations.iter().filter(|g| g.status != "converged") { println!("    {:?}", g); }
+    // Solve figures of the converged regenerations (request 0 is the off-board solve).
+    let mut ms: Vec<f64> = r.regenerations.iter().filter(|g| g.request > 0 && g.status == "converged").map(|g| g.solve_ms).collect();
+    let mut its: Vec<usize> = r.regenerations.iter().filter(|g| g.request > 0 && g.status == "converged").map(|g| g.iterations).collect();
+    ms.sort_by(f64::total_cmp);
+    its.sort();
+    if !ms.is_empty() {
+        println!("  converged regenerations {}: solve ms median {:.0} max {:.0}; iterations median {} max {}",
+            ms.len(), ms[ms.len() / 2], ms[ms.len() - 1], its[its.len() / 2], its[its.len() - 1]);
+    }
+    if std::env::var_os("VERBOSE").is_some() {
+        for g in &r.regenerations {
+            println!("    {:>3} t {:6.1} {:<10} {:>4} it {:>4} qp {:>8.0} ms t_f {:7.2} m_f {:8.1} {}", g.request, g.t_s, g.status, g.iterations, g.qp_solves, g.solve_ms, g.final_time_s, g.final_mass_kg, g.message);
+        }
+    }
     Ok(())
 }
