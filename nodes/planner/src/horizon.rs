@@ -69,7 +69,7 @@ pub struct ContinuationSettings {
     pub carry_violation: f64,
     /// SQP settings of every step. No time budget: the outcome must not depend on wall time.
     pub sqp: SqpSettings,
-    /// SQP iterations of all steps together.
+    /// SQP iterations of all steps together (of both continuations of one regeneration).
     pub max_total_iterations: usize,
 }
 
@@ -240,9 +240,20 @@ impl RecedingPlanner {
                 self.settings.min_remaining_s
             ));
         }
+        let continuation = self.settings.continuation.enabled;
+        let cap = self.settings.continuation.max_total_iterations;
         let result = match self.warm_solve(state, factors) {
-            Err(PlanError::NotConverged { stats, .. }) if self.settings.continuation.enabled => {
-                self.continuation(state, factors, *stats)
+            Err(PlanError::NotConverged { stats, .. }) if continuation => {
+                let before = stats.iterations;
+                match self.continuation(state, factors, *stats, false, cap) {
+                    // Last, the same on a fresh uniform mesh over the remaining horizon,
+                    // with what is left of the iterations.
+                    Err(PlanError::NotConverged { stats, .. }) => {
+                        let left = cap.saturating_sub(stats.iterations - before);
+                        self.continuation(state, factors, *stats, true, left)
+                    }
+                    other => other,
+                }
             }
             other => other,
         };
@@ -262,18 +273,21 @@ impl RecedingPlanner {
         state: InitialState,
         factors: ScaleFactors,
     ) -> Result<Plan, PlanError> {
-        let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors)?;
+        let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false)?;
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         Plan::from_solve(tr, r, factors)
     }
 
     /// The transcription of P_k on the shifted mesh with its warm start (7)-(9): decision
-    /// vector and multipliers.
+    /// vector and multipliers. With `remesh`, the shifted solution is moved on to a uniform
+    /// mesh of the off-board size over the remaining horizon (multipliers from zero): late
+    /// in the flight (8) has dropped most intervals and the first one may be a fragment.
     #[allow(clippy::type_complexity)]
     fn warm_start(
         &self,
         state: InitialState,
         factors: ScaleFactors,
+        remesh: bool,
     ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
         let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
         let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
@@ -283,6 +297,13 @@ impl RecedingPlanner {
         ocp.validate()?;
         let tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);
+        if remesh {
+            let mesh = Mesh::uniform(self.settings.mesh_intervals, self.settings.mesh_degree)?;
+            let fresh = Transcription::new(tr.ocp.clone(), mesh);
+            let w = crate::refine::transfer(&tr, &w0, &fresh);
+            let (lambda0, mu0) = (vec![0.0; fresh.n_eq], vec![0.0; fresh.n_ineq]);
+            return Ok((fresh, w, lambda0, mu0));
+        }
         let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
         Ok((tr, w0, lambda0, mu0))
     }
@@ -294,6 +315,8 @@ impl RecedingPlanner {
         state: InitialState,
         factors: ScaleFactors,
         first: SolveStats,
+        remesh: bool,
+        max_iterations: usize,
     ) -> Result<Plan, PlanError> {
         let cs = self.settings.continuation;
         let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
@@ -302,13 +325,14 @@ impl RecedingPlanner {
         let (from_factors, from_state) = (prev.factors, self.predicted_state(state));
         let limits = prev.transcription.ocp.limits;
         let (from_state, state) = (clamp_command(&limits, from_state), clamp_command(&limits, state));
-        let (tr0, mut w, mut lambda, mut mu) = self.warm_start(from_state, from_factors)?;
+        let (tr0, mut w, mut lambda, mut mu) = self.warm_start(from_state, from_factors, remesh)?;
         // `total` adds the failed warm solve for the record; the cap counts the
         // continuation's own iterations only (the warm solve may have stopped on wall time).
         let mut total = first.clone();
         let (mut a, mut step, mut steps, mut iterations) = (0.0f64, cs.first_step, 0usize, 0usize);
         let mut last = first;
-        while iterations < cs.max_total_iterations && step >= cs.min_step {
+        let mut multipliers_reset = false;
+        while iterations < max_iterations && step >= cs.min_step {
             let a_try = (a + step).min(1.0);
             let mut ocp = tr0.ocp.clone();
             ocp.factors = blend_factors(from_factors, factors, a_try);
@@ -318,12 +342,23 @@ impl RecedingPlanner {
             // w's first node still holds the previous step's state: put this step's there.
             let w0 = with_first_node(&tr, &w);
             let sqp = SqpSettings {
-                max_iterations: cs.sqp.max_iterations.min(cs.max_total_iterations - iterations),
+                max_iterations: cs.sqp.max_iterations.min(max_iterations - iterations),
                 ..cs.sqp
             };
             let r = solve(&mut tr, &w0, Some((&lambda, &mu)), &sqp);
             steps += 1;
             iterations += r.stats.iterations;
+            if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
+                eprintln!(
+                    "continuation a {a_try:.4}: {:?} {} it, t_f {:.1} s, violation {:.1e}, stationarity {:.1e}: {}",
+                    r.stats.status,
+                    r.stats.iterations,
+                    tr.ocp.initial.t0_s + r.w[tr.t()] * TIME_UNIT,
+                    r.stats.max_violation,
+                    r.stats.stationarity,
+                    r.stats.message
+                );
+            }
             add_work(&mut total, &r.stats);
             let converged = r.stats.status == SolveStatus::Converged;
             let carried = converged
@@ -338,9 +373,13 @@ impl RecedingPlanner {
                 stats.rejected_steps = total.rejected_steps;
                 stats.hessian_fallbacks = total.hessian_fallbacks;
                 stats.times = total.times;
-                stats.message = format!("continuation: {steps} steps after the warm solve failed");
+                stats.message = format!(
+                    "continuation{}: {steps} steps after the warm solve failed",
+                    if remesh { " on a fresh mesh" } else { "" }
+                );
                 return Plan::from_solve(tr, crate::sqp::SqpResult { stats, ..r }, factors);
             }
+            last = r.stats;
             if carried {
                 (w, lambda, mu) = (r.w, r.lambda, r.mu);
                 a = a_try;
@@ -349,16 +388,24 @@ impl RecedingPlanner {
                 } else {
                     step.min(cs.carried_step)
                 };
+            } else if a >= 1.0 {
+                // A retry from the same iterate with the same data would end the same way;
+                // once, the multipliers (and so the Hessian) are dropped instead.
+                if multipliers_reset {
+                    break;
+                }
+                multipliers_reset = true;
+                lambda.iter_mut().chain(mu.iter_mut()).for_each(|v| *v = 0.0);
             } else {
                 step *= 0.5;
             }
-            last = r.stats;
         }
         last.iterations = total.iterations;
         last.qp_solves = total.qp_solves;
         last.times = total.times;
         last.message = format!(
-            "continuation stopped at a = {a:.3} after {steps} steps: {}",
+            "continuation{} stopped at a = {a:.3} after {steps} steps: {}",
+            if remesh { " on a fresh mesh" } else { "" },
             last.message
         );
         Err(PlanError::not_converged(last))
