@@ -10,8 +10,10 @@
 //! between the two (the trust region stays small and the augmented Hessian is indefinite on
 //! the way). A failed warm solve is then retried as a continuation from the old plan's
 //! factors and predicted state to the new ones ([`ContinuationSettings`]), each step warm
-//! from the last; its cost is bounded by iteration counts only, so that lockstep sessions
-//! stay deterministic.
+//! from the last; if that fails too, the same once more with the shifted solution moved
+//! onto a fresh uniform mesh over the remaining horizon (this rescued the regenerations
+//! whose QPs Clarabel could not solve on the shifted mesh). The cost is bounded by
+//! iteration counts only, so that lockstep sessions stay deterministic.
 //!
 //! Terminal-phase rule: close to t_f the horizon collapses and the problem loses its
 //! freedom, so no regeneration is attempted once t_f − t_k < `min_remaining_s`; the last
