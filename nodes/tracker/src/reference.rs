@@ -141,7 +141,12 @@ impl ReferenceTrajectory {
     pub fn at(&self, t: f64) -> ReferenceSample {
         let (t0, tf) = (self.start_s(), self.final_s());
         let s = ((t - t0) / (tf - t0)).clamp(0.0, 1.0);
-        let (k, tau) = self.mesh.locate(s);
+        let (mut k, mut tau) = self.mesh.locate(s);
+        if tau > 1.0 - 1e-9 && k + 1 < self.mesh.interval_count() {
+            // On an interval boundary (s a rounding below it): the interval that starts there,
+            // whose first node is a collocation point, so the rate is the collocated one.
+            (k, tau) = (k + 1, -1.0);
+        }
         let n = self.mesh.degrees()[k];
         let off = self.mesh.offset(k);
         let lgr = self.mesh.lgr(k);
