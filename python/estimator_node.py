@@ -118,7 +118,7 @@ class Subscriber:
             self.cond.notify_all()
 
     def pop(self):
-        """The oldest message or None (call with the bus lock held, or accept a race-free deque pop)."""
+        """The oldest message, or None (call with the bus lock held: inside Bus.wait)."""
         return self.items.popleft() if self.items else None
 
 
