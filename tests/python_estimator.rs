@@ -277,11 +277,13 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
     let nominal = Path::new(ROOT).join("launch/paper/nominal.toml");
     let text = std::fs::read_to_string(&nominal).unwrap();
     assert!(text.contains("name = \"nominal\""), "nominal.toml names its session");
+    let command = toml::Value::Array(vec![
+        toml::Value::String(python.display().to_string()),
+        toml::Value::String(Path::new(ROOT).join("python/estimator_node.py").display().to_string()),
+    ]);
     let swapped = format!(
-        "{}\n[nodes.estimator]\ncommand = [{:?}, {:?}]\n",
-        text.replace("name = \"nominal\"", "name = \"nominal-python\""),
-        python.display().to_string(),
-        Path::new(ROOT).join("python/estimator_node.py").display().to_string()
+        "{}\n[nodes.estimator]\ncommand = {command}\n",
+        text.replace("name = \"nominal\"", "name = \"nominal-python\"")
     );
     let file = dir.join("nominal_python.toml");
     std::fs::write(&file, swapped).unwrap();
