@@ -29,6 +29,10 @@ use std::time::{Duration, Instant};
 
 const NODES: [&str; 4] = ["plant", "estimator", "tracker", "planner"];
 
+/// How long the lockstep planning gate may wait for one regeneration [s] (beyond the launch
+/// file's `step_timeout_s`).
+const GATE_ALLOWANCE_S: f64 = 600.0;
+
 fn outcome_name(s: &PlannerStatus) -> String {
     match s.outcome {
         PlanOutcome::Converged => "converged".into(),
@@ -140,11 +144,12 @@ pub fn run_over_bus(
             endpoint.clone(),
         ];
         match node {
-            // The plant waits for each command; the planning gate may hold it for a solve.
-            "plant" => args.extend(["--config".into(), plant_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + 120.0).to_string()]),
-            "estimator" => args.extend(["--config".into(), estimator_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + 120.0).to_string()]),
+            // The plant waits for each command, and the planning gate may hold the loop for a
+            // whole solve: a recovery regeneration (the continuation) has taken 90 s here.
+            "plant" => args.extend(["--config".into(), plant_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string()]),
+            "estimator" => args.extend(["--config".into(), estimator_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string()]),
             "tracker" => {
-                args.extend(["--config".into(), tracker_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + 110.0).to_string()]);
+                args.extend(["--config".into(), tracker_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + GATE_ALLOWANCE_S).to_string()]);
                 sched_args(&mut args);
             }
             _ => {
@@ -213,7 +218,7 @@ pub fn run_over_bus(
     let mut end: Option<(f64, f64, f64, f64, f64)> = None;
     let ended;
     let mut last_seen = Instant::now();
-    let stall = Duration::from_secs_f64(spec.session.step_timeout_s + 150.0);
+    let stall = Duration::from_secs_f64(spec.session.step_timeout_s + GATE_ALLOWANCE_S + 40.0);
     let mut last_progress = 0.0;
     loop {
         check_deaths(&mut procs)?;
