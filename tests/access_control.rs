@@ -27,25 +27,27 @@ fn wait_for(path: &Path) -> String {
     }
 }
 
-/// Once the flight is under way (a `Sensors` frame seen), a `Command` for every later step.
+/// For every `Sensors(k)` seen, at once a `Command(k)` (throttle 0): it races the tracker's,
+/// which needs the estimator's hop first, and the plant takes the first command of its step.
 fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
     let sensors = bus.subscriber::<ascent_msgs::Sensors>(Topic::PlantSensors).map_err(|e| e.to_string())?;
     let mut p = bus.publisher::<Command>(Topic::TrackerCommand).map_err(|e| e.to_string())?;
-    let first = sensors
-        .recv_timeout(Duration::from_secs(60))
-        .map_err(|e| e.to_string())?
-        .ok_or("no Sensors frame within 60 s")?;
     let mut n = 0;
-    for step in first.step + 20..14_000u64 {
+    let mut wait = Duration::from_secs(60);
+    while let Some(f) = sensors.recv_timeout(wait).map_err(|e| e.to_string())? {
+        wait = Duration::from_secs(5);
         p.put(Command {
-            header: Header::new(who, step as f64 * 0.01),
-            step,
+            header: Header::new(who, f.header.sim_time_s),
+            step: f.step,
             throttle: 0.0,
             alpha_rad: -0.05,
             status: TrackerStatus::Tracking,
         })
         .map_err(|e| e.to_string())?;
         n += 1;
+    }
+    if n == 0 {
+        return Err("no Sensors frame within 60 s".into());
     }
     Ok(n)
 }
