@@ -22,7 +22,11 @@ fn wait_for(path: &Path) -> String {
                 return t;
             }
         }
-        assert!(Instant::now() < deadline, "{} never appeared", path.display());
+        assert!(
+            Instant::now() < deadline,
+            "{} never appeared",
+            path.display()
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -30,8 +34,12 @@ fn wait_for(path: &Path) -> String {
 /// For every `Sensors(k)` seen, at once a `Command(k)` (throttle 0): it races the tracker's,
 /// which needs the estimator's hop first, and the plant takes the first command of its step.
 fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
-    let sensors = bus.subscriber::<ascent_msgs::Sensors>(Topic::PlantSensors).map_err(|e| e.to_string())?;
-    let mut p = bus.publisher::<Command>(Topic::TrackerCommand).map_err(|e| e.to_string())?;
+    let sensors = bus
+        .subscriber::<ascent_msgs::Sensors>(Topic::PlantSensors)
+        .map_err(|e| e.to_string())?;
+    let mut p = bus
+        .publisher::<Command>(Topic::TrackerCommand)
+        .map_err(|e| e.to_string())?;
     let mut n = 0;
     let mut wait = Duration::from_secs(60);
     while let Some(f) = sensors.recv_timeout(wait).map_err(|e| e.to_string())? {
@@ -56,20 +64,33 @@ fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
 fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
     let dir = scratch_dir("access_control");
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
-    let text = std::fs::read_to_string(src).unwrap().replace("name = \"nominal\"", "name = \"guarded\"")
+    let text = std::fs::read_to_string(src)
+        .unwrap()
+        .replace("name = \"nominal\"", "name = \"guarded\"")
         + "\n[bus]\naccess_control = true\n";
     let file = dir.join("guarded.toml");
     std::fs::write(&file, text).unwrap();
     let clean = dir.join("clean");
     let o = Process::new(ascent_exe())
-        .args(["run", file.to_str().unwrap(), "--in-process", "--out", clean.to_str().unwrap()])
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--in-process",
+            "--out",
+            clean.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let out = dir.join("guarded");
     let mut child = Process::new(ascent_exe())
-        .args(["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -86,7 +107,11 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
     let session = SessionName::new("guarded").unwrap();
 
     // 1. No credentials: the router refuses the session (or, if it opened, every put).
-    let anonymous = Bus::connect(BusConfig::new(session.clone()).mode(Mode::Client).connect(endpoint.clone()));
+    let anonymous = Bus::connect(
+        BusConfig::new(session.clone())
+            .mode(Mode::Client)
+            .connect(endpoint.clone()),
+    );
     let anonymous_outcome = match &anonymous {
         Err(e) => format!("session refused: {e}"),
         Ok(b) => format!("session opened, {:?} commands put", inject(b, "intruder")),
@@ -110,8 +135,12 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
     assert!(status.success(), "the guarded session failed: {err}");
     let csv = |d: &Path| std::fs::read(d.join("run.csv")).unwrap();
-    assert!(csv(&out) == csv(&clean), "the injections changed the flight");
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        csv(&out) == csv(&clean),
+        "the injections changed the flight"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["completed"], true);
     // The record holds no command from anyone but the tracker.
     let bytes = std::fs::read(out.join("record.mcap")).unwrap();
@@ -122,7 +151,10 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
         .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
         .map(|c| c.header.sender)
         .collect();
-    assert_eq!(senders.into_iter().collect::<Vec<_>>(), vec!["tracker".to_string()]);
+    assert_eq!(
+        senders.into_iter().collect::<Vec<_>>(),
+        vec!["tracker".to_string()]
+    );
 }
 
 /// The control experiment: the same injection against the same session without access
@@ -131,12 +163,19 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
 fn without_access_control_the_same_injection_changes_the_flight() {
     let dir = scratch_dir("access_control_off");
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
-    let text = std::fs::read_to_string(src).unwrap().replace("name = \"nominal\"", "name = \"open\"");
+    let text = std::fs::read_to_string(src)
+        .unwrap()
+        .replace("name = \"nominal\"", "name = \"open\"");
     let file = dir.join("open.toml");
     std::fs::write(&file, text).unwrap();
     let out = dir.join("open");
     let mut child = Process::new(ascent_exe())
-        .args(["run", file.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -158,12 +197,25 @@ fn without_access_control_the_same_injection_changes_the_flight() {
         .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
         .filter(|c| c.header.sender == "intruder")
         .count();
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    println!("open session: {intruded} intruder commands recorded; {}", s["end_reason"]);
-    assert!(intruded > 0, "the intruder's commands did not reach the session");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    println!(
+        "open session: {intruded} intruder commands recorded; {}",
+        s["end_reason"]
+    );
+    assert!(
+        intruded > 0,
+        "the intruder's commands did not reach the session"
+    );
     let clean = dir.join("clean");
     let o = Process::new(ascent_exe())
-        .args(["run", file.to_str().unwrap(), "--in-process", "--out", clean.to_str().unwrap()])
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--in-process",
+            "--out",
+            clean.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success());

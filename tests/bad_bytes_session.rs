@@ -37,7 +37,9 @@ fn valid_sensors() -> Sensors {
 /// The bad payloads of round `i`: random, truncated, wrong version, NaN-bearing.
 fn bad_payloads(rng: &mut rand_chacha::ChaCha8Rng) -> Vec<Vec<u8>> {
     let good = encode(&valid_sensors());
-    let random: Vec<u8> = (0..rng.random_range(0..200)).map(|_| rng.random()).collect();
+    let random: Vec<u8> = (0..rng.random_range(0..200))
+        .map(|_| rng.random())
+        .collect();
     let truncated = good[..rng.random_range(0..good.len())].to_vec();
     let mut wrong_version = good.clone();
     wrong_version[0] = wrong_version[0].wrapping_add(1);
@@ -57,7 +59,11 @@ fn run(args: &[&str], out: &Path) {
         .expect("run ascent");
     let err = String::from_utf8_lossy(&o.stderr);
     let tail: Vec<&str> = err.lines().rev().take(15).collect();
-    assert!(o.status.success(), "ascent run {args:?} failed:\n{}", tail.into_iter().rev().collect::<Vec<_>>().join("\n"));
+    assert!(
+        o.status.success(),
+        "ascent run {args:?} failed:\n{}",
+        tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+    );
 }
 
 /// The decodable messages of a record, by topic: (topic, log time, payload).
@@ -69,7 +75,12 @@ fn valid_traffic(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
         .filter(|m| m.channel.message_encoding.contains('/'))
         .filter_map(|m| {
             let t = &m.channel.topic;
-            let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
             if !decodes(&schema, &m.data) || sender(&m.data) == "intruder" {
                 return None;
             }
@@ -118,7 +129,9 @@ fn decodes(type_name: &str, b: &[u8]) -> bool {
 fn garbage_on_every_key_is_counted_and_dropped_and_changes_nothing() {
     let dir = scratch_dir("bad_bytes_session");
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
-    let text = std::fs::read_to_string(src).unwrap().replace("name = \"nominal\"", "name = \"attacked\"");
+    let text = std::fs::read_to_string(src)
+        .unwrap()
+        .replace("name = \"nominal\"", "name = \"attacked\"");
     let file = dir.join("attacked.toml");
     std::fs::write(&file, text).unwrap();
     let f = file.to_str().unwrap();
@@ -156,7 +169,11 @@ fn garbage_on_every_key_is_counted_and_dropped_and_changes_nothing() {
             while !stop.load(Ordering::Relaxed) {
                 for (k, right) in &keys {
                     for (i, p) in bad_payloads(&mut rng).into_iter().enumerate() {
-                        let enc = if i < 3 { right.clone() } else { "application/octet-stream".to_string() };
+                        let enc = if i < 3 {
+                            right.clone()
+                        } else {
+                            "application/octet-stream".to_string()
+                        };
                         z.put(k.as_str(), p).encoding(enc.as_str()).wait().unwrap();
                         sent.fetch_add(1, Ordering::Relaxed);
                     }
@@ -173,9 +190,15 @@ fn garbage_on_every_key_is_counted_and_dropped_and_changes_nothing() {
     assert!(n > 1000, "only {n} bad samples");
 
     let csv = |d: &str| std::fs::read(dir.join(d).join("run.csv")).unwrap();
-    assert!(csv("attacked") == csv("clean-inprocess"), "the attacked flight differs from the clean one");
+    assert!(
+        csv("attacked") == csv("clean-inprocess"),
+        "the attacked flight differs from the clean one"
+    );
     assert!(csv("attacked") == csv("clean-lockstep"));
-    let (a, c) = (valid_traffic(&dir.join("attacked")), valid_traffic(&dir.join("clean-lockstep")));
+    let (a, c) = (
+        valid_traffic(&dir.join("attacked")),
+        valid_traffic(&dir.join("clean-lockstep")),
+    );
     if a.len() != c.len() {
         let set: std::collections::BTreeSet<_> = c.iter().collect();
         for m in a.iter().filter(|m| !set.contains(m)).take(10) {
@@ -186,7 +209,13 @@ fn garbage_on_every_key_is_counted_and_dropped_and_changes_nothing() {
             println!("missing: {} at {} ns, {} bytes", m.0, m.1, m.2.len());
         }
     }
-    assert_eq!(a.len(), c.len(), "valid traffic: {} vs {} messages", a.len(), c.len());
+    assert_eq!(
+        a.len(),
+        c.len(),
+        "valid traffic: {} vs {} messages",
+        a.len(),
+        c.len()
+    );
     assert!(a == c, "the valid traffic differs");
 
     // Every node counted what it dropped (its final NodeStatus, in the record).
@@ -199,7 +228,10 @@ fn garbage_on_every_key_is_counted_and_dropped_and_changes_nothing() {
         .filter(|s| s.header.sender != "intruder")
         .collect();
     for node in ["estimator", "tracker", "planner"] {
-        let s = statuses.iter().rfind(|s| s.node == node).unwrap_or_else(|| panic!("no status of {node}: {statuses:?}"));
+        let s = statuses
+            .iter()
+            .rfind(|s| s.node == node)
+            .unwrap_or_else(|| panic!("no status of {node}: {statuses:?}"));
         println!("{node}: dropped {}", s.dropped_messages);
         assert!(s.dropped_messages > 0, "{node} dropped nothing: {s:?}");
     }

@@ -56,15 +56,24 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
             e["path_angle_deg"].as_f64().unwrap(),
         );
         // Table 5's worst case: 0.153 m, 0.72 m/s, 0.066°.
-        assert!(dh.abs() < 0.153 && dv.abs() < 0.72 && dt.abs() < 0.066, "{e}");
+        assert!(
+            dh.abs() < 0.153 && dv.abs() < 0.72 && dt.abs() < 0.066,
+            "{e}"
+        );
         assert_eq!(s["failed_regenerations"], 0, "{s:#}");
         let regens = s["regenerations"].as_array().unwrap();
         assert!(regens.len() > 20, "{} regenerations", regens.len());
     }
     let csv = |d: &str| std::fs::read(dir.join(d).join("run.csv")).unwrap();
     assert!(csv("embedded").len() > 100_000);
-    assert!(csv("embedded") == csv("external"), "two lockstep runs differ");
-    assert!(csv("embedded") == csv("inprocess"), "lockstep and in-process differ");
+    assert!(
+        csv("embedded") == csv("external"),
+        "two lockstep runs differ"
+    );
+    assert!(
+        csv("embedded") == csv("inprocess"),
+        "lockstep and in-process differ"
+    );
     // The MCAP records: the same messages in the same order, byte for byte, except the
     // planner's wall-clock solve time.
     let ra = record(&dir.join("embedded"));
@@ -85,8 +94,20 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         }
     }
     let topics: std::collections::BTreeSet<&str> = ra.iter().map(|m| m.0.as_str()).collect();
-    for t in ["plant/sensors", "plant/truth", "estimator/estimate", "estimator/factors", "tracker/command", "planner/reference", "planner/status", "session/control"] {
-        assert!(topics.iter().any(|k| k.ends_with(t)), "no {t} in the record: {topics:?}");
+    for t in [
+        "plant/sensors",
+        "plant/truth",
+        "estimator/estimate",
+        "estimator/factors",
+        "tracker/command",
+        "planner/reference",
+        "planner/status",
+        "session/control",
+    ] {
+        assert!(
+            topics.iter().any(|k| k.ends_with(t)),
+            "no {t} in the record: {topics:?}"
+        );
     }
     for fig in [
         "fig3_trajectory.svg",
@@ -120,7 +141,11 @@ fn realtime_session_runs_the_planner_asynchronously_to_the_tracker() {
         .collect();
     println!("reference latencies in simulated time: {lags:.2?}");
     assert!(lags.len() > 10);
-    assert!(lags.iter().all(|l| *l > 0.0), "a reference cannot arrive before it is planned");
-    let spread = lags.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - lags.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(
+        lags.iter().all(|l| *l > 0.0),
+        "a reference cannot arrive before it is planned"
+    );
+    let spread = lags.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - lags.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(spread > 0.05, "latencies vary with the solves: {lags:?}");
 }

@@ -47,37 +47,152 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
     let dir = common::scratch_dir("input_validation");
     // (case, launch text, [what the error must name], the line it must name)
     let mut cases: Vec<(&str, String, Vec<String>, usize)> = vec![
-        ("unknown_key", format!("{BASE}durration = 3\n"), vec!["durration".into()], 4),
-        ("wrong_type", "[session]\nname = \"v\"\nduration_s = \"ten\"\n".into(), vec!["duration_s".into()], 3),
-        ("missing_session", "[plant]\nsubsteps = 1\n".into(), vec!["session".into()], 1),
-        ("bad_name", "[session]\nname = \"a b\"\nduration_s = 10.0\n".into(), vec!["session.name".into()], 2),
-        ("negative_step", format!("{BASE}step_s = -0.01\n"), vec!["session.step_s".into()], 4),
-        ("unknown_mode", format!("{BASE}mode = \"warp\"\n"), vec!["mode".into()], 4),
-        ("zero_speed", format!("{BASE}speed = 0.0\n"), vec!["session.speed".into()], 4),
-        ("bias_below_minus_one", format!("{BASE}[plant]\nbias = {{ density = -1.5, lift = 0.0, drag = 0.0, isp = 0.0 }}\n"), vec!["bias.density".into()], 5),
-        ("negative_noise", format!("{BASE}[plant]\nnoise = {{ altitude_m = -1.0 }}\n"), vec!["noise.altitude_m".into()], 5),
-        ("delay_not_below_period", format!("{BASE}[guidance]\nperiod_s = 5.0\ndelay_s = 6.0\n"), vec!["guidance.delay_s".into()], 6),
-        ("early_regeneration_after_period", format!("{BASE}[guidance]\nperiod_s = 5.0\nfirst_s = 7.0\n"), vec!["guidance.first_s".into()], 6),
-        ("zero_period", format!("{BASE}[guidance]\nperiod_s = 0.0\n"), vec!["guidance.period_s".into()], 5),
-        ("mesh_degree_zero", format!("{BASE}[planner]\nmesh_degree = 0\n"), vec!["planner.mesh_degree".into()], 5),
-        ("negative_gain", format!("{BASE}[tracker]\nkappa_v1 = -0.1\n"), vec!["tracker.kappa_v1".into()], 5),
-        ("fal_omega_out_of_range", format!("{BASE}[estimator]\nomega_v = 1.5\n"), vec!["estimator.omega_v".into()], 5),
-        ("unknown_node", format!("{BASE}[nodes.navigator]\ncommand = [\"x\"]\n"), vec!["nodes.navigator".into()], 5),
-        ("node_without_command", format!("{BASE}[nodes.tracker]\nexternal = false\n"), vec!["nodes.tracker".into()], 4),
-        ("script_not_increasing", format!("{BASE}[script]\npoints = [[0.0, 1.0, 2.0], [0.0, 1.0, 3.0]]\n"), vec!["script.points".into()], 5),
-        ("missing_vehicle", format!("{BASE}[vehicle]\npath = \"no_such_vehicle/\"\n"), vec!["no_such_vehicle".into()], 0),
+        (
+            "unknown_key",
+            format!("{BASE}durration = 3\n"),
+            vec!["durration".into()],
+            4,
+        ),
+        (
+            "wrong_type",
+            "[session]\nname = \"v\"\nduration_s = \"ten\"\n".into(),
+            vec!["duration_s".into()],
+            3,
+        ),
+        (
+            "missing_session",
+            "[plant]\nsubsteps = 1\n".into(),
+            vec!["session".into()],
+            1,
+        ),
+        (
+            "bad_name",
+            "[session]\nname = \"a b\"\nduration_s = 10.0\n".into(),
+            vec!["session.name".into()],
+            2,
+        ),
+        (
+            "negative_step",
+            format!("{BASE}step_s = -0.01\n"),
+            vec!["session.step_s".into()],
+            4,
+        ),
+        (
+            "unknown_mode",
+            format!("{BASE}mode = \"warp\"\n"),
+            vec!["mode".into()],
+            4,
+        ),
+        (
+            "zero_speed",
+            format!("{BASE}speed = 0.0\n"),
+            vec!["session.speed".into()],
+            4,
+        ),
+        (
+            "bias_below_minus_one",
+            format!(
+                "{BASE}[plant]\nbias = {{ density = -1.5, lift = 0.0, drag = 0.0, isp = 0.0 }}\n"
+            ),
+            vec!["bias.density".into()],
+            5,
+        ),
+        (
+            "negative_noise",
+            format!("{BASE}[plant]\nnoise = {{ altitude_m = -1.0 }}\n"),
+            vec!["noise.altitude_m".into()],
+            5,
+        ),
+        (
+            "delay_not_below_period",
+            format!("{BASE}[guidance]\nperiod_s = 5.0\ndelay_s = 6.0\n"),
+            vec!["guidance.delay_s".into()],
+            6,
+        ),
+        (
+            "early_regeneration_after_period",
+            format!("{BASE}[guidance]\nperiod_s = 5.0\nfirst_s = 7.0\n"),
+            vec!["guidance.first_s".into()],
+            6,
+        ),
+        (
+            "zero_period",
+            format!("{BASE}[guidance]\nperiod_s = 0.0\n"),
+            vec!["guidance.period_s".into()],
+            5,
+        ),
+        (
+            "mesh_degree_zero",
+            format!("{BASE}[planner]\nmesh_degree = 0\n"),
+            vec!["planner.mesh_degree".into()],
+            5,
+        ),
+        (
+            "negative_gain",
+            format!("{BASE}[tracker]\nkappa_v1 = -0.1\n"),
+            vec!["tracker.kappa_v1".into()],
+            5,
+        ),
+        (
+            "fal_omega_out_of_range",
+            format!("{BASE}[estimator]\nomega_v = 1.5\n"),
+            vec!["estimator.omega_v".into()],
+            5,
+        ),
+        (
+            "unknown_node",
+            format!("{BASE}[nodes.navigator]\ncommand = [\"x\"]\n"),
+            vec!["nodes.navigator".into()],
+            5,
+        ),
+        (
+            "node_without_command",
+            format!("{BASE}[nodes.tracker]\nexternal = false\n"),
+            vec!["nodes.tracker".into()],
+            4,
+        ),
+        (
+            "script_not_increasing",
+            format!("{BASE}[script]\npoints = [[0.0, 1.0, 2.0], [0.0, 1.0, 3.0]]\n"),
+            vec!["script.points".into()],
+            5,
+        ),
+        (
+            "missing_vehicle",
+            format!("{BASE}[vehicle]\npath = \"no_such_vehicle/\"\n"),
+            vec!["no_such_vehicle".into()],
+            0,
+        ),
     ];
     // Vehicle data sets.
-    let veh = |case: &str, file: &str, edit: &dyn Fn(&str) -> String| vehicle_with(&dir, case, file, edit);
-    let v1 = veh("alpha_range", "vehicle.toml", &|t| t.replacen("alpha_max_deg = 21.0", "alpha_max_deg = -5.0", 1));
-    let v2 = veh("mach_f", "vehicle.toml", &|t| t.replacen("mach_f = 8.0", "mach_f = 14.0", 1));
+    let veh = |case: &str, file: &str, edit: &dyn Fn(&str) -> String| {
+        vehicle_with(&dir, case, file, edit)
+    };
+    let v1 = veh("alpha_range", "vehicle.toml", &|t| {
+        t.replacen("alpha_max_deg = 21.0", "alpha_max_deg = -5.0", 1)
+    });
+    let v2 = veh("mach_f", "vehicle.toml", &|t| {
+        t.replacen("mach_f = 8.0", "mach_f = 14.0", 1)
+    });
     let v3 = veh("nan_cell", "cl.csv", &|t| set_cell(t, 4, 3, "NaN"));
     let v4 = veh("non_monotone", "cd.csv", &|t| set_cell(t, 3, 0, "0"));
-    let v5 = veh("missing_table", "vehicle.toml", &|t| t.replacen("\"isp.csv\"", "\"isp_missing.csv\"", 1));
-    let v6 = veh("unknown_vehicle_key", "vehicle.toml", &|t| t.replacen("k_s = 0.029", "k_s = 0.029\nk_z = 1.0", 1));
+    let v5 = veh("missing_table", "vehicle.toml", &|t| {
+        t.replacen("\"isp.csv\"", "\"isp_missing.csv\"", 1)
+    });
+    let v6 = veh("unknown_vehicle_key", "vehicle.toml", &|t| {
+        t.replacen("k_s = 0.029", "k_s = 0.029\nk_z = 1.0", 1)
+    });
     for (case, v, names) in [
-        ("vehicle_alpha_range", &v1, vec!["limits.alpha_max_deg", "vehicle.toml"]),
-        ("vehicle_terminal_mach", &v2, vec!["mission.mach_f", "vehicle.toml"]),
+        (
+            "vehicle_alpha_range",
+            &v1,
+            vec!["limits.alpha_max_deg", "vehicle.toml"],
+        ),
+        (
+            "vehicle_terminal_mach",
+            &v2,
+            vec!["mission.mach_f", "vehicle.toml"],
+        ),
         ("vehicle_nan_cell", &v3, vec!["cl.csv", ":4:"]),
         ("vehicle_non_monotone_mach", &v4, vec!["cd.csv", ":3:"]),
         ("vehicle_missing_table", &v5, vec!["isp_missing.csv"]),
@@ -102,9 +217,15 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
         let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
         assert!(!out.status.success(), "{case} was accepted");
         assert!(!err.contains("panicked"), "{case}: {err}");
-        assert!(err.contains(&format!("{case}.toml")), "{case}: the error does not name the file: {err}");
+        assert!(
+            err.contains(&format!("{case}.toml")),
+            "{case}: the error does not name the file: {err}"
+        );
         for n in names {
-            assert!(err.contains(n.as_str()), "{case}: the error does not name `{n}`: {err}");
+            assert!(
+                err.contains(n.as_str()),
+                "{case}: the error does not name `{n}`: {err}"
+            );
         }
         if *line > 0 {
             let named = err.contains(&format!(":{line}:")) || err.contains(&format!("line {line}"));

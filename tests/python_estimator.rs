@@ -58,7 +58,8 @@ fn make_venv() -> PathBuf {
     let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("python-venv");
     let marker = venv.join("ascent-requirements.txt");
     let python = venv_python(&venv);
-    if python.exists() && std::fs::read_to_string(&marker).ok().as_deref() == Some(wanted.as_str()) {
+    if python.exists() && std::fs::read_to_string(&marker).ok().as_deref() == Some(wanted.as_str())
+    {
         println!("python venv: reusing {}", venv.display());
         return python;
     }
@@ -72,7 +73,14 @@ fn make_venv() -> PathBuf {
     step(
         "pip install -r python/requirements.txt (needs PyPI)",
         Command::new(&python)
-            .args(["-m", "pip", "install", "--disable-pip-version-check", "--no-input", "-r"])
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--disable-pip-version-check",
+                "--no-input",
+                "-r",
+            ])
             .arg(&requirements),
     );
     step(
@@ -193,7 +201,9 @@ fn python_model_matches_the_rust_model() {
     let python = python_venv();
     // A grid over the flight envelope, including points outside the tables (clamped).
     let mut points: Vec<[f64; 4]> = Vec::new();
-    for h in [-500.0, 0.0, 350.0, 7_777.0, 11_000.0, 20_000.0, 33_333.0, 45_000.0, 86_000.0, 95_000.0] {
+    for h in [
+        -500.0, 0.0, 350.0, 7_777.0, 11_000.0, 20_000.0, 33_333.0, 45_000.0, 86_000.0, 95_000.0,
+    ] {
         for v in [50.0, 80.0, 333.0, 700.0, 1_500.0, 2_400.0, 3_700.0] {
             for a in [-5.0, -3.0, 0.0, 4.4, 12.0, 21.0] {
                 for p in [0.0, 0.3, 1.0, 1.85, 2.0] {
@@ -226,14 +236,24 @@ print(json.dumps([veh.forces(Factors(), h, v, p, a * (math.pi / 180)) for h, v, 
         .unwrap();
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success());
-    let py: Vec<serde_json::Map<String, serde_json::Value>> = serde_json::from_slice(&o.stdout).unwrap();
+    let py: Vec<serde_json::Map<String, serde_json::Value>> =
+        serde_json::from_slice(&o.stdout).unwrap();
     let veh = Vehicle::default_vehicle();
     // (quantity, python, rust) for every point; differences relative to the quantity's
     // largest magnitude over the grid (Isp is 0 at zero throttle, scipy gives ~1e-14 there).
     let mut pairs: Vec<(&str, String, f64, f64)> = Vec::new();
     for (pt, q) in points.iter().zip(&py) {
         let [h, v, a, p] = *pt;
-        let f = forces(&veh, &ModelParams::NOMINAL, h, v, &Control { throttle: p, alpha: a.to_radians() });
+        let f = forces(
+            &veh,
+            &ModelParams::NOMINAL,
+            h,
+            v,
+            &Control {
+                throttle: p,
+                alpha: a.to_radians(),
+            },
+        );
         for (name, rust) in [
             ("rho", f.rho),
             ("speed_of_sound", f.speed_of_sound),
@@ -264,7 +284,10 @@ print(json.dumps([veh.forces(Factors(), h, v, p, a * (math.pi / 180)) for h, v, 
             worst = (rel, format!("{name} at {at}: python {x}, rust {rust}"));
         }
     }
-    println!("python vs rust model, worst relative difference: {:.2e} ({})", worst.0, worst.1);
+    println!(
+        "python vs rust model, worst relative difference: {:.2e} ({})",
+        worst.0, worst.1
+    );
     assert!(worst.0 < 1e-11, "{}", worst.1);
 }
 
@@ -276,10 +299,18 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
     let dir = scratch_dir("python_estimator");
     let nominal = Path::new(ROOT).join("launch/paper/nominal.toml");
     let text = std::fs::read_to_string(&nominal).unwrap();
-    assert!(text.contains("name = \"nominal\""), "nominal.toml names its session");
+    assert!(
+        text.contains("name = \"nominal\""),
+        "nominal.toml names its session"
+    );
     let command = toml::Value::Array(vec![
         toml::Value::String(python.display().to_string()),
-        toml::Value::String(Path::new(ROOT).join("python/estimator_node.py").display().to_string()),
+        toml::Value::String(
+            Path::new(ROOT)
+                .join("python/estimator_node.py")
+                .display()
+                .to_string(),
+        ),
     ]);
     let swapped = format!(
         "{}\n[nodes.estimator]\ncommand = {command}\n",
@@ -301,12 +332,21 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
     );
     let er = &rs["terminal_error"];
     println!("venv ready in {setup_s:.1} s");
-    println!("python estimator: wall {py_wall:.1} s (flight {} s), terminal error {e}", py["wall_time_s"]);
-    println!("rust estimator:   wall {rs_wall:.1} s (flight {} s), terminal error {er}", rs["wall_time_s"]);
+    println!(
+        "python estimator: wall {py_wall:.1} s (flight {} s), terminal error {e}",
+        py["wall_time_s"]
+    );
+    println!(
+        "rust estimator:   wall {rs_wall:.1} s (flight {} s), terminal error {er}",
+        rs["wall_time_s"]
+    );
     println!("python estimator.log:\n{log}");
     assert_eq!(py["completed"], true, "{py:#}");
     // Table 5's worst case: 0.153 m, 0.72 m/s, 0.066°.
-    assert!(dh.abs() <= 0.153 && dv.abs() <= 0.72 && dt.abs() <= 0.066, "{e}");
+    assert!(
+        dh.abs() <= 0.153 && dv.abs() <= 0.72 && dt.abs() <= 0.066,
+        "{e}"
+    );
     assert_eq!(py["failed_regenerations"], 0, "{py:#}");
     assert!(py["regenerations"].as_array().unwrap().len() > 20);
     // What crossed the bus: the Python node's messages as the Rust side reads them, and as
@@ -320,12 +360,23 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
             .filter(|(k, _)| k != "plant/done" && k != "status/plant")
             .collect()
     };
-    let (cp, cr) = (strip(check_record(&dir.join("python"))), strip(check_record(&dir.join("rust"))));
+    let (cp, cr) = (
+        strip(check_record(&dir.join("python"))),
+        strip(check_record(&dir.join("rust"))),
+    );
     println!("record (python run): {cp:?}");
     println!("record (rust run):   {cr:?}");
-    assert_eq!(cp.keys().collect::<Vec<_>>(), cr.keys().collect::<Vec<_>>(), "the two records have different keys");
+    assert_eq!(
+        cp.keys().collect::<Vec<_>>(),
+        cr.keys().collect::<Vec<_>>(),
+        "the two records have different keys"
+    );
     for (k, n) in &cp {
-        assert!(n.abs_diff(cr[k]) <= 1, "{k}: {n} messages in the python run, {} in the rust run", cr[k]);
+        assert!(
+            n.abs_diff(cr[k]) <= 1,
+            "{k}: {n} messages in the python run, {} in the rust run",
+            cr[k]
+        );
     }
 
     // The estimates, step by step (rows matched by time).
@@ -352,11 +403,18 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
         }
         worst.push((name.clone(), w.0, w.1));
     }
-    println!("rows: python {}, rust {}, matched by time {matched}", rp.len(), rr.len());
+    println!(
+        "rows: python {}, rust {}, matched by time {matched}",
+        rp.len(),
+        rr.len()
+    );
     for (name, d, at) in &worst {
         println!("largest |python - rust| of {name}: {d:.3e} (at t = {at} s)");
     }
-    assert!(matched as f64 > 0.99 * rr.len().min(rp.len()) as f64, "the two runs have different steps");
+    assert!(
+        matched as f64 > 0.99 * rr.len().min(rp.len()) as f64,
+        "the two runs have different steps"
+    );
     // Measured: ~1e-7 m and m/s, ~4e-10 deg (the splines differ in the last bits, and the
     // closed loop carries that through the planner's solves); bounds with a wide margin.
     let tol = |n: &str| match n {
@@ -364,6 +422,9 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
         _ => 1e-4,
     };
     for (name, d, at) in &worst {
-        assert!(*d <= tol(name), "{name}: python and rust estimates differ by {d} at t = {at} s");
+        assert!(
+            *d <= tol(name),
+            "{name}: python and rust estimates differ by {d} at t = {at} s"
+        );
     }
 }

@@ -135,9 +135,10 @@ fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> 
     use ascent_planner::horizon::PlanError;
     let (status, stats) = match r {
         Regeneration::Updated(s) => ("converged".to_string(), Some(s.clone())),
-        Regeneration::Kept(PlanError::NotConverged { stats, status, .. }) => {
-            (format!("{status:?}").to_lowercase(), Some((**stats).clone()))
-        }
+        Regeneration::Kept(PlanError::NotConverged { stats, status, .. }) => (
+            format!("{status:?}").to_lowercase(),
+            Some((**stats).clone()),
+        ),
         Regeneration::Kept(e) => (format!("error: {e}"), None),
         Regeneration::Skipped(why) => (format!("skipped: {why}"), None),
     };
@@ -197,7 +198,12 @@ pub fn run(
         let plan = planner
             .cold_start(cfg.estimator.rls.initial)
             .map_err(|e| anyhow::anyhow!("the off-board solve failed: {e}"))?;
-        let rec = regen_record(0, 0.0, &Regeneration::Updated(plan.stats.clone()), Some(plan));
+        let rec = regen_record(
+            0,
+            0.0,
+            &Regeneration::Updated(plan.stats.clone()),
+            Some(plan),
+        );
         regenerations.push(rec);
         tracker.offer(reference_of(plan, 0, 0.0));
     }
@@ -207,7 +213,10 @@ pub fn run(
     let mut u_prev: Option<Control<f64>> = None;
     let mut last_truth: Option<TruthFrame> = None;
     let (mut max_q, mut rate_limited, mut throttle_sat) = (0.0f64, 0usize, 0usize);
-    let alpha_rate = veh.limits.alpha_rate_max_rad_s.min(-veh.limits.alpha_rate_min_rad_s);
+    let alpha_rate = veh
+        .limits
+        .alpha_rate_max_rad_s
+        .min(-veh.limits.alpha_rate_min_rad_s);
     let ended;
     let mut completed = false;
     let mut end_state = None;
@@ -236,7 +245,10 @@ pub fn run(
             break;
         }
         if plant.finished() {
-            ended = format!("duration {} s flown before the reference's t_f", cfg.plant.duration_s);
+            ended = format!(
+                "duration {} s flown before the reference's t_f",
+                cfg.plant.duration_s
+            );
             break;
         }
         max_q = max_q.max(truth.dynamic_pressure_pa);
@@ -249,12 +261,18 @@ pub fn run(
             if Regen::is_due(t, tn) {
                 request += 1;
                 next_regen = Some(r.next_after(Some(t)));
-                let state = initial_state(t, &est, u_prev.unwrap_or(tracker.settings().initial_command));
+                let state = initial_state(
+                    t,
+                    &est,
+                    u_prev.unwrap_or(tracker.settings().initial_command),
+                );
                 if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
                     eprintln!("regen {request}: {state:?} factors {:?}", est.factors);
                 }
                 let out = planner.regenerate(state, est.factors);
-                let plan = matches!(out, Regeneration::Updated(_)).then(|| planner.current()).flatten();
+                let plan = matches!(out, Regeneration::Updated(_))
+                    .then(|| planner.current())
+                    .flatten();
                 regenerations.push(regen_record(request, t, &out, plan));
                 match &out {
                     Regeneration::Updated(_) => {

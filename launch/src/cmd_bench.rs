@@ -205,7 +205,10 @@ fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
                 s.completed
             );
             let rtf = s.final_time_s / s.wall_time_s;
-            println!("  {mode} run {i}: {:.2} s wall ({rtf:.1}x real time)", s.wall_time_s);
+            println!(
+                "  {mode} run {i}: {:.2} s wall ({rtf:.1}x real time)",
+                s.wall_time_s
+            );
         }
         wall.sort_by(f64::total_cmp);
         println!(

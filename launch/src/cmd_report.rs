@@ -68,7 +68,9 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<()> {
             Ok(Some(s)) => {
                 let e = s.terminal_error;
                 let paper = paper_value(&name)
-                    .map(|(label, v)| format!("{label:<17} {:>+8.3} {:>+8.3} {:>+8.3}", v[0], v[1], v[2]))
+                    .map(|(label, v)| {
+                        format!("{label:<17} {:>+8.3} {:>+8.3} {:>+8.3}", v[0], v[1], v[2])
+                    })
                     .unwrap_or_default();
                 format!(
                     "{name:<18} {:>9} {:>+9.3} {:>+9.3} {:>+8.4} {:>7.1} {:>3}/{:<3} {:>6.0} | {paper}",
@@ -91,7 +93,18 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<()> {
     println!();
     println!(
         "{:<18} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7} {:>6} | {:<17} {:>8} {:>8} {:>8}",
-        "case", "completed", "Δh [m]", "Δv [m/s]", "Δθ [°]", "t_f [s]", "failed", "med ms", "paper", "Δh", "Δv", "Δθ"
+        "case",
+        "completed",
+        "Δh [m]",
+        "Δv [m/s]",
+        "Δθ [°]",
+        "t_f [s]",
+        "failed",
+        "med ms",
+        "paper",
+        "Δh",
+        "Δv",
+        "Δθ"
     );
     for l in &lines {
         println!("{l}");

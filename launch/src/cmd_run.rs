@@ -31,7 +31,10 @@ pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
         return Ok(None);
     }
     let name = launch.spec.session.name.clone();
-    let run_dir = req.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    let run_dir = req
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&name));
     let in_process = req.in_process || launch.spec.session.mode == Mode::Inprocess;
     let summary = if in_process {
         run_in_process(&launch, &run_dir, req.quiet)?
@@ -44,14 +47,21 @@ pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
     Ok(Some(summary))
 }
 
-pub fn run_in_process(launch: &Launch, run_dir: &std::path::Path, quiet: bool) -> anyhow::Result<Summary> {
+pub fn run_in_process(
+    launch: &Launch,
+    run_dir: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<Summary> {
     let wall = Instant::now();
     let vehicle = Arc::new(launch.vehicle.clone());
     let mut last = 0.0;
     let result = closed_loop::run(vehicle, &launch.loop_config(), |row| {
         if !quiet && row.t_s >= last + 10.0 {
             last = row.t_s;
-            eprint!("\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s", row.t_s, row.h_m, row.v_mps);
+            eprint!(
+                "\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s",
+                row.t_s, row.h_m, row.v_mps
+            );
         }
     })?;
     if !quiet {

@@ -78,12 +78,17 @@ pub fn run_over_bus(
         let mut rng = rand::rng();
         let mut dict = String::new();
         for node in NODES {
-            let password: String = (0..24).map(|_| rng.sample(rand::distr::Alphanumeric) as char).collect();
+            let password: String = (0..24)
+                .map(|_| rng.sample(rand::distr::Alphanumeric) as char)
+                .collect();
             dict.push_str(&format!("{node}:{password}\n"));
-            node_env.insert(node, vec![
-                (ascent_msgs::bus::ENV_USER.to_string(), node.to_string()),
-                (ascent_msgs::bus::ENV_PASSWORD.to_string(), password),
-            ]);
+            node_env.insert(
+                node,
+                vec![
+                    (ascent_msgs::bus::ENV_USER.to_string(), node.to_string()),
+                    (ascent_msgs::bus::ENV_PASSWORD.to_string(), password),
+                ],
+            );
         }
         let path = run_dir.join("credentials.txt");
         std::fs::write(&path, dict).with_context(|| format!("cannot write {}", path.display()))?;
@@ -92,13 +97,18 @@ pub fn run_over_bus(
             use std::os::unix::fs::PermissionsExt;
             std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))?;
         }
-        router_cfg = router_cfg
-            .accept_credentials_file(path)
-            .zenoh_override("access_control", ascent_msgs::acl::access_control_json5(&session, &NODES));
+        router_cfg = router_cfg.accept_credentials_file(path).zenoh_override(
+            "access_control",
+            ascent_msgs::acl::access_control_json5(&session, &NODES),
+        );
     }
     let (bus, endpoint) = match connect {
         Some(e) => (
-            Bus::connect(BusConfig::new(session).mode(Mode::Client).connect(e.to_string()))?,
+            Bus::connect(
+                BusConfig::new(session)
+                    .mode(Mode::Client)
+                    .connect(e.to_string()),
+            )?,
             e.to_string(),
         ),
         None => {
@@ -107,7 +117,11 @@ pub fn run_over_bus(
         }
     };
     // Where the session's bus is (for monitors and tests).
-    write("bus.json", serde_json::json!({ "endpoint": endpoint, "session": name, "access_control": secure }).to_string())?;
+    write(
+        "bus.json",
+        serde_json::json!({ "endpoint": endpoint, "session": name, "access_control": secure })
+            .to_string(),
+    )?;
     let truth_sub = bus.subscriber::<Truth>(Topic::PlantTruth)?;
     let est_sub = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
     let fac_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
@@ -120,18 +134,22 @@ pub fn run_over_bus(
     let recorder = crate::record::Recorder::start(&bus)?;
 
     let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
-    let realtime = (spec.session.mode == crate::launchfile::Mode::Realtime).then_some(spec.session.speed);
+    let realtime =
+        (spec.session.mode == crate::launchfile::Mode::Realtime).then_some(spec.session.speed);
     let schedule = launch.schedule();
-    let sched_args = |v: &mut Vec<String>| {
-        match &schedule {
-            Some(s) => {
-                v.extend(["--period-s".into(), s.period_s.to_string(), "--delay-s".into(), s.delay_s.to_string()]);
-                if let Some(f) = s.first_s {
-                    v.extend(["--first-s".into(), f.to_string()]);
-                }
+    let sched_args = |v: &mut Vec<String>| match &schedule {
+        Some(s) => {
+            v.extend([
+                "--period-s".into(),
+                s.period_s.to_string(),
+                "--delay-s".into(),
+                s.delay_s.to_string(),
+            ]);
+            if let Some(f) = s.first_s {
+                v.extend(["--first-s".into(), f.to_string()]);
             }
-            None => v.extend(["--period-s".into(), "0".into()]),
         }
+        None => v.extend(["--period-s".into(), "0".into()]),
     };
     let mut procs = Vec::new();
     for node in NODES {
@@ -146,10 +164,25 @@ pub fn run_over_bus(
         match node {
             // The plant waits for each command, and the planning gate may hold the loop for a
             // whole solve: a recovery regeneration (the continuation) has taken 90 s here.
-            "plant" => args.extend(["--config".into(), plant_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string()]),
-            "estimator" => args.extend(["--config".into(), estimator_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string()]),
+            "plant" => args.extend([
+                "--config".into(),
+                plant_toml.clone(),
+                "--step-timeout-s".into(),
+                (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string(),
+            ]),
+            "estimator" => args.extend([
+                "--config".into(),
+                estimator_toml.clone(),
+                "--step-timeout-s".into(),
+                (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string(),
+            ]),
             "tracker" => {
-                args.extend(["--config".into(), tracker_toml.clone(), "--step-timeout-s".into(), (spec.session.step_timeout_s + GATE_ALLOWANCE_S).to_string()]);
+                args.extend([
+                    "--config".into(),
+                    tracker_toml.clone(),
+                    "--step-timeout-s".into(),
+                    (spec.session.step_timeout_s + GATE_ALLOWANCE_S).to_string(),
+                ]);
                 sched_args(&mut args);
             }
             _ => {
@@ -169,14 +202,28 @@ pub fn run_over_bus(
         }
         let log = run_dir.join(format!("{node}.log"));
         match spec.nodes.get(node) {
-            None => procs.push(NodeProcess::spawn_with_env(node, &exe, &args, node_env.get(node).map_or(&[][..], |v| v), Some(&log))?),
-            Some(n) if n.external => tracing::info!(node, "external: waiting for its liveliness token"),
+            None => procs.push(NodeProcess::spawn_with_env(
+                node,
+                &exe,
+                &args,
+                node_env.get(node).map_or(&[][..], |v| v),
+                Some(&log),
+            )?),
+            Some(n) if n.external => {
+                tracing::info!(node, "external: waiting for its liveliness token")
+            }
             Some(n) => {
                 // A command in any language: the same options as the built-in node.
                 let cmd = n.command.as_ref().expect("validated: a command");
                 let mut full: Vec<String> = cmd[1..].to_vec();
                 full.extend(args[2..].iter().cloned());
-                procs.push(NodeProcess::spawn_with_env(node, Path::new(&cmd[0]), &full, node_env.get(node).map_or(&[][..], |v| v), Some(&log))?);
+                procs.push(NodeProcess::spawn_with_env(
+                    node,
+                    Path::new(&cmd[0]),
+                    &full,
+                    node_env.get(node).map_or(&[][..], |v| v),
+                    Some(&log),
+                )?);
             }
         }
     }
@@ -190,12 +237,19 @@ pub fn run_over_bus(
     };
     // Every node's liveliness token.
     let mut alive: Vec<&str> = Vec::new();
-    let startup = if spec.nodes.values().any(|n| n.external) { 300 } else { 60 };
+    let startup = if spec.nodes.values().any(|n| n.external) {
+        300
+    } else {
+        60
+    };
     let deadline = Instant::now() + Duration::from_secs(startup);
     while alive.len() < NODES.len() {
         check_deaths(&mut procs)?;
         if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(20))? {
-            if let Some(x) = NODES.iter().find(|x| NodeName::new(**x).ok().as_ref() == Some(&n)) {
+            if let Some(x) = NODES
+                .iter()
+                .find(|x| NodeName::new(**x).ok().as_ref() == Some(&n))
+            {
                 if !alive.contains(x) {
                     alive.push(x);
                 }
@@ -208,7 +262,10 @@ pub fn run_over_bus(
     }
 
     let wall = Instant::now();
-    control.put(SessionControl { header: Header::new("launcher", 0.0), action: SessionAction::Start })?;
+    control.put(SessionControl {
+        header: Header::new("launcher", 0.0),
+        action: SessionAction::Start,
+    })?;
     let mut truths: Vec<Truth> = Vec::new();
     let mut estimates: BTreeMap<u64, Estimate> = BTreeMap::new();
     let mut factors: BTreeMap<u64, ModelFactors> = BTreeMap::new();
@@ -266,7 +323,13 @@ pub fn run_over_bus(
         let now = t.header.sim_time_s;
         if !quiet && now >= last_progress + 10.0 {
             last_progress = now;
-            eprint!("\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s  regenerations {}", now, t.altitude_m, t.velocity_mps, regens.len());
+            eprint!(
+                "\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s  regenerations {}",
+                now,
+                t.altitude_m,
+                t.velocity_mps,
+                regens.len()
+            );
         }
         let tf = references
             .iter()
@@ -277,9 +340,19 @@ pub fn run_over_bus(
         if now >= tf - 1e-9 {
             let prev = truths.last().unwrap_or(&t);
             let dt = t.header.sim_time_s - prev.header.sim_time_s;
-            let w = if dt > 0.0 { ((tf - prev.header.sim_time_s) / dt).clamp(0.0, 1.0) } else { 1.0 };
+            let w = if dt > 0.0 {
+                ((tf - prev.header.sim_time_s) / dt).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
             let lerp = |a: f64, b: f64| a + w * (b - a);
-            end = Some((tf, lerp(prev.altitude_m, t.altitude_m), lerp(prev.velocity_mps, t.velocity_mps), lerp(prev.path_angle_rad, t.path_angle_rad), lerp(prev.mass_kg, t.mass_kg)));
+            end = Some((
+                tf,
+                lerp(prev.altitude_m, t.altitude_m),
+                lerp(prev.velocity_mps, t.velocity_mps),
+                lerp(prev.path_angle_rad, t.path_angle_rad),
+                lerp(prev.mass_kg, t.mass_kg),
+            ));
             ended = format!("reached the reference's final time {tf:.2} s");
             truths.push(t);
             break;
@@ -294,7 +367,9 @@ pub fn run_over_bus(
     let t_end = truths.last().map_or(0.0, |t| t.header.sim_time_s);
     control.put(SessionControl {
         header: Header::new("launcher", t_end),
-        action: SessionAction::Stop { reason: ended.clone() },
+        action: SessionAction::Stop {
+            reason: ended.clone(),
+        },
     })?;
     // Late samples of the last steps.
     let settle = Instant::now() + Duration::from_millis(300);
@@ -319,13 +394,18 @@ pub fn run_over_bus(
     // Rows at the control rate (the steps at which the whole loop ran).
     let veh = &launch.vehicle;
     let dt = spec.session.step_s;
-    let alpha_rate = veh.limits.alpha_rate_max_rad_s.min(-veh.limits.alpha_rate_min_rad_s);
+    let alpha_rate = veh
+        .limits
+        .alpha_rate_max_rad_s
+        .min(-veh.limits.alpha_rate_min_rad_s);
     let mut rows = Vec::new();
     let mut prev_alpha: Option<f64> = None;
     let (mut max_q, mut limited_n) = (0.0f64, 0usize);
     for t in &truths {
         let k = t.step;
-        let (Some(e), Some(c)) = (estimates.get(&k), commands.get(&k)) else { continue };
+        let (Some(e), Some(c)) = (estimates.get(&k), commands.get(&k)) else {
+            continue;
+        };
         // ModelFactors are published once per estimate: sequence k + 1.
         let f = factors.get(&(k + 1));
         let now = t.header.sim_time_s;
@@ -338,7 +418,8 @@ pub fn run_over_bus(
             .filter(|(_, r)| r.valid_from_s <= now + 1e-9)
             .max_by_key(|(m, _)| m.id);
         let sample = r.map(|(m, rt)| (m.id as i64, rt.at(now)));
-        let limited = prev_alpha.is_some_and(|a| (c.alpha_rad - a).abs() >= alpha_rate * dt * (1.0 - 1e-9));
+        let limited =
+            prev_alpha.is_some_and(|a| (c.alpha_rad - a).abs() >= alpha_rate * dt * (1.0 - 1e-9));
         limited_n += limited as usize;
         prev_alpha = Some(c.alpha_rad);
         rows.push(StepRow {
@@ -371,7 +452,13 @@ pub fn run_over_bus(
     let completed = end.is_some();
     let (final_time_s, h, v, th, m) = end.unwrap_or_else(|| {
         let t = truths.last().expect("at least one truth frame");
-        (t.header.sim_time_s, t.altitude_m, t.velocity_mps, t.path_angle_rad, t.mass_kg)
+        (
+            t.header.sim_time_s,
+            t.altitude_m,
+            t.velocity_mps,
+            t.path_angle_rad,
+            t.mass_kg,
+        )
     });
     let n = rows.len().max(1) as f64;
     let result = LoopResult {
@@ -386,7 +473,11 @@ pub fn run_over_bus(
         alpha_rate_limited_share: limited_n as f64 / n,
         throttle_saturated_share: f64::NAN,
     };
-    let mode = if realtime.is_some() { "realtime" } else { "lockstep" };
+    let mode = if realtime.is_some() {
+        "realtime"
+    } else {
+        "lockstep"
+    };
     let mut summary = Summary::new(&name, mode, veh.m0, &result, wall_s, run_dir);
     summary.record = Some(record);
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;

@@ -404,7 +404,9 @@ impl Launch {
                 return Err(invalid(
                     &format!("nodes.{name}"),
                     "command",
-                    format!("unknown node `{name}`: the nodes are plant, estimator, tracker, planner"),
+                    format!(
+                        "unknown node `{name}`: the nodes are plant, estimator, tracker, planner"
+                    ),
                 ));
             }
             match (&n.command, n.external) {
@@ -428,14 +430,21 @@ impl Launch {
             })
             .validate()
             {
-                let key = m.split_whitespace().next().unwrap_or("period_s").to_string();
+                let key = m
+                    .split_whitespace()
+                    .next()
+                    .unwrap_or("period_s")
+                    .to_string();
                 return Err(invalid("guidance", &key, m));
             }
             if g.delay_s >= g.period_s {
                 return Err(invalid(
                     "guidance",
                     "delay_s",
-                    format!("must be below period_s ({} s), found {}", g.period_s, g.delay_s),
+                    format!(
+                        "must be below period_s ({} s), found {}",
+                        g.period_s, g.delay_s
+                    ),
                 ));
             }
         }
@@ -508,11 +517,12 @@ impl Launch {
     /// The regeneration schedule, `None` when regeneration is off.
     pub fn schedule(&self) -> Option<ascent_planner::schedule::Schedule> {
         let g = &self.spec.guidance;
-        g.regeneration.then_some(ascent_planner::schedule::Schedule {
-            period_s: g.period_s,
-            delay_s: g.delay_s,
-            first_s: g.first_s,
-        })
+        g.regeneration
+            .then_some(ascent_planner::schedule::Schedule {
+                period_s: g.period_s,
+                delay_s: g.delay_s,
+                first_s: g.first_s,
+            })
     }
 
     /// The in-process closed loop of this launch file.

@@ -4,15 +4,15 @@
 
 pub mod closed_loop;
 pub mod cmd_bench;
+pub mod cmd_plan;
 pub mod cmd_report;
 pub mod cmd_run;
-pub mod guidance;
-pub mod report;
-pub mod cmd_plan;
 pub mod cmd_vehicle;
 pub mod figures;
+pub mod guidance;
 pub mod launchfile;
 pub mod record;
+pub mod report;
 pub mod router;
 pub mod session;
 pub mod supervisor;

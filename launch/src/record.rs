@@ -86,7 +86,10 @@ impl Recorder {
         samples.sort_by(|a, b| {
             let (ta, ka, sa) = key_of(a);
             let (tb, kb, sb) = key_of(b);
-            ta.total_cmp(&tb).then(ka.cmp(&kb)).then(sa.cmp(&sb)).then(a.payload.cmp(&b.payload))
+            ta.total_cmp(&tb)
+                .then(ka.cmp(&kb))
+                .then(sa.cmp(&sb))
+                .then(a.payload.cmp(&b.payload))
         });
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
@@ -120,7 +123,11 @@ impl Recorder {
                 }
             };
             let (seq, t) = header_fields(&s.payload).unwrap_or((0, 0.0));
-            let ns = if t.is_finite() && t >= 0.0 { (t * 1e9).round() as u64 } else { 0 };
+            let ns = if t.is_finite() && t >= 0.0 {
+                (t * 1e9).round() as u64
+            } else {
+                0
+            };
             w.write_to_known_channel(
                 &mcap::records::MessageHeader {
                     channel_id: id,
@@ -133,7 +140,8 @@ impl Recorder {
             .map_err(|e| anyhow::anyhow!("{}: message {i}: {e}", path.display()))?;
             bytes += s.payload.len() as u64;
         }
-        w.finish().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        w.finish()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         Ok(RecordStats {
             messages: samples.len(),
             channels: channels.len(),

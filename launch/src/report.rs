@@ -95,29 +95,66 @@ impl Summary {
 
     pub fn print(&self) {
         let e = &self.terminal_error;
-        println!("session `{}` ({}): {}", self.session, self.mode, self.end_reason);
-        println!("  terminal error       Δh {:+.3} m   Δv {:+.3} m/s   Δθ {:+.4} deg", e.altitude_m, e.velocity_mps, e.path_angle_deg);
+        println!(
+            "session `{}` ({}): {}",
+            self.session, self.mode, self.end_reason
+        );
+        println!(
+            "  terminal error       Δh {:+.3} m   Δv {:+.3} m/s   Δθ {:+.4} deg",
+            e.altitude_m, e.velocity_mps, e.path_angle_deg
+        );
         println!("  final time           {:.2} s", self.final_time_s);
-        println!("  final mass           {:.1} kg (fuel used {:.1} kg)", self.final_mass_kg, self.fuel_used_kg);
-        println!("  max dynamic pressure {:.1} kPa", self.max_dynamic_pressure_pa / 1e3);
-        let n = self.regenerations.iter().filter(|r| r.request > 0 && !r.status.starts_with("skipped")).count();
+        println!(
+            "  final mass           {:.1} kg (fuel used {:.1} kg)",
+            self.final_mass_kg, self.fuel_used_kg
+        );
+        println!(
+            "  max dynamic pressure {:.1} kPa",
+            self.max_dynamic_pressure_pa / 1e3
+        );
+        let n = self
+            .regenerations
+            .iter()
+            .filter(|r| r.request > 0 && !r.status.starts_with("skipped"))
+            .count();
         println!(
             "  regenerations        {n} (failed {}), solve time median {:.0} ms, max {:.0} ms",
-            self.failed_regenerations, self.regeneration_solve_ms_median, self.regeneration_solve_ms_max
+            self.failed_regenerations,
+            self.regeneration_solve_ms_median,
+            self.regeneration_solve_ms_max
         );
-        println!("  α at its rate limit  {:.1} % of the steps", 100.0 * self.alpha_rate_limited_share);
-        println!("  wall time            {:.2} s ({:.1}x real time)", self.wall_time_s, self.real_time_factor);
+        println!(
+            "  α at its rate limit  {:.1} % of the steps",
+            100.0 * self.alpha_rate_limited_share
+        );
+        println!(
+            "  wall time            {:.2} s ({:.1}x real time)",
+            self.wall_time_s, self.real_time_factor
+        );
         if let Some(r) = &self.record {
-            println!("  record               record.mcap: {} messages on {} channels, {:.1} MB", r.messages, r.channels, r.bytes as f64 / 1e6);
+            println!(
+                "  record               record.mcap: {} messages on {} channels, {:.1} MB",
+                r.messages,
+                r.channels,
+                r.bytes as f64 / 1e6
+            );
         }
         println!("  run folder           {}", self.run_dir.display());
     }
 }
 
 /// Write summary.json, run.csv and the figures.
-pub fn write_run(dir: &Path, summary: &Summary, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::Result<()> {
+pub fn write_run(
+    dir: &Path,
+    summary: &Summary,
+    rows: &[StepRow],
+    regens: &[RegenRecord],
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(summary)?)?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(summary)?,
+    )?;
     let mut w = csv::Writer::from_path(dir.join("run.csv")).context("cannot create run.csv")?;
     for r in rows {
         w.serialize(r)?;
@@ -130,7 +167,11 @@ pub fn write_run(dir: &Path, summary: &Summary, rows: &[StepRow], regens: &[Rege
 
 fn series(rows: &[StepRow], f: impl Fn(&StepRow) -> f64) -> Vec<(f64, f64)> {
     // Every 10th row is plenty for a figure (and keeps the SVG small).
-    rows.iter().step_by(10).map(|r| (r.t_s, f(r))).filter(|p| p.1.is_finite()).collect()
+    rows.iter()
+        .step_by(10)
+        .map(|r| (r.t_s, f(r)))
+        .filter(|p| p.1.is_finite())
+        .collect()
 }
 
 /// The paper's Figures 3–7: trajectory, controls, dynamic pressure, planner CPU time,
@@ -140,10 +181,35 @@ pub fn figures(dir: &Path, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::
         &dir.join("fig3_trajectory.svg"),
         "t [s]",
         &[
-            Panel { title: "altitude", y_label: "h [km]", series: vec![("flown", series(rows, |r| r.h_m / 1e3)), ("reference", series(rows, |r| r.ref_h_m / 1e3))] },
-            Panel { title: "velocity", y_label: "v [m/s]", series: vec![("flown", series(rows, |r| r.v_mps)), ("reference", series(rows, |r| r.ref_v_mps))] },
-            Panel { title: "flight-path angle", y_label: "θ [deg]", series: vec![("flown", series(rows, |r| r.theta_deg)), ("reference", series(rows, |r| r.ref_theta_deg))] },
-            Panel { title: "mass", y_label: "m [t]", series: vec![("flown", series(rows, |r| r.m_kg / 1e3))] },
+            Panel {
+                title: "altitude",
+                y_label: "h [km]",
+                series: vec![
+                    ("flown", series(rows, |r| r.h_m / 1e3)),
+                    ("reference", series(rows, |r| r.ref_h_m / 1e3)),
+                ],
+            },
+            Panel {
+                title: "velocity",
+                y_label: "v [m/s]",
+                series: vec![
+                    ("flown", series(rows, |r| r.v_mps)),
+                    ("reference", series(rows, |r| r.ref_v_mps)),
+                ],
+            },
+            Panel {
+                title: "flight-path angle",
+                y_label: "θ [deg]",
+                series: vec![
+                    ("flown", series(rows, |r| r.theta_deg)),
+                    ("reference", series(rows, |r| r.ref_theta_deg)),
+                ],
+            },
+            Panel {
+                title: "mass",
+                y_label: "m [t]",
+                series: vec![("flown", series(rows, |r| r.m_kg / 1e3))],
+            },
         ],
         2,
     )?;
@@ -151,32 +217,72 @@ pub fn figures(dir: &Path, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::
         &dir.join("fig4_controls.svg"),
         "t [s]",
         &[
-            Panel { title: "throttle", y_label: "φ", series: vec![("command", series(rows, |r| r.throttle))] },
-            Panel { title: "angle of attack", y_label: "α [deg]", series: vec![("command", series(rows, |r| r.alpha_deg))] },
+            Panel {
+                title: "throttle",
+                y_label: "φ",
+                series: vec![("command", series(rows, |r| r.throttle))],
+            },
+            Panel {
+                title: "angle of attack",
+                y_label: "α [deg]",
+                series: vec![("command", series(rows, |r| r.alpha_deg))],
+            },
         ],
         2,
     )?;
     write_panels(
         &dir.join("fig5_dynamic_pressure.svg"),
         "t [s]",
-        &[Panel { title: "dynamic pressure", y_label: "q [kPa]", series: vec![("flown", series(rows, |r| r.q_pa / 1e3))] }],
+        &[Panel {
+            title: "dynamic pressure",
+            y_label: "q [kPa]",
+            series: vec![("flown", series(rows, |r| r.q_pa / 1e3))],
+        }],
         1,
     )?;
-    let cpu: Vec<(f64, f64)> = regens.iter().filter(|r| r.request > 0 && r.solve_ms > 0.0).map(|r| (r.t_s, r.solve_ms)).collect();
+    let cpu: Vec<(f64, f64)> = regens
+        .iter()
+        .filter(|r| r.request > 0 && r.solve_ms > 0.0)
+        .map(|r| (r.t_s, r.solve_ms))
+        .collect();
     write_panels(
         &dir.join("fig6_planner_time.svg"),
         "t_r [s]",
-        &[Panel { title: "solve time per regeneration", y_label: "ms", series: vec![("solve", cpu)] }],
+        &[Panel {
+            title: "solve time per regeneration",
+            y_label: "ms",
+            series: vec![("solve", cpu)],
+        }],
         1,
     )?;
     write_panels(
         &dir.join("fig7_estimation.svg"),
         "t [s]",
         &[
-            Panel { title: "altitude estimation error", y_label: "z1 − h [m]", series: vec![("ESO", series(rows, |r| r.est_h_m - r.h_m))] },
-            Panel { title: "velocity estimation error", y_label: "z2 − v [m/s]", series: vec![("ESO", series(rows, |r| r.est_v_mps - r.v_mps))] },
-            Panel { title: "path-angle estimation error", y_label: "z3 − θ [deg]", series: vec![("ESO", series(rows, |r| r.est_theta_deg - r.theta_deg))] },
-            Panel { title: "scale factors", y_label: "K", series: vec![("K_T", series(rows, |r| r.k_thrust)), ("K_D", series(rows, |r| r.k_drag)), ("K_L", series(rows, |r| r.k_lift))] },
+            Panel {
+                title: "altitude estimation error",
+                y_label: "z1 − h [m]",
+                series: vec![("ESO", series(rows, |r| r.est_h_m - r.h_m))],
+            },
+            Panel {
+                title: "velocity estimation error",
+                y_label: "z2 − v [m/s]",
+                series: vec![("ESO", series(rows, |r| r.est_v_mps - r.v_mps))],
+            },
+            Panel {
+                title: "path-angle estimation error",
+                y_label: "z3 − θ [deg]",
+                series: vec![("ESO", series(rows, |r| r.est_theta_deg - r.theta_deg))],
+            },
+            Panel {
+                title: "scale factors",
+                y_label: "K",
+                series: vec![
+                    ("K_T", series(rows, |r| r.k_thrust)),
+                    ("K_D", series(rows, |r| r.k_drag)),
+                    ("K_L", series(rows, |r| r.k_lift)),
+                ],
+            },
         ],
         2,
     )?;

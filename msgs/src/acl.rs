@@ -43,8 +43,12 @@ pub fn access_control_json5(session: &SessionName, nodes: &[&str]) -> String {
             r#"{{ id: "deliver", permission: "allow", flows: ["egress"], messages: ["put"], key_exprs: [{all:?}] }}"#
         ),
     ];
-    let mut subjects = vec![format!(r#"{{ id: "members", usernames: {} }}"#, quoted(&users))];
-    let mut policies = vec![r#"{ rules: ["member", "deliver"], subjects: ["members"] }"#.to_string()];
+    let mut subjects = vec![format!(
+        r#"{{ id: "members", usernames: {} }}"#,
+        quoted(&users)
+    )];
+    let mut policies =
+        vec![r#"{ rules: ["member", "deliver"], subjects: ["members"] }"#.to_string()];
     for n in nodes {
         let keys: Vec<String> = publishes(n)
             .iter()

@@ -161,10 +161,7 @@ impl BusConfig {
         for e in endpoints {
             cfg = cfg.connect(e.clone());
         }
-        if let (Ok(user), Ok(password)) = (
-            std::env::var(ENV_USER),
-            std::env::var(ENV_PASSWORD),
-        ) {
+        if let (Ok(user), Ok(password)) = (std::env::var(ENV_USER), std::env::var(ENV_PASSWORD)) {
             cfg = cfg.credentials(user, password);
         }
         Ok(cfg)
@@ -632,7 +629,11 @@ impl<M: Message> TypedSubscriber<M> {
 
     /// Why the most recent sample was dropped.
     pub fn last_error(&self) -> Option<MsgError> {
-        self.filter.last_error.lock().map(|e| e.clone()).unwrap_or(None)
+        self.filter
+            .last_error
+            .lock()
+            .map(|e| e.clone())
+            .unwrap_or(None)
     }
 
     pub fn key_expr(&self) -> &str {

@@ -50,7 +50,9 @@ pub enum EstimatorHealth {
     Initialising,
     Ok,
     /// `missed` consecutive frames were missing or invalid: the observer coasts.
-    Coasting { missed: u64 },
+    Coasting {
+        missed: u64,
+    },
 }
 
 /// The estimator's output at t_k.
@@ -182,7 +184,10 @@ impl Estimator {
             return;
         }
         if !self.converged {
-            let after_init = self.rls.frames().saturating_sub(self.settings.rls.min_batch_frames);
+            let after_init = self
+                .rls
+                .frames()
+                .saturating_sub(self.settings.rls.min_batch_frames);
             if after_init < self.settings.settle_frames {
                 return;
             }

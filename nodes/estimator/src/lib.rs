@@ -16,8 +16,8 @@ pub mod fal;
 pub mod node;
 pub mod rls;
 
-pub use estimator::{Estimator, EstimatorHealth, EstimatorOutput, EstimatorSettings};
 pub use eso::{Eso, EsoError, EsoEstimate, EsoSettings, EsoStatus};
+pub use estimator::{Estimator, EstimatorHealth, EstimatorOutput, EstimatorSettings};
 pub use fal::fal;
 pub use rls::{Rls, RlsError, RlsSettings, RlsStatus};
 

@@ -17,8 +17,8 @@ use ascent_model::Vehicle;
 use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
-    Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus,
-    SessionAction, SessionControl, Sensors,
+    Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, Sensors,
+    SessionAction, SessionControl,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -202,11 +202,19 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         };
         let k = frame.step;
         // The commands of steps next_k - 1 ..= k - 1.
-        let need = |step: u64, cmds: &mut BTreeMap<u64, Control<f64>>| -> anyhow::Result<Option<Control<f64>>> {
+        let need = |step: u64,
+                    cmds: &mut BTreeMap<u64, Control<f64>>|
+         -> anyhow::Result<Option<Control<f64>>> {
             let deadline = Instant::now() + timeout;
             loop {
                 while let Some(c) = commands.try_recv()? {
-                    cmds.insert(c.step, Control { throttle: c.throttle, alpha: c.alpha_rad });
+                    cmds.insert(
+                        c.step,
+                        Control {
+                            throttle: c.throttle,
+                            alpha: c.alpha_rad,
+                        },
+                    );
                 }
                 if let Some(u) = cmds.get(&step) {
                     return Ok(Some(*u));
@@ -217,20 +225,37 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                     return Ok(u.map(|(_, u)| *u));
                 }
                 if Instant::now() >= deadline {
-                    bail!("estimator: no Command for step {step} on tracker/command within {} s", args.step_timeout_s);
+                    bail!(
+                        "estimator: no Command for step {step} on tracker/command within {} s",
+                        args.step_timeout_s
+                    );
                 }
                 if let Some(c) = commands.recv_timeout(Duration::from_millis(20))? {
-                    cmds.insert(c.step, Control { throttle: c.throttle, alpha: c.alpha_rad });
+                    cmds.insert(
+                        c.step,
+                        Control {
+                            throttle: c.throttle,
+                            alpha: c.alpha_rad,
+                        },
+                    );
                 }
             }
         };
         // Missing frames: coast through them.
         for missing in next_k..k {
-            let u = if missing == 0 { None } else { need(missing - 1, &mut cmds)? };
+            let u = if missing == 0 {
+                None
+            } else {
+                need(missing - 1, &mut cmds)?
+            };
             est.update(&vehicle, None, u.as_ref());
             coasted += 1;
         }
-        let u = if k == 0 { None } else { need(k - 1, &mut cmds)? };
+        let u = if k == 0 {
+            None
+        } else {
+            need(k - 1, &mut cmds)?
+        };
         // Keep the newest command even when older than k − 1 (realtime holds it).
         let newest = cmds.keys().next_back().copied();
         cmds.retain(|&s, _| s + 1 >= k || Some(s) == newest);

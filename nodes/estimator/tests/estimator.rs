@@ -7,13 +7,25 @@ use std::sync::Arc;
 
 fn meas(p: &mut Plant) -> Measurement {
     let s = p.sensors();
-    Measurement { altitude_m: s.altitude_m, velocity_mps: s.velocity_mps, mass_kg: s.mass_kg, range_m: s.range_m, overload_x: s.overload_x, overload_y: s.overload_y }
+    Measurement {
+        altitude_m: s.altitude_m,
+        velocity_mps: s.velocity_mps,
+        mass_kg: s.mass_kg,
+        range_m: s.range_m,
+        overload_x: s.overload_x,
+        overload_y: s.overload_y,
+    }
 }
 
 #[test]
 fn coasts_through_missing_frames_and_identifies_the_bias() {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let cfg = PlantConfig { bias: Bias::TABLE3, initial_throttle: 2.0, initial_alpha_deg: 6.0, ..Default::default() };
+    let cfg = PlantConfig {
+        bias: Bias::TABLE3,
+        initial_throttle: 2.0,
+        initial_alpha_deg: 6.0,
+        ..Default::default()
+    };
     let mut plant = Plant::new(veh.clone(), cfg).unwrap();
     let mut est = Estimator::new(EstimatorSettings::default()).unwrap();
     let mut u_prev = None;
@@ -23,10 +35,15 @@ fn coasts_through_missing_frames_and_identifies_the_bias() {
         // Frames 300..350 are lost; frame 400 is garbage.
         let frame = match k {
             300..350 => None,
-            400 => Some(Measurement { altitude_m: f64::NAN, ..y }),
+            400 => Some(Measurement {
+                altitude_m: f64::NAN,
+                ..y
+            }),
             _ => Some(y),
         };
-        let out = est.update(&veh, frame.as_ref(), u_prev.as_ref()).expect("an estimate");
+        let out = est
+            .update(&veh, frame.as_ref(), u_prev.as_ref())
+            .expect("an estimate");
         match k {
             300..350 => {
                 assert_eq!(out.health, EstimatorHealth::Coasting { missed: k - 299 });
@@ -41,8 +58,16 @@ fn coasts_through_missing_frames_and_identifies_the_bias() {
     }
     println!("worst altitude error while coasting 0.5 s: {worst_coast_h:.3} m");
     assert!(worst_coast_h < 1.0, "{worst_coast_h}");
-    let out = est.update(&veh, Some(&meas(&mut plant)), u_prev.as_ref()).unwrap();
+    let out = est
+        .update(&veh, Some(&meas(&mut plant)), u_prev.as_ref())
+        .unwrap();
     let k = Bias::TABLE3.implied_factors();
     assert!(out.factors_converged);
-    assert!((out.factors.thrust - k.thrust).abs() < 1e-3 && (out.factors.drag - k.drag).abs() < 1e-3 && (out.factors.lift - k.lift).abs() < 1e-3, "{:?}", out.factors);
+    assert!(
+        (out.factors.thrust - k.thrust).abs() < 1e-3
+            && (out.factors.drag - k.drag).abs() < 1e-3
+            && (out.factors.lift - k.lift).abs() < 1e-3,
+        "{:?}",
+        out.factors
+    );
 }

@@ -10,13 +10,23 @@ use ascent_planner::transcription::Transcription;
 use std::sync::Arc;
 
 fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
-    std::env::var(k).ok().and_then(|s| s.parse().ok()).unwrap_or(d)
+    std::env::var(k)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(d)
 }
 
 fn main() {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let margins = PlanningMargins { throttle_max: Some(1.9), rate_fraction: 0.8 };
-    let k = ScaleFactors { thrust: env("KT", 0.665), drag: env("KD", 0.91), lift: env("KL", 0.91) };
+    let margins = PlanningMargins {
+        throttle_max: Some(1.9),
+        rate_fraction: 0.8,
+    };
+    let k = ScaleFactors {
+        thrust: env("KT", 0.665),
+        drag: env("KD", 0.91),
+        lift: env("KL", 0.91),
+    };
     let mut ocp = Ocp::from_mission(veh.clone(), k, &margins).unwrap();
     let state: String = env("STATE", "1".to_string());
     ocp.initial = match state.as_str() {
@@ -62,14 +72,22 @@ fn main() {
     if std::env::var_os("REGEN").is_some() {
         // One regeneration of the planner as configured by default (margins as above).
         use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
-        let mut p = RecedingPlanner::new(veh.clone(), PlannerSettings { margins, ..Default::default() });
+        let mut p = RecedingPlanner::new(
+            veh.clone(),
+            PlannerSettings {
+                margins,
+                ..Default::default()
+            },
+        );
         p.cold_start(ScaleFactors::NOMINAL).unwrap();
         let t = std::time::Instant::now();
         let r = p.regenerate(ocp.initial, k);
         let c = p.current().unwrap();
         println!(
             "regen: {:.1} s wall, t_f {:.1} m_f {:.1}: {}",
-            t.elapsed().as_secs_f64(), c.tf_s(), c.trajectory.final_mass_kg(),
+            t.elapsed().as_secs_f64(),
+            c.tf_s(),
+            c.trajectory.final_mass_kg(),
             format!("{r:?}").chars().take(400).collect::<String>()
         );
         return;
@@ -82,7 +100,11 @@ fn main() {
             margins,
             mesh_intervals: m,
             mesh_degree: n,
-            warm: SqpSettings { time_budget_s: None, inertia_shift: env("INERTIA", 0) == 1, ..settings },
+            warm: SqpSettings {
+                time_budget_s: None,
+                inertia_shift: env("INERTIA", 0) == 1,
+                ..settings
+            },
             ..Default::default()
         };
         let mut p = RecedingPlanner::new(veh.clone(), ps);
@@ -97,21 +119,34 @@ fn main() {
             let c = p.current().unwrap();
             let hmax = c.trajectory.h_m.iter().cloned().fold(0.0, f64::max);
             match r {
-                Regeneration::Updated(s) => println!(
+                Regeneration::Updated(s) => {
+                    println!(
                     "a {a:.3} K_T {:.3}: ok it {} qp {} {:.0} ms t_f {:.1} m_f {:.1} h_max {:.0}",
                     ki.thrust, s.iterations, s.qp_solves, s.times.total_s * 1e3, c.tf_s(),
                     c.trajectory.final_mass_kg(), hmax
-                ),
-                Regeneration::Kept(ascent_planner::horizon::PlanError::NotConverged { stats, .. }) => {
+                )
+                }
+                Regeneration::Kept(ascent_planner::horizon::PlanError::NotConverged {
+                    stats,
+                    ..
+                }) => {
                     println!(
                         "a {a:.3} K_T {:.3}: FAIL {:?} it {} viol {:.1e} stat {:.1e} fb {} | {}",
-                        ki.thrust, stats.status, stats.iterations, stats.max_violation, stats.stationarity,
-                        stats.hessian_fallbacks, stats.message
+                        ki.thrust,
+                        stats.status,
+                        stats.iterations,
+                        stats.max_violation,
+                        stats.stationarity,
+                        stats.hessian_fallbacks,
+                        stats.message
                     );
                     if let Ok(more) = std::env::var("MORE") {
                         // The same solve with more iterations: where does the iterate go?
                         let prev = p.current().unwrap();
-                        let sh = prev.mesh().shift(prev.t0_s(), prev.tf_s(), ocp.initial.t0_s).unwrap();
+                        let sh = prev
+                            .mesh()
+                            .shift(prev.t0_s(), prev.tf_s(), ocp.initial.t0_s)
+                            .unwrap();
                         let mut o = prev.transcription.ocp.clone();
                         o.initial = ocp.initial;
                         o.factors = ki;
@@ -119,13 +154,20 @@ fn main() {
                         let w0 = ascent_planner::horizon::warm_vector(prev, &sh, &tr);
                         let (l0, m0) = ascent_planner::horizon::warm_multipliers(prev, &sh, &tr);
                         for chunk in 0..more.parse::<usize>().unwrap() {
-                            let st = SqpSettings { max_iterations: 100, ..p.settings.warm };
+                            let st = SqpSettings {
+                                max_iterations: 100,
+                                ..p.settings.warm
+                            };
                             let r = solve(&mut tr, &w0, Some((&l0, &m0)), &st);
                             let _ = chunk;
                             println!(
                                 "   {:?} it {} t_f {:.1} m_f {:.1} viol {:.1e} stat {:.1e}",
-                                r.stats.status, r.stats.iterations, ocp.initial.t0_s + r.w[tr.t()] * 100.0,
-                                r.w[tr.x(tr.n_nodes - 1, 4)] * veh.m0, r.stats.max_violation, r.stats.stationarity
+                                r.stats.status,
+                                r.stats.iterations,
+                                ocp.initial.t0_s + r.w[tr.t()] * 100.0,
+                                r.w[tr.x(tr.n_nodes - 1, 4)] * veh.m0,
+                                r.stats.max_violation,
+                                r.stats.stationarity
                             );
                             break;
                         }
@@ -138,7 +180,10 @@ fn main() {
             // Steps a@T (factors fraction a, horizon fixed to T s from t0, or "free"), each
             // warm from the last converged one, on the current plan's mesh shifted to t0.
             let prev = p.current().unwrap();
-            let sh = prev.mesh().shift(prev.t0_s(), prev.tf_s(), ocp.initial.t0_s).unwrap();
+            let sh = prev
+                .mesh()
+                .shift(prev.t0_s(), prev.tf_s(), ocp.initial.t0_s)
+                .unwrap();
             let mut o = prev.transcription.ocp.clone();
             o.initial = ocp.initial;
             let tr0 = Transcription::new(o.clone(), sh.mesh.clone());
@@ -160,7 +205,10 @@ fn main() {
                     w0[tr0.t()] = t / 100.0;
                 }
                 let mut tr = Transcription::new(oi, sh.mesh.clone());
-                let st = SqpSettings { max_iterations: env("ITERS", 100), ..p.settings.warm };
+                let st = SqpSettings {
+                    max_iterations: env("ITERS", 100),
+                    ..p.settings.warm
+                };
                 let r = solve(&mut tr, &w0, Some((&l, &mu)), &st);
                 println!(
                     "seq {item}: {:?} it {} qp {} fb {} {:.0} ms t_f {:.1} m_f {:.1} viol {:.1e} stat {:.1e} {}",
@@ -169,7 +217,9 @@ fn main() {
                     r.w[tr.x(tr.n_nodes - 1, 4)] * veh.m0, r.stats.max_violation, r.stats.stationarity,
                     r.stats.message
                 );
-                if r.stats.status == ascent_planner::sqp::SolveStatus::Converged || std::env::var_os("KEEPGOING").is_some() {
+                if r.stats.status == ascent_planner::sqp::SolveStatus::Converged
+                    || std::env::var_os("KEEPGOING").is_some()
+                {
                     w = r.w;
                     l = r.lambda;
                     mu = r.mu;

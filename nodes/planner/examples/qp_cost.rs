@@ -34,13 +34,30 @@ fn main() {
     );
     let ev = tr.evaluate(&r.w);
     // A perturbed right-hand side, as in a regeneration.
-    let c_eq: Vec<f64> = ev.c_eq.iter().enumerate().map(|(i, c)| c + 1e-3 * ((i % 7) as f64 - 3.0)).collect();
+    let c_eq: Vec<f64> = ev
+        .c_eq
+        .iter()
+        .enumerate()
+        .map(|(i, c)| c + 1e-3 * ((i % 7) as f64 - 3.0))
+        .collect();
     let lo: Vec<f64> = (0..n).map(|i| (lb[i] - r.w[i]).max(-1.0)).collect();
     let hi: Vec<f64> = (0..n).map(|i| (ub[i] - r.w[i]).min(1.0)).collect();
     let g = tr.objective_gradient();
-    println!("sigma {:.1e}; nnz: P {}, J_E {}", info.sigma, tr.hess.csc.nzval.len(), tr.jac_eq.csc.nzval.len());
+    println!(
+        "sigma {:.1e}; nnz: P {}, J_E {}",
+        info.sigma,
+        tr.hess.csc.nzval.len(),
+        tr.jac_eq.csc.nzval.len()
+    );
     for elastic in [true, false] {
-        let mut ws = QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), elastic);
+        let mut ws = QpWorkspace::new(
+            n,
+            &tr.jac_eq,
+            &tr.jac_ineq,
+            &tr.hess,
+            fixed.clone(),
+            elastic,
+        );
         ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, 4.0);
         ws.set_rhs(&c_eq, &ev.c_ineq, &lo, &hi);
         let mut best = f64::INFINITY;

@@ -332,7 +332,10 @@ impl RecedingPlanner {
         // is exact but for the mesh shift).
         let (from_factors, from_state) = (prev.factors, self.predicted_state(state));
         let limits = prev.transcription.ocp.limits;
-        let (from_state, state) = (clamp_command(&limits, from_state), clamp_command(&limits, state));
+        let (from_state, state) = (
+            clamp_command(&limits, from_state),
+            clamp_command(&limits, state),
+        );
         let (tr0, mut w, mut lambda, mut mu) = self.warm_start(from_state, from_factors, remesh)?;
         // `total` adds the failed warm solve for the record; the cap counts the
         // continuation's own iterations only (the warm solve may have stopped on wall time).
@@ -403,7 +406,10 @@ impl RecedingPlanner {
                     break;
                 }
                 multipliers_reset = true;
-                lambda.iter_mut().chain(mu.iter_mut()).for_each(|v| *v = 0.0);
+                lambda
+                    .iter_mut()
+                    .chain(mu.iter_mut())
+                    .for_each(|v| *v = 0.0);
             } else {
                 step *= 0.5;
             }
@@ -445,8 +451,12 @@ impl RecedingPlanner {
 /// Table 2 throttle): the plan starts from it clamped into its own limits.
 fn clamp_command(l: &crate::problem::PlanLimits, state: InitialState) -> InitialState {
     InitialState {
-        throttle: state.throttle.map(|p| p.clamp(l.throttle_min, l.throttle_max)),
-        alpha_rad: state.alpha_rad.map(|a| a.clamp(l.alpha_min_rad, l.alpha_max_rad)),
+        throttle: state
+            .throttle
+            .map(|p| p.clamp(l.throttle_min, l.throttle_max)),
+        alpha_rad: state
+            .alpha_rad
+            .map(|a| a.clamp(l.alpha_min_rad, l.alpha_max_rad)),
         ..state
     }
 }

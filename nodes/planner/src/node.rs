@@ -7,6 +7,7 @@
 
 use crate::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
 use crate::problem::InitialState;
+use crate::schedule::Schedule;
 use crate::wire::{reference_msg, status_msg, SENDER};
 use anyhow::{bail, Context};
 use ascent_model::{ScaleFactors, Vehicle};
@@ -15,7 +16,6 @@ use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, SessionAction, SessionControl,
 };
-use crate::schedule::Schedule;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -126,7 +126,8 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         first_s: args.first_s,
     });
     if let Some(s) = &schedule {
-        s.validate().map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
+        s.validate()
+            .map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
     }
     let mut next_due = schedule.map(|s| s.next_after(None));
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
@@ -135,7 +136,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
     let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
     let mut commands_at: BTreeMap<u64, Command> = BTreeMap::new();
     let drain = |factors_at: &mut BTreeMap<u64, ScaleFactors>,
-                     commands_at: &mut BTreeMap<u64, Command>|
+                 commands_at: &mut BTreeMap<u64, Command>|
      -> anyhow::Result<()> {
         while let Some(f) = factors_sub.try_recv()? {
             factors_at.insert(
@@ -178,7 +179,10 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         };
         if !Schedule::is_due(t, due) {
             // Keep those of this step and later, and the newest of each (realtime holds it).
-            let (nf, nc) = (factors_at.keys().next_back().copied(), commands_at.keys().next_back().copied());
+            let (nf, nc) = (
+                factors_at.keys().next_back().copied(),
+                commands_at.keys().next_back().copied(),
+            );
             factors_at.retain(|&bits, _| f64::from_bits(bits) >= t || Some(bits) == nf);
             commands_at.retain(|&k, _| k + 1 >= est.step || Some(k) == nc);
             continue;
@@ -194,7 +198,9 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 k => commands_at.get(&(k - 1)).map(|c| Some(c.clone())),
             };
             if args.realtime {
-                f = f.or(factors_at.values().next_back().copied()).or(Some(ScaleFactors::NOMINAL));
+                f = f
+                    .or(factors_at.values().next_back().copied())
+                    .or(Some(ScaleFactors::NOMINAL));
                 c = c.or(Some(commands_at.values().next_back().cloned()));
             }
             if let (Some(f), Some(c)) = (f, c) {

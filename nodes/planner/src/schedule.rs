@@ -70,6 +70,11 @@ mod tests {
         assert_eq!(s.next_after(Some(5.004)), 10.0);
         assert!(Schedule::is_due(4.999_999_999_9, 5.0));
         assert!(!Schedule::is_due(4.99, 5.0));
-        assert!(Schedule { first_s: Some(6.0), ..s }.validate().is_err());
+        assert!(Schedule {
+            first_s: Some(6.0),
+            ..s
+        }
+        .validate()
+        .is_err());
     }
 }

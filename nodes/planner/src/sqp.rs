@@ -414,7 +414,9 @@ pub fn solve(
         let d = &sol.d;
         let d_norm = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         if trace() {
-            let k = (0..n).max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs())).unwrap_or(0);
+            let k = (0..n)
+                .max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs()))
+                .unwrap_or(0);
             let what = if k == tr.t() {
                 "T".to_string()
             } else if k >= tr.u(0, 0) {
@@ -422,7 +424,11 @@ pub fn solve(
             } else {
                 format!("x{} at {}", k % 7, k / 7)
             };
-            eprintln!("sqp step: largest component {what}: {:+.3e}; dT {:+.3e}", d[k], d[tr.t()]);
+            eprintln!(
+                "sqp step: largest component {what}: {:+.3e}; dT {:+.3e}",
+                d[k],
+                d[tr.t()]
+            );
         }
         // Predicted decrease of the merit function by the QP model.
         d_lin_eq.copy_from_slice(&ev.c_eq);
@@ -441,10 +447,13 @@ pub fn solve(
         let gd: f64 = g.iter().zip(d).map(|(a, b)| a * b).sum();
         // The model's curvature without the augmentation σ(|J_E d|² + Σ_active d_i²), which
         // is not part of the L1 merit: dᵀ(H + τI)d.
-        let jd2: f64 = d_lin_eq.iter().zip(&ev.c_eq).map(|(a, c)| (a - c) * (a - c)).sum();
+        let jd2: f64 = d_lin_eq
+            .iter()
+            .zip(&ev.c_eq)
+            .map(|(a, c)| (a - c) * (a - c))
+            .sum();
         let act2: f64 = (0..n).filter(|&i| active[i]).map(|i| d[i] * d[i]).sum();
-        let dhd: f64 =
-            d.iter().zip(&hd).map(|(a, b)| a * b).sum::<f64>() - sigma * (jd2 + act2);
+        let dhd: f64 = d.iter().zip(&hd).map(|(a, b)| a * b).sum::<f64>() - sigma * (jd2 + act2);
         let viol0 = l1_violation(&ev);
         let viol_lin = d_lin_eq.iter().map(|c| c.abs()).sum::<f64>()
             + d_lin_in.iter().map(|c| c.max(0.0)).sum::<f64>();

@@ -266,7 +266,12 @@ fn cold_solves_from_guesses_that_used_to_fail_reach_the_optimum() {
         let r = solve(&mut tr, &w0, None, &SqpSettings::default());
         let traj = Trajectory::from_vector(&tr, &r.w);
         println!("guess ({tf}, {phi}, {alpha}): {:?}", r.stats);
-        assert_eq!(r.stats.status, SolveStatus::Converged, "{}", r.stats.message);
+        assert_eq!(
+            r.stats.status,
+            SolveStatus::Converged,
+            "{}",
+            r.stats.message
+        );
         let mf = traj.final_mass_kg();
         assert!((mf - 112_018.0).abs() < 112.0, "final mass {mf}");
     }

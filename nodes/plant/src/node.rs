@@ -100,7 +100,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
 
     // 3. Lockstep (or realtime).
     if let Some(x) = args.realtime_speed {
-        anyhow::ensure!(x.is_finite() && x > 0.0, "--realtime-speed must be > 0, found {x}");
+        anyhow::ensure!(
+            x.is_finite() && x > 0.0,
+            "--realtime-speed must be > 0, found {x}"
+        );
     }
     if args.realtime_speed.is_some() {
         // Realtime: take off once the off-board reference exists (request 0's status), as a
@@ -112,7 +115,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                 _ => {}
             }
             if Instant::now() >= deadline {
-                bail!("plant: no off-board reference (planner/status request 0) within {} s", args.start_timeout_s);
+                bail!(
+                    "plant: no off-board reference (planner/status request 0) within {} s",
+                    args.start_timeout_s
+                );
             }
         }
     }
@@ -148,7 +154,8 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                     refused += 1;
                 }
             }
-            let due = wall_start + Duration::from_secs_f64((plant.time_s() + plant.config().step_s) / speed);
+            let due = wall_start
+                + Duration::from_secs_f64((plant.time_s() + plant.config().step_s) / speed);
             if let Some(wait) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(wait);
             }

@@ -226,7 +226,8 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         first_s: args.first_s,
     });
     if let Some(s) = &schedule {
-        s.validate().map_err(|e| anyhow::anyhow!("tracker schedule: {e}"))?;
+        s.validate()
+            .map_err(|e| anyhow::anyhow!("tracker schedule: {e}"))?;
     }
     let vehicle = match &args.vehicle {
         Some(p) => Vehicle::load(p)?,

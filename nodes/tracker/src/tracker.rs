@@ -81,7 +81,10 @@ pub enum TrackerState {
     NoReference,
     StaleReference,
     /// Tracking, but the inversion hit a bound (values or rates).
-    Saturated { throttle: bool, alpha: bool },
+    Saturated {
+        throttle: bool,
+        alpha: bool,
+    },
     Fault,
 }
 

@@ -14,7 +14,10 @@ fn reference_evaluation_matches_the_collocation_polynomials() {
         PlannerSettings::default(),
     );
     let plan = p.cold_start(ScaleFactors::NOMINAL).unwrap();
-    println!("cold solve: {:?}, violation {:.1e}, stationarity {:.1e}", plan.stats.status, plan.stats.max_violation, plan.stats.stationarity);
+    println!(
+        "cold solve: {:?}, violation {:.1e}, stationarity {:.1e}",
+        plan.stats.status, plan.stats.max_violation, plan.stats.stationarity
+    );
     let x = &plan.trajectory;
     let mesh = plan.mesh();
     let r = ReferenceTrajectory::new(
@@ -50,7 +53,10 @@ fn reference_evaluation_matches_the_collocation_polynomials() {
             let hdot = x.v_mps[j] * x.theta_rad[j].sin();
             let err = (s.h_dot_mps - hdot).abs() / (1.0 + hdot.abs());
             if err > 1e-5 {
-                println!("node {j} t {t}: hdot poly {} collocated {hdot}", s.h_dot_mps);
+                println!(
+                    "node {j} t {t}: hdot poly {} collocated {hdot}",
+                    s.h_dot_mps
+                );
             }
             worst = worst.max(err);
         }
