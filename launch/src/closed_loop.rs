@@ -108,27 +108,11 @@ pub struct LoopResult {
     pub throttle_saturated_share: f64,
 }
 
-/// A plan as the tracker holds it (the same data the Reference message carries).
+/// A plan as the tracker holds it: through the same `Reference` message the planner node
+/// publishes and the tracker node reads, so in-process and bus sessions share one conversion.
 pub fn reference_of(plan: &Plan, id: u64, valid_from_s: f64) -> ReferenceTrajectory {
-    let t = &plan.trajectory;
-    ReferenceTrajectory::new(
-        id,
-        plan.mesh().fractions().to_vec(),
-        plan.mesh().degrees().to_vec(),
-        t.t_s.clone(),
-        [
-            t.h_m.clone(),
-            t.v_mps.clone(),
-            t.theta_rad.clone(),
-            t.m_kg.clone(),
-            t.throttle.clone(),
-            t.alpha_rad.clone(),
-        ],
-        valid_from_s.max(t.t_s[0]),
-        plan.tf_s(),
-    )
-    .expect("a converged plan is a valid reference")
-    .with_factors(plan.factors)
+    let msg = ascent_planner::wire::reference_msg(plan, id, plan.t0_s(), valid_from_s);
+    ascent_tracker::node::reference_from_msg(&msg).expect("a converged plan is a valid reference")
 }
 
 fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> RegenRecord {
