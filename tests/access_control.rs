@@ -60,31 +60,36 @@ fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
     Ok(n)
 }
 
-#[test]
-fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
-    let dir = scratch_dir("access_control");
+/// `launch/paper/nominal.toml` as session `name` (plus `extra` TOML), written into `dir`.
+fn launch_file(dir: &Path, name: &str, extra: &str) -> std::path::PathBuf {
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
     let text = std::fs::read_to_string(src)
         .unwrap()
-        .replace("name = \"nominal\"", "name = \"guarded\"")
-        + "\n[bus]\naccess_control = true\n";
-    let file = dir.join("guarded.toml");
+        .replace("name = \"nominal\"", &format!("name = \"{name}\""))
+        + extra;
+    let file = dir.join(format!("{name}.toml"));
     std::fs::write(&file, text).unwrap();
-    let clean = dir.join("clean");
+    file
+}
+
+/// The clean flight of `file`, in process, into `out`.
+fn fly_in_process(file: &Path, out: &Path) {
     let o = Process::new(ascent_exe())
         .args([
             "run",
             file.to_str().unwrap(),
             "--in-process",
             "--out",
-            clean.to_str().unwrap(),
+            out.to_str().unwrap(),
         ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
 
-    let out = dir.join("guarded");
-    let mut child = Process::new(ascent_exe())
+/// `ascent run file --out out` started in the background.
+fn start_session(file: &Path, out: &Path, stderr: std::process::Stdio) -> std::process::Child {
+    Process::new(ascent_exe())
         .args([
             "run",
             file.to_str().unwrap(),
@@ -92,9 +97,31 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
             out.to_str().unwrap(),
         ])
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
+        .stderr(stderr)
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+/// The senders of the commands in a run's record.
+fn command_senders(out: &Path) -> Vec<String> {
+    let bytes = std::fs::read(out.join("record.mcap")).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("tracker/command"))
+        .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
+        .map(|c| c.header.sender)
+        .collect()
+}
+
+#[test]
+fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
+    let dir = scratch_dir("access_control");
+    let file = launch_file(&dir, "guarded", "\n[bus]\naccess_control = true\n");
+    let clean = dir.join("clean");
+    fly_in_process(&file, &clean);
+    let out = dir.join("guarded");
+    let mut child = start_session(&file, &out, std::process::Stdio::piped());
     let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
     let endpoint = bus["endpoint"].as_str().unwrap().to_string();
     assert_eq!(bus["access_control"], true);
@@ -143,14 +170,7 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["completed"], true);
     // The record holds no command from anyone but the tracker.
-    let bytes = std::fs::read(out.join("record.mcap")).unwrap();
-    let senders: std::collections::BTreeSet<String> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic.ends_with("tracker/command"))
-        .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
-        .map(|c| c.header.sender)
-        .collect();
+    let senders: std::collections::BTreeSet<String> = command_senders(&out).into_iter().collect();
     assert_eq!(
         senders.into_iter().collect::<Vec<_>>(),
         vec!["tracker".to_string()]
@@ -162,24 +182,9 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
 #[test]
 fn without_access_control_the_same_injection_changes_the_flight() {
     let dir = scratch_dir("access_control_off");
-    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
-    let text = std::fs::read_to_string(src)
-        .unwrap()
-        .replace("name = \"nominal\"", "name = \"open\"");
-    let file = dir.join("open.toml");
-    std::fs::write(&file, text).unwrap();
+    let file = launch_file(&dir, "open", "");
     let out = dir.join("open");
-    let mut child = Process::new(ascent_exe())
-        .args([
-            "run",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = start_session(&file, &out, std::process::Stdio::null());
     let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
     let intruder = Bus::connect(
         BusConfig::new(SessionName::new("open").unwrap())
@@ -189,13 +194,9 @@ fn without_access_control_the_same_injection_changes_the_flight() {
     .expect("an open router accepts anyone");
     inject(&intruder, "intruder").unwrap();
     let _ = child.wait();
-    let bytes = std::fs::read(out.join("record.mcap")).unwrap();
-    let intruded = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic.ends_with("tracker/command"))
-        .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
-        .filter(|c| c.header.sender == "intruder")
+    let intruded = command_senders(&out)
+        .iter()
+        .filter(|s| *s == "intruder")
         .count();
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -208,17 +209,7 @@ fn without_access_control_the_same_injection_changes_the_flight() {
         "the intruder's commands did not reach the session"
     );
     let clean = dir.join("clean");
-    let o = Process::new(ascent_exe())
-        .args([
-            "run",
-            file.to_str().unwrap(),
-            "--in-process",
-            "--out",
-            clean.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
+    fly_in_process(&file, &clean);
     let csv = |d: &Path| std::fs::read(d.join("run.csv")).unwrap();
     // The plant flew some of the intruder's commands (the regenerations may still bring the
     // vehicle to the target, later): the flight is not the clean one.
