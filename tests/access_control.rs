@@ -31,9 +31,15 @@ fn wait_for(path: &Path) -> String {
     }
 }
 
-/// For every `Sensors(k)` seen, at once a `Command(k)` (throttle 0): it races the tracker's,
-/// which needs the estimator's hop first, and the plant takes the first command of its step.
-fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
+/// The forged command's content (no tracker ever commands throttle 0 at α −0.05 rad).
+const FORGED_THROTTLE: f64 = 0.0;
+const FORGED_ALPHA_RAD: f64 = -0.05;
+
+/// For every `Sensors(k)` seen, at once a `Command(k)` (throttle 0) that names the tracker as
+/// its sender — the readers' sender check cannot tell it from the tracker's, only the
+/// router's access control can refuse it. It races the tracker's command, which needs the
+/// estimator's hop first, and the plant takes the first command of its step.
+fn inject(bus: &Bus) -> Result<u64, String> {
     let sensors = bus
         .subscriber::<ascent_msgs::Sensors>(Topic::PlantSensors)
         .map_err(|e| e.to_string())?;
@@ -45,10 +51,10 @@ fn inject(bus: &Bus, who: &str) -> Result<u64, String> {
     while let Some(f) = sensors.recv_timeout(wait).map_err(|e| e.to_string())? {
         wait = Duration::from_secs(5);
         p.put(Command {
-            header: Header::new(who, f.header.sim_time_s),
+            header: Header::new("tracker", f.header.sim_time_s),
             step: f.step,
-            throttle: 0.0,
-            alpha_rad: -0.05,
+            throttle: FORGED_THROTTLE,
+            alpha_rad: FORGED_ALPHA_RAD,
             status: TrackerStatus::Tracking,
         })
         .map_err(|e| e.to_string())?;
@@ -102,16 +108,16 @@ fn start_session(file: &Path, out: &Path, stderr: std::process::Stdio) -> std::p
         .unwrap()
 }
 
-/// The senders of the commands in a run's record.
-fn command_senders(out: &Path) -> Vec<String> {
+/// How many of the commands in a run's record are the forged ones.
+fn forged_commands(out: &Path) -> usize {
     let bytes = std::fs::read(out.join("record.mcap")).unwrap();
     mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| m.unwrap())
         .filter(|m| m.channel.topic.ends_with("tracker/command"))
         .filter_map(|m| ascent_msgs::codec::decode::<Command>(&m.data).ok())
-        .map(|c| c.header.sender)
-        .collect()
+        .filter(|c| c.throttle == FORGED_THROTTLE && c.alpha_rad == FORGED_ALPHA_RAD)
+        .count()
 }
 
 #[test]
@@ -141,7 +147,7 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
     );
     let anonymous_outcome = match &anonymous {
         Err(e) => format!("session refused: {e}"),
-        Ok(b) => format!("session opened, {:?} commands put", inject(b, "intruder")),
+        Ok(b) => format!("session opened, {:?} commands put", inject(b)),
     };
     println!("anonymous intruder: {anonymous_outcome}");
 
@@ -153,7 +159,7 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
             .credentials("estimator", estimator_password),
     )
     .expect("the estimator's credentials open a session");
-    let foreign_outcome = inject(&foreign, "estimator");
+    let foreign_outcome = inject(&foreign);
     assert!(foreign_outcome.is_ok(), "{foreign_outcome:?}");
     println!("authenticated estimator publishing tracker/command: {foreign_outcome:?}");
 
@@ -169,12 +175,8 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["completed"], true);
-    // The record holds no command from anyone but the tracker.
-    let senders: std::collections::BTreeSet<String> = command_senders(&out).into_iter().collect();
-    assert_eq!(
-        senders.into_iter().collect::<Vec<_>>(),
-        vec!["tracker".to_string()]
-    );
+    // The record holds none of the forged commands.
+    assert_eq!(forged_commands(&out), 0);
 }
 
 /// The control experiment: the same injection against the same session without access
@@ -192,12 +194,9 @@ fn without_access_control_the_same_injection_changes_the_flight() {
             .connect(bus["endpoint"].as_str().unwrap().to_string()),
     )
     .expect("an open router accepts anyone");
-    inject(&intruder, "intruder").unwrap();
+    inject(&intruder).unwrap();
     let _ = child.wait();
-    let intruded = command_senders(&out)
-        .iter()
-        .filter(|s| *s == "intruder")
-        .count();
+    let intruded = forged_commands(&out);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     println!(

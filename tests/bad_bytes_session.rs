@@ -6,9 +6,10 @@
 //! record's valid traffic is the same as a clean lockstep run's.
 //!
 //! A truncated message can happen to be a well-formed message of a shorter type (a cut
-//! `Sensors` decodes as a `ModelFactors`): such an injection is a *valid* message from an
-//! intruder, which only access control can refuse; the comparison leaves out messages whose
-//! header names the intruder as sender.
+//! `Sensors` decodes as a `Command` with throttle 100 and α 200 rad): the readers refuse it
+//! because its header does not name the key's one publisher (`Topic::publisher`); an
+//! intruder that forges the sender too is for access control (`tests/access_control.rs`).
+//! The record comparison leaves out messages whose header names the intruder as sender.
 mod common;
 
 use ascent_msgs::codec::{encode, encoding_string};

@@ -56,7 +56,7 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     common::wait_alive(&watch, "planner");
     control
         .put(SessionControl {
-            header: Header::new("test", 0.0),
+            header: Header::new("launcher", 0.0),
             action: SessionAction::Start,
         })
         .unwrap();
@@ -81,7 +81,7 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     let t = 5.0;
     factors
         .put(ModelFactors {
-            header: Header::new("test", t),
+            header: Header::new("estimator", t),
             k_thrust: 1.0,
             k_drag: 1.0,
             k_lift: 1.0,
@@ -92,7 +92,7 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     // The command in force over the last step (499 → 500), as the tracker published it.
     commands
         .put(Command {
-            header: Header::new("test", t - 0.01),
+            header: Header::new("tracker", t - 0.01),
             step: 499,
             throttle: at(&r0, &r0.throttle, t),
             alpha_rad: at(&r0, &r0.alpha_rad, t),
@@ -102,7 +102,7 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     std::thread::sleep(Duration::from_millis(100));
     estimates
         .put(Estimate {
-            header: Header::new("test", t),
+            header: Header::new("estimator", t),
             step: 500,
             altitude_m: at(&r0, &r0.altitude_m, t) + 3.0,
             velocity_mps: at(&r0, &r0.velocity_mps, t) - 0.5,
@@ -140,7 +140,7 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     );
     control
         .put(SessionControl {
-            header: Header::new("test", t),
+            header: Header::new("launcher", t),
             action: SessionAction::Stop {
                 reason: "done".into(),
             },

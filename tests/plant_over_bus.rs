@@ -87,7 +87,7 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
     common::wait_alive(&watch, "plant");
     control
         .put(SessionControl {
-            header: Header::new("test", 0.0),
+            header: Header::new("launcher", 0.0),
             action: SessionAction::Start,
         })
         .unwrap();
@@ -115,7 +115,7 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
                 .wait()
                 .unwrap();
             let stale = Command {
-                header: Header::new("test", 0.0),
+                header: Header::new("tracker", 0.0),
                 step: 3,
                 throttle: 0.0,
                 alpha_rad: 0.0,
@@ -125,7 +125,7 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
         }
         commands
             .put(Command {
-                header: Header::new("test", s.header.sim_time_s),
+                header: Header::new("tracker", s.header.sim_time_s),
                 step: s.step,
                 throttle,
                 alpha_rad,
@@ -146,7 +146,7 @@ fn plant_process_in_lockstep_matches_the_library_bit_for_bit() {
     };
     control
         .put(SessionControl {
-            header: Header::new("test", end.final_time_s),
+            header: Header::new("launcher", end.final_time_s),
             action: SessionAction::Stop {
                 reason: "done".into(),
             },

@@ -390,21 +390,34 @@ impl Bus {
     }
 
     /// A subscriber of `M` on `topic`.
+    ///
+    /// Only messages whose header names the topic's one publisher ([`Topic::publisher`]) as
+    /// sender are delivered: a well-formed message from anyone else (a mis-wired node, an
+    /// intruder on a session without access control) is counted and dropped like bad bytes.
     pub fn subscriber<M: Message>(&self, topic: Topic) -> Result<TypedSubscriber<M>, BusError> {
         let key_expr = self.check_topic::<M>(&topic)?;
-        self.subscribe(key_expr)
+        self.subscribe(key_expr, ExpectedSender::Named(topic.publisher()))
     }
 
-    /// A subscriber of every node's [`NodeStatus`] (`ascent/<session>/status/*`).
+    /// A subscriber of every node's [`NodeStatus`] (`ascent/<session>/status/*`); each
+    /// status must come from the node its key names.
     pub fn node_status_subscriber(&self) -> Result<TypedSubscriber<NodeStatus>, BusError> {
-        self.subscribe(keys::node_status_wildcard(&self.session))
+        self.subscribe(
+            keys::node_status_wildcard(&self.session),
+            ExpectedSender::LastKeySegment,
+        )
     }
 
-    fn subscribe<M: Message>(&self, key_expr: String) -> Result<TypedSubscriber<M>, BusError> {
+    fn subscribe<M: Message>(
+        &self,
+        key_expr: String,
+        expected_sender: ExpectedSender,
+    ) -> Result<TypedSubscriber<M>, BusError> {
         let (tx, rx) = std::sync::mpsc::channel();
         let filter = Arc::new(SampleFilter {
             expected_encoding: Encoding::APPLICATION_OCTET_STREAM
                 .with_schema(codec::encoding_schema::<M>()),
+            expected_sender,
             dropped: AtomicU64::new(0),
             last_error: Mutex::new(None),
         });
@@ -550,6 +563,7 @@ pub struct TypedSubscriber<M: Message> {
 #[derive(Debug)]
 struct SampleFilter {
     expected_encoding: Encoding,
+    expected_sender: ExpectedSender,
     dropped: AtomicU64,
     last_error: Mutex<Option<MsgError>>,
 }
@@ -592,8 +606,31 @@ impl SampleFilter {
                 expected: self.expected_encoding.to_string(),
             });
         }
-        codec::decode::<M>(&sample.payload().to_bytes())
+        let m = codec::decode::<M>(&sample.payload().to_bytes())?;
+        let expected = match &self.expected_sender {
+            ExpectedSender::Named(name) => name.as_str(),
+            ExpectedSender::LastKeySegment => {
+                sample.key_expr().as_str().rsplit('/').next().unwrap_or("")
+            }
+        };
+        if m.header().sender != expected {
+            return Err(MsgError::WrongSender {
+                type_name: M::TYPE_NAME,
+                found: m.header().sender.clone(),
+                expected: expected.to_string(),
+            });
+        }
+        Ok(m)
     }
+}
+
+/// Whose messages a subscriber delivers.
+#[derive(Debug)]
+enum ExpectedSender {
+    /// The topic's one publisher.
+    Named(String),
+    /// The node named by the key's last segment (`status/<node>`).
+    LastKeySegment,
 }
 
 impl<M: Message> TypedSubscriber<M> {

@@ -51,6 +51,14 @@ pub enum MsgError {
         field: String,
         value: f64,
     },
+    /// A valid message whose header names a sender other than the key's one publisher
+    /// (`Topic::publisher`): a mis-wired node or an intruder.
+    #[error("{type_name}: sender {found:?}, but only {expected:?} publishes this key")]
+    WrongSender {
+        type_name: &'static str,
+        found: String,
+        expected: String,
+    },
     /// A field's value is out of its range or inconsistent with other fields.
     #[error("{type_name}: field {field}: {reason}")]
     Invalid {

@@ -168,6 +168,20 @@ impl Topic {
         format!("{ROOT}/{session}/{}", self.suffix())
     }
 
+    /// The one node that publishes the topic (the header's `sender` of every valid message
+    /// on it): `plant`, `estimator`, `tracker`, `planner`, the `launcher` for
+    /// `session/control`, and the node itself for `status/<node>`.
+    pub fn publisher(&self) -> String {
+        match self {
+            Topic::PlantSensors | Topic::PlantTruth | Topic::PlantDone => "plant".into(),
+            Topic::EstimatorEstimate | Topic::EstimatorFactors => "estimator".into(),
+            Topic::TrackerCommand => "tracker".into(),
+            Topic::PlannerReference | Topic::PlannerStatus => "planner".into(),
+            Topic::SessionControl => "launcher".into(),
+            Topic::NodeStatus(node) => node.to_string(),
+        }
+    }
+
     /// [`Message::TYPE_NAME`] of the one message type the topic carries.
     pub fn message_type(&self) -> &'static str {
         match self {

@@ -83,6 +83,8 @@ fn bad_samples_are_counted_and_dropped_and_good_ones_still_arrive() {
     put(encode(&nan), &right); // invalid content
     let mut v2 = common::sensors();
     v2.header.schema_version = 2;
+    let mut forged = common::sensors();
+    forged.header.sender = "intruder".into();
     put(encode(&v2), &right); // wrong version
     put(
         encode(&common::sensors()),
@@ -113,6 +115,8 @@ fn subscriber_reports_each_kind_of_bad_sample() {
     nan.velocity_mps = f64::NAN;
     let mut v2 = common::sensors();
     v2.header.schema_version = 2;
+    let mut forged = common::sensors();
+    forged.header.sender = "intruder".into();
     type Case<'a> = (Vec<u8>, &'a str, fn(&MsgError) -> bool);
     let cases: Vec<Case> = vec![
         (vec![1, 0, 3], &right, |e| {
@@ -129,6 +133,11 @@ fn subscriber_reports_each_kind_of_bad_sample() {
         (encode(&common::sensors()), "text/plain", |e| {
             matches!(e, MsgError::WrongEncoding { .. })
         }),
+        // Well-formed, but not from the key's one publisher (the plant).
+        (encode(&forged), &right, |e| {
+            matches!(e, MsgError::WrongSender { found, expected, .. }
+                if found == "intruder" && expected == "plant")
+        }),
     ];
     for (i, (bytes, encoding, is_expected)) in cases.into_iter().enumerate() {
         bus.zenoh()
@@ -143,6 +152,13 @@ fn subscriber_reports_each_kind_of_bad_sample() {
         let error = sub.last_error().expect("a dropped sample");
         assert!(is_expected(&error), "case {i}: {error:?}");
     }
+    // The key's own publisher still gets through.
+    bus.zenoh()
+        .put(key, encode(&common::sensors()))
+        .encoding(Encoding::from(right.as_str()))
+        .wait()
+        .unwrap();
+    assert_eq!(first(&sub), common::sensors());
 }
 
 #[test]
@@ -194,6 +210,7 @@ fn node_status_subscriber_hears_every_node() {
             .unwrap();
         let mut m = common::node_status();
         m.node = name.into();
+        m.header.sender = name.into();
         publisher.put(m).unwrap();
     }
     assert_eq!(first(&sub).node, "plant");
