@@ -5,9 +5,7 @@
 
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
-use ascent_planner::problem::InitialState;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use ascent_planner::sweep::{self, Case};
 use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
@@ -29,41 +27,6 @@ pub struct BenchArgs {
     pub seed: u64,
 }
 
-/// Spread of the perturbations of one sweep.
-struct Sweep {
-    name: &'static str,
-    altitude_m: f64,
-    velocity_frac: f64,
-    path_angle_deg: f64,
-    factor_lo: f64,
-    factor_hi: f64,
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[k]
-}
-
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    format!(
-        "{cpu}, {} logical cores",
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(0)
-    )
-}
-
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!("machine: {}", machine());
     if args.what == "session" {
@@ -82,61 +45,14 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         plan.trajectory.final_mass_kg(),
         plan.tf_s()
     );
-    let sweeps = [
-        Sweep {
-            name: "in flight (tracker-size errors: 50 m, 1 %, 0.2 deg, factors 0.95-1.05)",
-            altitude_m: 50.0,
-            velocity_frac: 0.01,
-            path_angle_deg: 0.2,
-            factor_lo: 0.95,
-            factor_hi: 1.05,
-        },
-        Sweep {
-            name: "hard (2 km, 5 %, 1 deg, factors 0.7-1.3)",
-            altitude_m: 2000.0,
-            velocity_frac: 0.05,
-            path_angle_deg: 1.0,
-            factor_lo: 0.7,
-            factor_hi: 1.3,
-        },
-    ];
-    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-    for sweep in &sweeps {
+    for (sweep, cases) in sweep::standard(&plan, args.cases, args.seed) {
         let mut times = Vec::new();
         let mut iters = Vec::new();
         let mut qps = Vec::new();
         let mut ok = 0;
         let mut failures: Vec<String> = Vec::new();
-        for _ in 0..args.cases {
-            // A state on the off-board reference at a random time, perturbed; the warm start
-            // is the (7)-(9) shift of that reference to t_k.
-            let t_k = rng.random_range(5.0..plan.tf_s() - 20.0);
-            let tr = &plan.transcription;
-            let s = (t_k - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
-            let at = |vals: &[f64]| tr.mesh.interpolate(vals, s);
-            let traj = &plan.trajectory;
-            let f = |lo: f64, hi: f64, rng: &mut ChaCha8Rng| rng.random_range(lo..hi);
-            let h =
-                (at(&traj.h_m) + rng.random_range(-sweep.altitude_m..sweep.altitude_m)).max(0.0);
-            let state = InitialState {
-                t0_s: t_k,
-                h_m: h,
-                s_m: at(&traj.s_m),
-                v_mps: at(&traj.v_mps)
-                    * (1.0 + rng.random_range(-sweep.velocity_frac..sweep.velocity_frac)),
-                theta_rad: at(&traj.theta_rad)
-                    + rng
-                        .random_range(-sweep.path_angle_deg..sweep.path_angle_deg)
-                        .to_radians(),
-                m_kg: at(&traj.m_kg),
-                throttle: Some(at(&traj.throttle).clamp(0.0, 2.0)),
-                alpha_rad: Some(at(&traj.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),
-            };
-            let factors = ScaleFactors {
-                thrust: f(sweep.factor_lo, sweep.factor_hi, &mut rng),
-                drag: f(sweep.factor_lo, sweep.factor_hi, &mut rng),
-                lift: f(sweep.factor_lo, sweep.factor_hi, &mut rng),
-            };
+        for Case { state, factors } in cases {
+            let t_k = state.t0_s;
             let t = std::time::Instant::now();
             let result = planner.warm_solve(state, factors);
             let ms = t.elapsed().as_secs_f64() * 1e3;

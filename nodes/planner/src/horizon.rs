@@ -286,6 +286,17 @@ impl RecedingPlanner {
         Plan::from_solve(tr, r, factors)
     }
 
+    /// The problem a warm regeneration from `state` with `factors` solves — P_k on the
+    /// shifted mesh — and its warm start (7)-(9), for solving it with another solver.
+    pub fn warm_problem(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Result<(Transcription, Vec<f64>), PlanError> {
+        let (tr, w0, _, _) = self.warm_start(state, factors, false)?;
+        Ok((tr, w0))
+    }
+
     /// The transcription of P_k on the shifted mesh with its warm start (7)-(9): decision
     /// vector and multipliers. With `remesh`, the shifted solution is moved on to a uniform
     /// mesh of the off-board size over the remaining horizon (multipliers from zero): late

@@ -18,6 +18,7 @@ pub mod schedule;
 pub mod solution;
 pub mod sparse;
 pub mod sqp;
+pub mod sweep;
 pub mod transcription;
 #[cfg(feature = "node")]
 pub mod wire;
