@@ -27,13 +27,42 @@ pub struct BenchArgs {
     pub seed: u64,
 }
 
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[k]
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!(
+        "{cpu}, {} logical cores",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0)
+    )
+}
+
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!("machine: {}", machine());
     if args.what == "session" {
         return bench_session(args);
     }
     let vehicle = Arc::new(Vehicle::default_vehicle());
-    let settings = PlannerSettings::default();
+    let mut settings = PlannerSettings::default();
+    // Convergence is counted without the wall-time budget (a budget makes it depend on the
+    // machine's load); how many solves would overrun the flight budget is printed beside.
+    let budget_s = settings.warm.time_budget_s.unwrap_or(f64::INFINITY);
+    settings.warm.time_budget_s = None;
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
     let t = std::time::Instant::now();
     let plan = planner.cold_start(ScaleFactors::NOMINAL)?.clone();
@@ -49,6 +78,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         let mut times = Vec::new();
         let mut iters = Vec::new();
         let mut qps = Vec::new();
+        let mut ips = Vec::new();
         let mut ok = 0;
         let mut failures: Vec<String> = Vec::new();
         for Case { state, factors } in cases {
@@ -62,6 +92,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     ok += 1;
                     iters.push(p.stats.iterations as f64);
                     qps.push(p.stats.qp_solves as f64);
+                    ips.push(p.stats.ip_iterations as f64);
                 }
                 Err(e) => failures.push(format!("t = {:.1} s: {e}", t_k)),
             }
@@ -69,6 +100,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         times.sort_by(|a, b| a.total_cmp(b));
         iters.sort_by(|a, b| a.total_cmp(b));
         qps.sort_by(|a, b| a.total_cmp(b));
+        ips.sort_by(|a, b| a.total_cmp(b));
+        let over = times.iter().filter(|&&t| t > budget_s * 1e3).count();
         println!("warm regeneration, {} — {} cases", sweep.name, args.cases);
         println!(
             "  converged {ok}/{} ({:.0} %); wall time ms: median {:.0}, p90 {:.0}, p99 {:.0}, max {:.0}",
@@ -79,6 +112,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             percentile(&times, 0.99),
             times.last().copied().unwrap_or(f64::NAN)
         );
+        println!("  over the in-flight budget of {budget_s} s: {over}");
         println!(
             "  iterations (converged): median {:.0}, p90 {:.0}, max {:.0}; QPs: median {:.0}, p90 {:.0}, max {:.0}",
             percentile(&iters, 0.5),
@@ -87,6 +121,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             percentile(&qps, 0.5),
             percentile(&qps, 0.9),
             qps.last().copied().unwrap_or(f64::NAN)
+        );
+        println!(
+            "  Clarabel IP iterations (converged, independent of load): median {:.0}, p90 {:.0}, total {:.0}",
+            percentile(&ips, 0.5),
+            percentile(&ips, 0.9),
+            ips.iter().sum::<f64>()
         );
         for f in failures.iter().take(5) {
             println!("  failed: {f}");

@@ -517,6 +517,7 @@ fn with_first_node(tr: &Transcription, w: &[f64]) -> Vec<f64> {
 fn add_work(total: &mut SolveStats, s: &SolveStats) {
     total.iterations += s.iterations;
     total.qp_solves += s.qp_solves;
+    total.ip_iterations += s.ip_iterations;
     total.second_order_corrections += s.second_order_corrections;
     total.rejected_steps += s.rejected_steps;
     total.hessian_fallbacks += s.hessian_fallbacks;

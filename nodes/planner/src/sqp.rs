@@ -142,6 +142,10 @@ pub struct SolveStats {
     pub status: SolveStatus,
     pub iterations: usize,
     pub qp_solves: usize,
+    /// Clarabel interior-point iterations of all QPs (a measure of the work that does not
+    /// depend on the machine's load).
+    #[serde(default)]
+    pub ip_iterations: usize,
     pub second_order_corrections: usize,
     pub rejected_steps: usize,
     /// Iterations whose augmented Hessian was not positive definite for any σ (blocks clipped).
@@ -164,6 +168,7 @@ impl SolveStats {
             status,
             iterations: 0,
             qp_solves: 0,
+            ip_iterations: 0,
             second_order_corrections: 0,
             rejected_steps: 0,
             hessian_fallbacks: 0,
@@ -368,6 +373,7 @@ pub fn solve(
             let wp = qp_plain.as_mut().expect("built with the derivatives");
             wp.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
             sol = wp.solve();
+            stats.ip_iterations += wp.last_ip_iterations as usize;
             stats.qp_solves += usize::from(sol.is_err());
         }
         let elastic = sol.is_err();
@@ -382,6 +388,7 @@ pub fn solve(
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
             ws.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
             sol = ws.solve();
+            stats.ip_iterations += ws.last_ip_iterations as usize;
         }
         times.qp_s += t.elapsed().as_secs_f64();
         stats.qp_solves += 1;
@@ -570,6 +577,7 @@ pub fn solve(
             ws.set_gradient(&augmented_gradient(tr, &g, sigma, &c_eq), rho);
             let t = Instant::now();
             let soc = ws.solve();
+            stats.ip_iterations += ws.last_ip_iterations as usize;
             ws.set_gradient(&g_aug, rho);
             times.qp_s += t.elapsed().as_secs_f64();
             stats.qp_solves += 1;
