@@ -344,11 +344,81 @@ fn tf_s(tr: &Transcription, w: &[f64]) -> f64 {
     tr.ocp.initial.t0_s + w[tr.t()] * ascent_planner::transcription::TIME_UNIT
 }
 
+/// `state h,s,v,θ_deg,m,φ,α_deg,t kT,kD,kL [φ_max rate_fraction]`: one regeneration's problem
+/// from a state of a closed-loop run (`run.csv`), on uniform meshes over a guessed horizon,
+/// both solvers from the same straight-line guess — is it feasible at all?
+fn one_state(args: &[String]) {
+    let nums = |s: &str| -> Vec<f64> { s.split(',').map(|v| v.trim().parse().unwrap()).collect() };
+    let x = nums(&args[0]);
+    let k = nums(&args[1]);
+    let margins = PlanningMargins {
+        throttle_max: args.get(2).map(|v| v.parse().unwrap()),
+        rate_fraction: args.get(3).map(|v| v.parse().unwrap()).unwrap_or(1.0),
+    };
+    let factors = ScaleFactors {
+        thrust: k[0],
+        drag: k[1],
+        lift: k[2],
+    };
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let mut ocp = Ocp::from_mission(veh, factors, &margins).unwrap();
+    ocp.initial.h_m = x[0];
+    ocp.initial.s_m = x[1];
+    ocp.initial.v_mps = x[2];
+    ocp.initial.theta_rad = x[3].to_radians();
+    ocp.initial.m_kg = x[4];
+    ocp.initial.throttle = Some(x[5]);
+    ocp.initial.alpha_rad = Some(x[6].to_radians());
+    ocp.initial.t0_s = x[7];
+    let cases = [
+        (4, 20.0, None),
+        (8, 25.0, None),
+        (16, 25.0, None),
+        (4, 20.0, Some(1.0)),
+        (16, 25.0, Some(1.0)),
+    ];
+    for (intervals, horizon, penalty) in cases {
+        let mut ocp = ocp.clone();
+        ocp.terminal_penalty = penalty;
+        let mut tr = Transcription::new(ocp, Mesh::uniform(intervals, 6).unwrap());
+        let guess = ColdGuess {
+            horizon_s: horizon,
+            throttle: x[5],
+            alpha_deg: x[6],
+            path_angle_peak_deg: 0.0,
+            final_mass_fraction: 0.97,
+        };
+        let w0 = guess.vector(&tr);
+        let r = solve(&mut tr, &w0, None, &SqpSettings::default());
+        let (m_sqp, tf_sqp) = (final_mass_kg(&tr, &r.w), tf_s(&tr, &r.w));
+        let ip = ipopt(&mut tr, &w0);
+        let miss = tr.terminal_miss(&r.w);
+        println!(
+            "{:>4} terminal, {intervals:>2} x 6, guess {horizon:.0} s | SQP miss (km, a_f, 10 deg) {:.1e}, {:.1e}, {:.1e} |",
+            if penalty.is_some() { "L1" } else { "hard" },
+            miss[0],
+            miss[1],
+            miss[2]
+        );
+        println!(
+            "    SQP {:?} ({} it, violation {:.1e}) m_f {m_sqp:.1} t_f {tf_sqp:.2} | Ipopt {} m_f {:.1} t_f {:.2} ({:.2} s)",
+            r.stats.status,
+            r.stats.iterations,
+            r.stats.max_violation,
+            status_name(ip.status),
+            final_mass_kg(&tr, &ip.w),
+            tf_s(&tr, &ip.w),
+            ip.seconds
+        );
+    }
+}
+
 fn main() {
-    let cases: usize = std::env::args()
-        .nth(1)
-        .map(|a| a.parse().unwrap())
-        .unwrap_or(50);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("state") {
+        return one_state(&args[1..]);
+    }
+    let cases: usize = args.first().map(|a| a.parse().unwrap()).unwrap_or(50);
     let veh = Arc::new(Vehicle::default_vehicle());
 
     println!("1. The off-board problem (16 x 6 LGR), ten cold guesses: SQP | Ipopt");

@@ -16,8 +16,14 @@
 //! iteration counts only, so that lockstep sessions stay deterministic.
 //!
 //! Terminal-phase rule: close to t_f the horizon collapses and the problem loses its
-//! freedom, so no regeneration is attempted once t_f − t_k < `min_remaining_s`; the last
-//! reference then flies the vehicle to the end.
+//! freedom. Once t_f − t_k < `terminal_phase_s` the terminal conditions (5) are posed as
+//! exact L1 penalties (`Ocp::terminal_penalty`): a state from which (5) can no longer be met
+//! exactly — under a bias the tracker leaves errors the shortened horizon cannot absorb
+//! within the rate limits — then yields the plan that misses the target least (its planned
+//! miss is in the status message) instead of a failed solve and a stale reference; where
+//! (5) can be met the optimum is unchanged. (Both this SQP and Ipopt find such late problems
+//! infeasible: `examples/ipopt_compare.rs state …`.) No regeneration is attempted once
+//! t_f − t_k < `min_remaining_s`; the last reference then flies the vehicle to the end.
 
 use crate::guess::ColdGuess;
 use crate::mesh::{Mesh, MeshError};
@@ -43,6 +49,11 @@ pub struct PlannerSettings {
     pub guess: ColdGuess,
     /// No regeneration once t_f − t_k is below this [s].
     pub min_remaining_s: f64,
+    /// Terminal phase: below this t_f − t_k [s] the terminal conditions are L1 penalties.
+    pub terminal_phase_s: f64,
+    /// Their weight W per scaled unit (1 km, a(h_f), 10°); 0 turns the terminal phase off.
+    /// The nominal optimum's terminal multipliers are below 0.02, so W = 1 is exact there.
+    pub terminal_penalty: f64,
     /// The fallback when the warm solve fails.
     pub continuation: ContinuationSettings,
 }
@@ -117,6 +128,8 @@ impl Default for PlannerSettings {
             },
             guess: ColdGuess::default(),
             min_remaining_s: 10.0,
+            terminal_phase_s: 30.0,
+            terminal_penalty: 1.0,
             continuation: ContinuationSettings::default(),
         }
     }
@@ -266,7 +279,23 @@ impl RecedingPlanner {
             other => other,
         };
         match result {
-            Ok(plan) => {
+            Ok(mut plan) => {
+                let tr = &plan.transcription;
+                if tr.ocp.terminal_penalty.is_some() {
+                    let [dh, dv, dth] = tr.terminal_miss(&plan.w);
+                    let a_f = tr
+                        .ocp
+                        .vehicle
+                        .atmosphere
+                        .speed_of_sound(tr.ocp.terminal.h_m);
+                    plan.stats.message = format!(
+                        "terminal phase (L1 terminal conditions): planned miss Δh {:+.3} m, Δv {:+.3} m/s, Δθ {:+.4} deg; {}",
+                        dh * crate::transcription::TERMINAL_ALTITUDE_UNIT,
+                        dv * a_f,
+                        (dth * crate::transcription::TERMINAL_ANGLE_UNIT).to_degrees(),
+                        plan.stats.message
+                    );
+                }
                 let stats = plan.stats.clone();
                 self.current = Some(plan);
                 Regeneration::Updated(stats)
@@ -284,6 +313,13 @@ impl RecedingPlanner {
         let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false)?;
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         Plan::from_solve(tr, r, factors)
+    }
+
+    /// The terminal-phase weight for a remaining horizon of `remaining_s` (None: the hard
+    /// terminal conditions).
+    fn terminal_penalty_at(&self, remaining_s: f64) -> Option<f64> {
+        (self.settings.terminal_penalty > 0.0 && remaining_s < self.settings.terminal_phase_s)
+            .then_some(self.settings.terminal_penalty)
     }
 
     /// The problem a warm regeneration from `state` with `factors` solves — P_k on the
@@ -313,6 +349,7 @@ impl RecedingPlanner {
         let mut ocp = prev.transcription.ocp.clone();
         ocp.initial = clamp_command(&ocp.limits, state);
         ocp.factors = factors;
+        ocp.terminal_penalty = self.terminal_penalty_at(prev.tf_s() - state.t0_s);
         ocp.validate()?;
         let tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);

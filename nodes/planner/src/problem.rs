@@ -117,6 +117,13 @@ pub struct Ocp {
     pub initial: InitialState,
     pub terminal: TerminalState,
     pub limits: PlanLimits,
+    /// The terminal-phase form of the problem: with `Some(W)` the terminal conditions (5)
+    /// become exact L1 penalties, W·Σ|c_f,i| added to the objective (scaled rows: h in km,
+    /// v in units of a(h_f), θ in 10°), through elastic slacks p, n ≥ 0. Where (5) can be
+    /// met and W exceeds their multipliers the optimum is the same; where it cannot — late
+    /// in a biased flight — the solution is the plan that misses the target least, instead
+    /// of no plan at all.
+    pub terminal_penalty: Option<f64>,
 }
 
 /// Why a problem cannot be posed.
@@ -167,6 +174,7 @@ impl Ocp {
             initial,
             terminal,
             limits,
+            terminal_penalty: None,
         };
         ocp.validate()?;
         Ok(ocp)

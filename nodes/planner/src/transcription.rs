@@ -107,7 +107,9 @@ impl Transcription {
     pub fn new(ocp: Ocp, mesh: Mesh) -> Self {
         let n_nodes = mesh.node_count();
         let n_coll = n_nodes - 1;
-        let n_var = 7 * n_nodes + 2 * n_coll + 1;
+        // States, rates, T̃, and the six terminal slacks of the terminal-phase form.
+        let n_slack = if ocp.terminal_penalty.is_some() { 6 } else { 0 };
+        let n_var = 7 * n_nodes + 2 * n_coll + 1 + n_slack;
         let n_eq = 7 * n_coll + 3;
         let n_ineq = n_nodes;
         let mut units = STATE_UNITS;
@@ -176,7 +178,24 @@ impl Transcription {
     /// Index of the horizon T̃.
     #[inline]
     pub fn t(&self) -> usize {
-        self.n_var - 1
+        7 * self.n_nodes + 2 * self.n_coll
+    }
+    /// Indices (p, n) of the elastic slacks of terminal row r (0 h, 1 v, 2 θ), in the
+    /// terminal-phase form (`Ocp::terminal_penalty`).
+    #[inline]
+    pub fn terminal_slacks(&self, r: usize) -> Option<(usize, usize)> {
+        self.ocp
+            .terminal_penalty
+            .map(|_| (self.t() + 1 + 2 * r, self.t() + 2 + 2 * r))
+    }
+    /// The terminal rows' scaled misses c_f (h in km, v in a(h_f), θ in 10°) at w.
+    pub fn terminal_miss(&self, w: &[f64]) -> [f64; 3] {
+        let last = self.n_nodes - 1;
+        [
+            (w[self.x(last, 0)] * self.units[0] - self.ocp.terminal.h_m) / TERMINAL_ALTITUDE_UNIT,
+            (w[self.x(last, 2)] * self.units[2] - self.v_f) / self.a_f,
+            (w[self.x(last, 3)] - self.ocp.terminal.theta_rad) / TERMINAL_ANGLE_UNIT,
+        ]
     }
     pub fn state_units(&self) -> [f64; 7] {
         self.units
@@ -223,6 +242,12 @@ impl Transcription {
         }
         lb[self.t()] = l.horizon_min_s / TIME_UNIT;
         ub[self.t()] = l.horizon_max_s / TIME_UNIT;
+        for r in 0..3 {
+            if let Some((p, n)) = self.terminal_slacks(r) {
+                lb[p] = 0.0;
+                lb[n] = 0.0;
+            }
+        }
         let i0 = &self.ocp.initial;
         let fixed = [
             Some(i0.h_m / u[0]),
@@ -306,15 +331,22 @@ impl Transcription {
         }
         let last = self.n_nodes - 1;
         let base = 7 * self.n_coll;
-        c_eq[base] =
-            (w[self.x(last, 0)] * self.units[0] - self.ocp.terminal.h_m) / TERMINAL_ALTITUDE_UNIT;
-        c_eq[base + 1] = (w[self.x(last, 2)] * self.units[2] - self.v_f) / self.a_f;
-        c_eq[base + 2] = (w[self.x(last, 3)] - self.ocp.terminal.theta_rad) / TERMINAL_ANGLE_UNIT;
+        let mut penalty = 0.0;
+        for (r, miss) in self.terminal_miss(w).into_iter().enumerate() {
+            c_eq[base + r] = miss;
+            // Terminal-phase form: c_f − p + n = 0, W (p + n) in the objective.
+            if let (Some((p, n)), Some(weight)) =
+                (self.terminal_slacks(r), self.ocp.terminal_penalty)
+            {
+                c_eq[base + r] += w[n] - w[p];
+                penalty += weight * (w[p] + w[n]);
+            }
+        }
         let c_ineq = (0..self.n_nodes)
             .map(|j| self.q_scaled(w[self.x(j, 0)], w[self.x(j, 2)]))
             .collect();
         Evaluation {
-            objective: -w[self.x(last, 4)],
+            objective: -w[self.x(last, 4)] + penalty,
             c_eq,
             c_ineq,
         }
@@ -324,6 +356,14 @@ impl Transcription {
     pub fn objective_gradient(&self) -> Vec<f64> {
         let mut g = vec![0.0; self.n_var];
         g[self.x(self.n_nodes - 1, 4)] = -1.0;
+        for r in 0..3 {
+            if let (Some((p, n)), Some(weight)) =
+                (self.terminal_slacks(r), self.ocp.terminal_penalty)
+            {
+                g[p] = weight;
+                g[n] = weight;
+            }
+        }
         g
     }
 
@@ -382,6 +422,12 @@ impl Transcription {
         );
         out(base + 1, self.x(last, 2), self.units[2] / self.a_f);
         out(base + 2, self.x(last, 3), 1.0 / TERMINAL_ANGLE_UNIT);
+        for r in 0..3 {
+            if let Some((p, n)) = self.terminal_slacks(r) {
+                out(base + r, p, -1.0);
+                out(base + r, n, 1.0);
+            }
+        }
     }
 
     /// Both Jacobians at w (values written into their fixed patterns).
