@@ -16,14 +16,18 @@
 //! iteration counts only, so that lockstep sessions stay deterministic.
 //!
 //! Terminal-phase rule: close to t_f the horizon collapses and the problem loses its
-//! freedom. Once t_f − t_k < `terminal_phase_s` the terminal conditions (5) are posed as
-//! exact L1 penalties (`Ocp::terminal_penalty`): a state from which (5) can no longer be met
-//! exactly — under a bias the tracker leaves errors the shortened horizon cannot absorb
-//! within the rate limits — then yields the plan that misses the target least (its planned
-//! miss is in the status message) instead of a failed solve and a stale reference; where
-//! (5) can be met the optimum is unchanged. (Both this SQP and Ipopt find such late problems
-//! infeasible: `examples/ipopt_compare.rs state …`.) No regeneration is attempted once
-//! t_f − t_k < `min_remaining_s`; the last reference then flies the vehicle to the end.
+//! freedom; under a bias the tracker can leave errors that the short horizon cannot absorb
+//! within the rate limits, and (5) can no longer be met exactly (this SQP and Ipopt both
+//! find such late problems infeasible: `examples/ipopt_compare.rs state …`). Once
+//! t_f − t_k < `terminal_phase_s`, a failed warm solve is retried with the terminal
+//! conditions as exact L1 penalties (`Ocp::terminal_penalty`), which yields the plan that
+//! misses the target least (its planned miss is in the status message). If that miss is
+//! within the `terminal_accept_*` figures the plan is taken at once; otherwise the hard
+//! problem's continuation runs first (the L1 form has local optima that trade a velocity
+//! miss for a shorter flight, where the continuation can still find the hard optimum) and
+//! the least-miss plan is taken only if it fails too — never a stale reference when a plan
+//! exists. No regeneration is attempted once t_f − t_k < `min_remaining_s`; the last
+//! reference then flies the vehicle to the end.
 
 use crate::guess::ColdGuess;
 use crate::mesh::{Mesh, MeshError};
@@ -49,11 +53,18 @@ pub struct PlannerSettings {
     pub guess: ColdGuess,
     /// No regeneration once t_f − t_k is below this [s].
     pub min_remaining_s: f64,
-    /// Terminal phase: below this t_f − t_k [s] the terminal conditions are L1 penalties.
+    /// Terminal phase: below this t_f − t_k [s] a failed warm solve is retried with the
+    /// terminal conditions as L1 penalties.
     pub terminal_phase_s: f64,
     /// Their weight W per scaled unit (1 km, a(h_f), 10°); 0 turns the terminal phase off.
     /// The nominal optimum's terminal multipliers are below 0.02, so W = 1 is exact there.
     pub terminal_penalty: f64,
+    /// A least-miss plan whose planned miss is within these is taken at once; a larger
+    /// miss is taken only after the continuation of the hard problem failed too (the L1
+    /// form has local optima that trade a velocity miss for a shorter flight).
+    pub terminal_accept_altitude_m: f64,
+    pub terminal_accept_velocity_mps: f64,
+    pub terminal_accept_path_angle_deg: f64,
     /// The fallback when the warm solve fails.
     pub continuation: ContinuationSettings,
 }
@@ -128,8 +139,11 @@ impl Default for PlannerSettings {
             },
             guess: ColdGuess::default(),
             min_remaining_s: 10.0,
-            terminal_phase_s: 30.0,
+            terminal_phase_s: 40.0,
             terminal_penalty: 1.0,
+            terminal_accept_altitude_m: 0.5,
+            terminal_accept_velocity_mps: 0.5,
+            terminal_accept_path_angle_deg: 0.05,
             continuation: ContinuationSettings::default(),
         }
     }
@@ -263,8 +277,24 @@ impl RecedingPlanner {
         }
         let continuation = self.settings.continuation.enabled;
         let cap = self.settings.continuation.max_total_iterations;
+        let terminal = self.settings.terminal_penalty > 0.0
+            && t_prevf - state.t0_s < self.settings.terminal_phase_s;
+        // The terminal phase's least-miss plan, kept while the hard problem is retried.
+        let mut least_miss: Option<Plan> = None;
         let result = match self.warm_solve(state, factors) {
-            Err(PlanError::NotConverged { stats, .. }) if continuation => {
+            Err(PlanError::NotConverged { stats, .. }) if terminal || continuation => {
+                if terminal {
+                    match self.warm_solve_form(state, factors, true) {
+                        Ok(p) if self.miss_acceptable(&p) || !continuation => {
+                            return self.accept(p);
+                        }
+                        Ok(p) => least_miss = Some(p),
+                        Err(_) => {}
+                    }
+                }
+                if !continuation {
+                    return Regeneration::Kept(PlanError::not_converged(*stats));
+                }
                 let before = stats.iterations;
                 match self.continuation(state, factors, *stats, false, cap) {
                     // Last, the same on a fresh uniform mesh over the remaining horizon,
@@ -278,30 +308,28 @@ impl RecedingPlanner {
             }
             other => other,
         };
+        let result = match (result, least_miss) {
+            (Err(_), Some(p)) => Ok(p),
+            (r, _) => r,
+        };
         match result {
-            Ok(mut plan) => {
-                let tr = &plan.transcription;
-                if tr.ocp.terminal_penalty.is_some() {
-                    let [dh, dv, dth] = tr.terminal_miss(&plan.w);
-                    let a_f = tr
-                        .ocp
-                        .vehicle
-                        .atmosphere
-                        .speed_of_sound(tr.ocp.terminal.h_m);
-                    plan.stats.message = format!(
-                        "terminal phase (L1 terminal conditions): planned miss Δh {:+.3} m, Δv {:+.3} m/s, Δθ {:+.4} deg; {}",
-                        dh * crate::transcription::TERMINAL_ALTITUDE_UNIT,
-                        dv * a_f,
-                        (dth * crate::transcription::TERMINAL_ANGLE_UNIT).to_degrees(),
-                        plan.stats.message
-                    );
-                }
-                let stats = plan.stats.clone();
-                self.current = Some(plan);
-                Regeneration::Updated(stats)
-            }
+            Ok(plan) => self.accept(plan),
             Err(e) => Regeneration::Kept(e),
         }
+    }
+
+    /// Make `plan` the current one (a terminal-phase plan says its planned miss).
+    fn accept(&mut self, mut plan: Plan) -> Regeneration {
+        if plan.transcription.ocp.terminal_penalty.is_some() {
+            let [dh, dv, dth] = planned_miss(&plan);
+            plan.stats.message = format!(
+                "terminal phase (L1 terminal conditions, after the hard warm solve failed): planned miss Δh {dh:+.3} m, Δv {dv:+.3} m/s, Δθ {dth:+.4} deg; {}",
+                plan.stats.message
+            );
+        }
+        let stats = plan.stats.clone();
+        self.current = Some(plan);
+        Regeneration::Updated(stats)
     }
 
     /// Solve P_k warm from the current plan without replacing it.
@@ -310,16 +338,28 @@ impl RecedingPlanner {
         state: InitialState,
         factors: ScaleFactors,
     ) -> Result<Plan, PlanError> {
-        let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false)?;
+        self.warm_solve_form(state, factors, false)
+    }
+
+    /// [`RecedingPlanner::warm_solve`] of the hard problem, or with `l1_terminal` of its
+    /// terminal-phase form (`Ocp::terminal_penalty`).
+    pub fn warm_solve_form(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+        l1_terminal: bool,
+    ) -> Result<Plan, PlanError> {
+        let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false, l1_terminal)?;
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         Plan::from_solve(tr, r, factors)
     }
 
-    /// The terminal-phase weight for a remaining horizon of `remaining_s` (None: the hard
-    /// terminal conditions).
-    fn terminal_penalty_at(&self, remaining_s: f64) -> Option<f64> {
-        (self.settings.terminal_penalty > 0.0 && remaining_s < self.settings.terminal_phase_s)
-            .then_some(self.settings.terminal_penalty)
+    /// Whether `plan`'s planned terminal miss is within the terminal-phase acceptance.
+    fn miss_acceptable(&self, plan: &Plan) -> bool {
+        let [dh, dv, dth] = planned_miss(plan);
+        dh.abs() <= self.settings.terminal_accept_altitude_m
+            && dv.abs() <= self.settings.terminal_accept_velocity_mps
+            && dth.abs() <= self.settings.terminal_accept_path_angle_deg
     }
 
     /// The problem a warm regeneration from `state` with `factors` solves — P_k on the
@@ -329,7 +369,7 @@ impl RecedingPlanner {
         state: InitialState,
         factors: ScaleFactors,
     ) -> Result<(Transcription, Vec<f64>), PlanError> {
-        let (tr, w0, _, _) = self.warm_start(state, factors, false)?;
+        let (tr, w0, _, _) = self.warm_start(state, factors, false, false)?;
         Ok((tr, w0))
     }
 
@@ -343,13 +383,14 @@ impl RecedingPlanner {
         state: InitialState,
         factors: ScaleFactors,
         remesh: bool,
+        l1_terminal: bool,
     ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
         let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
         let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
         let mut ocp = prev.transcription.ocp.clone();
         ocp.initial = clamp_command(&ocp.limits, state);
         ocp.factors = factors;
-        ocp.terminal_penalty = self.terminal_penalty_at(prev.tf_s() - state.t0_s);
+        ocp.terminal_penalty = l1_terminal.then_some(self.settings.terminal_penalty);
         ocp.validate()?;
         let tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);
@@ -384,7 +425,8 @@ impl RecedingPlanner {
             clamp_command(&limits, from_state),
             clamp_command(&limits, state),
         );
-        let (tr0, mut w, mut lambda, mut mu) = self.warm_start(from_state, from_factors, remesh)?;
+        let (tr0, mut w, mut lambda, mut mu) =
+            self.warm_start(from_state, from_factors, remesh, false)?;
         // `total` adds the failed warm solve for the record; the cap counts the
         // continuation's own iterations only (the warm solve may have stopped on wall time).
         let mut total = first.clone();
@@ -497,6 +539,22 @@ impl RecedingPlanner {
 
 /// The command in force may lie outside the plan's margins (the tracker may use the full
 /// Table 2 throttle): the plan starts from it clamped into its own limits.
+/// The planned terminal miss of `plan` [m, m/s, deg] (zero for a plan of the hard form).
+pub fn planned_miss(plan: &Plan) -> [f64; 3] {
+    let tr = &plan.transcription;
+    let [dh, dv, dth] = tr.terminal_miss(&plan.w);
+    let a_f = tr
+        .ocp
+        .vehicle
+        .atmosphere
+        .speed_of_sound(tr.ocp.terminal.h_m);
+    [
+        dh * crate::transcription::TERMINAL_ALTITUDE_UNIT,
+        dv * a_f,
+        (dth * crate::transcription::TERMINAL_ANGLE_UNIT).to_degrees(),
+    ]
+}
+
 fn clamp_command(l: &crate::problem::PlanLimits, state: InitialState) -> InitialState {
     InitialState {
         throttle: state
