@@ -399,6 +399,47 @@ impl Bus {
         self.subscribe(key_expr, ExpectedSender::Named(topic.publisher()))
     }
 
+    /// A publisher of `M` on any key expression (the campaign keys of [`keys`]), with
+    /// congestion control `Block` like [`Bus::publisher`].
+    pub fn publisher_on<M: Message>(
+        &self,
+        key_expr: String,
+    ) -> Result<TypedPublisher<M>, BusError> {
+        let encoding =
+            Encoding::APPLICATION_OCTET_STREAM.with_schema(codec::encoding_schema::<M>());
+        let publisher = self
+            .zenoh
+            .declare_publisher(key_expr.clone())
+            .congestion_control(CongestionControl::Block)
+            .encoding(encoding)
+            .wait()
+            .map_err(zenoh_err(format!("declaring a publisher on {key_expr}")))?;
+        Ok(TypedPublisher {
+            publisher,
+            key_expr,
+            next_sequence: 1,
+            _message: PhantomData,
+        })
+    }
+
+    /// A subscriber of `M` on any key expression whose messages must all come from `sender`.
+    pub fn subscriber_from<M: Message>(
+        &self,
+        key_expr: String,
+        sender: &str,
+    ) -> Result<TypedSubscriber<M>, BusError> {
+        self.subscribe(key_expr, ExpectedSender::Named(sender.to_string()))
+    }
+
+    /// A subscriber of `M` on a key expression ending in `/*` (or a name), each message of
+    /// which must come from the sender its key's last chunk names (`.../result/<worker>`).
+    pub fn subscriber_per_sender<M: Message>(
+        &self,
+        key_expr: String,
+    ) -> Result<TypedSubscriber<M>, BusError> {
+        self.subscribe(key_expr, ExpectedSender::LastKeySegment)
+    }
+
     /// A subscriber of every node's [`NodeStatus`] (`ascent/<session>/status/*`); each
     /// status must come from the node its key names.
     pub fn node_status_subscriber(&self) -> Result<TypedSubscriber<NodeStatus>, BusError> {

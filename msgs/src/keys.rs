@@ -229,6 +229,40 @@ pub fn parse_alive_key(session: &SessionName, key: &str) -> Option<NodeName> {
     NodeName::new(rest).ok()
 }
 
+/// Session whose liveliness tokens are the campaign workers: `ascent/workers/alive/<worker>`
+/// (reserved: not a guidance session's name).
+pub const WORKERS_SESSION: &str = "workers";
+
+/// `ascent/campaign/<campaign>/case/<worker>`: the cases handed to one worker.
+pub fn campaign_case_key(campaign: &SessionName, worker: &NodeName) -> String {
+    format!("{ROOT}/campaign/{campaign}/case/{worker}")
+}
+
+/// `ascent/campaign/*/case/<worker>`: what a worker subscribes to (the cases of any campaign).
+pub fn campaign_case_wildcard(worker: &NodeName) -> String {
+    format!("{ROOT}/campaign/*/case/{worker}")
+}
+
+/// `ascent/campaign/<campaign>/ack/<worker>`: a worker's acknowledgements.
+pub fn campaign_ack_key(campaign: &SessionName, worker: &NodeName) -> String {
+    format!("{ROOT}/campaign/{campaign}/ack/{worker}")
+}
+
+/// `ascent/campaign/<campaign>/ack/*` (the coordinator subscribes).
+pub fn campaign_ack_wildcard(campaign: &SessionName) -> String {
+    format!("{ROOT}/campaign/{campaign}/ack/*")
+}
+
+/// `ascent/campaign/<campaign>/result/<worker>`: a worker's results.
+pub fn campaign_result_key(campaign: &SessionName, worker: &NodeName) -> String {
+    format!("{ROOT}/campaign/{campaign}/result/{worker}")
+}
+
+/// `ascent/campaign/<campaign>/result/*` (the coordinator subscribes).
+pub fn campaign_result_wildcard(campaign: &SessionName) -> String {
+    format!("{ROOT}/campaign/{campaign}/result/*")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -282,6 +316,21 @@ mod tests {
             Err(KeyError::TooLong { .. })
         ));
         assert!(NodeName::new("x".repeat(MAX_NAME_LEN)).is_ok());
+    }
+
+    #[test]
+    fn campaign_keys_are_the_documented_ones() {
+        let c = SessionName::new("t4").unwrap();
+        let w = NodeName::new("host-12").unwrap();
+        assert_eq!(campaign_case_key(&c, &w), "ascent/campaign/t4/case/host-12");
+        assert_eq!(campaign_case_wildcard(&w), "ascent/campaign/*/case/host-12");
+        assert_eq!(campaign_ack_key(&c, &w), "ascent/campaign/t4/ack/host-12");
+        assert_eq!(campaign_ack_wildcard(&c), "ascent/campaign/t4/ack/*");
+        assert_eq!(
+            campaign_result_key(&c, &w),
+            "ascent/campaign/t4/result/host-12"
+        );
+        assert_eq!(campaign_result_wildcard(&c), "ascent/campaign/t4/result/*");
     }
 
     #[test]

@@ -61,6 +61,7 @@ pub(crate) use message;
 
 pub mod acl;
 pub mod bus;
+mod campaign;
 pub mod codec;
 mod command;
 mod error;
@@ -72,6 +73,7 @@ mod sensing;
 mod session;
 
 pub use bus::{Bus, BusConfig, BusError, TypedPublisher, TypedSubscriber};
+pub use campaign::{CampaignCase, CaseAck, CaseMode, CaseOutcome, CaseResult, COORDINATOR};
 pub use command::{Command, TrackerStatus};
 pub use error::MsgError;
 pub use estimation::{Estimate, EstimatorStatus, ModelFactors};

@@ -20,6 +20,9 @@ macro_rules! for_each_message {
         $f(common::session_control());
         $f(common::node_status());
         $f(common::plant_done());
+        $f(common::campaign_case());
+        $f(common::case_ack());
+        $f(common::case_result());
     };
 }
 

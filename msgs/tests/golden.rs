@@ -75,6 +75,9 @@ golden_tests! {
     session_control_matches_golden_vector => common::session_control(),
     node_status_matches_golden_vector => common::node_status(),
     plant_done_matches_golden_vector => common::plant_done(),
+    campaign_case_matches_golden_vector => common::campaign_case(),
+    case_ack_matches_golden_vector => common::case_ack(),
+    case_result_matches_golden_vector => common::case_result(),
 }
 
 #[test]

@@ -43,6 +43,40 @@ fn every_float_field_rejects_nan_and_infinity_by_name() {
     non_finite_named!(common::reference(); planned_from_s, valid_from_s, valid_until_s, k_thrust, k_drag, k_lift);
     non_finite_named!(common::planner_status(); planned_from_s, solve_time_ms, final_mass_kg, final_time_s);
     non_finite_named!(common::plant_done(); final_time_s);
+    non_finite_named!(common::campaign_case(); time_limit_s);
+    non_finite_named!(common::case_result(); altitude_error_m, velocity_error_mps,
+        path_angle_error_deg, final_time_s, final_mass_kg, max_dynamic_pressure_pa, wall_time_s);
+}
+
+#[test]
+fn campaign_messages_refuse_bad_names_attempts_and_counts() {
+    let mut m = common::campaign_case();
+    m.campaign = "a/b".into();
+    assert_eq!(field_of(m.validate()), "campaign");
+    let mut m = common::campaign_case();
+    m.attempt = 0;
+    assert_eq!(field_of(m.validate()), "attempt");
+    let mut m = common::campaign_case();
+    m.time_limit_s = 0.0;
+    assert_eq!(field_of(m.validate()), "time_limit_s");
+    let mut m = common::campaign_case();
+    m.launch_toml = " \n".into();
+    assert_eq!(field_of(m.validate()), "launch_toml");
+    let mut m = common::case_ack();
+    m.header.sender = "a b".into();
+    assert_eq!(field_of(m.validate()), "header.sender");
+    let mut m = common::case_result();
+    m.failed_regenerations = 4;
+    assert_eq!(field_of(m.validate()), "failed_regenerations");
+    let mut m = common::case_result();
+    m.regeneration_solve_ms[1] = f64::NAN;
+    assert_eq!(non_finite_field(m.validate()), "regeneration_solve_ms[1]");
+    let mut m = common::case_result();
+    m.regeneration_solve_ms[2] = -1.0;
+    assert_eq!(field_of(m.validate()), "regeneration_solve_ms[2]");
+    let mut m = common::case_result();
+    m.wall_time_s = -1.0;
+    assert_eq!(field_of(m.validate()), "wall_time_s");
 }
 
 #[test]

@@ -150,6 +150,48 @@ pub fn plant_done() -> PlantDone {
     }
 }
 
+pub fn campaign_case() -> CampaignCase {
+    CampaignCase {
+        header: header(3, 0.0, "coordinator"),
+        campaign: "table4".to_string(),
+        case_id: 42,
+        attempt: 2,
+        mode: CaseMode::Bus,
+        time_limit_s: 600.0,
+        launch_toml: "[session]\nname = \"table4-case-0042\"\nduration_s = 400.0\n".to_string(),
+    }
+}
+
+pub fn case_ack() -> CaseAck {
+    CaseAck {
+        header: header(7, 0.0, "host-4242"),
+        campaign: "table4".to_string(),
+        case_id: 42,
+        attempt: 2,
+    }
+}
+
+pub fn case_result() -> CaseResult {
+    CaseResult {
+        header: header(7, 131.25, "host-4242"),
+        campaign: "table4".to_string(),
+        case_id: 42,
+        attempt: 2,
+        outcome: CaseOutcome::Completed,
+        altitude_error_m: -0.125,
+        velocity_error_mps: 0.5,
+        path_angle_error_deg: -0.0625,
+        final_time_s: 131.25,
+        final_mass_kg: 112_000.0,
+        max_dynamic_pressure_pa: 70_500.0,
+        regenerations: 3,
+        failed_regenerations: 1,
+        regeneration_solve_ms: vec![250.0, 1.5, 12_000.0],
+        wall_time_s: 3.75,
+        message: "reached the reference's final time 131.25 s".to_string(),
+    }
+}
+
 /// Tiny deterministic generator (xorshift64*), so the tests need no crate.
 pub struct XorShift(pub u64);
 
