@@ -16,6 +16,8 @@
 //! substeps = 1
 //! bias = { density = -0.30, lift = 0.30, drag = 0.30, isp = -0.05 }
 //! noise = { altitude_m = 1.0, velocity_mps = 0.1 }
+//! # the true initial state's offset from the mission's (campaigns' initial-state dispersion)
+//! initial_offset = { altitude_m = 5.0, velocity_mps = -1.0, path_angle_deg = 0.1, mass_kg = 0.0 }
 //!
 //! [script]                 # open-loop command profile: [t_s, throttle, alpha_deg], linear in t
 //! points = [[0.0, 2.0, 6.0], [30.0, 1.0, 3.0]]
@@ -23,7 +25,7 @@
 
 use ascent_model::vehicle::toml_key_line;
 use ascent_model::{Bias, Vehicle};
-use ascent_plant::{PlantConfig, SensorNoise};
+use ascent_plant::{InitialOffset, PlantConfig, SensorNoise};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -227,6 +229,8 @@ pub struct PlantSection {
     pub bias: Bias,
     #[serde(default)]
     pub noise: SensorNoise,
+    #[serde(default)]
+    pub initial_offset: InitialOffset,
 }
 
 fn one() -> u32 {
@@ -239,6 +243,7 @@ impl Default for PlantSection {
             substeps: 1,
             bias: Bias::default(),
             noise: SensorNoise::default(),
+            initial_offset: InitialOffset::default(),
         }
     }
 }
@@ -323,6 +328,7 @@ impl Launch {
             seed: s.seed,
             initial_throttle: 0.0,
             initial_alpha_deg: 0.0,
+            initial_offset: spec.plant.initial_offset,
         };
         plant.validate().map_err(|m| {
             let key = m
@@ -489,6 +495,7 @@ impl Launch {
             seed: s.seed,
             initial_throttle: phi0,
             initial_alpha_deg: alpha0,
+            initial_offset: self.spec.plant.initial_offset,
         }
     }
 

@@ -15,6 +15,18 @@ pub struct SensorNoise {
     pub overload_g: f64,
 }
 
+/// Offset of the true initial state from the mission's (Table 1) initial state: the
+/// initial-state dispersion of a campaign (0 = the mission's state). The guidance nodes
+/// plan from the mission's state and learn the true one from the sensors.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialOffset {
+    pub altitude_m: f64,
+    pub velocity_mps: f64,
+    pub path_angle_deg: f64,
+    pub mass_kg: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
@@ -32,6 +44,8 @@ pub struct PlantConfig {
     /// Command held before the first one arrives: throttle φ and angle of attack [deg].
     pub initial_throttle: f64,
     pub initial_alpha_deg: f64,
+    /// The true initial state's offset from the mission's.
+    pub initial_offset: InitialOffset,
 }
 
 impl Default for PlantConfig {
@@ -45,6 +59,7 @@ impl Default for PlantConfig {
             seed: 0,
             initial_throttle: 0.0,
             initial_alpha_deg: 0.0,
+            initial_offset: InitialOffset::default(),
         }
     }
 }
@@ -87,6 +102,22 @@ impl PlantConfig {
                 return Err(format!(
                     "plant.{name} must be a standard deviation >= 0, found {v}"
                 ));
+            }
+        }
+        for (name, v) in [
+            ("initial_offset.altitude_m", self.initial_offset.altitude_m),
+            (
+                "initial_offset.velocity_mps",
+                self.initial_offset.velocity_mps,
+            ),
+            (
+                "initial_offset.path_angle_deg",
+                self.initial_offset.path_angle_deg,
+            ),
+            ("initial_offset.mass_kg", self.initial_offset.mass_kg),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("plant.{name} must be finite, found {v}"));
             }
         }
         if !self.initial_throttle.is_finite() || !self.initial_alpha_deg.is_finite() {

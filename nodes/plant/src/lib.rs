@@ -14,5 +14,5 @@ pub mod sim;
 #[cfg(feature = "node")]
 pub mod wire;
 
-pub use config::{PlantConfig, SensorNoise};
+pub use config::{InitialOffset, PlantConfig, SensorNoise};
 pub use sim::{Plant, PlantError, SensorFrame, TruthFrame};

@@ -69,12 +69,13 @@ impl Plant {
     /// A plant at the mission's initial state (Table 1) with the vehicle's take-off mass.
     pub fn new(vehicle: Arc<Vehicle>, cfg: PlantConfig) -> Result<Self, PlantError> {
         let m = &vehicle.mission;
+        let d = cfg.initial_offset;
         let x0 = State {
-            h: m.h0_m,
+            h: m.h0_m + d.altitude_m,
             s: m.s0_m,
-            v: m.v0_mps,
-            theta: m.theta0_rad,
-            m: vehicle.m0,
+            v: m.v0_mps + d.velocity_mps,
+            theta: m.theta0_rad + d.path_angle_deg.to_radians(),
+            m: vehicle.m0 + d.mass_kg,
         };
         Self::with_state(vehicle, cfg, x0)
     }

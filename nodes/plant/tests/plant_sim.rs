@@ -179,3 +179,37 @@ fn leaving_the_envelope_ends_the_flight_with_a_reason() {
         matches!(Plant::new(veh, bad), Err(PlantError::Config(m)) if m.contains("noise.velocity_mps"))
     );
 }
+
+#[test]
+fn the_initial_offset_moves_the_true_initial_state_and_must_be_finite() {
+    use ascent_plant::InitialOffset;
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let offset = InitialOffset {
+        altitude_m: 5.0,
+        velocity_mps: -1.5,
+        path_angle_deg: 0.2,
+        mass_kg: -40.0,
+    };
+    let cfg = PlantConfig {
+        initial_offset: offset,
+        ..Default::default()
+    };
+    let p = Plant::new(veh.clone(), cfg).unwrap();
+    let m = &veh.mission;
+    let x = p.state();
+    assert_eq!(x.h, m.h0_m + 5.0);
+    assert_eq!(x.v, m.v0_mps - 1.5);
+    assert_eq!(x.theta, m.theta0_rad + 0.2f64.to_radians());
+    assert_eq!(x.m, veh.m0 - 40.0);
+    assert_eq!(x.s, m.s0_m);
+    let bad = PlantConfig {
+        initial_offset: InitialOffset {
+            mass_kg: f64::INFINITY,
+            ..offset
+        },
+        ..Default::default()
+    };
+    assert!(
+        matches!(Plant::new(veh, bad), Err(PlantError::Config(m)) if m.contains("initial_offset.mass_kg"))
+    );
+}
