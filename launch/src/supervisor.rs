@@ -37,12 +37,61 @@ impl NodeProcess {
         env: &[(String, String)],
         log_file: Option<&Path>,
     ) -> anyhow::Result<Self> {
-        let mut child = Command::new(program)
-            .args(args)
+        Self::spawn_configured(name, program, args, env, log_file, |_| {})
+    }
+
+    /// A campaign case's child (`ascent run ...`): it leads its own process group, so
+    /// [`NodeProcess::kill_group`] ends it with every node it spawned, and on Linux it is
+    /// killed when the thread that spawned it (the worker's) ends.
+    pub fn spawn_case(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_file: &Path,
+    ) -> anyhow::Result<Self> {
+        Self::spawn_configured(name, program, args, &[], Some(log_file), |cmd| {
+            use std::os::unix::process::CommandExt;
+            cmd.process_group(0);
+            #[cfg(target_os = "linux")]
+            // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
+            unsafe {
+                cmd.pre_exec(|| {
+                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        })
+    }
+
+    /// Kill the process's whole group (it and the nodes it spawned), then reap it.
+    pub fn kill_group(&mut self) {
+        let pid = self.child.id() as i32;
+        // SAFETY: kill(2) on our own child's process group.
+        unsafe {
+            libc::kill(-pid, libc::SIGKILL);
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    fn spawn_configured(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        env: &[(String, String)],
+        log_file: Option<&Path>,
+        configure: impl FnOnce(&mut Command),
+    ) -> anyhow::Result<Self> {
+        let mut cmd = Command::new(program);
+        cmd.args(args)
             .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::piped())
+            .stderr(Stdio::piped());
+        configure(&mut cmd);
+        let mut child = cmd
             .spawn()
             .with_context(|| format!("cannot start node `{name}` ({})", program.display()))?;
         let tail = Arc::new(Mutex::new(VecDeque::new()));
