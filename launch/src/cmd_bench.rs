@@ -14,8 +14,16 @@ use std::sync::Arc;
 pub struct BenchArgs {
     /// What to benchmark: `plan` (the planner), or `session` (whole lockstep multi-process
     /// sessions of `--launch`, every regeneration included, against in-process stepping).
-    #[arg(value_parser = ["plan", "session"])]
+    /// `campaign`: cases per minute per core of `--campaign` with 1 and 2 local workers,
+    /// in process and multi-process.
+    #[arg(value_parser = ["plan", "session", "campaign"])]
     pub what: String,
+    /// The campaign file of `bench campaign`.
+    #[arg(long, default_value = "launch/campaigns/smoke.toml")]
+    pub campaign: std::path::PathBuf,
+    /// Cases per configuration of `bench campaign`.
+    #[arg(long, default_value_t = 4)]
+    pub campaign_cases: usize,
     /// The launch file of `bench session`.
     #[arg(long, default_value = "launch/paper/table3.toml")]
     pub launch: std::path::PathBuf,
@@ -68,6 +76,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!("machine: {}", machine());
     if args.what == "session" {
         return bench_session(args);
+    }
+    if args.what == "campaign" {
+        return crate::campaign::bench::run(&args.campaign, args.campaign_cases, 2).map(|_| ());
     }
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let settings = PlannerSettings::default();

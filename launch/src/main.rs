@@ -27,6 +27,10 @@ enum Command {
     },
     /// Fly a set of launch files and print their terminal errors beside the paper's Tables 5-6.
     Report(ascent_launch::cmd_report::ReportArgs),
+    /// A dispersion campaign: N dispersed cases flown by worker processes over the bus.
+    Campaign(ascent_launch::campaign::CampaignArgs),
+    /// Take campaign cases from the bus, fly them, return the results on the bus.
+    Worker(ascent_launch::campaign::worker::WorkerArgs),
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
     /// Benchmarks (`ascent bench plan`): medians and percentiles on this machine.
@@ -90,6 +94,8 @@ fn main() -> std::process::ExitCode {
                 )
             })
             .map_err(anyhow::Error::from),
+        Command::Campaign(args) => ascent_launch::campaign::run(&args).map(|_| ()),
+        Command::Worker(args) => ascent_launch::campaign::worker::run(&args),
         Command::Report(args) => ascent_launch::cmd_report::run_report(&args),
         Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
