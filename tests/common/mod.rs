@@ -8,8 +8,13 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The `ascent` executable under test: `$ASCENT_EXE` if set (e.g. a copy of this build's
+/// binary when another checkout shares the target dir and rewrites `target/*/ascent`), else
+/// the one cargo built for these tests.
 pub fn ascent_exe() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ascent"))
+    std::env::var_os("ASCENT_EXE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_ascent")))
 }
 
 /// A free TCP port on loopback.

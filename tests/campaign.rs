@@ -1,0 +1,311 @@
+//! Dispersion campaigns over the real bus: a small campaign around the nominal case flown by
+//! two `ascent worker` processes attached to a separately started router, one of which is
+//! killed mid-campaign — every case must still appear exactly once, the lost case re-run
+//! elsewhere; the same seed on another bus (embedded router, local workers) must give the
+//! same case files and the same results; a case file re-runs alone as an ordinary launch
+//! file with the same result; and bad campaign files are refused naming file, line and key.
+mod common;
+
+use common::{ascent_exe, scratch_dir, start_router, Proc};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const CASES: usize = 5;
+
+fn campaign_file(dir: &Path) -> std::path::PathBuf {
+    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    // Seed 12: five cases that fly in ~3-6 s each. Even these small dispersions make some
+    // cases' last regenerations (~15 s before t_f) slow and infeasible (60-160 s of SQP,
+    // e.g. seeds 11, 13, 14): the planner's terminal-phase problem (README), which the test
+    // of the bus machinery avoids.
+    let text = format!(
+        r#"[campaign]
+name = "kill-test"
+base = "{base}"
+cases = {CASES}
+seed = 12
+time_limit_s = 300.0
+
+[bias]
+density = {{ dist = "uniform", min = -0.01, max = 0.01 }}
+drag = {{ dist = "normal", sigma = 0.005, min = -0.01, max = 0.01 }}
+
+[initial]
+velocity_mps = {{ dist = "normal", sigma = 0.1, min = -0.3, max = 0.3 }}
+
+[gains]
+kappa_v1 = {{ dist = "uniform", min = 0.98, max = 1.02 }}
+"#
+    );
+    let f = dir.join("kill.toml");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+fn results(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("results.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn worker(endpoint: &str, name: &str, dir: &Path) -> Proc {
+    let log = std::fs::File::create(dir.join(format!("{name}.log"))).unwrap();
+    Proc(
+        Command::new(ascent_exe())
+            .args([
+                "worker",
+                "--connect",
+                endpoint,
+                "--name",
+                name,
+                "--work-dir",
+            ])
+            .arg(dir.join(name))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    )
+}
+
+/// The numbers of each case's result, by case id.
+fn numbers(rs: &[serde_json::Value]) -> BTreeMap<u64, Vec<String>> {
+    rs.iter()
+        .map(|r| {
+            let id = r["case_id"].as_u64().unwrap();
+            let v = [
+                "outcome",
+                "altitude_error_m",
+                "velocity_error_mps",
+                "path_angle_error_deg",
+                "final_time_s",
+                "final_mass_kg",
+                "regenerations",
+                "seed",
+                "drawn",
+            ]
+            .iter()
+            .map(|k| r[*k].to_string())
+            .collect();
+            (id, v)
+        })
+        .collect()
+}
+
+#[test]
+fn a_campaign_survives_a_killed_worker_and_the_same_seed_gives_the_same_results() {
+    let dir = scratch_dir("campaign_kill");
+    let file = campaign_file(&dir);
+    let (_router, endpoint) = start_router();
+    let mut a = worker(&endpoint, "tw-a", &dir);
+    let _b = worker(&endpoint, "tw-b", &dir);
+    let run1 = dir.join("run1");
+    let log = std::fs::File::create(dir.join("coordinator.log")).unwrap();
+    let mut coord = Proc(
+        Command::new(ascent_exe())
+            .arg("campaign")
+            .arg(&file)
+            .args(["--connect", &endpoint, "--no-local-workers", "--out"])
+            .arg(&run1)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    );
+    // Once the first result is in, both workers are flying a case: kill worker a mid-case.
+    let deadline = Instant::now() + Duration::from_secs(240);
+    while results(&run1).is_empty() {
+        assert!(Instant::now() < deadline, "no result within 240 s");
+        assert!(
+            coord.0.try_wait().unwrap().is_none(),
+            "the coordinator ended early: {}",
+            std::fs::read_to_string(dir.join("coordinator.log")).unwrap()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    a.0.kill().unwrap();
+    let _ = a.0.wait();
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let status = loop {
+        if let Some(s) = coord.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "the campaign did not end");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let coord_log = std::fs::read_to_string(dir.join("coordinator.log")).unwrap();
+    assert!(status.success(), "campaign failed:\n{coord_log}");
+
+    // Every case exactly once, all completed.
+    let r1 = results(&run1);
+    let mut ids: Vec<u64> = r1.iter().map(|r| r["case_id"].as_u64().unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, (0..CASES as u64).collect::<Vec<_>>(), "{coord_log}");
+    for r in &r1 {
+        assert_eq!(r["outcome"], "completed", "{r:#}");
+    }
+    // The killed worker's case went to the other worker, as attempt 2.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run1.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["bus"]["requeued"].as_u64().unwrap() >= 1,
+        "no case was re-queued: {coord_log}"
+    );
+    let retried: Vec<&serde_json::Value> = r1
+        .iter()
+        .filter(|r| r["attempt"].as_u64().unwrap() >= 2)
+        .collect();
+    assert!(!retried.is_empty(), "{coord_log}");
+    for r in &retried {
+        assert_eq!(r["worker"], "tw-b", "{r:#}");
+    }
+    assert_eq!(report["cases"], CASES as u64);
+    assert_eq!(report["succeeded"], CASES as u64, "{report:#}");
+
+    // The same seed on another bus (embedded router, two local workers): the same case
+    // files and the same results.
+    let run2 = dir.join("run2");
+    let o = Command::new(ascent_exe())
+        .arg("campaign")
+        .arg(&file)
+        .args(["--workers", "2", "--quiet", "--out"])
+        .arg(&run2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("Success: 5/5"), "{stdout}");
+    for i in 0..CASES {
+        let f = format!("cases/case-{i:04}.toml");
+        assert_eq!(
+            std::fs::read_to_string(run1.join(&f)).unwrap(),
+            std::fs::read_to_string(run2.join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+    let r2 = results(&run2);
+    assert_eq!(numbers(&r1), numbers(&r2));
+
+    // A case re-runs alone as an ordinary launch file, with the same result.
+    let single = dir.join("single");
+    let o = Command::new(ascent_exe())
+        .arg("run")
+        .arg(run1.join("cases/case-0003.toml"))
+        .arg("--out")
+        .arg(&single)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(single.join("summary.json")).unwrap())
+            .unwrap();
+    let r = r1.iter().find(|r| r["case_id"] == 3).unwrap();
+    assert_eq!(s["terminal_error"]["altitude_m"], r["altitude_error_m"]);
+    assert_eq!(s["terminal_error"]["velocity_mps"], r["velocity_error_mps"]);
+    assert_eq!(
+        s["terminal_error"]["path_angle_deg"],
+        r["path_angle_error_deg"]
+    );
+    assert!(run1.join("histograms.svg").exists() && run1.join("report.md").exists());
+}
+
+#[test]
+fn bad_campaign_files_are_refused_naming_file_line_and_key() {
+    let dir = scratch_dir("campaign_bad");
+    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    let head = format!("[campaign]\nname = \"bad\"\nbase = \"{base}\"\ncases = 3\n");
+    let cases = [
+        (
+            "reversed",
+            format!("{head}[bias]\ndensity = {{ dist = \"uniform\", min = 0.1, max = -0.1 }}\n"),
+            ":6: key `bias.density`",
+        ),
+        (
+            "sigma",
+            format!("{head}[initial]\nmass_kg = {{ dist = \"normal\", sigma = 0.0 }}\n"),
+            ":6: key `initial.mass_kg`",
+        ),
+        (
+            "unknown_dist",
+            format!("{head}[gains]\nbeta = {{ dist = \"lognormal\", min = 0.5 }}\n"),
+            "line 6",
+        ),
+        (
+            "unknown_key",
+            format!("{head}[bias]\nthrust = {{ dist = \"fixed\", value = 0.1 }}\n"),
+            "thrust",
+        ),
+        (
+            "no_base",
+            head.replace(base, "missing.toml"),
+            ":3: key `campaign.base`: cannot read",
+        ),
+        (
+            "zero_cases",
+            head.replace("cases = 3", "cases = 0"),
+            ":4: key `campaign.cases`",
+        ),
+    ];
+    for (name, text, want) in cases {
+        let f = dir.join(format!("{name}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let o = Command::new(ascent_exe())
+            .arg("campaign")
+            .arg(&f)
+            .arg("--no-local-workers")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{name}: accepted");
+        assert!(
+            err.contains(&format!("{name}.toml")) && err.contains(want),
+            "{name}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+}
+
+#[test]
+fn a_case_past_its_wall_time_limit_is_reported_as_timed_out() {
+    let dir = scratch_dir("campaign_timeout");
+    let file = campaign_file(&dir);
+    let run = dir.join("run");
+    let t = Instant::now();
+    let o = Command::new(ascent_exe())
+        .arg("campaign")
+        .arg(&file)
+        .args([
+            "--cases",
+            "2",
+            "--workers",
+            "1",
+            "--time-limit-s",
+            "0.5",
+            "--out",
+        ])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Killed at the limit, not flown to the end (about 3 s a case).
+    assert!(t.elapsed() < Duration::from_secs(60));
+    let rs = results(&run);
+    assert_eq!(rs.len(), 2);
+    for r in &rs {
+        assert_eq!(r["outcome"], "timed out", "{r:#}");
+        assert!(r["message"].as_str().unwrap().contains("0.5 s"), "{r:#}");
+        assert!(r["wall_time_s"].as_f64().unwrap() < 5.0, "{r:#}");
+    }
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("Success: 0/2") && stdout.contains("timed out 2"),
+        "{stdout}"
+    );
+}
