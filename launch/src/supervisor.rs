@@ -29,7 +29,9 @@ impl NodeProcess {
         Self::spawn_with_env(name, program, args, &[], log_file)
     }
 
-    /// As [`NodeProcess::spawn`], with extra environment variables (credentials).
+    /// As [`NodeProcess::spawn`], with extra environment variables (credentials). On Linux
+    /// the node is killed when the thread that spawned it ends (`PR_SET_PDEATHSIG`): spawn
+    /// from the thread that supervises the session.
     pub fn spawn_with_env(
         name: &str,
         program: &Path,
@@ -37,7 +39,8 @@ impl NodeProcess {
         env: &[(String, String)],
         log_file: Option<&Path>,
     ) -> anyhow::Result<Self> {
-        Self::spawn_configured(name, program, args, env, log_file, |_| {})
+        // A launcher that is killed (a campaign worker's case, say) takes its nodes along.
+        Self::spawn_configured(name, program, args, env, log_file, die_with_parent)
     }
 
     /// A campaign case's child (`ascent run ...`): it leads its own process group, so
@@ -52,17 +55,19 @@ impl NodeProcess {
         Self::spawn_configured(name, program, args, &[], Some(log_file), |cmd| {
             use std::os::unix::process::CommandExt;
             cmd.process_group(0);
-            #[cfg(target_os = "linux")]
-            // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
-            unsafe {
-                cmd.pre_exec(|| {
-                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
-                        return Err(std::io::Error::last_os_error());
-                    }
-                    Ok(())
-                });
-            }
+            die_with_parent(cmd);
         })
+    }
+
+    /// A process that dies with the thread that spawned it (Linux: `PR_SET_PDEATHSIG`), for
+    /// the local workers of a campaign: a killed coordinator leaves none behind.
+    pub fn spawn_tied(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_file: &Path,
+    ) -> anyhow::Result<Self> {
+        Self::spawn_configured(name, program, args, &[], Some(log_file), die_with_parent)
     }
 
     /// Kill the process's whole group (it and the nodes it spawned), then reap it.
@@ -180,6 +185,25 @@ impl NodeProcess {
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
     }
+}
+
+/// Linux: the child gets SIGKILL when the thread that spawned it ends.
+fn die_with_parent(cmd: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
 }
 
 impl Drop for NodeProcess {

@@ -135,11 +135,11 @@ pub fn run(
             "--work-dir".into(),
             run_dir.join("work").join(&wname).display().to_string(),
         ];
-        local.push(NodeProcess::spawn(
+        local.push(NodeProcess::spawn_tied(
             &wname,
             &exe,
             &args,
-            Some(&run_dir.join(format!("worker-{i}.log"))),
+            &run_dir.join(format!("worker-{i}.log")),
         )?);
     }
     if !plan.quiet {
