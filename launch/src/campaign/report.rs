@@ -283,16 +283,28 @@ impl Summary {
                 .iter()
                 .map(|(k, v)| format!("{k} {v:+.4}"))
                 .collect();
+            // A timed-out or failed case has no numbers (its message says why).
+            let flown = r.outcome == "completed" || r.outcome == "incomplete";
+            let num = |v: f64, digits: usize| {
+                if flown {
+                    format!("{v:+.digits$}")
+                } else {
+                    "—".to_string()
+                }
+            };
             let _ = writeln!(
                 s,
-                "| {} | {} | {:+.4} | {:+.4} | {:+.5} | {}/{} | {} | {} | `ascent run {}` |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | `ascent run {}` |",
                 r.case_id,
                 r.outcome,
-                r.altitude_error_m,
-                r.velocity_error_mps,
-                r.path_angle_error_deg,
-                r.failed_regenerations,
-                r.regenerations,
+                num(r.altitude_error_m, 4),
+                num(r.velocity_error_mps, 4),
+                num(r.path_angle_error_deg, 5),
+                if flown {
+                    format!("{}/{}", r.failed_regenerations, r.regenerations)
+                } else {
+                    "—".to_string()
+                },
                 r.seed,
                 drawn.join(", "),
                 run_dir
