@@ -309,3 +309,43 @@ fn a_case_past_its_wall_time_limit_is_reported_as_timed_out() {
         "{stdout}"
     );
 }
+
+#[test]
+fn multi_process_cases_on_one_bus_give_the_in_process_results() {
+    let dir = scratch_dir("campaign_bus");
+    let file = campaign_file(&dir);
+    let fly = |mode: &str| {
+        let run = dir.join(mode);
+        let o = Command::new(ascent_exe())
+            .arg("campaign")
+            .arg(&file)
+            .args([
+                "--cases",
+                "2",
+                "--workers",
+                "2",
+                "--quiet",
+                "--mode",
+                mode,
+                "--out",
+            ])
+            .arg(&run)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{mode}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        results(&run)
+    };
+    // Two lockstep sessions at once (one per worker), each in its own key namespace on the
+    // campaign's router, each of four node processes.
+    let bus = fly("bus");
+    let inprocess = fly("inprocess");
+    assert_eq!(bus.len(), 2);
+    for r in &bus {
+        assert_eq!(r["outcome"], "completed", "{r:#}");
+    }
+    assert_eq!(numbers(&bus), numbers(&inprocess));
+}
