@@ -29,7 +29,9 @@ impl NodeProcess {
         Self::spawn_with_env(name, program, args, &[], log_file)
     }
 
-    /// As [`NodeProcess::spawn`], with extra environment variables (credentials).
+    /// As [`NodeProcess::spawn`], with extra environment variables (credentials). On Linux
+    /// the node is killed when the thread that spawned it ends (`PR_SET_PDEATHSIG`): spawn
+    /// from the thread that supervises the session.
     pub fn spawn_with_env(
         name: &str,
         program: &Path,
@@ -37,12 +39,64 @@ impl NodeProcess {
         env: &[(String, String)],
         log_file: Option<&Path>,
     ) -> anyhow::Result<Self> {
-        let mut child = Command::new(program)
-            .args(args)
+        // A launcher that is killed (a campaign worker's case, say) takes its nodes along.
+        Self::spawn_configured(name, program, args, env, log_file, die_with_parent)
+    }
+
+    /// A campaign case's child (`ascent run ...`): it leads its own process group, so
+    /// [`NodeProcess::kill_group`] ends it with every node it spawned, and on Linux it is
+    /// killed when the thread that spawned it (the worker's) ends.
+    pub fn spawn_case(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_file: &Path,
+    ) -> anyhow::Result<Self> {
+        Self::spawn_configured(name, program, args, &[], Some(log_file), |cmd| {
+            use std::os::unix::process::CommandExt;
+            cmd.process_group(0);
+            die_with_parent(cmd);
+        })
+    }
+
+    /// A process that dies with the thread that spawned it (Linux: `PR_SET_PDEATHSIG`), for
+    /// the local workers of a campaign: a killed coordinator leaves none behind.
+    pub fn spawn_tied(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_file: &Path,
+    ) -> anyhow::Result<Self> {
+        Self::spawn_configured(name, program, args, &[], Some(log_file), die_with_parent)
+    }
+
+    /// Kill the process's whole group (it and the nodes it spawned), then reap it.
+    pub fn kill_group(&mut self) {
+        let pid = self.child.id() as i32;
+        // SAFETY: kill(2) on our own child's process group.
+        unsafe {
+            libc::kill(-pid, libc::SIGKILL);
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    fn spawn_configured(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        env: &[(String, String)],
+        log_file: Option<&Path>,
+        configure: impl FnOnce(&mut Command),
+    ) -> anyhow::Result<Self> {
+        let mut cmd = Command::new(program);
+        cmd.args(args)
             .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::piped())
+            .stderr(Stdio::piped());
+        configure(&mut cmd);
+        let mut child = cmd
             .spawn()
             .with_context(|| format!("cannot start node `{name}` ({})", program.display()))?;
         let tail = Arc::new(Mutex::new(VecDeque::new()));
@@ -131,6 +185,25 @@ impl NodeProcess {
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
     }
+}
+
+/// Linux: the child gets SIGKILL when the thread that spawned it ends.
+fn die_with_parent(cmd: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
 }
 
 impl Drop for NodeProcess {
