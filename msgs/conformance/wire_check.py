@@ -32,6 +32,10 @@ def dec(name,b):
         tag=r.u('I'); body=('s',tag,r.string() if tag==1 else None)
     elif name=='NodeStatus': body=('n',r.string(),r.u('IQ'),r.string())
     elif name=='PlantDone': body=('d',r.u('Qd'),r.string())
+    elif name=='CampaignCase': body=('cc',r.string(),r.u('QIId'),r.string())
+    elif name=='CaseAck': body=('ca',r.string(),r.u('QI'))
+    elif name=='CaseResult':
+        body=('cr',r.string(),r.u('QII6dII'),r.vec('d'),r.u('d'),r.string())
     assert r.o==len(b),(name,r.o,len(b))
     return h,body
 def enc(name,h,body):
@@ -44,6 +48,9 @@ def enc(name,h,body):
     elif k=='s': out+=W('I',body[1])+(ws(body[2]) if body[1]==1 else b'')
     elif k=='n': out+=ws(body[1])+W('IQ',*body[2])+ws(body[3])
     elif k=='d': out+=W('Qd',*body[1])+ws(body[2])
+    elif k=='cc': out+=ws(body[1])+W('QIId',*body[2])+ws(body[3])
+    elif k=='ca': out+=ws(body[1])+W('QI',*body[2])
+    elif k=='cr': out+=ws(body[1])+W('QII6dII',*body[2])+wv('d',body[3])+W('d',body[4])+ws(body[5])
     return out
 folder = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), '..', 'golden')
 files = sorted(glob.glob(os.path.join(folder, '*.hex')))
