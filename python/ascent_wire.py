@@ -21,7 +21,7 @@ ENCODING_PREFIX = "application/octet-stream"
 
 # Enum tags (WIRE.md, "Enums").
 ESTIMATOR_STATUS = {"Ok": 0, "Initialising": 1, "Coasting": 2, "Fault": 3}
-TRACKER_STATUS = {"Tracking": 0, "NoReference": 1, "StaleReference": 2, "Saturated": 3, "Fault": 4}
+TRACKER_STATUS = {"Tracking": 0, "NoReference": 1, "StaleReference": 2, "Saturated": 3, "Fault": 4, "StaleEstimate": 5}
 NODE_STATE = {"Starting": 0, "Running": 1, "Finished": 2, "Failed": 3}
 SESSION_START, SESSION_STOP = 0, 1
 

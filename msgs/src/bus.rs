@@ -107,6 +107,9 @@ impl Mode {
 /// Environment variables a node's credentials are read from ([`BusConfig::client`]).
 pub const ENV_USER: &str = "ASCENT_BUS_USER";
 pub const ENV_PASSWORD: &str = "ASCENT_BUS_PASSWORD";
+/// Environment variable naming the CA certificate (PEM file) a node verifies a TLS router
+/// with ([`BusConfig::client`]).
+pub const ENV_TLS_ROOT_CA: &str = "ASCENT_BUS_TLS_ROOT_CA";
 
 /// User name and password for Zenoh's `usrpwd` authentication.
 #[derive(Clone, PartialEq, Eq)]
@@ -145,6 +148,12 @@ pub struct BusConfig {
     /// File of `user:password` lines this process accepts from others
     /// (`transport/auth/usrpwd/dictionary_file`; a router with auth). Default none.
     pub accept_credentials_file: Option<PathBuf>,
+    /// CA certificate (PEM file) that TLS routers this process connects to must be signed by
+    /// (`transport/link/tls/root_ca_certificate`). Default none.
+    pub tls_root_ca: Option<PathBuf>,
+    /// Certificate and private key (PEM files) of this process's TLS listeners
+    /// (`transport/link/tls/listen_certificate`, `listen_private_key`). Default none.
+    pub tls_listen: Option<(PathBuf, PathBuf)>,
     /// Further Zenoh settings as `(key, json5 value)`, e.g.
     /// `("transport/link/tx/lease", "2000")`, applied last. Default none.
     pub zenoh_overrides: Vec<(String, String)>,
@@ -155,7 +164,9 @@ impl BusConfig {
     ///
     /// Credentials come from the environment when both `ASCENT_BUS_USER` and
     /// `ASCENT_BUS_PASSWORD` are set (the launcher sets them for the nodes it spawns when the
-    /// session has access control; the environment keeps them off the command line).
+    /// session has access control; the environment keeps them off the command line). The
+    /// CA of a TLS router comes from `ASCENT_BUS_TLS_ROOT_CA` when set (the launcher sets it
+    /// in sessions with `[bus] tls`; the endpoints are then `tls/HOST:PORT`).
     pub fn client(session: &str, endpoints: &[String]) -> Result<Self, BusError> {
         let mut cfg = Self::new(SessionName::new(session)?).mode(Mode::Client);
         for e in endpoints {
@@ -163,6 +174,9 @@ impl BusConfig {
         }
         if let (Ok(user), Ok(password)) = (std::env::var(ENV_USER), std::env::var(ENV_PASSWORD)) {
             cfg = cfg.credentials(user, password);
+        }
+        if let Ok(ca) = std::env::var(ENV_TLS_ROOT_CA) {
+            cfg = cfg.tls_root_ca(ca);
         }
         Ok(cfg)
     }
@@ -178,8 +192,21 @@ impl BusConfig {
             multicast_scouting: false,
             credentials: None,
             accept_credentials_file: None,
+            tls_root_ca: None,
+            tls_listen: None,
             zenoh_overrides: Vec::new(),
         }
+    }
+
+    pub fn tls_root_ca(mut self, path: impl Into<PathBuf>) -> Self {
+        self.tls_root_ca = Some(path.into());
+        self
+    }
+
+    /// The certificate and key of this process's `tls/...` listeners.
+    pub fn tls_listen(mut self, certificate: impl Into<PathBuf>, key: impl Into<PathBuf>) -> Self {
+        self.tls_listen = Some((certificate.into(), key.into()));
+        self
     }
 
     pub fn mode(mut self, mode: Mode) -> Self {
@@ -295,6 +322,25 @@ impl BusConfig {
                 "transport/auth/usrpwd/dictionary_file",
                 json_string(&path.to_string_lossy()),
                 "accept_credentials_file",
+            )?;
+        }
+        if let Some(path) = &self.tls_root_ca {
+            set(
+                "transport/link/tls/root_ca_certificate",
+                json_string(&path.to_string_lossy()),
+                "tls_root_ca",
+            )?;
+        }
+        if let Some((cert, key)) = &self.tls_listen {
+            set(
+                "transport/link/tls/listen_certificate",
+                json_string(&cert.to_string_lossy()),
+                "tls_listen",
+            )?;
+            set(
+                "transport/link/tls/listen_private_key",
+                json_string(&key.to_string_lossy()),
+                "tls_listen",
             )?;
         }
         for (key, value) in &self.zenoh_overrides {

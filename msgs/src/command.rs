@@ -18,6 +18,9 @@ pub enum TrackerStatus {
     Saturated,
     /// The command must not be trusted.
     Fault,
+    /// No estimate for this step (the estimator is gone or re-initialising): the last
+    /// command is held.
+    StaleEstimate,
 }
 
 /// Guidance command for step `step`, on `tracker/command`: the solution of
