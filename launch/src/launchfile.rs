@@ -19,6 +19,21 @@
 //!
 //! [script]                 # open-loop command profile: [t_s, throttle, alpha_deg], linear in t
 //! points = [[0.0, 2.0, 6.0], [30.0, 1.0, 3.0]]
+//!
+//! [bus]
+//! access_control = false   # user/password auth + ACL on the embedded router
+//! tls = false              # the embedded router listens on tls/127.0.0.1:PORT (certificates
+//!                          # made at session start into <run>/tls/)
+//!
+//! [nodes.planner]          # how a node runs; built in if absent
+//! restart = "on-failure"   # "never" (default) | "on-failure": respawn a node that dies
+//! max_restarts = 2         # (planner and estimator only), at most this many times
+//!
+//! [faults]                 # fault injection (see `FaultsSection`)
+//! kill = [{ node = "planner", at_s = 20.0 }]   # SIGKILL once the plant's time passes at_s
+//! drop_sensors = 0.1       # realtime: share of Sensors frames the estimator never sees
+//! delay_references_s = 0.5 # realtime: the tracker applies each reference this much later
+//! seed = 7                 # of the drops (default: the session seed)
 //! ```
 
 use ascent_model::vehicle::toml_key_line;
@@ -75,6 +90,44 @@ pub struct LaunchFile {
     /// How each node runs (`[nodes.<name>]`); built in (`ascent node <name>`) if absent.
     #[serde(default)]
     pub nodes: std::collections::BTreeMap<String, NodeSpec>,
+    /// Fault injection (`[faults]`).
+    #[serde(default)]
+    pub faults: FaultsSection,
+}
+
+/// `[faults]`: faults the launcher injects into a bus session, for testing the guidance's
+/// fallbacks. Node kills work in lockstep and realtime sessions; the message faults only in
+/// realtime ones (in lockstep a lost frame would stop the loop by design).
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// Nodes the launcher kills (SIGKILL) once the plant's simulated time passes `at_s`.
+    #[serde(default)]
+    pub kill: Vec<KillFault>,
+    /// Share of the Sensors frames the estimator never sees, in [0, 1): it drops each on
+    /// receipt by a seeded hash of the frame's step (the same frames in every run).
+    #[serde(default)]
+    pub drop_sensors: f64,
+    /// Delay [s of simulated time] with which the tracker applies each reference after it
+    /// arrived.
+    #[serde(default)]
+    pub delay_references_s: f64,
+    /// Seed of the dropped frames; the session's seed if absent.
+    pub seed: Option<u64>,
+}
+
+/// One `[faults] kill` entry.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KillFault {
+    pub node: String,
+    pub at_s: f64,
+}
+
+impl FaultsSection {
+    pub fn is_empty(&self) -> bool {
+        self.kill.is_empty() && self.drop_sensors == 0.0 && self.delay_references_s == 0.0
+    }
 }
 
 /// `[nodes.<name>]`: a node given as a command to spawn (any language; the launcher appends
@@ -88,12 +141,48 @@ pub struct NodeSpec {
     pub command: Option<Vec<String>>,
     #[serde(default)]
     pub external: bool,
+    /// What the launcher does when the node's process dies before the session ends
+    /// (`never` if absent).
+    pub restart: Option<RestartPolicy>,
+    /// Restarts allowed with `restart = "on-failure"` (1..=10).
+    #[serde(default = "one")]
+    pub max_restarts: u32,
+}
+
+impl NodeSpec {
+    pub fn restart_policy(&self) -> RestartPolicy {
+        self.restart.unwrap_or_default()
+    }
+}
+
+/// `[nodes.<name>] restart`: the launcher's restart policy for one node.
+///
+/// - `never` (default): a node that dies ends the session with its name, exit code and last
+///   log lines — unless the launcher killed it itself (`[faults] kill`): then the session
+///   goes on without it and the other nodes' fallbacks act.
+/// - `on-failure`: a node that dies (non-zero exit or a signal) before the session ends is
+///   spawned again with `--rejoin` (it joins mid-flight without waiting for `Start`), at most
+///   `max_restarts` times. Built-in planner and estimator only: the plant owns simulated
+///   time, a restarted tracker would have no reference, and a `command` node would have to
+///   implement `--rejoin`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    #[default]
+    Never,
+    OnFailure,
 }
 
 /// `[bus]`: the embedded router's security.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BusSection {
+    /// TLS on the embedded router: it listens on `tls/127.0.0.1:PORT` with a certificate the
+    /// launcher makes at session start (a fresh CA and a server certificate for 127.0.0.1
+    /// and localhost, in `<run>/tls/`), and every node connects with TLS, verifying the
+    /// router against that CA. Embedded router only. Default off.
+    #[serde(default)]
+    pub tls: bool,
     /// User/password authentication of every node (fresh random passwords per session,
     /// given to the spawned nodes in their environment) and Zenoh access control on the
     /// router: each node may publish only its own keys (`ascent_msgs::acl`). Embedded
@@ -227,6 +316,15 @@ pub struct PlantSection {
     pub bias: Bias,
     #[serde(default)]
     pub noise: SensorNoise,
+    /// When the tracker's liveliness token disappears, the plant holds the last command for
+    /// this long [s of simulated time], then ends the session (a tracker that came back
+    /// within it is waited for again).
+    #[serde(default = "default_tracker_loss_hold")]
+    pub tracker_loss_hold_s: f64,
+}
+
+fn default_tracker_loss_hold() -> f64 {
+    1.0
 }
 
 fn one() -> u32 {
@@ -239,6 +337,7 @@ impl Default for PlantSection {
             substeps: 1,
             bias: Bias::default(),
             noise: SensorNoise::default(),
+            tracker_loss_hold_s: default_tracker_loss_hold(),
         }
     }
 }
@@ -409,17 +508,63 @@ impl Launch {
                     ),
                 ));
             }
+            let section = format!("nodes.{name}");
             match (&n.command, n.external) {
                 (Some(c), false) if !c.is_empty() => {}
                 (None, true) => {}
+                (None, false) if n.restart.is_some() => {}
                 _ => {
                     return Err(invalid(
-                        &format!("nodes.{name}"),
+                        &section,
                         if n.external { "external" } else { "command" },
-                        "give either a non-empty `command` or `external = true`".into(),
+                        "give either a non-empty `command` or `external = true` (or, for the built-in node, a `restart` policy)".into(),
                     ))
                 }
             }
+            if !(1..=10).contains(&n.max_restarts) {
+                return Err(invalid(
+                    &section,
+                    "max_restarts",
+                    format!("must be within 1..=10, found {}", n.max_restarts),
+                ));
+            }
+            if n.restart_policy() == RestartPolicy::OnFailure {
+                let why = match name.as_str() {
+                    _ if n.external => Some("an external node is not started by the launcher"),
+                    _ if n.command.is_some() => {
+                        Some("a `command` node does not implement `--rejoin`")
+                    }
+                    "plant" => Some("the plant owns simulated time and the truth"),
+                    "tracker" => Some("a restarted tracker would have no reference to fly"),
+                    _ => None,
+                };
+                if let Some(why) = why {
+                    return Err(invalid(
+                        &section,
+                        "restart",
+                        format!("`{name}` cannot be restarted: {why} (planner and estimator can)"),
+                    ));
+                }
+            }
+        }
+        if !(spec.plant.tracker_loss_hold_s.is_finite() && spec.plant.tracker_loss_hold_s >= 0.0) {
+            return Err(invalid(
+                "plant",
+                "tracker_loss_hold_s",
+                format!(
+                    "must be a number >= 0, found {}",
+                    spec.plant.tracker_loss_hold_s
+                ),
+            ));
+        }
+        validate_faults(&spec, &invalid)?;
+        if spec.bus.tls && spec.bus.access_control {
+            return Err(invalid(
+                "bus",
+                "tls",
+                "tls and access_control cannot be combined yet (one router security at a time)"
+                    .into(),
+            ));
         }
         let g = &spec.guidance;
         if spec.script.is_none() && g.regeneration {
@@ -550,6 +695,82 @@ impl Launch {
             points: s.points.clone(),
         })
     }
+}
+
+/// `[faults]`: node names, times within the flight, shares and delays; message faults only in
+/// realtime sessions.
+fn validate_faults(
+    spec: &LaunchFile,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    let f = &spec.faults;
+    const NODES: [&str; 4] = ["plant", "estimator", "tracker", "planner"];
+    for k in &f.kill {
+        if !NODES.contains(&k.node.as_str()) {
+            return Err(invalid(
+                "faults",
+                "kill",
+                format!(
+                    "unknown node `{}`: the nodes are plant, estimator, tracker, planner",
+                    k.node
+                ),
+            ));
+        }
+        if k.node == "plant" {
+            return Err(invalid(
+                "faults",
+                "kill",
+                "the plant cannot be killed: it owns simulated time (kill estimator, tracker or planner)".into(),
+            ));
+        }
+        if spec.nodes.get(&k.node).is_some_and(|n| n.external) {
+            return Err(invalid(
+                "faults",
+                "kill",
+                format!(
+                    "`{}` is external: the launcher has no process to kill",
+                    k.node
+                ),
+            ));
+        }
+        if !(k.at_s.is_finite() && k.at_s > 0.0 && k.at_s < spec.session.duration_s) {
+            return Err(invalid(
+                "faults",
+                "kill",
+                format!(
+                    "{}: at_s must be within (0, duration_s = {}), found {}",
+                    k.node, spec.session.duration_s, k.at_s
+                ),
+            ));
+        }
+    }
+    if !(f.drop_sensors.is_finite() && (0.0..1.0).contains(&f.drop_sensors)) {
+        return Err(invalid(
+            "faults",
+            "drop_sensors",
+            format!("must be within [0, 1), found {}", f.drop_sensors),
+        ));
+    }
+    if !(f.delay_references_s.is_finite() && f.delay_references_s >= 0.0) {
+        return Err(invalid(
+            "faults",
+            "delay_references_s",
+            format!("must be a number >= 0, found {}", f.delay_references_s),
+        ));
+    }
+    for (key, on) in [
+        ("drop_sensors", f.drop_sensors > 0.0),
+        ("delay_references_s", f.delay_references_s > 0.0),
+    ] {
+        if on && spec.session.mode != Mode::Realtime {
+            return Err(invalid(
+                "faults",
+                key,
+                "message faults need [session] mode = \"realtime\": in lockstep every node waits for each message, so a lost one stops the loop".into(),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Piecewise-linear open-loop command profile, held constant outside its breakpoints.
