@@ -9,6 +9,17 @@
 //!
 //! Corrupt samples are counted and dropped by the subscribers; every wait has a timeout that
 //! names what it waited for.
+//!
+//! Rejoining (`--rejoin`, a restart by the launcher mid-flight): the new estimator starts
+//! from nothing — no observer state, factors back to nominal, RLS re-identifying them. It
+//! ignores the frames queued before its liveliness token, then collects `--rejoin-window-s`
+//! of frames and initialises the observer at the last one with the path angle the altitude
+//! and velocity imply (sin θ = Δh / (v̄ Δt) over the window) instead of the launch value, and
+//! publishes from there on (the tracker holds its last command meanwhile).
+//!
+//! Fault injection (`--drop-sensors F`): the share F of the Sensors frames is dropped on
+//! receipt, frame k when a hash of (`--fault-seed`, k) falls below F — the same frames in
+//! every run; the observer coasts through them as through frames that never arrived.
 
 use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
 use anyhow::{bail, Context};
@@ -46,6 +57,45 @@ pub struct EstimatorArgs {
     /// Realtime mode: never wait for a step's command; use the newest one received.
     #[arg(long)]
     pub realtime: bool,
+    /// Join a session already flying (a restart): do not wait for `Start`, initialise from
+    /// the frames that arrive from now on.
+    #[arg(long)]
+    pub rejoin: bool,
+    /// Rejoining: the frames [s of simulated time] the initial path angle is taken from.
+    #[arg(long, default_value_t = 0.3)]
+    pub rejoin_window_s: f64,
+    /// Fault injection: share of the Sensors frames dropped on receipt, in [0, 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub drop_sensors: f64,
+    /// Seed of the dropped frames.
+    #[arg(long, default_value_t = 0)]
+    pub fault_seed: u64,
+}
+
+/// Is frame `step` one of the `share` dropped by the fault injection with `seed`?
+/// (splitmix64 of seed and step, as a fraction of 2^64.)
+pub fn dropped_by_fault(seed: u64, step: u64, share: f64) -> bool {
+    if share <= 0.0 {
+        return false;
+    }
+    let mut z = seed ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z as f64) < share * (u64::MAX as f64)
+}
+
+/// The path angle [rad] two frames `dt` apart imply: sin θ = Δh / (v̄ dt), clamped.
+pub fn path_angle_between(a: &Sensors, b: &Sensors) -> f64 {
+    let dt = b.header.sim_time_s - a.header.sim_time_s;
+    let v = 0.5 * (a.velocity_mps + b.velocity_mps);
+    if !(dt > 0.0 && v > 0.0) {
+        return 0.0;
+    }
+    ((b.altitude_m - a.altitude_m) / (v * dt))
+        .clamp(-1.0, 1.0)
+        .asin()
 }
 
 /// The launch file's `[estimator]` section: gains of section IV and the switches.
@@ -151,6 +201,16 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     };
+    anyhow::ensure!(
+        args.drop_sensors.is_finite() && (0.0..1.0).contains(&args.drop_sensors),
+        "--drop-sensors must be within [0, 1), found {}",
+        args.drop_sensors
+    );
+    anyhow::ensure!(
+        args.rejoin_window_s.is_finite() && args.rejoin_window_s >= 0.0,
+        "--rejoin-window-s must be >= 0, found {}",
+        args.rejoin_window_s
+    );
     let mut est = crate::Estimator::new(cfg.settings()).map_err(anyhow::Error::msg)?;
     let node = NodeName::new(SENDER)?;
     let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
@@ -160,14 +220,26 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
     let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
-    let _alive = bus.declare_alive(&node)?;
-    if let StartOutcome::Stopped(_) = wait_for_start(
-        &control,
-        SENDER,
-        Duration::from_secs_f64(args.start_timeout_s),
-    )? {
-        return Ok(());
-    }
+    let _alive = if args.rejoin {
+        tracing::warn!("rejoining a session in flight: initialising from the next frames");
+        while sensors.try_recv()?.is_some() {}
+        bus.declare_alive(&node)?
+    } else {
+        let alive = bus.declare_alive(&node)?;
+        if let StartOutcome::Stopped(_) = wait_for_start(
+            &control,
+            SENDER,
+            Duration::from_secs_f64(args.start_timeout_s),
+        )? {
+            return Ok(());
+        }
+        alive
+    };
+    // Rejoining: the first frame of the initialisation window, until the observer starts.
+    let mut window_start: Option<Sensors> = None;
+    let mut initialising = args.rejoin;
+    let mut rejoined_at: Option<u64> = None;
+    let mut dropped = 0u64;
     let timeout = Duration::from_secs_f64(args.step_timeout_s);
     let mut cmds: BTreeMap<u64, Control<f64>> = BTreeMap::new();
     let mut next_k = 0u64;
@@ -195,16 +267,40 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                 );
             }
             if let Some(s) = sensors.recv_timeout(Duration::from_millis(20))? {
+                if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors) {
+                    dropped += 1;
+                    continue;
+                }
                 if s.step >= next_k {
                     break s;
                 }
             }
         };
         let k = frame.step;
-        // The commands of steps next_k - 1 ..= k - 1.
+        if initialising {
+            // Rejoining: collect the window, then start the observer at its last frame.
+            let first = window_start.get_or_insert_with(|| frame.clone());
+            if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < args.rejoin_window_s {
+                continue;
+            }
+            let theta = path_angle_between(first, &frame);
+            tracing::warn!(
+                t = frame.header.sim_time_s,
+                theta_deg = theta.to_degrees(),
+                "rejoined: observer initialised from the frames since t = {:.2} s",
+                first.header.sim_time_s
+            );
+            let mut settings = cfg.settings();
+            settings.initial_path_angle_rad = theta;
+            est = crate::Estimator::new(settings).map_err(anyhow::Error::msg)?;
+            initialising = false;
+            rejoined_at = Some(k);
+            next_k = k;
+        }
+        // The commands of steps next_k - 1 ..= k - 1 (`None`: the session was stopped).
         let need = |step: u64,
                     cmds: &mut BTreeMap<u64, Control<f64>>|
-         -> anyhow::Result<Option<Control<f64>>> {
+         -> anyhow::Result<Option<Option<Control<f64>>>> {
             let deadline = Instant::now() + timeout;
             loop {
                 while let Some(c) = commands.try_recv()? {
@@ -217,12 +313,13 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                     );
                 }
                 if let Some(u) = cmds.get(&step) {
-                    return Ok(Some(*u));
+                    return Ok(Some(Some(*u)));
                 }
-                if args.realtime {
-                    // The newest command at or before `step`, else the newest at all.
+                if args.realtime || rejoined_at == Some(step + 1) {
+                    // The newest command at or before `step`, else the newest at all (also for
+                    // the first frame after rejoining: older commands were not received).
                     let u = cmds.range(..=step).next_back().or(cmds.iter().next_back());
-                    return Ok(u.map(|(_, u)| *u));
+                    return Ok(Some(u.map(|(_, u)| *u)));
                 }
                 if Instant::now() >= deadline {
                     bail!(
@@ -230,14 +327,19 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                         args.step_timeout_s
                     );
                 }
-                if let Some(c) = commands.recv_timeout(Duration::from_millis(20))? {
-                    cmds.insert(
-                        c.step,
-                        Control {
-                            throttle: c.throttle,
-                            alpha: c.alpha_rad,
-                        },
-                    );
+                match commands.recv_timeout(Duration::from_millis(20))? {
+                    Some(c) => {
+                        cmds.insert(
+                            c.step,
+                            Control {
+                                throttle: c.throttle,
+                                alpha: c.alpha_rad,
+                            },
+                        );
+                    }
+                    // Nothing for a while: has the session been stopped (a tracker gone)?
+                    None if stopped(control.try_recv()?) => return Ok(None),
+                    None => {}
                 }
             }
         };
@@ -246,7 +348,10 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             let u = if missing == 0 {
                 None
             } else {
-                need(missing - 1, &mut cmds)?
+                match need(missing - 1, &mut cmds)? {
+                    Some(u) => u,
+                    None => break 'run,
+                }
             };
             est.update(&vehicle, None, u.as_ref());
             coasted += 1;
@@ -254,7 +359,10 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         let u = if k == 0 {
             None
         } else {
-            need(k - 1, &mut cmds)?
+            match need(k - 1, &mut cmds)? {
+                Some(u) => u,
+                None => break 'run,
+            }
         };
         // Keep the newest command even when older than k − 1 (realtime holds it).
         let newest = cmds.keys().next_back().copied();
@@ -275,7 +383,9 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         state: NodeState::Finished,
         dropped_messages: sensors.dropped() + commands.dropped() + control.dropped(),
         last_error: if coasted > 0 {
-            format!("coasted through {coasted} missing frames")
+            format!(
+                "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"
+            )
         } else {
             String::new()
         },

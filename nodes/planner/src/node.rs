@@ -4,6 +4,16 @@
 //! force (`tracker/command`), and publishes the new `Reference` (valid from t_r + delay) and
 //! a `PlannerStatus` — or only the status when the solve fails, so the previous reference
 //! stands. Corrupt samples are counted and dropped by the subscribers.
+//!
+//! Regenerations are numbered by their due time ([`Schedule::request_of`]), so a restarted
+//! planner numbers them as the tracker's gate does.
+//!
+//! Rejoining (`--rejoin`, a restart by the launcher mid-flight): a restarted planner has no
+//! previous solution. It re-solves the off-board reference (the deterministic request 0, not
+//! published again) as its warm start, and only then declares its liveliness token — so the
+//! tracker's gate awaits only regenerations it will answer — and plans the next regeneration
+//! due (from the current estimate, warm from that plan; the recovery continuation covers
+//! factors far from nominal). Until then the tracker flies the last reference it has.
 
 use crate::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
 use crate::problem::InitialState;
@@ -50,6 +60,11 @@ pub struct PlannerArgs {
     pub realtime: bool,
     #[arg(long, default_value_t = 60.0)]
     pub start_timeout_s: f64,
+    /// Join a session already flying (a restart): do not wait for `Start`, re-solve the
+    /// off-board plan as the warm start without publishing it, then plan the regenerations
+    /// due from the first estimate seen on.
+    #[arg(long)]
+    pub rejoin: bool,
 }
 
 pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
@@ -90,26 +105,47 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
     let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
     let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
-    let _alive = bus.declare_alive(&node)?;
-
-    let timeout = Duration::from_secs_f64(args.start_timeout_s);
-    if let StartOutcome::Stopped(_) = wait_for_start(&control, SENDER, timeout)? {
-        return Ok(());
-    }
     let mut planner = RecedingPlanner::new(vehicle, settings);
-    let mut request = 0u64;
-    match planner.cold_start(ScaleFactors::NOMINAL) {
-        Ok(plan) => {
-            references.put(reference_msg(plan, request, 0.0, 0.0))?;
+    let _alive = if args.rejoin {
+        tracing::warn!(
+            "rejoining a session in flight: re-solving the off-board plan as the warm start"
+        );
+        let plan = planner.cold_start(ScaleFactors::NOMINAL).map_err(|e| {
+            anyhow::anyhow!("planner: rejoining: the off-board re-solve failed: {e}")
+        })?;
+        tracing::info!(
+            tf = plan.tf_s(),
+            "warm start ready; planning from the next regeneration due"
+        );
+        // Estimates queued during the solve are old; the first one after the token counts.
+        while estimates.try_recv()?.is_some() {}
+        bus.declare_alive(&node)?
+    } else {
+        let alive = bus.declare_alive(&node)?;
+        let timeout = Duration::from_secs_f64(args.start_timeout_s);
+        if let StartOutcome::Stopped(_) = wait_for_start(&control, SENDER, timeout)? {
+            return Ok(());
+        }
+        alive
+    };
+    let first = if args.rejoin {
+        None
+    } else {
+        Some(planner.cold_start(ScaleFactors::NOMINAL))
+    };
+    match first {
+        None => {}
+        Some(Ok(plan)) => {
+            references.put(reference_msg(plan, 0, 0.0, 0.0))?;
             statuses.put(status_msg(
-                request,
+                0,
                 0.0,
                 &plan.stats,
                 plan.trajectory.final_mass_kg(),
                 plan.tf_s(),
             ))?;
         }
-        Err(e) => {
+        Some(Err(e)) => {
             health.put(NodeStatus {
                 header: Header::new(SENDER, 0.0),
                 node: SENDER.into(),
@@ -129,7 +165,11 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         s.validate()
             .map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
     }
-    let mut next_due = schedule.map(|s| s.next_after(None));
+    // Joining mid-flight: the first due time is set by the first estimate seen.
+    let mut next_due = schedule
+        .filter(|_| !args.rejoin)
+        .map(|s| s.next_after(None));
+    let mut joined = !args.rejoin;
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     // Factors by time and commands by step, so a regeneration uses exactly those of its
     // step whatever order the samples arrive in (lockstep determinism).
@@ -172,6 +212,24 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             }
         }
         let t = est.header.sim_time_s;
+        if !joined {
+            joined = true;
+            if let Some(s) = &schedule {
+                let step_s = if est.step > 0 {
+                    t / est.step as f64
+                } else {
+                    0.0
+                };
+                let due = s.first_due_on_joining(t, step_s);
+                tracing::info!(
+                    t,
+                    due,
+                    request = s.request_of(due),
+                    "joined: first estimate; first regeneration"
+                );
+                next_due = Some(due);
+            }
+        }
         let (Some(sched), Some(due)) = (schedule, next_due) else {
             factors_at.clear();
             commands_at.clear();
@@ -190,7 +248,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         next_due = Some(sched.next_after(Some(t)));
         // The factors of this frame and the command in force over the last step.
         let deadline = std::time::Instant::now() + step_timeout;
-        let (factors, command) = loop {
+        let Some((factors, command)) = (loop {
             drain(&mut factors_at, &mut commands_at)?;
             let mut f = factors_at.get(&t.to_bits()).copied();
             let mut c = match est.step {
@@ -204,7 +262,14 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 c = c.or(Some(commands_at.values().next_back().cloned()));
             }
             if let (Some(f), Some(c)) = (f, c) {
-                break (f, c);
+                break Some((f, c));
+            }
+            if let Some(SessionControl {
+                action: SessionAction::Stop { .. },
+                ..
+            }) = control.try_recv()?
+            {
+                break None;
             }
             if std::time::Instant::now() >= deadline {
                 bail!(
@@ -214,8 +279,10 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 );
             }
             std::thread::sleep(Duration::from_micros(200));
+        }) else {
+            break;
         };
-        request += 1;
+        let request = sched.request_of(due);
         let state = InitialState {
             t0_s: t,
             h_m: est.altitude_m,

@@ -47,6 +47,30 @@ impl Schedule {
         }
     }
 
+    /// The request number of the regeneration due at `due` (a time of the schedule): 1 for the
+    /// first, 2 for the next… Request 0 is the off-board reference. The planner, the tracker's
+    /// gate and the records number regenerations so, also across a restarted node.
+    pub fn request_of(&self, due: f64) -> u64 {
+        let k = (due / self.period_s + 1e-9).floor().max(0.0) as u64;
+        match self.first_s {
+            Some(f) if (due - f).abs() < 1e-9 => 1,
+            Some(_) => k + 1,
+            None => k,
+        }
+    }
+
+    /// The first regeneration a node that joins mid-flight can plan, when the first step it
+    /// sees is at `t` (steps `step_s` apart): the first due time after the previous step, so
+    /// that a regeneration due exactly within (t − step_s, t] is not lost.
+    pub fn first_due_on_joining(&self, t: f64, step_s: f64) -> f64 {
+        let before = t - step_s;
+        match self.first_s {
+            Some(f) if before + 1e-9 < f => f,
+            _ if before < 0.0 => self.next_after(None),
+            _ => self.next_after(Some(before)),
+        }
+    }
+
     /// Is a step at `t` the one at which a regeneration due at `due` is planned?
     pub fn is_due(t: f64, due: f64) -> bool {
         t + 1e-9 >= due
@@ -69,6 +93,18 @@ mod tests {
         // A step a little late (t_r = 5.004) still leads to 10, not 15.
         assert_eq!(s.next_after(Some(5.004)), 10.0);
         assert!(Schedule::is_due(4.999_999_999_9, 5.0));
+        // Request numbers: the early one is 1, then 5 s is 2, 10 s is 3.
+        assert_eq!(s.request_of(1.0), 1);
+        assert_eq!(s.request_of(5.0), 2);
+        assert_eq!(s.request_of(10.0), 3);
+        let p = Schedule { first_s: None, ..s };
+        assert_eq!(p.request_of(5.0), 1);
+        assert_eq!(p.request_of(20.0), 4);
+        // Joining: a step at 20.004 (steps 0.01 apart) may still plan the one due at 20.
+        assert_eq!(p.first_due_on_joining(20.004, 0.01), 20.0);
+        assert_eq!(p.first_due_on_joining(20.0, 0.01), 20.0);
+        assert_eq!(p.first_due_on_joining(20.011, 0.01), 25.0);
+        assert_eq!(s.first_due_on_joining(0.5, 0.01), 1.0);
         assert!(!Schedule::is_due(4.99, 5.0));
         assert!(Schedule {
             first_s: Some(6.0),

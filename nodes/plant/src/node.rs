@@ -5,6 +5,10 @@
 //! 3. for k = 0, 1, …: publish `Truth(k)` and `Sensors(k)`, wait for the `Command` with
 //!    `step == k` (stale steps are ignored, corrupt samples counted and dropped by the
 //!    subscriber), hold it over [t_k, t_k+1] and integrate;
+//!    If the tracker's liveliness token vanishes (killed, crashed), the plant stops waiting
+//!    for commands: it holds the last one for `--tracker-loss-hold-s` of simulated time (a
+//!    tracker whose token comes back within it is waited for again), then ends the flight
+//!    with a reason that names the tracker;
 //! 4. at the end of the duration, on leaving the envelope, or on `Stop`: publish `PlantDone`
 //!    and a final `NodeStatus`, then wait (bounded) for the launcher's `Stop` and exit.
 //!
@@ -48,6 +52,49 @@ pub struct PlantArgs {
     /// command — the newest one received is held (lockstep when absent).
     #[arg(long)]
     pub realtime_speed: Option<f64>,
+    /// When the tracker's liveliness token vanishes: hold the last command this long [s of
+    /// simulated time], then end the flight.
+    #[arg(long, default_value_t = 1.0)]
+    pub tracker_loss_hold_s: f64,
+}
+
+/// The tracker as the plant sees it, from its liveliness token.
+struct TrackerLink {
+    watch: ascent_msgs::bus::AliveWatch,
+    /// Simulated time at which the tracker's token vanished; `None` while it is there.
+    lost_at: Option<f64>,
+    hold_s: f64,
+}
+
+impl TrackerLink {
+    /// Take in liveliness changes; `Some(reason)` once the hold after a loss is over.
+    fn check(&mut self, t: f64) -> anyhow::Result<Option<String>> {
+        use ascent_msgs::bus::AliveEvent;
+        while let Some(ev) = self.watch.recv_timeout(Duration::ZERO)? {
+            match ev {
+                AliveEvent::Gone(n) if n.as_str() == "tracker" => {
+                    tracing::warn!(
+                        t,
+                        hold_s = self.hold_s,
+                        "the tracker is gone: holding the last command"
+                    );
+                    self.lost_at.get_or_insert(t);
+                }
+                AliveEvent::Alive(n) if n.as_str() == "tracker" && self.lost_at.is_some() => {
+                    tracing::warn!(t, "the tracker is back: waiting for its commands again");
+                    self.lost_at = None;
+                }
+                _ => {}
+            }
+        }
+        Ok(match self.lost_at {
+            Some(lost) if t + 1e-9 >= lost + self.hold_s => Some(format!(
+                "tracker lost: its liveliness token vanished at t = {lost:.2} s and no tracker came back; the plant held the last command for {:.2} s",
+                self.hold_s
+            )),
+            _ => None,
+        })
+    }
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<PlantConfig> {
@@ -81,6 +128,16 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
     let planner_status = bus.subscriber::<ascent_msgs::PlannerStatus>(Topic::PlannerStatus)?;
+    anyhow::ensure!(
+        args.tracker_loss_hold_s.is_finite() && args.tracker_loss_hold_s >= 0.0,
+        "--tracker-loss-hold-s must be >= 0, found {}",
+        args.tracker_loss_hold_s
+    );
+    let mut tracker_link = TrackerLink {
+        watch: bus.watch_alive()?,
+        lost_at: None,
+        hold_s: args.tracker_loss_hold_s,
+    };
     let _alive = bus.declare_alive(&node)?;
     tracing::info!(session = %args.session, "plant ready");
 
@@ -134,6 +191,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         if plant.finished() {
             break format!("duration {} s flown", plant.config().duration_s);
         }
+        if let Some(reason) = tracker_link.check(plant.time_s())? {
+            last_error = reason.clone();
+            break reason;
+        }
         if let Some(speed) = args.realtime_speed {
             // Realtime: the newest command, if any, then wait for the wall clock.
             if let Some(SessionControl {
@@ -169,13 +230,17 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
             }
         }
         let deadline = Instant::now() + step_timeout;
-        let cmd = loop {
+        let cmd = 'wait: loop {
             if let Some(SessionControl {
                 action: SessionAction::Stop { reason },
                 ..
             }) = control.try_recv()?
             {
                 break 'flight format!("stopped by the launcher: {reason}");
+            }
+            tracker_link.check(plant.time_s())?;
+            if tracker_link.lost_at.is_some() {
+                break 'wait None;
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -186,7 +251,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                 );
             }
             match commands.recv_timeout(left.min(Duration::from_millis(50)))? {
-                Some(c) if c.step == k => break c,
+                Some(c) if c.step == k => break Some(c),
                 Some(c) if c.step < k => stale += 1,
                 Some(c) => {
                     tracing::warn!(
@@ -199,8 +264,11 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                 None => {}
             }
         };
-        if plant.apply(cmd.throttle, cmd.alpha_rad) == CommandOutcome::RejectedNonFinite {
-            refused += 1;
+        // Without a tracker the last command stays held (zero-order hold).
+        if let Some(cmd) = cmd {
+            if plant.apply(cmd.throttle, cmd.alpha_rad) == CommandOutcome::RejectedNonFinite {
+                refused += 1;
+            }
         }
         match plant.advance() {
             Ok(()) => {}

@@ -8,17 +8,34 @@
 //! planner's `PlannerStatus` for request n has arrived (and, when it converged, its
 //! `Reference`). Request 0, the off-board reference, gates step 0. A `Skipped` status ends
 //! the schedule (terminal phase). In realtime mode (`--no-gate`) references apply when they
-//! arrive.
+//! arrive (`--reference-delay-s`: that much simulated time later, a fault injection).
+//!
+//! Faults of the other nodes (their liveliness tokens tell the tracker):
+//!
+//! - **Planner gone** (killed, crashed): the gate releases every request it was waiting for
+//!   and does not await the ones due while the planner is down; the tracker flies on with
+//!   the reference it has. A planner that joins again (a restart) is awaited from the
+//!   regenerations due at least one step after its token appeared (it plans those). A gate
+//!   that waits longer than `--step-timeout-s` says which request it waited for and flies on.
+//! - **Estimator gone** (lockstep): the loop is driven by the plant's `Sensors(k)`; without
+//!   `Estimate(k)` the tracker holds its last command for step k (status `StaleEstimate`),
+//!   after waiting up to `--estimate-grace-s` of wall time for it at each step — so while an
+//!   estimator restarts, the loop advances slowly in simulated time (at most
+//!   step / grace, 0.5 s of flight per second at the defaults). It tracks again from the
+//!   first estimate of the new estimator. In realtime the tracker publishes nothing without
+//!   estimates and the plant holds the last command.
 
 use crate::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState};
 use anyhow::{bail, Context};
 use ascent_estimator::EsoEstimate;
 use ascent_model::{ScaleFactors, Vehicle};
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome, TypedSubscriber};
+use ascent_msgs::bus::{
+    wait_for_start, AliveEvent, AliveWatch, Bus, BusConfig, StartOutcome, TypedSubscriber,
+};
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, PlanOutcome, PlannerStatus,
-    Reference, SessionAction, SessionControl, TrackerStatus,
+    Reference, Sensors, SessionAction, SessionControl, TrackerStatus,
 };
 use ascent_planner::schedule::Schedule;
 use serde::Deserialize;
@@ -27,6 +44,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 pub const SENDER: &str = "tracker";
+
+/// How long the tracker waits without any message before it looks for the launcher's `Stop`.
+const QUIET: Duration = Duration::from_millis(20);
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrackerArgs {
@@ -54,6 +74,14 @@ pub struct TrackerArgs {
     /// How long to wait for an estimate, its factors, or a gated reference [s].
     #[arg(long, default_value_t = 60.0)]
     pub step_timeout_s: f64,
+    /// Lockstep, estimator gone: how long to wait for each step's estimate before holding the
+    /// last command [s of wall time].
+    #[arg(long, default_value_t = 0.02)]
+    pub estimate_grace_s: f64,
+    /// Fault injection (realtime): apply each reference this long after it arrived [s of
+    /// simulated time].
+    #[arg(long, default_value_t = 0.0)]
+    pub reference_delay_s: f64,
 }
 
 /// The launch file's `[tracker]` section: the gains of (22) and the filter.
@@ -159,14 +187,30 @@ struct Inbox {
     outcomes: BTreeMap<u64, PlanOutcome>,
     received: BTreeMap<u64, bool>,
     rejected: u64,
+    /// Fault injection: references received and applied `delay_s` later (time to apply).
+    delay_s: f64,
+    delayed: Vec<(f64, f64, ReferenceTrajectory)>,
+}
+
+/// How a wait of the planning gate ended.
+enum Gate {
+    Resolved(PlanOutcome),
+    /// Not resolved, and not waited for any longer (planner gone, timeout).
+    Released,
+    Stopped,
 }
 
 impl Inbox {
-    fn drain(&mut self, tracker: &mut Tracker) -> anyhow::Result<()> {
+    /// Take in what arrived, at simulated time `t`.
+    fn drain(&mut self, tracker: &mut Tracker, t: f64) -> anyhow::Result<()> {
         while let Some(r) = self.references.try_recv()? {
             match reference_from_msg(&r) {
                 Ok(rt) => {
-                    tracker.offer(rt);
+                    if self.delay_s > 0.0 {
+                        self.delayed.push((t + self.delay_s, t, rt));
+                    } else {
+                        tracker.offer(rt);
+                    }
                     self.received.insert(r.id, true);
                 }
                 Err(e) => {
@@ -175,26 +219,41 @@ impl Inbox {
                 }
             }
         }
+        let (due, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.delayed)
+            .into_iter()
+            .partition(|(at, _, _)| *at <= t + 1e-9);
+        self.delayed = later;
+        for (_, received, rt) in due {
+            tracing::info!(
+                id = rt.id,
+                received_s = received,
+                applied_s = t,
+                "delayed reference applied"
+            );
+            tracker.offer(rt);
+        }
         while let Some(s) = self.statuses.try_recv()? {
             self.outcomes.insert(s.request_id, s.outcome);
         }
         Ok(())
     }
 
-    /// Block until request n is resolved (its status, and its reference if it converged).
+    /// Wait until request n is resolved (its status, and its reference if it converged), the
+    /// planner is gone, or `timeout`.
     fn resolve(
         &mut self,
         tracker: &mut Tracker,
-        n: u64,
+        (n, t): (u64, f64),
         timeout: Duration,
         control: &TypedSubscriber<SessionControl>,
-    ) -> anyhow::Result<Option<PlanOutcome>> {
+        peers: &mut Peers,
+    ) -> anyhow::Result<Gate> {
         let deadline = Instant::now() + timeout;
         loop {
-            self.drain(tracker)?;
+            self.drain(tracker, t)?;
             match self.outcomes.get(&n) {
                 Some(PlanOutcome::Converged) if !self.received.contains_key(&n) => {}
-                Some(o) => return Ok(Some(*o)),
+                Some(o) => return Ok(Gate::Resolved(*o)),
                 None => {}
             }
             if let Some(SessionControl {
@@ -202,16 +261,79 @@ impl Inbox {
                 ..
             }) = control.try_recv()?
             {
-                return Ok(None);
+                return Ok(Gate::Stopped);
+            }
+            peers.poll(t)?;
+            if peers.planner_since.is_none() {
+                tracing::warn!(
+                    request = n,
+                    t,
+                    "planning gate: the planner is gone; request released, flying on with the reference in force"
+                );
+                return Ok(Gate::Released);
             }
             if Instant::now() >= deadline {
-                bail!(
-                    "tracker: planning gate: no PlannerStatus/Reference for request {n} on planner/status within {} s",
+                tracing::warn!(
+                    request = n,
+                    t,
+                    "planning gate: no PlannerStatus/Reference for request {n} on planner/status within {} s; flying on with the reference in force",
                     timeout.as_secs_f64()
                 );
+                return Ok(Gate::Released);
             }
             std::thread::sleep(Duration::from_micros(200));
         }
+    }
+}
+
+/// The estimator and the planner as the tracker sees them, from their liveliness tokens.
+struct Peers {
+    watch: AliveWatch,
+    /// The step count at which the planner's current token was first seen (-1: before the
+    /// start); `None` while it is gone.
+    planner_since: Option<i64>,
+    /// The estimator's token vanished and no estimate has come since.
+    estimator_lost_at: Option<f64>,
+    step: i64,
+}
+
+impl Peers {
+    /// Take in liveliness changes seen by now (the loop is at simulated time `t`).
+    fn poll(&mut self, t: f64) -> anyhow::Result<()> {
+        while let Some(ev) = self.watch.recv_timeout(Duration::ZERO)? {
+            match ev {
+                AliveEvent::Alive(n) if n.as_str() == "planner" => {
+                    if self.planner_since.is_none() {
+                        tracing::info!(
+                            t,
+                            "the planner joined: its regenerations are awaited again"
+                        );
+                        self.planner_since = Some(self.step);
+                    }
+                }
+                AliveEvent::Gone(n) if n.as_str() == "planner" => {
+                    tracing::warn!(
+                        t,
+                        "the planner is gone: flying on with the reference in force"
+                    );
+                    self.planner_since = None;
+                }
+                AliveEvent::Gone(n) if n.as_str() == "estimator" => {
+                    tracing::warn!(
+                        t,
+                        "the estimator is gone: holding the last command without estimates"
+                    );
+                    self.estimator_lost_at.get_or_insert(t);
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Will the planner answer a regeneration due at this step?
+    fn planner_answers(&self) -> bool {
+        self.planner_since.is_some_and(|s| s < self.step)
     }
 }
 
@@ -229,6 +351,16 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         s.validate()
             .map_err(|e| anyhow::anyhow!("tracker schedule: {e}"))?;
     }
+    anyhow::ensure!(
+        args.reference_delay_s.is_finite() && args.reference_delay_s >= 0.0,
+        "--reference-delay-s must be >= 0, found {}",
+        args.reference_delay_s
+    );
+    anyhow::ensure!(
+        args.estimate_grace_s.is_finite() && args.estimate_grace_s >= 0.0,
+        "--estimate-grace-s must be >= 0, found {}",
+        args.estimate_grace_s
+    );
     let vehicle = match &args.vehicle {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
@@ -241,12 +373,22 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
     let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
     let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+    // Lockstep: the plant's step clock, for the steps without an estimate.
+    let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
     let mut inbox = Inbox {
         references: bus.subscriber::<Reference>(Topic::PlannerReference)?,
         statuses: bus.subscriber::<PlannerStatus>(Topic::PlannerStatus)?,
         outcomes: BTreeMap::new(),
         received: BTreeMap::new(),
         rejected: 0,
+        delay_s: args.reference_delay_s,
+        delayed: Vec::new(),
+    };
+    let mut peers = Peers {
+        watch: bus.watch_alive()?,
+        planner_since: Some(-1),
+        estimator_lost_at: None,
+        step: 0,
     };
     let _alive = bus.declare_alive(&node)?;
     if let StartOutcome::Stopped(_) = wait_for_start(
@@ -259,86 +401,219 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
     let timeout = Duration::from_secs_f64(args.step_timeout_s);
     let gate = !args.no_gate;
     // Request 0 (the off-board reference) gates step 0.
-    if gate && inbox.resolve(&mut tracker, 0, timeout, &control)?.is_none() {
-        return Ok(());
+    if gate {
+        if let Gate::Stopped =
+            inbox.resolve(&mut tracker, (0, 0.0), timeout, &control, &mut peers)?
+        {
+            return Ok(());
+        }
     }
-    let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
-    let mut next_due = schedule.map(|s| s.next_after(None));
-    let mut request = 0u64;
-    let mut pending: Vec<(u64, f64)> = Vec::new();
-    'run: loop {
-        let deadline = Instant::now() + timeout;
-        let est = loop {
-            if let Some(SessionControl {
+    let stopped = |c: Option<SessionControl>| {
+        matches!(
+            c,
+            Some(SessionControl {
                 action: SessionAction::Stop { .. },
                 ..
-            }) = control.try_recv()?
-            {
-                break 'run;
+            })
+        )
+    };
+    let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
+    let mut next_due = schedule.map(|s| s.next_after(None));
+    let mut pending: Vec<(u64, f64)> = Vec::new();
+    // Lockstep: sensor frames (step → time) and estimates (step → estimate) not yet used.
+    let mut frames: BTreeMap<u64, f64> = BTreeMap::new();
+    let mut ests: BTreeMap<u64, Estimate> = BTreeMap::new();
+    let mut next_k = 0u64;
+    let mut held = 0u64;
+    'run: loop {
+        // 1. The step: lockstep, the plant's next frame (or its estimate); realtime, the next
+        //    estimate.
+        let deadline = Instant::now() + timeout;
+        // `Stop` is looked at only after QUIET without any message: the step in flight when
+        // the launcher stops the session is still answered, as it always was.
+        let mut heard = Instant::now();
+        let (k, t) =
+            loop {
+                if Instant::now() >= deadline {
+                    bail!(
+                    "tracker: no Estimate on estimator/estimate{} for step {next_k} within {} s",
+                    if gate { " nor Sensors on plant/sensors" } else { "" },
+                    args.step_timeout_s
+                );
+                }
+                match estimates.recv_timeout(Duration::from_millis(if gate { 1 } else { 20 }))? {
+                    Some(e) => {
+                        heard = Instant::now();
+                        if e.step >= next_k {
+                            ests.insert(e.step, e);
+                        }
+                    }
+                    None if heard.elapsed() >= QUIET && stopped(control.try_recv()?) => break 'run,
+                    None => {}
+                }
+                if gate {
+                    while let Some(f) = sensors.try_recv()? {
+                        heard = Instant::now();
+                        if f.step >= next_k {
+                            frames.insert(f.step, f.header.sim_time_s);
+                        }
+                    }
+                } else {
+                    while sensors.try_recv()?.is_some() {}
+                }
+                let from_est = ests.iter().next().map(|(k, e)| (*k, e.header.sim_time_s));
+                let from_frame = frames.iter().next().map(|(k, t)| (*k, *t));
+                match (from_est, from_frame) {
+                    (Some(a), Some(b)) => break if a.0 <= b.0 { a } else { b },
+                    (Some(a), None) => break a,
+                    (None, Some(b)) => break b,
+                    (None, None) => {}
+                }
+            };
+        peers.step = k as i64;
+        peers.poll(t)?;
+        // 2. Its estimate: waited for while the estimator is there, briefly while it is gone.
+        let mut est = ests.remove(&k);
+        if est.is_none() {
+            let wait_long = peers.estimator_lost_at.is_none();
+            let deadline = Instant::now()
+                + if wait_long {
+                    timeout
+                } else {
+                    Duration::from_secs_f64(args.estimate_grace_s)
+                };
+            let heard = Instant::now();
+            while est.is_none() && Instant::now() < deadline {
+                match estimates.recv_timeout(Duration::from_millis(1))? {
+                    Some(e) if e.step == k => est = Some(e),
+                    Some(e) if e.step > k => {
+                        ests.insert(e.step, e);
+                    }
+                    Some(_) => {}
+                    None if heard.elapsed() >= QUIET && stopped(control.try_recv()?) => break 'run,
+                    None => {}
+                }
+                peers.poll(t)?;
+                if wait_long && peers.estimator_lost_at.is_some() {
+                    break;
+                }
             }
-            if Instant::now() >= deadline {
+            if est.is_none() && wait_long && peers.estimator_lost_at.is_none() {
                 bail!(
-                    "tracker: no Estimate on estimator/estimate within {} s",
+                    "tracker: no Estimate for step {k} (t = {t} s) on estimator/estimate within {} s",
                     args.step_timeout_s
                 );
             }
-            if let Some(e) = estimates.recv_timeout(Duration::from_millis(20))? {
-                break e;
+        }
+        if est.is_some() {
+            if let Some(lost) = peers.estimator_lost_at.take() {
+                tracing::warn!(t, lost_s = lost, held, "estimates again: tracking resumes");
             }
-        };
-        let t = est.header.sim_time_s;
-        let k = est.step;
-        // Its factors (same time).
-        let deadline = Instant::now() + timeout;
-        let factors = loop {
-            while let Some(f) = factors_sub.try_recv()? {
-                factors_at.insert(
-                    f.header.sim_time_s.to_bits(),
-                    ScaleFactors {
-                        thrust: f.k_thrust,
-                        drag: f.k_drag,
-                        lift: f.k_lift,
-                    },
-                );
+        }
+        // 3. Its factors (same time).
+        let factors = match &est {
+            None => None,
+            Some(_) => {
+                let deadline = Instant::now() + timeout;
+                Some(loop {
+                    while let Some(f) = factors_sub.try_recv()? {
+                        factors_at.insert(
+                            f.header.sim_time_s.to_bits(),
+                            ScaleFactors {
+                                thrust: f.k_thrust,
+                                drag: f.k_drag,
+                                lift: f.k_lift,
+                            },
+                        );
+                    }
+                    if let Some(f) = factors_at.get(&t.to_bits()) {
+                        break *f;
+                    }
+                    if Instant::now() >= deadline {
+                        bail!("tracker: no ModelFactors for t = {t} s on estimator/factors");
+                    }
+                    std::thread::sleep(Duration::from_micros(100));
+                })
             }
-            if let Some(f) = factors_at.get(&t.to_bits()) {
-                break *f;
-            }
-            if Instant::now() >= deadline {
-                bail!("tracker: no ModelFactors for t = {t} s on estimator/factors");
-            }
-            std::thread::sleep(Duration::from_micros(100));
         };
         factors_at.retain(|&bits, _| f64::from_bits(bits) > t);
-        // The schedule and the gate.
+        // 4. The schedule and the gate.
         if let (Some(s), Some(due)) = (schedule, next_due) {
             if Schedule::is_due(t, due) {
-                request += 1;
-                pending.push((request, t));
+                let n = s.request_of(due);
+                if !gate {
+                } else if est.is_some() && peers.planner_answers() {
+                    pending.push((n, t));
+                } else {
+                    tracing::warn!(
+                        request = n,
+                        t,
+                        "regeneration not awaited: {}",
+                        if est.is_none() {
+                            "no estimate at this step"
+                        } else {
+                            "the planner is not there"
+                        }
+                    );
+                }
                 next_due = Some(s.next_after(Some(t)));
             }
         }
         if gate {
             let d = args.delay_s;
+            if peers.planner_since.is_none() && !pending.is_empty() {
+                tracing::warn!(?pending, "the planner is gone: regenerations released");
+                pending.clear();
+            }
             while let Some(&(n, tr)) = pending.first() {
                 if t + 1e-9 < tr + d {
                     break;
                 }
-                match inbox.resolve(&mut tracker, n, timeout, &control)? {
-                    None => break 'run,
-                    Some(PlanOutcome::Skipped) => {
+                match inbox.resolve(&mut tracker, (n, t), timeout, &control, &mut peers)? {
+                    Gate::Stopped => break 'run,
+                    Gate::Resolved(PlanOutcome::Skipped) => {
                         next_due = None;
                         pending.clear();
                     }
-                    Some(_) => {
+                    Gate::Resolved(_) => {
                         pending.remove(0);
+                    }
+                    Gate::Released => {
+                        if peers.planner_since.is_none() {
+                            pending.clear();
+                        } else {
+                            pending.remove(0);
+                        }
                     }
                 }
             }
         }
-        inbox.drain(&mut tracker)?;
-        let out = tracker.step(&vehicle, t, &eso_estimate(&est), est.mass_kg, &factors);
-        commands.put(command_msg(k, t, &out))?;
+        // 5. The command.
+        inbox.drain(&mut tracker, t)?;
+        let cmd = match (&est, factors) {
+            (Some(e), Some(f)) => {
+                let out = tracker.step(&vehicle, t, &eso_estimate(e), e.mass_kg, &f);
+                command_msg(k, t, &out)
+            }
+            _ => {
+                held += 1;
+                let u = tracker.last_command();
+                Command {
+                    header: Header::new(SENDER, t),
+                    step: k,
+                    throttle: u.throttle,
+                    alpha_rad: u.alpha,
+                    status: TrackerStatus::StaleEstimate,
+                }
+            }
+        };
+        commands.put(cmd)?;
+        next_k = k + 1;
+        frames.retain(|&s, _| s >= next_k);
+        ests.retain(|&s, _| s >= next_k);
+    }
+    if held > 0 {
+        tracing::warn!(held, "steps flown on a held command (no estimate)");
     }
     health.put(NodeStatus {
         header: Header::new(SENDER, 0.0),
@@ -350,7 +625,11 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
             + inbox.references.dropped()
             + inbox.statuses.dropped()
             + inbox.rejected,
-        last_error: String::new(),
+        last_error: if held > 0 {
+            format!("held the last command at {held} steps without an estimate")
+        } else {
+            String::new()
+        },
     })?;
     Ok(())
 }

@@ -136,6 +136,12 @@ impl Tracker {
         })
     }
 
+    /// The last command computed (or the hold value before any): what the tracker node holds
+    /// at a step without an estimate.
+    pub fn last_command(&self) -> Control<f64> {
+        self.last
+    }
+
     pub fn settings(&self) -> &TrackerSettings {
         &self.settings
     }
