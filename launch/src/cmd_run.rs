@@ -36,6 +36,12 @@ pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&name));
     let in_process = req.in_process || launch.spec.session.mode == Mode::Inprocess;
+    if in_process && !launch.spec.faults.is_empty() {
+        anyhow::bail!(
+            "{}: [faults] needs a bus session (lockstep or realtime): in process there are no node processes or messages to fault",
+            req.launch_file.display()
+        );
+    }
     let summary = if in_process {
         run_in_process(&launch, &run_dir, req.quiet)?
     } else {

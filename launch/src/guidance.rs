@@ -7,13 +7,17 @@
 //! steps, stops the session, and keeps the rows up to that step — so the rows do not depend
 //! on how quickly `Stop` reaches the plant. A plant that ends first (duration, envelope) ends
 //! the session as not completed. A node that exits early ends it with its name, exit code
-//! and last log lines.
+//! and last log lines — unless its restart policy (`[nodes.<name>] restart`) starts it again,
+//! or the launcher killed it on purpose (`[faults] kill`, see [`crate::faults`]): then the
+//! session goes on and the other nodes' fallbacks act (README, "Faults"). What happened
+//! to the nodes is listed in `summary.json` (`faults`).
 
 use crate::closed_loop::{terminal_error, LoopResult, RegenRecord, StepRow};
+use crate::faults::{FaultEvent, KillSchedule};
 use crate::launchfile::Launch;
 use crate::report::{write_run, Summary};
 use crate::session::free_loopback_port;
-use crate::supervisor::NodeProcess;
+use crate::supervisor::{Poll, SpawnSpec, Supervised};
 use anyhow::{bail, Context};
 use ascent_msgs::bus::{AliveEvent, Bus, BusConfig, Mode};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
@@ -71,6 +75,9 @@ pub fn run_over_bus(
     if secure && connect.is_some() {
         bail!("[bus] access_control configures the embedded router; it cannot be combined with --connect");
     }
+    if spec.bus.tls && connect.is_some() {
+        bail!("[bus] tls configures the embedded router; it cannot be combined with --connect");
+    }
     let mut node_env: BTreeMap<&str, Vec<(String, String)>> = BTreeMap::new();
     let mut router_cfg = BusConfig::new(session.clone()).mode(Mode::Router);
     if secure {
@@ -102,6 +109,18 @@ pub fn run_over_bus(
             ascent_msgs::acl::access_control_json5(&session, &NODES),
         );
     }
+    // TLS: a fresh CA and router certificate; the nodes get the CA in their environment.
+    if spec.bus.tls {
+        let files = crate::tls::generate(&run_dir.join("tls"), &name)?;
+        for node in NODES {
+            node_env.entry(node).or_default().push((
+                ascent_msgs::bus::ENV_TLS_ROOT_CA.to_string(),
+                files.ca_certificate.display().to_string(),
+            ));
+        }
+        router_cfg = router_cfg.tls_listen(&files.router_certificate, &files.router_key);
+    }
+    let scheme = if spec.bus.tls { "tls" } else { "tcp" };
     let (bus, endpoint) = match connect {
         Some(e) => (
             Bus::connect(
@@ -112,14 +131,14 @@ pub fn run_over_bus(
             e.to_string(),
         ),
         None => {
-            let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port()?);
+            let endpoint = format!("{scheme}/127.0.0.1:{}", free_loopback_port()?);
             (Bus::connect(router_cfg.listen(endpoint.clone()))?, endpoint)
         }
     };
     // Where the session's bus is (for monitors and tests).
     write(
         "bus.json",
-        serde_json::json!({ "endpoint": endpoint, "session": name, "access_control": secure })
+        serde_json::json!({ "endpoint": endpoint, "session": name, "access_control": secure, "tls": spec.bus.tls })
             .to_string(),
     )?;
     let truth_sub = bus.subscriber::<Truth>(Topic::PlantTruth)?;
@@ -151,7 +170,7 @@ pub fn run_over_bus(
         }
         None => v.extend(["--period-s".into(), "0".into()]),
     };
-    let mut procs = Vec::new();
+    let mut procs: Vec<Supervised> = Vec::new();
     for node in NODES {
         let mut args: Vec<String> = vec![
             "node".into(),
@@ -193,6 +212,17 @@ pub fn run_over_bus(
         if let Some(v) = &launch.vehicle_path {
             args.extend(["--vehicle".into(), v.display().to_string()]);
         }
+        args.extend(crate::faults::node_options(
+            &spec.faults,
+            spec.session.seed,
+            node,
+        ));
+        if node == "plant" {
+            args.extend([
+                "--tracker-loss-hold-s".into(),
+                spec.plant.tracker_loss_hold_s.to_string(),
+            ]);
+        }
         if let Some(speed) = realtime {
             match node {
                 "plant" => args.extend(["--realtime-speed".into(), speed.to_string()]),
@@ -201,36 +231,59 @@ pub fn run_over_bus(
             }
         }
         let log = run_dir.join(format!("{node}.log"));
-        match spec.nodes.get(node) {
-            None => procs.push(NodeProcess::spawn_with_env(
-                node,
-                &exe,
-                &args,
-                node_env.get(node).map_or(&[][..], |v| v),
-                Some(&log),
-            )?),
+        let env = node_env.get(node).cloned().unwrap_or_default();
+        let n = spec.nodes.get(node);
+        let (program, args) = match n {
             Some(n) if n.external => {
-                tracing::info!(node, "external: waiting for its liveliness token")
+                tracing::info!(node, "external: waiting for its liveliness token");
+                continue;
             }
-            Some(n) => {
-                // A command in any language: the same options as the built-in node.
-                let cmd = n.command.as_ref().expect("validated: a command");
+            // A command in any language: the same options as the built-in node.
+            Some(crate::launchfile::NodeSpec {
+                command: Some(cmd), ..
+            }) => {
                 let mut full: Vec<String> = cmd[1..].to_vec();
                 full.extend(args[2..].iter().cloned());
-                procs.push(NodeProcess::spawn_with_env(
-                    node,
-                    Path::new(&cmd[0]),
-                    &full,
-                    node_env.get(node).map_or(&[][..], |v| v),
-                    Some(&log),
-                )?);
+                (std::path::PathBuf::from(&cmd[0]), full)
             }
-        }
+            _ => (exe.clone(), args),
+        };
+        procs.push(Supervised::start(
+            SpawnSpec {
+                name: node.to_string(),
+                program,
+                args,
+                env,
+                log,
+            },
+            n.map(|n| n.restart_policy()).unwrap_or_default(),
+            n.map_or(1, |n| n.max_restarts),
+        )?);
     }
-    let check_deaths = |procs: &mut Vec<NodeProcess>| -> anyhow::Result<()> {
+    let mut faults: Vec<FaultEvent> = Vec::new();
+    let mut kills = KillSchedule::new(&spec.faults);
+    let supervise = |procs: &mut Vec<Supervised>,
+                     faults: &mut Vec<FaultEvent>,
+                     now: f64|
+     -> anyhow::Result<()> {
         for p in procs.iter_mut() {
-            if let Some(e) = p.death_report() {
-                return Err(e);
+            match p.poll()? {
+                Poll::Running => {}
+                Poll::Restarted { restart, how } => faults.push(FaultEvent {
+                    node: p.spec.name.clone(),
+                    event: "restarted".into(),
+                    at_s: now,
+                    detail: format!(
+                        "restart {restart} of at most {} after it ended ({how})",
+                        p.max_restarts
+                    ),
+                }),
+                Poll::Gone { how } => faults.push(FaultEvent {
+                    node: p.spec.name.clone(),
+                    event: "died".into(),
+                    at_s: now,
+                    detail: format!("{how}; not restarted"),
+                }),
             }
         }
         Ok(())
@@ -244,7 +297,7 @@ pub fn run_over_bus(
     };
     let deadline = Instant::now() + Duration::from_secs(startup);
     while alive.len() < NODES.len() {
-        check_deaths(&mut procs)?;
+        supervise(&mut procs, &mut faults, 0.0)?;
         if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(20))? {
             if let Some(x) = NODES
                 .iter()
@@ -278,14 +331,44 @@ pub fn run_over_bus(
     let stall = Duration::from_secs_f64(spec.session.step_timeout_s + GATE_ALLOWANCE_S + 40.0);
     let mut last_progress = 0.0;
     loop {
-        check_deaths(&mut procs)?;
+        let now_sim = truths.last().map_or(0.0, |t| t.header.sim_time_s);
+        supervise(&mut procs, &mut faults, now_sim)?;
+        // After the start every liveliness change is a fault or a recovery from one.
+        while let Some(ev) = watch.recv_timeout(Duration::ZERO)? {
+            let (n, event, detail) = match ev {
+                AliveEvent::Alive(n) => (n, "alive", "liveliness token appeared (joined)"),
+                AliveEvent::Gone(n) => (n, "gone", "liveliness token vanished"),
+            };
+            faults.push(FaultEvent {
+                node: n.to_string(),
+                event: event.into(),
+                at_s: now_sim,
+                detail: detail.into(),
+            });
+        }
+        for node in kills.due(now_sim) {
+            let killed = procs
+                .iter_mut()
+                .find(|p| p.spec.name == node)
+                .is_some_and(|p| p.kill());
+            tracing::warn!(%node, t = now_sim, killed, "fault injection: SIGKILL");
+            faults.push(FaultEvent {
+                node,
+                event: "killed".into(),
+                at_s: now_sim,
+                detail: if killed {
+                    "SIGKILL by [faults] kill".into()
+                } else {
+                    "[faults] kill: the node was not running".into()
+                },
+            });
+        }
         while let Some(r) = ref_sub.try_recv()? {
             match reference_from_msg(&r) {
                 Ok(rt) => references.push((r, rt)),
                 Err(e) => tracing::warn!(id = r.id, %e, "launcher: reference refused"),
             }
         }
-        let now_sim = truths.last().map_or(0.0, |t| t.header.sim_time_s);
         while let Some(s) = status_sub.try_recv()? {
             regens.push(RegenRecord {
                 received_at_s: now_sim,
@@ -311,6 +394,13 @@ pub fn run_over_bus(
         }
         if let Some(d) = done_sub.try_recv()? {
             ended = format!("the plant ended the flight first: {}", d.reason);
+            // Its last frames were published before PlantDone: take them in.
+            let settle = Instant::now() + Duration::from_millis(500);
+            while truths.last().is_none_or(|t| t.step < d.steps) && Instant::now() < settle {
+                if let Some(t) = truth_sub.recv_timeout(Duration::from_millis(20))? {
+                    truths.push(t);
+                }
+            }
             break;
         }
         let Some(t) = truth_sub.recv_timeout(Duration::from_millis(20))? else {
@@ -480,6 +570,7 @@ pub fn run_over_bus(
     };
     let mut summary = Summary::new(&name, mode, veh.m0, &result, wall_s, run_dir);
     summary.record = Some(record);
+    summary.faults = faults;
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

@@ -108,8 +108,8 @@ pub struct FaultsSection {
     /// receipt by a seeded hash of the frame's step (the same frames in every run).
     #[serde(default)]
     pub drop_sensors: f64,
-    /// Delay [s of simulated time] with which the tracker applies each reference after it
-    /// arrived.
+    /// Delay [s of simulated time] with which the tracker applies each regenerated reference
+    /// after it arrived (the off-board reference, on board before take-off, is not delayed).
     #[serde(default)]
     pub delay_references_s: f64,
     /// Seed of the dropped frames; the session's seed if absent.

@@ -4,10 +4,12 @@
 
 pub mod closed_loop;
 pub mod cmd_bench;
+pub mod cmd_faults;
 pub mod cmd_plan;
 pub mod cmd_report;
 pub mod cmd_run;
 pub mod cmd_vehicle;
+pub mod faults;
 pub mod figures;
 pub mod guidance;
 pub mod launchfile;
@@ -16,3 +18,4 @@ pub mod report;
 pub mod router;
 pub mod session;
 pub mod supervisor;
+pub mod tls;

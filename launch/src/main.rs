@@ -27,6 +27,9 @@ enum Command {
     },
     /// Fly a set of launch files and print their terminal errors beside the paper's Tables 5-6.
     Report(ascent_launch::cmd_report::ReportArgs),
+    /// Fly a realtime launch file under each combination of message faults (dropped sensor
+    /// frames, delayed references) and print the terminal errors as a table.
+    Faults(ascent_launch::cmd_faults::FaultsArgs),
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
     /// Benchmarks (`ascent bench plan`): medians and percentiles on this machine.
@@ -91,6 +94,7 @@ fn main() -> std::process::ExitCode {
             })
             .map_err(anyhow::Error::from),
         Command::Report(args) => ascent_launch::cmd_report::run_report(&args),
+        Command::Faults(args) => ascent_launch::cmd_faults::run(&args),
         Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),

@@ -42,6 +42,10 @@ pub struct Summary {
     pub run_dir: PathBuf,
     /// The MCAP record of every message (bus sessions).
     pub record: Option<crate::record::RecordStats>,
+    /// What happened to the nodes (kills, deaths, restarts, liveliness changes after the
+    /// start), in order; empty in a session without faults.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<crate::faults::FaultEvent>,
 }
 
 impl Summary {
@@ -90,6 +94,7 @@ impl Summary {
             real_time_factor: result.final_time_s / wall_time_s.max(1e-9),
             run_dir: run_dir.to_path_buf(),
             record: None,
+            faults: Vec::new(),
         }
     }
 
@@ -131,6 +136,12 @@ impl Summary {
             "  wall time            {:.2} s ({:.1}x real time)",
             self.wall_time_s, self.real_time_factor
         );
+        for f in &self.faults {
+            println!(
+                "  fault                t = {:>7.2} s  {:<9} {:<9} {}",
+                f.at_s, f.node, f.event, f.detail
+            );
+        }
         if let Some(r) = &self.record {
             println!(
                 "  record               record.mcap: {} messages on {} channels, {:.1} MB",

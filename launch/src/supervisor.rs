@@ -13,7 +13,7 @@ const TAIL_LINES: usize = 20;
 /// A node running as its own process.
 pub struct NodeProcess {
     pub name: String,
-    child: Child,
+    pub(crate) child: Child,
     tail: Arc<Mutex<VecDeque<String>>>,
     log_thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -138,6 +138,143 @@ impl Drop for NodeProcess {
         if let Ok(None) = self.child.try_wait() {
             let _ = self.child.kill();
             let _ = self.child.wait();
+        }
+    }
+}
+
+/// How to start one node, kept so that it can be started again.
+#[derive(Debug, Clone)]
+pub struct SpawnSpec {
+    pub name: String,
+    pub program: std::path::PathBuf,
+    pub args: Vec<String>,
+    pub env: Vec<(String, String)>,
+    /// Its log; the n-th restart logs to `<stem>.restart<n>.log` beside it.
+    pub log: std::path::PathBuf,
+}
+
+impl SpawnSpec {
+    fn log_of(&self, restart: u32) -> std::path::PathBuf {
+        if restart == 0 {
+            return self.log.clone();
+        }
+        let stem = self
+            .log
+            .file_stem()
+            .map_or("node".into(), |s| s.to_string_lossy().into_owned());
+        self.log
+            .with_file_name(format!("{stem}.restart{restart}.log"))
+    }
+}
+
+/// What [`Supervised::poll`] found.
+#[derive(Debug)]
+pub enum Poll {
+    Running,
+    /// The node died and was started again (with `--rejoin`): the restart's number and how
+    /// the previous process ended.
+    Restarted {
+        restart: u32,
+        how: String,
+    },
+    /// The node the launcher killed on purpose (`[faults] kill`) ended and is not restarted:
+    /// the session goes on without it.
+    Gone {
+        how: String,
+    },
+}
+
+/// A node process under the launch file's restart policy.
+pub struct Supervised {
+    pub spec: SpawnSpec,
+    pub policy: crate::launchfile::RestartPolicy,
+    pub max_restarts: u32,
+    pub restarts: u32,
+    process: Option<NodeProcess>,
+    /// The launcher killed the current process itself.
+    killed: bool,
+}
+
+impl Supervised {
+    pub fn start(
+        spec: SpawnSpec,
+        policy: crate::launchfile::RestartPolicy,
+        max_restarts: u32,
+    ) -> anyhow::Result<Self> {
+        let p = NodeProcess::spawn_with_env(
+            &spec.name,
+            &spec.program,
+            &spec.args,
+            &spec.env,
+            Some(&spec.log),
+        )?;
+        Ok(Supervised {
+            spec,
+            policy,
+            max_restarts,
+            restarts: 0,
+            process: Some(p),
+            killed: false,
+        })
+    }
+
+    /// SIGKILL the node (fault injection). `false` if it was not running.
+    pub fn kill(&mut self) -> bool {
+        let Some(p) = self.process.as_mut() else {
+            return false;
+        };
+        if p.exited().is_some() {
+            return false;
+        }
+        let _ = p.child.kill();
+        self.killed = true;
+        true
+    }
+
+    /// Check the process: restart it if it died and the policy allows, report a killed one
+    /// as gone, and fail with the node's name, exit code and last log lines otherwise.
+    pub fn poll(&mut self) -> anyhow::Result<Poll> {
+        let Some(p) = self.process.as_mut() else {
+            return Ok(Poll::Running);
+        };
+        let Some(how) = p.exited() else {
+            return Ok(Poll::Running);
+        };
+        let restartable = self.policy == crate::launchfile::RestartPolicy::OnFailure
+            && self.restarts < self.max_restarts;
+        if !restartable {
+            if self.killed {
+                let mut p = self.process.take().expect("checked");
+                p.finish(std::time::Duration::from_secs(1));
+                return Ok(Poll::Gone { how });
+            }
+            return Err(p.death_report().expect("it has exited"));
+        }
+        let mut old = self.process.take().expect("checked");
+        old.finish(std::time::Duration::from_secs(1));
+        self.restarts += 1;
+        self.killed = false;
+        let mut args = self.spec.args.clone();
+        args.push("--rejoin".into());
+        let log = self.spec.log_of(self.restarts);
+        tracing::warn!(node = %self.spec.name, %how, restart = self.restarts, "restarting");
+        self.process = Some(NodeProcess::spawn_with_env(
+            &self.spec.name,
+            &self.spec.program,
+            &args,
+            &self.spec.env,
+            Some(&log),
+        )?);
+        Ok(Poll::Restarted {
+            restart: self.restarts,
+            how,
+        })
+    }
+
+    /// Wait up to `timeout` for a clean exit, then kill.
+    pub fn finish(&mut self, timeout: std::time::Duration) {
+        if let Some(p) = self.process.as_mut() {
+            p.finish(timeout);
         }
     }
 }

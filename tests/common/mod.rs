@@ -8,8 +8,13 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The `ascent` executable under test: `CARGO_BIN_EXE_ascent`, or `ASCENT_EXE` when set
+/// (several worktrees that share one target dir overwrite each other's `target/debug/ascent`;
+/// each can point its tests at its own `target/debug/deps/ascent-<hash>`).
 pub fn ascent_exe() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ascent"))
+    std::env::var_os("ASCENT_EXE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_ascent")))
 }
 
 /// A free TCP port on loopback.
@@ -102,4 +107,114 @@ pub fn wait_alive(watch: &AliveWatch, node: &str) {
             }
         }
     }
+}
+
+/// `launch/<base>` as session `name`, plus `extra` TOML (sections appended; keys for the
+/// `[session]` table go in `session_extra`), written into `dir`.
+pub fn launch_variant(
+    dir: &std::path::Path,
+    base: &str,
+    name: &str,
+    session_extra: &str,
+    extra: &str,
+) -> PathBuf {
+    let src = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("launch")
+        .join(base);
+    let text = std::fs::read_to_string(&src).unwrap();
+    let old_name = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("name = "))
+        .expect("a session name")
+        .to_string();
+    let text =
+        text.replacen(&old_name, &format!("name = \"{name}\"\n{session_extra}"), 1) + "\n" + extra;
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
+/// `ascent run file --out out`; panics with its output unless it succeeds; the summary.
+pub fn run_ok(file: &std::path::Path, out: &std::path::Path) -> serde_json::Value {
+    let o = Command::new(ascent_exe())
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .expect("run ascent");
+    assert!(
+        o.status.success(),
+        "ascent run {} failed:\n{}\n{}",
+        file.display(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    summary(out)
+}
+
+/// A run folder's summary.json.
+pub fn summary(out: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The messages of a run's record.mcap on the topic ending with `suffix`, decoded.
+pub fn recorded<M: ascent_msgs::Message>(out: &std::path::Path, suffix: &str) -> Vec<M> {
+    let bytes = std::fs::read(out.join("record.mcap")).expect("record.mcap");
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with(suffix))
+        .map(|m| ascent_msgs::codec::decode::<M>(&m.data).unwrap())
+        .collect()
+}
+
+/// The terminal errors of a summary: (Δh m, Δv m/s, Δθ deg).
+pub fn terminal_errors(s: &serde_json::Value) -> (f64, f64, f64) {
+    let e = &s["terminal_error"];
+    (
+        e["altitude_m"].as_f64().unwrap(),
+        e["velocity_mps"].as_f64().unwrap(),
+        e["path_angle_deg"].as_f64().unwrap(),
+    )
+}
+
+/// The summary's fault events `(node, event, at_s)`.
+pub fn fault_events(s: &serde_json::Value) -> Vec<(String, String, f64)> {
+    s["faults"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .map(|f| {
+                    (
+                        f["node"].as_str().unwrap().to_string(),
+                        f["event"].as_str().unwrap().to_string(),
+                        f["at_s"].as_f64().unwrap(),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// `text` without ANSI colour sequences (the node logs are coloured).
+pub fn without_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
