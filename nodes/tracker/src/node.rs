@@ -8,7 +8,8 @@
 //! planner's `PlannerStatus` for request n has arrived (and, when it converged, its
 //! `Reference`). Request 0, the off-board reference, gates step 0. A `Skipped` status ends
 //! the schedule (terminal phase). In realtime mode (`--no-gate`) references apply when they
-//! arrive (`--reference-delay-s`: that much simulated time later, a fault injection).
+//! arrive (`--reference-delay-s`: the regenerated ones that much simulated time later, a
+//! fault injection).
 //!
 //! Faults of the other nodes (their liveliness tokens tell the tracker):
 //!
@@ -78,8 +79,8 @@ pub struct TrackerArgs {
     /// last command [s of wall time].
     #[arg(long, default_value_t = 0.02)]
     pub estimate_grace_s: f64,
-    /// Fault injection (realtime): apply each reference this long after it arrived [s of
-    /// simulated time].
+    /// Fault injection (realtime): apply each regenerated reference this long after it
+    /// arrived [s of simulated time] (the off-board one is on board before take-off).
     #[arg(long, default_value_t = 0.0)]
     pub reference_delay_s: f64,
 }
@@ -206,7 +207,8 @@ impl Inbox {
         while let Some(r) = self.references.try_recv()? {
             match reference_from_msg(&r) {
                 Ok(rt) => {
-                    if self.delay_s > 0.0 {
+                    // The off-board reference (id 0) is on board before take-off: not delayed.
+                    if self.delay_s > 0.0 && r.id > 0 {
                         self.delayed.push((t + self.delay_s, t, rt));
                     } else {
                         tracker.offer(rt);
