@@ -321,6 +321,7 @@ pub fn run_over_bus(
     })?;
     let mut truths: Vec<Truth> = Vec::new();
     let mut estimates: BTreeMap<u64, Estimate> = BTreeMap::new();
+    // By their time's bits (that of the estimate they go with).
     let mut factors: BTreeMap<u64, ModelFactors> = BTreeMap::new();
     let mut commands: BTreeMap<u64, Command> = BTreeMap::new();
     let mut references: Vec<(Reference, ReferenceTrajectory)> = Vec::new();
@@ -387,7 +388,7 @@ pub fn run_over_bus(
             estimates.insert(e.step, e);
         }
         while let Some(f) = fac_sub.try_recv()? {
-            factors.insert(f.header.sequence, f);
+            factors.insert(f.header.sim_time_s.to_bits(), f);
         }
         while let Some(c) = cmd_sub.try_recv()? {
             commands.insert(c.step, c);
@@ -468,7 +469,7 @@ pub fn run_over_bus(
             estimates.insert(e.step, e);
         }
         while let Some(f) = fac_sub.try_recv()? {
-            factors.insert(f.header.sequence, f);
+            factors.insert(f.header.sim_time_s.to_bits(), f);
         }
         while let Some(c) = cmd_sub.try_recv()? {
             commands.insert(c.step, c);
@@ -496,8 +497,9 @@ pub fn run_over_bus(
         let (Some(e), Some(c)) = (estimates.get(&k), commands.get(&k)) else {
             continue;
         };
-        // ModelFactors are published once per estimate: sequence k + 1.
-        let f = factors.get(&(k + 1));
+        // ModelFactors go with the estimate of the same time (frames dropped or missed by the
+        // estimator have neither).
+        let f = factors.get(&t.header.sim_time_s.to_bits());
         let now = t.header.sim_time_s;
         if end.is_some_and(|(tf, ..)| now >= tf - 1e-9) {
             break;
