@@ -70,9 +70,16 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
     // The tracker released the gate rather than waiting out its timeout: the log says so.
     let tracker_log = std::fs::read_to_string(out.join("tracker.log")).unwrap();
     assert!(tracker_log.contains("the planner is gone"), "{tracker_log}");
+    // Within Table 5's worst case (0.153 m, 0.72 m/s, 0.066°), as without the fault: the
+    // restart took about a second of flight (lockstep is paced at real time meanwhile).
     assert!(
-        dh.abs() < 1.0 && dv.abs() < 1.0 && dt.abs() < 0.1,
+        dh.abs() < 0.153 && dv.abs() < 0.72 && dt.abs() < 0.066,
         "{dh} {dv} {dt}"
+    );
+    assert!(
+        rejoined - killed < 5.0,
+        "the planner was away {} s",
+        rejoined - killed
     );
 }
 
@@ -125,7 +132,7 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
     // Estimates again after the hold, to the end.
     assert!(estimates.iter().any(|e| e.header.sim_time_s > last + 10.0));
     assert!(
-        dh.abs() < 5.0 && dv.abs() < 2.0 && dt.abs() < 0.1,
+        dh.abs() < 0.5 && dv.abs() < 0.1 && dt.abs() < 0.01,
         "{dh} {dv} {dt}"
     );
 }

@@ -240,8 +240,10 @@ impl Supervised {
         let Some(how) = p.exited() else {
             return Ok(Poll::Running);
         };
+        // On failure only: a non-zero exit or a signal (a clean exit is not restarted).
         let restartable = self.policy == crate::launchfile::RestartPolicy::OnFailure
-            && self.restarts < self.max_restarts;
+            && self.restarts < self.max_restarts
+            && how != "exit code 0";
         if !restartable {
             if self.killed {
                 let mut p = self.process.take().expect("checked");

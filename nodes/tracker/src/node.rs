@@ -15,7 +15,9 @@
 //!
 //! - **Planner gone** (killed, crashed): the gate releases every request it was waiting for
 //!   and does not await the ones due while the planner is down; the tracker flies on with
-//!   the reference it has. A planner that joins again (a restart) is awaited from the
+//!   the reference it has; for the first 10 s of flight without a planner the lockstep loop
+//!   is paced at real time, so that a restart costs the flight about the time it would in
+//!   reality. A planner that joins again (a restart) is awaited from the
 //!   regenerations due at least one step after its token appeared (it plans those). A gate
 //!   that waits longer than `--step-timeout-s` says which request it waited for and flies on.
 //! - **Estimator gone** (lockstep): the loop is driven by the plant's `Sensors(k)`; without
@@ -45,6 +47,12 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 pub const SENDER: &str = "tracker";
+
+/// Lockstep, planner gone: the loop is paced at real time for at most this much flight [s],
+/// so that a planner restart costs the flight about the time it would cost in reality
+/// (unpaced, lockstep runs ~15× real time and flew half a minute on an old reference while a
+/// restarted planner re-solved its warm start).
+const PLANNER_LOSS_PACE_S: f64 = 10.0;
 
 /// How long the tracker waits without any message before it looks for the launcher's `Stop`.
 const QUIET: Duration = Duration::from_millis(20);
@@ -296,6 +304,8 @@ struct Peers {
     planner_since: Option<i64>,
     /// The estimator's token vanished and no estimate has come since.
     estimator_lost_at: Option<f64>,
+    /// When (simulated time, wall time) the planner's token vanished, while it is gone.
+    planner_lost: Option<(f64, Instant)>,
     step: i64,
 }
 
@@ -311,6 +321,7 @@ impl Peers {
                             "the planner joined: its regenerations are awaited again"
                         );
                         self.planner_since = Some(self.step);
+                        self.planner_lost = None;
                     }
                 }
                 AliveEvent::Gone(n) if n.as_str() == "planner" => {
@@ -319,6 +330,7 @@ impl Peers {
                         "the planner is gone: flying on with the reference in force"
                     );
                     self.planner_since = None;
+                    self.planner_lost.get_or_insert((t, Instant::now()));
                 }
                 AliveEvent::Gone(n) if n.as_str() == "estimator" => {
                     tracing::warn!(
@@ -390,6 +402,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         watch: bus.watch_alive()?,
         planner_since: Some(-1),
         estimator_lost_at: None,
+        planner_lost: None,
         step: 0,
     };
     let _alive = bus.declare_alive(&node)?;
@@ -609,6 +622,12 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                 }
             }
         };
+        if let (true, Some((t0, w0))) = (gate, peers.planner_lost) {
+            if t - t0 < PLANNER_LOSS_PACE_S {
+                let due = w0 + Duration::from_secs_f64(t - t0);
+                std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            }
+        }
         commands.put(cmd)?;
         next_k = k + 1;
         frames.retain(|&s, _| s >= next_k);
