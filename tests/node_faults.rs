@@ -5,7 +5,7 @@
 //! - the planner killed at 20 s and restarted (`restart = "on-failure"`): the tracker's gate
 //!   releases the regeneration it waited for, the tracker flies the last reference, the
 //!   planner re-joins and regenerates; the session completes;
-//! - the estimator killed at 30 s and restarted: the tracker holds its last command while no
+//! - the estimator killed at 32 s (between two regenerations) and restarted: the tracker holds its last command while no
 //!   estimate comes (`StaleEstimate`), the new estimator initialises mid-flight and tracking
 //!   resumes; the session completes;
 //! - the tracker killed at 30 s (not restartable): the plant holds the last command for
@@ -89,7 +89,7 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
     let file = nominal_with(
         &dir,
         "kill_estimator",
-        "[nodes.estimator]\nrestart = \"on-failure\"\n\n[faults]\nkill = [{ node = \"estimator\", at_s = 30.0 }]\n",
+        "[nodes.estimator]\nrestart = \"on-failure\"\n\n[faults]\nkill = [{ node = \"estimator\", at_s = 32.0 }]\n",
     );
     let out = dir.join("run");
     let s = run_ok(&file, &out);
@@ -99,7 +99,7 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
     assert_eq!(s["completed"], true, "{s:#}");
     assert!(ev
         .iter()
-        .any(|(n, e, t)| n == "estimator" && e == "killed" && *t >= 30.0));
+        .any(|(n, e, t)| n == "estimator" && e == "killed" && *t >= 32.0));
     assert!(ev
         .iter()
         .any(|(n, e, _)| n == "estimator" && e == "restarted"));
@@ -122,7 +122,7 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
         held.len(),
         estimates.len()
     );
-    assert!(first >= 30.0, "held from {first}");
+    assert!(first >= 32.0, "held from {first}");
     assert!(held.iter().all(|c| !est_steps.contains(&c.step)));
     // Each held command is the command of the step before: the hold.
     for c in &held {

@@ -116,10 +116,10 @@ fn nan_is_refused_by_decode_naming_the_field() {
 
 #[test]
 fn bad_enum_tag_bool_and_utf8_are_undecodable() {
-    // Command ends with the u32 status tag: 5 is past the last variant.
+    // Command ends with the u32 status tag: 6 is past the last variant (5 StaleEstimate).
     let mut bytes = encode(&common::command());
     let n = bytes.len();
-    bytes[n - 4..].copy_from_slice(&5u32.to_le_bytes());
+    bytes[n - 4..].copy_from_slice(&6u32.to_le_bytes());
     assert!(matches!(
         decode::<Command>(&bytes),
         Err(MsgError::Undecodable { .. })
