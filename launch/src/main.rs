@@ -31,6 +31,9 @@ enum Command {
     Campaign(ascent_launch::campaign::CampaignArgs),
     /// Take campaign cases from the bus, fly them, return the results on the bus.
     Worker(ascent_launch::campaign::worker::WorkerArgs),
+    /// Fly a realtime launch file under each combination of message faults (dropped sensor
+    /// frames, delayed references) and print the terminal errors as a table.
+    Faults(ascent_launch::cmd_faults::FaultsArgs),
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
     /// Benchmarks (`ascent bench plan`): medians and percentiles on this machine.
@@ -97,6 +100,7 @@ fn main() -> std::process::ExitCode {
         Command::Campaign(args) => ascent_launch::campaign::run(&args).map(|_| ()),
         Command::Worker(args) => ascent_launch::campaign::worker::run(&args),
         Command::Report(args) => ascent_launch::cmd_report::run_report(&args),
+        Command::Faults(args) => ascent_launch::cmd_faults::run(&args),
         Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
