@@ -34,6 +34,22 @@ impl Default for ColdGuess {
 }
 
 impl ColdGuess {
+    /// The ten cold guesses of the robustness check (t_f from 60 s to 400 s, different
+    /// throttle and angle-of-attack guesses), as (horizon_s, throttle, alpha_deg): flown by
+    /// `examples/cold.rs` and `examples/ipopt_compare.rs`.
+    pub const ROBUSTNESS_SET: [(f64, f64, f64); 10] = [
+        (60.0, 2.0, 5.0),
+        (100.0, 2.0, 5.0),
+        (150.0, 2.0, 5.0),
+        (200.0, 2.0, 5.0),
+        (300.0, 2.0, 5.0),
+        (400.0, 2.0, 5.0),
+        (150.0, 1.0, 5.0),
+        (150.0, 1.5, 2.0),
+        (120.0, 2.0, 10.0),
+        (250.0, 1.0, 8.0),
+    ];
+
     /// The decision vector of `tr` for this guess.
     pub fn vector(&self, tr: &Transcription) -> Vec<f64> {
         let ocp = &tr.ocp;
