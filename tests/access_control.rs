@@ -9,27 +9,10 @@ mod common;
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
 use ascent_msgs::keys::{SessionName, Topic};
 use ascent_msgs::{Command, Header, TrackerStatus};
-use common::{ascent_exe, scratch_dir};
+use common::{ascent_exe, scratch_dir, wait_for_file};
 use std::path::Path;
 use std::process::Command as Process;
-use std::time::{Duration, Instant};
-
-fn wait_for(path: &Path) -> String {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        if let Ok(t) = std::fs::read_to_string(path) {
-            if !t.is_empty() {
-                return t;
-            }
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{} never appeared",
-            path.display()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
+use std::time::Duration;
 
 /// The forged command's content (no tracker ever commands throttle 0 at α −0.05 rad).
 const FORGED_THROTTLE: f64 = 0.0;
@@ -128,10 +111,11 @@ fn unauthenticated_and_foreign_publishers_cannot_inject_commands() {
     fly_in_process(&file, &clean);
     let out = dir.join("guarded");
     let mut child = start_session(&file, &out, std::process::Stdio::piped());
-    let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
+    let bus: serde_json::Value =
+        serde_json::from_str(&wait_for_file(&out.join("bus.json"))).unwrap();
     let endpoint = bus["endpoint"].as_str().unwrap().to_string();
     assert_eq!(bus["access_control"], true);
-    let creds = wait_for(&out.join("credentials.txt"));
+    let creds = wait_for_file(&out.join("credentials.txt"));
     let estimator_password = creds
         .lines()
         .find_map(|l| l.strip_prefix("estimator:"))
@@ -187,7 +171,8 @@ fn without_access_control_the_same_injection_changes_the_flight() {
     let file = launch_file(&dir, "open", "");
     let out = dir.join("open");
     let mut child = start_session(&file, &out, std::process::Stdio::null());
-    let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
+    let bus: serde_json::Value =
+        serde_json::from_str(&wait_for_file(&out.join("bus.json"))).unwrap();
     let intruder = Bus::connect(
         BusConfig::new(SessionName::new("open").unwrap())
             .mode(Mode::Client)

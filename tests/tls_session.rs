@@ -8,25 +8,8 @@ mod common;
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
 use ascent_msgs::keys::{SessionName, Topic};
 use ascent_msgs::Truth;
-use common::{ascent_exe, launch_variant, scratch_dir, summary, terminal_errors};
+use common::{ascent_exe, launch_variant, scratch_dir, summary, terminal_errors, wait_for_file};
 use std::time::{Duration, Instant};
-
-fn wait_for(path: &std::path::Path) -> String {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        if let Ok(t) = std::fs::read_to_string(path) {
-            if !t.is_empty() {
-                return t;
-            }
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{} never appeared",
-            path.display()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
 
 #[test]
 fn session_over_tls_completes_and_plain_tcp_cannot_join() {
@@ -44,7 +27,8 @@ fn session_over_tls_completes_and_plain_tcp_cannot_join() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let bus: serde_json::Value = serde_json::from_str(&wait_for(&out.join("bus.json"))).unwrap();
+    let bus: serde_json::Value =
+        serde_json::from_str(&wait_for_file(&out.join("bus.json"))).unwrap();
     let endpoint = bus["endpoint"].as_str().unwrap().to_string();
     assert!(endpoint.starts_with("tls/127.0.0.1:"), "{endpoint}");
     assert_eq!(bus["tls"], true);

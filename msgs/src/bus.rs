@@ -418,21 +418,7 @@ impl Bus {
     /// never dropped under load).
     pub fn publisher<M: Message>(&self, topic: Topic) -> Result<TypedPublisher<M>, BusError> {
         let key_expr = self.check_topic::<M>(&topic)?;
-        let encoding =
-            Encoding::APPLICATION_OCTET_STREAM.with_schema(codec::encoding_schema::<M>());
-        let publisher = self
-            .zenoh
-            .declare_publisher(key_expr.clone())
-            .congestion_control(CongestionControl::Block)
-            .encoding(encoding)
-            .wait()
-            .map_err(zenoh_err(format!("declaring a publisher on {key_expr}")))?;
-        Ok(TypedPublisher {
-            publisher,
-            key_expr,
-            next_sequence: 1,
-            _message: PhantomData,
-        })
+        self.publisher_on(key_expr)
     }
 
     /// A subscriber of `M` on `topic`.

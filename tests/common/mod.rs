@@ -218,3 +218,22 @@ pub fn without_ansi(text: &str) -> String {
     }
     out
 }
+
+/// The contents of `path` once it exists and is not empty (a file a running session writes,
+/// e.g. `bus.json`); fails the test after 60 s.
+pub fn wait_for_file(path: &std::path::Path) -> String {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        if let Ok(t) = std::fs::read_to_string(path) {
+            if !t.is_empty() {
+                return t;
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{} never appeared",
+            path.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
