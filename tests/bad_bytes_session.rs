@@ -13,7 +13,7 @@
 mod common;
 
 use ascent_msgs::codec::{encode, encoding_string};
-use ascent_msgs::{Header, Message, NodeStatus, PlannerStatus, Sensors};
+use ascent_msgs::{Header, NodeStatus, PlannerStatus, Sensors};
 use common::{ascent_exe, client, scratch_dir, start_router};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
@@ -106,6 +106,26 @@ fn valid_traffic(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
 fn sender(b: &[u8]) -> String {
     let n = u64::from_le_bytes(b[18..26].try_into().unwrap()) as usize;
     String::from_utf8_lossy(&b[26..26 + n]).into_owned()
+}
+
+/// A recorded message for a failure report: topic, log time and the decoded fields.
+fn describe(m: &(String, u64, Vec<u8>)) -> String {
+    use ascent_msgs::codec::decode;
+    use ascent_msgs::*;
+    let (t, ns, b) = m;
+    let fields = match t.rsplit_once("ascent/attacked/").map(|x| x.1).unwrap_or(t) {
+        "plant/sensors" => format!("{:?}", decode::<Sensors>(b)),
+        "plant/truth" => format!("{:?}", decode::<Truth>(b)),
+        "plant/done" => format!("{:?}", decode::<PlantDone>(b)),
+        "estimator/estimate" => format!("{:?}", decode::<Estimate>(b)),
+        "estimator/factors" => format!("{:?}", decode::<ModelFactors>(b)),
+        "tracker/command" => format!("{:?}", decode::<Command>(b)),
+        "planner/reference" => format!("{:?}", decode::<Reference>(b).map(|r| r.header)),
+        "planner/status" => format!("{:?}", decode::<PlannerStatus>(b)),
+        "session/control" => format!("{:?}", decode::<SessionControl>(b)),
+        _ => format!("{} bytes", b.len()),
+    };
+    format!("{t} at {ns} ns: {fields}")
 }
 
 fn decodes(type_name: &str, b: &[u8]) -> bool {
@@ -217,7 +237,16 @@ fn garbage_on_every_key_is_counted_and_dropped_and_changes_nothing() {
         a.len(),
         c.len()
     );
-    assert!(a == c, "the valid traffic differs");
+    if let Some(i) = (0..a.len()).find(|&i| a[i] != c[i]) {
+        let n = a.iter().zip(&c).filter(|(x, y)| x != y).count();
+        panic!(
+            "the valid traffic differs in {n} of {} messages; the first is number {i}:\n\
+             attacked: {}\nclean:    {}",
+            a.len(),
+            describe(&a[i]),
+            describe(&c[i])
+        );
+    }
 
     // Every node counted what it dropped (its final NodeStatus, in the record).
     let bytes = std::fs::read(dir.join("attacked").join("record.mcap")).unwrap();

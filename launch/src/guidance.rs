@@ -456,6 +456,24 @@ pub fn run_over_bus(
     }
     // The last step flown by the whole loop: the record ends there.
     let t_end = truths.last().map_or(0.0, |t| t.header.sim_time_s);
+    // Lockstep: let the loop answer the last step (its Estimate, ModelFactors and Command)
+    // before Stop goes out. Otherwise Stop races the estimator's answer, and the tracker's
+    // last Command is computed in one run and held (StaleEstimate) in the next, so two runs'
+    // records differ in their final message.
+    if let (None, Some(_), Some(last)) = (realtime, end, truths.last()) {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !commands.contains_key(&last.step) && Instant::now() < deadline {
+            if let Some(c) = cmd_sub.recv_timeout(Duration::from_millis(10))? {
+                commands.insert(c.step, c);
+            }
+        }
+        if !commands.contains_key(&last.step) {
+            tracing::warn!(
+                step = last.step,
+                "no Command for the last step within 5 s; stopping the session anyway"
+            );
+        }
+    }
     control.put(SessionControl {
         header: Header::new("launcher", t_end),
         action: SessionAction::Stop {
