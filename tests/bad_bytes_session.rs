@@ -13,7 +13,7 @@
 mod common;
 
 use ascent_msgs::codec::{encode, encoding_string};
-use ascent_msgs::{Header, NodeStatus, PlannerStatus, Sensors};
+use ascent_msgs::{Header, PlannerStatus, Sensors};
 use common::{ascent_exe, client, scratch_dir, start_router};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
