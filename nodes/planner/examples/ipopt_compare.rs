@@ -470,7 +470,11 @@ fn main() {
     }
 
     println!("\n2. Warm regenerations of `ascent bench plan` (seed 1, {cases} per sweep), same warm start");
-    let mut planner = RecedingPlanner::new(veh, PlannerSettings::default());
+    // As `ascent bench plan`: convergence is counted without the wall-time budget, which
+    // would make it depend on the machine's load.
+    let mut settings = PlannerSettings::default();
+    settings.warm.time_budget_s = None;
+    let mut planner = RecedingPlanner::new(veh, settings);
     let plan = planner.cold_start(ScaleFactors::NOMINAL).unwrap().clone();
     for (sw, cases) in sweep::standard(&plan, cases, 1) {
         let (mut both, mut sqp_only, mut ipopt_only, mut neither, mut agree) = (0, 0, 0, 0, 0);

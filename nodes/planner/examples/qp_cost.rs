@@ -57,6 +57,7 @@ fn main() {
             &tr.hess,
             fixed.clone(),
             elastic,
+            Default::default(),
         );
         ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g, 4.0);
         ws.set_rhs(&c_eq, &ev.c_ineq, &lo, &hi);

@@ -21,6 +21,34 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
+/// Settings of the QP solver (Clarabel) that the SQP uses.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct QpSettings {
+    /// Iterative refinement of each KKT solve: stop below this relative / absolute
+    /// residual, after at most this many steps. Clarabel's defaults (1e-13, 1e-12, 10)
+    /// refine far past what a step of an SQP stopping at 1e-6 needs: measured with
+    /// `ascent bench plan` (50 in-flight cases), 1e-9 / 1e-10 / 2 keeps the same QP
+    /// iterations (median 48 per regeneration) and cuts the wall time by about a quarter
+    /// (the refinement's solves and KKT products were 40 % of the profile).
+    pub refinement_reltol: f64,
+    pub refinement_abstol: f64,
+    pub refinement_max_iter: u32,
+    /// Most interior-point iterations of one QP.
+    pub max_iter: u32,
+}
+
+impl Default for QpSettings {
+    fn default() -> Self {
+        QpSettings {
+            refinement_reltol: 1e-9,
+            refinement_abstol: 1e-10,
+            refinement_max_iter: 2,
+            max_iter: 100,
+        }
+    }
+}
+
 pub struct QpWorkspace {
     /// With L1 slacks (always feasible) or without (smaller; may be infeasible).
     elastic: bool,
@@ -34,6 +62,7 @@ pub struct QpWorkspace {
     q: Vec<f64>,
     b: Vec<f64>,
     cones: Vec<SupportedConeT<f64>>,
+    settings: QpSettings,
     solver: Option<DefaultSolver<f64>>,
     /// Clarabel interior-point iterations of the last solve.
     pub last_ip_iterations: u32,
@@ -63,6 +92,7 @@ impl QpWorkspace {
         hess: &PatternMatrix,
         fixed: Vec<usize>,
         elastic: bool,
+        settings: QpSettings,
     ) -> Self {
         let m_eq = jac_eq.rows;
         let m_in = jac_in.rows;
@@ -127,6 +157,7 @@ impl QpWorkspace {
             q: vec![0.0; nx],
             b: vec![0.0; rows],
             cones,
+            settings,
             solver: None,
             last_ip_iterations: 0,
         }
@@ -225,7 +256,10 @@ impl QpWorkspace {
             let settings = DefaultSettingsBuilder::default()
                 .verbose(false)
                 .presolve_enable(false)
-                .max_iter(100)
+                .max_iter(self.settings.max_iter)
+                .iterative_refinement_reltol(self.settings.refinement_reltol)
+                .iterative_refinement_abstol(self.settings.refinement_abstol)
+                .iterative_refinement_max_iter(self.settings.refinement_max_iter)
                 .build()
                 .map_err(|e| format!("QP settings: {e}"))?;
             let s = DefaultSolver::new(

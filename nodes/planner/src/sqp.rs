@@ -11,7 +11,7 @@
 //! Termination requires feasibility (max scaled violation ≤ tol) and stationarity of the
 //! Lagrangian projected on the bounds, not a small step.
 
-use crate::qp::QpWorkspace;
+use crate::qp::{QpSettings, QpWorkspace};
 use crate::transcription::{Convexify, Evaluation, Transcription};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -55,6 +55,8 @@ pub struct SqpSettings {
     /// undetermined and run to the trust region, and the SQP crawls. The weight vanishes
     /// with the stationarity measure, so the fast local convergence is kept. 0: off.
     pub rate_proximal: f64,
+    /// The QP solver's own settings.
+    pub qp: QpSettings,
 }
 
 impl Default for SqpSettings {
@@ -75,6 +77,7 @@ impl Default for SqpSettings {
             inertia_shift: true,
             nonmonotone_memory: 5,
             rate_proximal: 1e-2,
+            qp: QpSettings::default(),
         }
     }
 }
@@ -348,11 +351,27 @@ pub fn solve(
             times.derivatives_s += t.elapsed().as_secs_f64();
             // The elastic QP's matrices are loaded just before it is solved (ρ may change).
             qp.get_or_insert_with(|| {
-                QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), true)
+                QpWorkspace::new(
+                    n,
+                    &tr.jac_eq,
+                    &tr.jac_ineq,
+                    &tr.hess,
+                    fixed.clone(),
+                    true,
+                    settings.qp,
+                )
             });
             if settings.plain_qp_first {
                 let wp = qp_plain.get_or_insert_with(|| {
-                    QpWorkspace::new(n, &tr.jac_eq, &tr.jac_ineq, &tr.hess, fixed.clone(), false)
+                    QpWorkspace::new(
+                        n,
+                        &tr.jac_eq,
+                        &tr.jac_ineq,
+                        &tr.hess,
+                        fixed.clone(),
+                        false,
+                        settings.qp,
+                    )
                 });
                 wp.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &g_aug, rho);
             }
