@@ -89,6 +89,11 @@ pub struct ContinuationSettings {
     pub carried_step: f64,
     /// Below this step the continuation gives up.
     pub min_step: f64,
+    /// It gives up, too, after this many failed steps before any step succeeded: where
+    /// even the first small change of the data fails, the shifted mesh is the trouble, not
+    /// the step (under Table 3 at 10 s and 270 s, five halvings from a = 0.25 failed with
+    /// 100-150 iterations each, then the fresh-mesh continuation converged in 40-70).
+    pub max_failures_at_start: usize,
     /// Largest max. violation of a non-converged iterate that is handed on.
     pub carry_violation: f64,
     /// SQP settings of every step. No time budget: the outcome must not depend on wall time.
@@ -105,6 +110,7 @@ impl Default for ContinuationSettings {
             max_step: 0.5,
             carried_step: 0.1,
             min_step: 1.0 / 64.0,
+            max_failures_at_start: 1,
             carry_violation: 1e-4,
             sqp: SqpSettings {
                 max_iterations: 150,
@@ -433,6 +439,7 @@ impl RecedingPlanner {
         let (mut a, mut step, mut steps, mut iterations) = (0.0f64, cs.first_step, 0usize, 0usize);
         let mut last = first;
         let mut multipliers_reset = false;
+        let mut failures_at_start = 0;
         while iterations < max_iterations && step >= cs.min_step {
             let a_try = (a + step).min(1.0);
             let mut ocp = tr0.ocp.clone();
@@ -501,6 +508,12 @@ impl RecedingPlanner {
                     .chain(mu.iter_mut())
                     .for_each(|v| *v = 0.0);
             } else {
+                if a == 0.0 {
+                    failures_at_start += 1;
+                    if failures_at_start >= cs.max_failures_at_start {
+                        break;
+                    }
+                }
                 step *= 0.5;
             }
         }
