@@ -38,6 +38,7 @@
 //! seed = 7                 # of the drops (default: the session seed)
 //! ```
 
+use crate::config_file::{self, ConfigError};
 use ascent_model::vehicle::toml_key_line;
 use ascent_model::{Bias, Vehicle};
 use ascent_plant::{InitialOffset, PlantConfig, SensorNoise};
@@ -46,22 +47,9 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
-    // Causes are part of the messages, not `source`s, so chained reports print them once.
-    #[error("{file}: cannot read: {error}")]
-    Io {
-        file: PathBuf,
-        error: std::io::Error,
-    },
-    /// The TOML parser's message carries the line, column and key.
-    #[error("{file}: {message}")]
-    Parse { file: PathBuf, message: String },
-    #[error("{file}:{line}: key `{key}`: {message}")]
-    Invalid {
-        file: PathBuf,
-        line: usize,
-        key: String,
-        message: String,
-    },
+    /// Unreadable, not TOML, or a key with a bad value (file, line and key).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     #[error("{file}: vehicle: {error}")]
     Vehicle {
         file: PathBuf,
@@ -365,31 +353,14 @@ pub struct Launch {
 
 impl Launch {
     pub fn load(file: &Path) -> Result<Self, LaunchError> {
-        let text = std::fs::read_to_string(file).map_err(|error| LaunchError::Io {
-            file: file.to_path_buf(),
-            error,
-        })?;
+        let text = config_file::read(file)?;
         Self::parse(file, &text)
     }
 
     pub fn parse(file: &Path, text: &str) -> Result<Self, LaunchError> {
-        let spec: LaunchFile = toml::from_str(text).map_err(|e| LaunchError::Parse {
-            file: file.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        // The key's line, else its section header's line.
-        let line_of = |section: &str, key: &str| match toml_key_line(text, section, key) {
-            0 => text
-                .lines()
-                .position(|l| l.trim() == format!("[{section}]"))
-                .map_or(0, |i| i + 1),
-            n => n,
-        };
-        let invalid = |section: &str, key: &str, message: String| LaunchError::Invalid {
-            file: file.to_path_buf(),
-            line: line_of(section, key),
-            key: format!("{section}.{key}"),
-            message,
+        let spec: LaunchFile = config_file::parse(file, text)?;
+        let invalid = |section: &str, key: &str, message: String| -> LaunchError {
+            config_file::invalid(file, text, section, key, message).into()
         };
         let s = &spec.session;
         if s.name.is_empty()
@@ -444,12 +415,12 @@ impl Launch {
                 "plant",
                 section.trim_start_matches("plant."),
             ));
-            LaunchError::Invalid {
+            LaunchError::Config(ConfigError::Invalid {
                 file: file.to_path_buf(),
                 line,
                 key: format!("{section}.{k}"),
                 message: m,
-            }
+            })
         })?;
         if let Some(script) = &spec.script {
             if script.points.is_empty() {

@@ -38,8 +38,8 @@
 //! A normal draw with `min`/`max` (for biases, Table 4's bounds by default) is redrawn until
 //! it falls inside them.
 
+use crate::config_file::{self, ConfigError};
 use crate::launchfile::{Launch, LaunchError};
-use ascent_model::vehicle::toml_key_line;
 use ascent_plant::SensorNoise;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -57,21 +57,9 @@ pub const TABLE4: [(&str, f64); 4] = [
 
 #[derive(Debug, thiserror::Error)]
 pub enum CampaignError {
-    #[error("{file}: cannot read: {error}")]
-    Io {
-        file: PathBuf,
-        error: std::io::Error,
-    },
-    /// The TOML parser's message carries the line, column and key.
-    #[error("{file}: {message}")]
-    Parse { file: PathBuf, message: String },
-    #[error("{file}:{line}: key `{key}`: {message}")]
-    Invalid {
-        file: PathBuf,
-        line: usize,
-        key: String,
-        message: String,
-    },
+    /// Unreadable, not TOML, or a key with a bad value (file, line and key).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     /// The base launch file is refused (its own file, line and key).
     #[error("{file}: key `campaign.base`: {error}")]
     Base { file: PathBuf, error: LaunchError },
@@ -228,23 +216,14 @@ pub enum Resolved {
 
 impl Campaign {
     pub fn load(file: &Path) -> Result<Self, CampaignError> {
-        let text = std::fs::read_to_string(file).map_err(|error| CampaignError::Io {
-            file: file.to_path_buf(),
-            error,
-        })?;
+        let text = config_file::read(file)?;
         Self::parse(file, &text)
     }
 
     pub fn parse(file: &Path, text: &str) -> Result<Self, CampaignError> {
-        let spec: CampaignSpec = toml::from_str(text).map_err(|e| CampaignError::Parse {
-            file: file.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let invalid = |section: &str, key: &str, message: String| CampaignError::Invalid {
-            file: file.to_path_buf(),
-            line: line_of(text, section, key),
-            key: format!("{section}.{key}"),
-            message,
+        let spec: CampaignSpec = config_file::parse(file, text)?;
+        let invalid = |section: &str, key: &str, message: String| -> CampaignError {
+            config_file::invalid(file, text, section, key, message).into()
         };
         let c = &spec.campaign;
         if c.name.is_empty()
@@ -504,23 +483,6 @@ pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, String> {
         return Err(format!("`min` {lo} is above `max` {hi}"));
     }
     Ok(r)
-}
-
-/// The line of `section.key`: `key = ...` in `[section]`, or `[section.key]`'s header, or
-/// `[section]`'s header; 0 if none.
-fn line_of(text: &str, section: &str, key: &str) -> usize {
-    let header = |name: &str| {
-        text.lines()
-            .position(|l| l.trim() == format!("[{name}]"))
-            .map_or(0, |i| i + 1)
-    };
-    match toml_key_line(text, section, key) {
-        0 => match header(&format!("{section}.{key}")) {
-            0 => header(section),
-            n => n,
-        },
-        n => n,
-    }
 }
 
 #[cfg(test)]
