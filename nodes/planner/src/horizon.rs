@@ -315,7 +315,15 @@ impl RecedingPlanner {
             other => other,
         };
         let result = match (result, least_miss) {
-            (Err(_), Some(p)) => Ok(p),
+            (Err(_), Some(p)) if self.miss_below_deviation(&p, state) => Ok(p),
+            (Err(PlanError::NotConverged { mut stats, .. }), Some(p)) => {
+                let [dh, dv, dth] = planned_miss(&p);
+                stats.message = format!(
+                    "{}; least-miss plan refused: its planned miss (Δh {dh:+.1} m, Δv {dv:+.2} m/s, Δθ {dth:+.3} deg) exceeds the deviation from the plan in force",
+                    stats.message
+                );
+                Err(PlanError::not_converged(*stats))
+            }
             (r, _) => r,
         };
         match result {
@@ -358,6 +366,34 @@ impl RecedingPlanner {
         let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false, l1_terminal)?;
         let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         Plan::from_solve(tr, r, factors)
+    }
+
+    /// Whether `plan`'s planned miss is smaller than the vehicle's deviation at `state`
+    /// from the plan in force, both in the L1 penalty's units (1 km, a(h_f), 10°). The
+    /// deviation is what keeping that plan (the paper's rule) starts from; a least-miss
+    /// plan of a nearly feasible problem can be a poor local optimum of the L1 form (a
+    /// Table 4 case at 85 s: deviation 18 m, 0.7 m/s, 0.2°; least-miss plan −683 m).
+    fn miss_below_deviation(&self, plan: &Plan, state: InitialState) -> bool {
+        let Some(prev) = self.current.as_ref() else {
+            return true;
+        };
+        let x = self.predicted_state(state);
+        let a_f = prev
+            .transcription
+            .ocp
+            .vehicle
+            .atmosphere
+            .speed_of_sound(prev.transcription.ocp.terminal.h_m);
+        let scaled = |dh: f64, dv: f64, dth_deg: f64| {
+            dh.abs() / 1000.0 + dv.abs() / a_f + dth_deg.abs() / 10.0
+        };
+        let deviation = scaled(
+            state.h_m - x.h_m,
+            state.v_mps - x.v_mps,
+            (state.theta_rad - x.theta_rad).to_degrees(),
+        );
+        let [dh, dv, dth] = planned_miss(plan);
+        scaled(dh, dv, dth) <= deviation
     }
 
     /// Whether `plan`'s planned terminal miss is within the terminal-phase acceptance.
