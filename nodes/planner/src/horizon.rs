@@ -480,7 +480,10 @@ impl RecedingPlanner {
             let a_try = (a + step).min(1.0);
             let mut ocp = tr0.ocp.clone();
             ocp.factors = blend_factors(from_factors, factors, a_try);
-            ocp.initial = blend_state(&from_state, &state, a_try);
+            // Clamped again: the blend of two commands on a bound can land one rounding
+            // step outside it (α = −3° became −0.05235987755982990 < −0.05235987755982989
+            // in a Table 4 case, and the continuation ended with a problem error).
+            ocp.initial = clamp_command(&limits, blend_state(&from_state, &state, a_try));
             ocp.validate()?;
             let mut tr = Transcription::new(ocp, tr0.mesh.clone());
             // w's first node still holds the previous step's state: put this step's there.
