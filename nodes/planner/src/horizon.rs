@@ -378,12 +378,7 @@ impl RecedingPlanner {
             return true;
         };
         let x = self.predicted_state(state);
-        let a_f = prev
-            .transcription
-            .ocp
-            .vehicle
-            .atmosphere
-            .speed_of_sound(prev.transcription.ocp.terminal.h_m);
+        let a_f = terminal_speed_of_sound(&prev.transcription);
         let scaled = |dh: f64, dv: f64, dth_deg: f64| {
             dh.abs() / 1000.0 + dv.abs() / a_f + dth_deg.abs() / 10.0
         };
@@ -589,24 +584,27 @@ impl RecedingPlanner {
     }
 }
 
-/// The command in force may lie outside the plan's margins (the tracker may use the full
-/// Table 2 throttle): the plan starts from it clamped into its own limits.
 /// The planned terminal miss of `plan` [m, m/s, deg] (zero for a plan of the hard form).
 pub fn planned_miss(plan: &Plan) -> [f64; 3] {
     let tr = &plan.transcription;
     let [dh, dv, dth] = tr.terminal_miss(&plan.w);
-    let a_f = tr
-        .ocp
-        .vehicle
-        .atmosphere
-        .speed_of_sound(tr.ocp.terminal.h_m);
     [
         dh * crate::transcription::TERMINAL_ALTITUDE_UNIT,
-        dv * a_f,
+        dv * terminal_speed_of_sound(tr),
         (dth * crate::transcription::TERMINAL_ANGLE_UNIT).to_degrees(),
     ]
 }
 
+/// a(h_f), the unit of the terminal velocity condition.
+fn terminal_speed_of_sound(tr: &Transcription) -> f64 {
+    tr.ocp
+        .vehicle
+        .atmosphere
+        .speed_of_sound(tr.ocp.terminal.h_m)
+}
+
+/// The command in force may lie outside the plan's margins (the tracker may use the full
+/// Table 2 throttle): the plan starts from it clamped into its own limits.
 fn clamp_command(l: &crate::problem::PlanLimits, state: InitialState) -> InitialState {
     InitialState {
         throttle: state
