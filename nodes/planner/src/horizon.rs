@@ -380,7 +380,10 @@ impl RecedingPlanner {
         let x = self.predicted_state(state);
         let a_f = terminal_speed_of_sound(&prev.transcription);
         let scaled = |dh: f64, dv: f64, dth_deg: f64| {
-            dh.abs() / 1000.0 + dv.abs() / a_f + dth_deg.abs() / 10.0
+            use crate::transcription::{TERMINAL_ALTITUDE_UNIT, TERMINAL_ANGLE_UNIT};
+            dh.abs() / TERMINAL_ALTITUDE_UNIT
+                + dv.abs() / a_f
+                + dth_deg.to_radians().abs() / TERMINAL_ANGLE_UNIT
         };
         let deviation = scaled(
             state.h_m - x.h_m,
