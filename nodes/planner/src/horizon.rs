@@ -478,10 +478,7 @@ impl RecedingPlanner {
             let a_try = (a + step).min(1.0);
             let mut ocp = tr0.ocp.clone();
             ocp.factors = blend_factors(from_factors, factors, a_try);
-            // Clamped again: the blend of two commands on a bound can land one rounding
-            // step outside it (α = −3° became −0.05235987755982990 < −0.05235987755982989
-            // in a Table 4 case, and the continuation ended with a problem error).
-            ocp.initial = clamp_command(&limits, blend_state(&from_state, &state, a_try));
+            ocp.initial = blended_initial(&limits, &from_state, &state, a_try);
             ocp.validate()?;
             let mut tr = Transcription::new(ocp, tr0.mesh.clone());
             // w's first node still holds the previous step's state: put this step's there.
@@ -629,6 +626,19 @@ fn blend_factors(a0: ScaleFactors, a1: ScaleFactors, a: f64) -> ScaleFactors {
     }
 }
 
+/// The continuation's first node at `a`: the blend, clamped again, because the blend of two
+/// commands can land one rounding step outside the bound one of them is on (α became
+/// −0.052359877559829904 < −0.05235987755982989 in a Table 4 case, and the continuation
+/// ended with a problem error).
+fn blended_initial(
+    limits: &crate::problem::PlanLimits,
+    x0: &InitialState,
+    x1: &InitialState,
+    a: f64,
+) -> InitialState {
+    clamp_command(limits, blend_state(x0, x1, a))
+}
+
 /// The first node blended; a command fixed in `x1` stays fixed (the plan's limits clamp
 /// both ends alike, so the blend is inside them).
 fn blend_state(x0: &InitialState, x1: &InitialState, a: f64) -> InitialState {
@@ -756,4 +766,43 @@ pub fn warm_multipliers(
         lambda[7 * tr.n_coll + r] = prev.lambda[7 * old.n_coll + r];
     }
     (lambda, mu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::problem::PlanLimits;
+
+    #[test]
+    fn the_blended_first_node_stays_within_the_plan_limits() {
+        let limits = PlanLimits::new(&Vehicle::default_vehicle(), &PlanningMargins::default());
+        let x = |alpha: f64| InitialState {
+            t0_s: 85.0,
+            h_m: 43_000.0,
+            s_m: 200_000.0,
+            v_mps: 2_500.0,
+            theta_rad: 0.05,
+            m_kg: 111_000.0,
+            throttle: Some(1.5),
+            alpha_rad: Some(alpha),
+        };
+        // From α = 0.1267... to α on its lower bound, at a = 1: x + a (y − x) rounds one
+        // step below y.
+        let (x0, x1) = (x(0.12672284152060076), x(limits.alpha_min_rad));
+        let raw = blend_state(&x0, &x1, 1.0).alpha_rad.unwrap();
+        assert!(
+            raw < limits.alpha_min_rad,
+            "the case no longer rounds outside: {raw:e}"
+        );
+        let s = blended_initial(&limits, &x0, &x1, 1.0);
+        assert_eq!(s.alpha_rad, Some(limits.alpha_min_rad));
+        for k in 0..=64 {
+            let a = k as f64 / 64.0;
+            let al = blended_initial(&limits, &x0, &x1, a).alpha_rad.unwrap();
+            assert!(
+                (limits.alpha_min_rad..=limits.alpha_max_rad).contains(&al),
+                "a = {a}: {al:e}"
+            );
+        }
+    }
 }
