@@ -34,7 +34,7 @@ use crate::mesh::{Mesh, MeshError};
 use crate::problem::{InitialState, Ocp, PlanningMargins, ProblemError};
 use crate::solution::Trajectory;
 use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
-use crate::transcription::{Transcription, TIME_UNIT};
+use crate::transcription::{Convexify, Transcription, TIME_UNIT};
 use ascent_model::{ScaleFactors, Vehicle};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -135,12 +135,20 @@ impl Default for PlannerSettings {
             // start's multipliers (max ≈ 0.5) belong to the previous problem: with ρ = 1 the
             // first steps of perturbed regenerations trade violation for mass; ρ = 4 saves
             // about one QP per regeneration (in-flight median 4 → 3 QPs).
+            // From a warm start the iterate is near a solution, where the per-node blocks
+            // clipped to be positive definite (`Clip`) step as well as the augmented exact
+            // Hessian, without its σ search (LDLᵀ factorisations) and with a sparse P; and
+            // the linearised constraints can nearly always be met, so the plain QP (no
+            // elastic slacks: half the rows) is tried first. Measured with the `sweep`
+            // example (50 in-flight cases): median 58 → 43 ms, p99 197 → 160 ms.
             warm: SqpSettings {
                 max_iterations: 60,
                 time_budget_s: Some(2.0),
                 inertia_shift: false,
                 rate_proximal: 0.0,
                 penalty: 4.0,
+                convexify: Convexify::Clip,
+                plain_qp_first: true,
                 ..SqpSettings::default()
             },
             guess: ColdGuess::default(),
