@@ -2,8 +2,9 @@
 //! two `ascent worker` processes attached to a separately started router, one of which is
 //! killed mid-campaign — every case must still appear exactly once, the lost case re-run
 //! elsewhere; the same seed on another bus (embedded router, local workers) must give the
-//! same case files and the same results; a case file re-runs alone as an ordinary launch
-//! file with the same result; and bad campaign files are refused naming file, line and key.
+//! same case files and the same results; an interrupted campaign resumed with `--resume`
+//! flies only its missing cases; a case file re-runs alone as an ordinary launch file with
+//! the same result; and bad campaign files are refused naming file, line and key.
 mod common;
 
 use common::{ascent_exe, scratch_dir, start_router, Proc};
@@ -192,6 +193,69 @@ fn a_campaign_survives_a_killed_worker_and_the_same_seed_gives_the_same_results(
     }
     let r2 = results(&run2);
     assert_eq!(numbers(&r1), numbers(&r2));
+
+    // Interrupted after two results and half of a third line, then resumed: the kept
+    // results are not flown again, the others are, and every case appears once.
+    let text = std::fs::read_to_string(run2.join("results.jsonl")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    std::fs::write(
+        run2.join("results.jsonl"),
+        format!(
+            "{}\n{}\n{}",
+            lines[0],
+            lines[1],
+            &lines[2][..lines[2].len() / 2]
+        ),
+    )
+    .unwrap();
+    let resume = |file: &Path| {
+        Command::new(ascent_exe())
+            .arg("campaign")
+            .arg(file)
+            .args(["--workers", "1", "--resume", "--out"])
+            .arg(&run2)
+            .output()
+            .unwrap()
+    };
+    let o = resume(&file);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("resuming with 2 of 5 cases done"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("] case ").count(), 3, "{stderr}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("2 results kept"), "{stdout}");
+    let r3 = results(&run2);
+    assert_eq!(r3.len(), CASES);
+    assert_eq!(numbers(&r1), numbers(&r3));
+    // A corrupt line, or another campaign in the run folder, stops the resume by name.
+    std::fs::write(
+        run2.join("results.jsonl"),
+        format!("{}\nnot json\n", lines[0]),
+    )
+    .unwrap();
+    let o = resume(&file);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && stderr.contains("results.jsonl:2"),
+        "{stderr}"
+    );
+    let other = dir.join("other.toml");
+    std::fs::write(
+        &other,
+        std::fs::read_to_string(&file)
+            .unwrap()
+            .replace("seed = 12", "seed = 13"),
+    )
+    .unwrap();
+    let o = resume(&other);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && stderr.contains("holds another campaign"),
+        "{stderr}"
+    );
 
     // A case re-runs alone as an ordinary launch file, with the same result.
     let single = dir.join("single");

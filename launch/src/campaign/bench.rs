@@ -44,7 +44,7 @@ pub fn run(file: &Path, cases: usize, max_workers: usize) -> anyhow::Result<Vec<
                 local_workers: workers,
                 quiet: true,
             };
-            let r = super::fly(&c, &dir, &plan)?;
+            let r = super::fly(&c, &dir, &plan, false)?;
             let bad = r
                 .records
                 .iter()

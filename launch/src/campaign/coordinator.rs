@@ -58,6 +58,8 @@ pub struct BusStats {
     pub resent: usize,
     /// Results dropped because their case already had one.
     pub duplicate_results: usize,
+    /// Results kept from an earlier run of the campaign (`--resume`), not flown in this one.
+    pub resumed: usize,
     /// Wall time from the first hand-out to the last result [s].
     pub wall_time_s: f64,
     /// Wall time including start-up (router, workers) [s].
@@ -80,6 +82,7 @@ pub fn run(
     cases: &[Case],
     run_dir: &Path,
     plan: &BusPlan,
+    previous: super::resume::Previous,
     mut on_result: impl FnMut(&ResultRecord),
 ) -> anyhow::Result<(Vec<ResultRecord>, BusStats)> {
     let t_total = Instant::now();
@@ -156,21 +159,35 @@ pub fn run(
     }
 
     let by_id: BTreeMap<u64, &Case> = cases.iter().map(|c| (c.id, c)).collect();
-    let mut pending: VecDeque<u64> = cases.iter().map(|c| c.id).collect();
+    let mut pending: VecDeque<u64> = cases
+        .iter()
+        .map(|c| c.id)
+        .filter(|id| !previous.results.contains_key(id))
+        .collect();
     let mut attempts: BTreeMap<u64, u32> = BTreeMap::new();
     let mut alive: BTreeSet<NodeName> = BTreeSet::new();
     // Workers whose case went overdue: no new case until they are heard from again.
     let mut suspect: BTreeSet<NodeName> = BTreeSet::new();
     let mut assigned: BTreeMap<NodeName, Assignment> = BTreeMap::new();
     let mut publishers: BTreeMap<NodeName, TypedPublisher<CampaignCase>> = BTreeMap::new();
-    let mut results: BTreeMap<u64, ResultRecord> = BTreeMap::new();
     let mut stats = BusStats {
         endpoint: endpoint.clone(),
+        resumed: previous.results.len(),
         ..Default::default()
     };
+    let mut results: BTreeMap<u64, ResultRecord> = previous.results;
     let mut seen: BTreeSet<String> = BTreeSet::new();
+    // Written anew: a resumed run's kept results first (an interrupted run's incomplete
+    // last line is dropped), then each new one as it arrives.
     let mut jsonl = std::fs::File::create(run_dir.join("results.jsonl"))
         .context("cannot create results.jsonl")?;
+    for line in &previous.other_lines {
+        writeln!(jsonl, "{line}")?;
+    }
+    for rec in results.values() {
+        writeln!(jsonl, "{}", serde_json::to_string(rec)?)?;
+    }
+    jsonl.flush()?;
     let mut first_handout: Option<Instant> = None;
     let mut last_worker_seen = Instant::now();
     let overdue = Duration::from_secs_f64(time_limit_s) + OVERDUE_GRACE;

@@ -8,6 +8,7 @@ pub mod coordinator;
 pub mod draw;
 pub mod file;
 pub mod report;
+pub mod resume;
 pub mod worker;
 
 use anyhow::Context;
@@ -47,6 +48,10 @@ pub struct CampaignArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Continue the campaign in the run folder: keep its results (same campaign file, same
+    /// build of ascent) and fly only the cases without one.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// What a campaign run returns.
@@ -95,18 +100,31 @@ pub fn run(args: &CampaignArgs) -> anyhow::Result<CampaignRun> {
         },
         quiet: args.quiet,
     };
-    let out = fly(&c, &run_dir, &plan)?;
+    let out = fly(&c, &run_dir, &plan, args.resume)?;
     print!("{}", out.summary.markdown(&out.run_dir));
     Ok(out)
 }
 
-/// Write the cases into the run folder, fly them, write the report.
+/// Write the cases into the run folder, fly them, write the report. With `resume`, the
+/// results already in the run folder are kept and their cases not flown again.
 pub fn fly(
     c: &Campaign,
     run_dir: &Path,
     plan: &coordinator::BusPlan,
+    resume: bool,
 ) -> anyhow::Result<CampaignRun> {
     let cases = draw::draw_cases(c)?;
+    let previous = if resume {
+        resume::previous_results(run_dir, &c.text, &cases)?
+    } else {
+        resume::Previous::default()
+    };
+    std::fs::create_dir_all(run_dir)
+        .with_context(|| format!("cannot create {}", run_dir.display()))?;
+    std::fs::write(
+        run_dir.join(resume::BUILD_FILE),
+        resume::build_fingerprint()?.to_string(),
+    )?;
     let cases_dir = run_dir.join("cases");
     let _ = std::fs::remove_dir_all(&cases_dir);
     std::fs::create_dir_all(&cases_dir)
@@ -118,7 +136,13 @@ pub fn fly(
             .with_context(|| format!("cannot write {}", p.display()))?;
     }
     let n = cases.len();
-    let mut done = 0usize;
+    let mut done = previous.results.len();
+    if resume && !plan.quiet {
+        eprintln!(
+            "campaign `{}`: resuming with {done} of {n} cases done",
+            c.spec.campaign.name
+        );
+    }
     let quiet = plan.quiet;
     let name = &c.spec.campaign.name;
     let mode = match c.spec.campaign.mode {
@@ -132,6 +156,7 @@ pub fn fly(
         &cases,
         run_dir,
         plan,
+        previous,
         |r| {
             done += 1;
             if !quiet {

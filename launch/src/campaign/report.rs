@@ -184,7 +184,9 @@ pub fn summarize(
     let mut worst: Vec<ResultRecord> = records.to_vec();
     worst.sort_by(|a, b| b.score(success).total_cmp(&a.score(success)));
     worst.truncate(worst_n);
-    let cases_per_minute = records.len() as f64 / (bus.wall_time_s.max(1e-9) / 60.0);
+    // Only the cases flown in this run (not those a resumed run kept).
+    let flown = records.len().saturating_sub(bus.resumed);
+    let cases_per_minute = flown as f64 / (bus.wall_time_s.max(1e-9) / 60.0);
     Summary {
         campaign: campaign.into(),
         cases: records.len(),
@@ -259,7 +261,7 @@ impl Summary {
         let w = &self.case_wall_s_quantiles;
         let _ = writeln!(
             s,
-            "Wall time per case [s]: p50 {:.1}, p90 {:.1}, max {:.1}. Campaign: {:.1} s from the first hand-out ({:.1} s in all), {:.1} cases/min, workers {}; re-queued {}, re-sent {}, duplicate results dropped {}.",
+            "Wall time per case [s]: p50 {:.1}, p90 {:.1}, max {:.1}. Campaign: {:.1} s from the first hand-out ({:.1} s in all), {:.1} cases/min, workers {}; re-queued {}, re-sent {}, duplicate results dropped {}{}.",
             w[0],
             w[1],
             w[4],
@@ -269,7 +271,15 @@ impl Summary {
             self.bus.workers_seen.len(),
             self.bus.requeued,
             self.bus.resent,
-            self.bus.duplicate_results
+            self.bus.duplicate_results,
+            if self.bus.resumed > 0 {
+                format!(
+                    "; {} results kept from the run this one resumed (not in the wall time or the rate)",
+                    self.bus.resumed
+                )
+            } else {
+                String::new()
+            }
         );
         let _ = writeln!(s, "\n## Worst cases\n");
         let _ = writeln!(
