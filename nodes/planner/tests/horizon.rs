@@ -155,3 +155,52 @@ fn hp_refinement_brings_every_interval_error_below_the_tolerance() {
         "the optimum moves little"
     );
 }
+
+#[test]
+fn a_least_miss_plan_is_refused_when_it_would_miss_by_more_than_the_vehicle_deviates() {
+    // 25 s before t_f the engine turns out 50 % weaker and the drag 50 % higher: Mach 8 can
+    // no longer be reached. The hard problem fails (its continuation is capped here to keep
+    // the test short) and the L1 form gives the plan that misses least, 74-90 m/s short.
+    // On the plan in force, keeping it (the paper's rule) starts from no deviation at all,
+    // so that plan must be refused; 3 km below the plan (3 units of the L1 miss against its
+    // ~0.3) it must be taken.
+    let mut settings = PlannerSettings::default();
+    settings.continuation.max_total_iterations = 10;
+    let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    let tf = p.current().unwrap().tf_s();
+    let t = tf - 25.0;
+    let weak = ScaleFactors {
+        thrust: 0.5,
+        drag: 1.5,
+        lift: 1.0,
+    };
+    match p.regenerate(state_on(&p, t, 0.0, 0.0), weak) {
+        Regeneration::Kept(PlanError::NotConverged { stats, .. }) => {
+            println!("on the plan: {}", stats.message);
+            assert!(
+                stats.message.contains("least-miss plan refused"),
+                "{}",
+                stats.message
+            );
+        }
+        other => panic!("on the plan: {other:?}"),
+    }
+    let kept = p.current().unwrap();
+    assert_eq!(kept.tf_s(), tf, "the plan in force was replaced");
+    assert!(kept.transcription.ocp.terminal_penalty.is_none());
+    match p.regenerate(state_on(&p, t, -3000.0, 0.0), weak) {
+        Regeneration::Updated(stats) => {
+            println!("3 km low: {}", stats.message);
+            assert!(
+                stats.message.contains("terminal phase"),
+                "{}",
+                stats.message
+            );
+        }
+        other => panic!("3 km low: {other:?}"),
+    }
+    let taken = p.current().unwrap();
+    assert!(taken.transcription.ocp.terminal_penalty.is_some());
+    assert!(taken.tf_s() != tf);
+}
