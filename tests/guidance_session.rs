@@ -41,6 +41,7 @@ fn record(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
 
 #[test]
 fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
+    let _serial = common::session_lock();
     let dir = scratch_dir("guidance_session");
     let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
     let a = run(&[file], &dir.join("embedded"));
@@ -122,6 +123,7 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
 
 #[test]
 fn realtime_session_runs_the_planner_asynchronously_to_the_tracker() {
+    let _serial = common::session_lock();
     let dir = scratch_dir("realtime_session");
     let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/examples/realtime.toml");
     let s = run(&[file], &dir);

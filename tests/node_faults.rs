@@ -24,6 +24,7 @@ fn nominal_with(dir: &std::path::Path, name: &str, extra: &str) -> std::path::Pa
 
 #[test]
 fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
+    let _serial = common::session_lock();
     let dir = scratch_dir("fault_planner");
     let file = nominal_with(
         &dir,
@@ -85,6 +86,7 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
 
 #[test]
 fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over() {
+    let _serial = common::session_lock();
     let dir = scratch_dir("fault_estimator");
     let file = nominal_with(
         &dir,
@@ -139,6 +141,7 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
 
 #[test]
 fn tracker_killed_the_plant_holds_then_ends_the_session_naming_the_tracker() {
+    let _serial = common::session_lock();
     let dir = scratch_dir("fault_tracker");
     let file = nominal_with(
         &dir,

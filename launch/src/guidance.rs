@@ -120,6 +120,32 @@ pub fn run_over_bus(
         }
         router_cfg = router_cfg.tls_listen(&files.router_certificate, &files.router_key);
     }
+    // Peer links between the nodes of this host (`ENV_PEER_LISTEN`): only on the embedded
+    // router of a session without access control or TLS, which the router enforces.
+    // Built-in nodes only: a node given as a command or external stays a client of the
+    // router, which brokers between it and the peers.
+    if connect.is_none() && !secure && !spec.bus.tls {
+        let builtin: Vec<&str> = NODES
+            .into_iter()
+            .filter(|n| {
+                spec.nodes
+                    .get(*n)
+                    .is_none_or(|s| !s.external && s.command.is_none())
+            })
+            .collect();
+        for node in &builtin {
+            node_env.entry(node).or_default().extend([
+                (
+                    ascent_msgs::bus::ENV_PEER_LISTEN.to_string(),
+                    "tcp/127.0.0.1:0".to_string(),
+                ),
+                (
+                    ascent_msgs::bus::ENV_PEERS.to_string(),
+                    (builtin.len() - 1).to_string(),
+                ),
+            ]);
+        }
+    }
     let scheme = if spec.bus.tls { "tls" } else { "tcp" };
     let (bus, endpoint) = match connect {
         Some(e) => (

@@ -17,6 +17,16 @@ pub fn ascent_exe() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_ascent")))
 }
 
+/// Held by each session test of a binary whose sessions are paced by the wall clock (the
+/// realtime sessions, the planner restart), and by the other session tests of that binary:
+/// a realtime loop starved of CPU by a lockstep session beside it misses its bounds, as a
+/// real-time guidance loop would (seen: Δv −4.7 m/s against 5 m/s once the lockstep loop
+/// went over peer links and needed the CPU in shorter bursts).
+pub fn session_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// A free TCP port on loopback.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

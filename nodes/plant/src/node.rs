@@ -186,8 +186,9 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     let mut last_error = String::new();
     let reason = 'flight: loop {
         let k = plant.step();
-        truth_pub.put(truth_msg(&plant.truth()))?;
+        // Sensors first: they start the step's chain (estimator, tracker, back here).
         sensors_pub.put(sensors_msg(&plant.sensors()))?;
+        truth_pub.put(truth_msg(&plant.truth()))?;
         if plant.finished() {
             break format!("duration {} s flown", plant.config().duration_s);
         }
