@@ -182,9 +182,9 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
-            "drop_sensors_in_lockstep",
-            format!("{BASE}[faults]\ndrop_sensors = 0.1\n"),
-            vec!["faults.drop_sensors".into(), "realtime".into()],
+            "delay_references_in_lockstep",
+            format!("{BASE}[faults]\ndelay_references_s = 0.5\n"),
+            vec!["faults.delay_references_s".into(), "realtime".into()],
             5,
         ),
         (

@@ -88,3 +88,50 @@ fn realtime_session_with_dropped_sensors_and_late_references_completes() {
         "{lags:?}"
     );
 }
+
+/// Lockstep with lost samples: the estimator loses the first copy of 1 % of the Sensors
+/// frames (seeded). The plant, waiting for the step's command, sends the frame again
+/// (`ascent_msgs::bus::RESEND_AFTER`), so nothing is lost: the flight is the clean flight,
+/// `run.csv` byte for byte, and every frame has its estimate.
+#[test]
+fn lockstep_session_recovers_every_lost_frame_and_flies_the_clean_flight() {
+    let _serial = common::session_lock();
+    let dir = scratch_dir("lockstep_lost_frames");
+    let clean = launch_variant(&dir, "paper/nominal.toml", "clean", "seed = 5\n", "");
+    let lossy = launch_variant(
+        &dir,
+        "paper/nominal.toml",
+        "lossy",
+        "seed = 5\n",
+        "[faults]\ndrop_sensors = 0.01\nseed = 11\n",
+    );
+    let (a, b) = (dir.join("clean"), dir.join("lossy"));
+    let sa = run_ok(&clean, &a);
+    let sb = run_ok(&lossy, &b);
+    assert_eq!(sb["completed"], true, "{sb:#}");
+    assert_eq!(terminal_errors(&sa), terminal_errors(&sb));
+    let csv = |d: &std::path::Path| std::fs::read(d.join("run.csv")).unwrap();
+    assert!(
+        csv(&a) == csv(&b),
+        "run.csv differs from the clean flight's"
+    );
+    let sensors: Vec<Sensors> = recorded(&b, "plant/sensors");
+    let estimates: Vec<Estimate> = recorded(&b, "estimator/estimate");
+    let lost = sensors
+        .iter()
+        .filter(|f| dropped_by_fault(11, f.step, 0.01))
+        .count();
+    println!(
+        "{lost} of {} frames lost once and sent again; {} estimates",
+        sensors.len(),
+        estimates.len()
+    );
+    assert!(lost > 50, "{lost}");
+    // One copy of each frame in the record, and an estimate of each.
+    let steps: std::collections::BTreeSet<u64> = sensors.iter().map(|f| f.step).collect();
+    assert_eq!(steps.len(), sensors.len(), "a frame recorded twice");
+    let estimated: std::collections::BTreeSet<u64> = estimates.iter().map(|e| e.step).collect();
+    assert_eq!(estimated, steps);
+    let log = common::without_ansi(&std::fs::read_to_string(b.join("plant.log")).unwrap());
+    assert!(log.contains("sent again"), "{log}");
+}

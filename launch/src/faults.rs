@@ -4,10 +4,11 @@
 //! - Node kills: the launcher sends SIGKILL to a node's process as soon as it sees a `Truth`
 //!   frame at or past `at_s` (in lockstep the loop is then at most a few steps further).
 //!   What follows is the restart policy's business (`[nodes.<name>] restart`).
-//! - Message faults (realtime only) are options of the nodes that apply them, passed by the
-//!   launcher: the estimator drops `drop_sensors` of the Sensors frames on receipt
-//!   (`--drop-sensors`, `--fault-seed`), the tracker applies references
-//!   `delay_references_s` late (`--reference-delay-s`).
+//! - Message faults are options of the nodes that apply them, passed by the launcher: the
+//!   estimator drops `drop_sensors` of the Sensors frames on receipt (`--drop-sensors`,
+//!   `--fault-seed`; in lockstep the first copy only, which the plant's retransmission
+//!   recovers), the tracker applies references `delay_references_s` late
+//!   (`--reference-delay-s`, realtime only).
 
 use crate::launchfile::FaultsSection;
 use serde::Serialize;

@@ -33,7 +33,7 @@
 //!
 //! [faults]                 # fault injection (see `FaultsSection`)
 //! kill = [{ node = "planner", at_s = 20.0 }]   # SIGKILL once the plant's time passes at_s
-//! drop_sensors = 0.1       # realtime: share of Sensors frames the estimator never sees
+//! drop_sensors = 0.1       # share of Sensors frames the estimator loses (lockstep: once)
 //! delay_references_s = 0.5 # realtime: the tracker applies each reference this much later
 //! seed = 7                 # of the drops (default: the session seed)
 //! ```
@@ -86,16 +86,18 @@ pub struct LaunchFile {
 }
 
 /// `[faults]`: faults the launcher injects into a bus session, for testing the guidance's
-/// fallbacks. Node kills work in lockstep and realtime sessions; the message faults only in
-/// realtime ones (in lockstep a lost frame would stop the loop by design).
+/// fallbacks. Node kills work in lockstep and realtime sessions; lost Sensors frames in both
+/// (in lockstep the first copy of each is lost and the plant's retransmission recovers it,
+/// `ascent_msgs::bus::RESEND_AFTER`); late references in realtime ones only.
 #[derive(Debug, Clone, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FaultsSection {
     /// Nodes the launcher kills (SIGKILL) once the plant's simulated time passes `at_s`.
     #[serde(default)]
     pub kill: Vec<KillFault>,
-    /// Share of the Sensors frames the estimator never sees, in [0, 1): it drops each on
-    /// receipt by a seeded hash of the frame's step (the same frames in every run).
+    /// Share of the Sensors frames the estimator loses, in [0, 1): it drops each on receipt
+    /// by a seeded hash of the frame's step (the same frames in every run) — in realtime
+    /// every copy, in lockstep the first (the plant sends the frame again).
     #[serde(default)]
     pub drop_sensors: f64,
     /// Delay [s of simulated time] with which the tracker applies each regenerated reference
@@ -736,17 +738,20 @@ fn validate_faults(
             format!("must be a number >= 0, found {}", f.delay_references_s),
         ));
     }
-    for (key, on) in [
-        ("drop_sensors", f.drop_sensors > 0.0),
-        ("delay_references_s", f.delay_references_s > 0.0),
-    ] {
-        if on && spec.session.mode != Mode::Realtime {
-            return Err(invalid(
-                "faults",
-                key,
-                "message faults need [session] mode = \"realtime\": in lockstep every node waits for each message, so a lost one stops the loop".into(),
-            ));
-        }
+    if f.delay_references_s > 0.0 && spec.session.mode != Mode::Realtime {
+        return Err(invalid(
+            "faults",
+            "delay_references_s",
+            "late references need [session] mode = \"realtime\": in lockstep a reference applies at t_r + d by design".into(),
+        ));
+    }
+    if f.drop_sensors > 0.0 && spec.session.mode == Mode::Inprocess {
+        return Err(invalid(
+            "faults",
+            "drop_sensors",
+            "message faults need a bus session (lockstep or realtime), not in-process stepping"
+                .into(),
+        ));
     }
     Ok(())
 }

@@ -91,6 +91,10 @@ impl Recorder {
                 .then(sa.cmp(&sb))
                 .then(a.payload.cmp(&b.payload))
         });
+        // A lockstep retransmission (`ascent_msgs::bus::RESEND_AFTER`) is the same bytes on
+        // the same key: one copy is kept, so the record does not depend on how often the
+        // loop waited.
+        samples.dedup_by(|a, b| a.key == b.key && a.payload == b.payload);
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
         let mut w = mcap::Writer::new(std::io::BufWriter::new(file))

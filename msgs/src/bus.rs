@@ -125,6 +125,14 @@ pub const ENV_PEER_LISTEN: &str = "ASCENT_BUS_PEER_LISTEN";
 /// no longer brokers between the two peers, the new link does not yet carry the
 /// subscription) — lockstep allows no loss.
 pub const ENV_PEERS: &str = "ASCENT_BUS_PEERS";
+/// Lockstep retransmission: a node that has waited this long for the next message of the
+/// step sends its own last message again, byte for byte ([`TypedPublisher::put_again`]),
+/// and a node that receives again a message it has already answered sends its answer
+/// again. So a sample lost on the bus (seen with Zenoh 1.10.2 when a TLS router refused a
+/// client: the tracker's token vanished and came back, and one sample of the loop was
+/// gone) costs the loop this much wall time instead of stopping it; the record keeps one
+/// copy of each message (same key, same sequence number).
+pub const RESEND_AFTER: Duration = Duration::from_millis(50);
 /// How long [`Bus::connect`] waits for the peer links of [`ENV_PEERS`].
 const PEER_MESH_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -190,18 +198,27 @@ impl BusConfig {
     /// `ASCENT_BUS_PEER_LISTEN` set (and no credentials or CA), the node is a peer listening
     /// there, still connected to the router(s) at `endpoints` ([`ENV_PEER_LISTEN`]).
     pub fn client(session: &str, endpoints: &[String]) -> Result<Self, BusError> {
+        Self::client_with_env(session, endpoints, |k| std::env::var(k).ok())
+    }
+
+    /// [`BusConfig::client`] with the environment given as a lookup (for tests).
+    pub fn client_with_env(
+        session: &str,
+        endpoints: &[String],
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<Self, BusError> {
         let mut cfg = Self::new(SessionName::new(session)?).mode(Mode::Client);
         for e in endpoints {
             cfg = cfg.connect(e.clone());
         }
-        if let (Ok(user), Ok(password)) = (std::env::var(ENV_USER), std::env::var(ENV_PASSWORD)) {
+        if let (Some(user), Some(password)) = (env(ENV_USER), env(ENV_PASSWORD)) {
             cfg = cfg.credentials(user, password);
         }
-        if let Ok(ca) = std::env::var(ENV_TLS_ROOT_CA) {
+        if let Some(ca) = env(ENV_TLS_ROOT_CA) {
             cfg = cfg.tls_root_ca(ca);
         }
-        match std::env::var(ENV_PEER_LISTEN) {
-            Ok(listen) if !listen.is_empty() => {
+        match env(ENV_PEER_LISTEN) {
+            Some(listen) if !listen.is_empty() => {
                 if cfg.credentials.is_some() || cfg.tls_root_ca.is_some() {
                     return Err(BusError::Config {
                         field: "ASCENT_BUS_PEER_LISTEN",
@@ -209,7 +226,7 @@ impl BusConfig {
                     });
                 }
                 cfg = cfg.mode(Mode::Peer).listen(listen);
-                if let Ok(n) = std::env::var(ENV_PEERS) {
+                if let Some(n) = env(ENV_PEERS) {
                     cfg.expect_peers = Some(n.parse().map_err(|e| BusError::Config {
                         field: "ASCENT_BUS_PEERS",
                         reason: format!("`{n}` is not a count of peers: {e}"),
@@ -509,6 +526,7 @@ impl Bus {
             publisher,
             key_expr,
             next_sequence: 1,
+            last: None,
             _message: PhantomData,
         })
     }
@@ -642,6 +660,8 @@ pub struct TypedPublisher<M: Message> {
     publisher: Publisher<'static>,
     key_expr: String,
     next_sequence: u64,
+    /// The bytes of the last message sent, for [`TypedPublisher::put_again`].
+    last: Option<Vec<u8>>,
     _message: PhantomData<fn(M)>,
 }
 
@@ -658,12 +678,28 @@ impl<M: Message> TypedPublisher<M> {
             key_expr: self.key_expr.clone(),
             source,
         })?;
+        let bytes = codec::encode(msg);
         self.publisher
-            .put(codec::encode(msg))
+            .put(bytes.clone())
             .wait()
             .map_err(zenoh_err(format!("publishing on {}", self.key_expr)))?;
+        self.last = Some(bytes);
         self.next_sequence += 1;
         Ok(sequence)
+    }
+
+    /// Sends the last message again, byte for byte (the same sequence number): the lockstep
+    /// retransmission, which receivers and the record can tell from a new message. Returns
+    /// whether there was one to send.
+    pub fn put_again(&mut self) -> Result<bool, BusError> {
+        let Some(bytes) = &self.last else {
+            return Ok(false);
+        };
+        self.publisher
+            .put(bytes.clone())
+            .wait()
+            .map_err(zenoh_err(format!("publishing again on {}", self.key_expr)))?;
+        Ok(true)
     }
 
     /// The sequence number the next [`put`](Self::put) will assign.

@@ -373,3 +373,90 @@ fn config_errors_name_the_setting() {
         "false"
     );
 }
+
+/// `ASCENT_BUS_PEER_LISTEN` as the launcher sets it for its built-in nodes: three peers on
+/// one router are each linked to the other two when `Bus::connect` returns, and a
+/// lockstep-like exchange over the direct links loses nothing.
+#[test]
+fn peers_of_one_router_link_directly_before_connect_returns_and_lose_nothing() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port());
+    let router = Bus::connect(
+        BusConfig::new(session("mesh"))
+            .mode(Mode::Router)
+            .listen(endpoint.clone()),
+    )
+    .unwrap();
+    let env = |k: &str| match k {
+        "ASCENT_BUS_PEER_LISTEN" => Some("tcp/127.0.0.1:0".to_string()),
+        "ASCENT_BUS_PEERS" => Some("2".to_string()),
+        _ => None,
+    };
+    let cfg = BusConfig::client_with_env("mesh", std::slice::from_ref(&endpoint), env).unwrap();
+    assert_eq!(cfg.mode, Mode::Peer);
+    assert_eq!(cfg.expect_peers, Some(2));
+    // Opened at once, as the launcher starts them: each waits for the others.
+    let peers: Vec<Bus> = (0..3)
+        .map(|_| {
+            let c = cfg.clone();
+            std::thread::spawn(move || Bus::connect(c).expect("a peer of the mesh"))
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .map(|h| h.join().unwrap())
+        .collect();
+    for p in &peers {
+        assert_eq!(p.zenoh().info().peers_zid().wait().count(), 2);
+    }
+    // A round trip per step, as plant and tracker do: every step answered, in order.
+    let (a, b) = (&peers[0], &peers[1]);
+    let mut ping = a.publisher::<Command>(Topic::TrackerCommand).unwrap();
+    let pings = b.subscriber::<Command>(Topic::TrackerCommand).unwrap();
+    let mut pong = b.publisher::<Sensors>(Topic::PlantSensors).unwrap();
+    let pongs = a.subscriber::<Sensors>(Topic::PlantSensors).unwrap();
+    let recorder = router.subscriber::<Command>(Topic::TrackerCommand).unwrap();
+    std::thread::sleep(Duration::from_millis(100)); // the subscriptions reach the others
+    for step in 0..500u64 {
+        let mut c = common::command();
+        c.step = step;
+        ping.put(&mut c).unwrap();
+        assert_eq!(first(&pings).step, step);
+        let mut s = common::sensors();
+        s.step = step;
+        pong.put(&mut s).unwrap();
+        assert_eq!(first(&pongs).step, step);
+    }
+    // The router still gets every sample (the launcher records them).
+    for step in 0..500u64 {
+        assert_eq!(first(&recorder).step, step);
+    }
+}
+
+#[test]
+fn peer_links_are_refused_where_the_router_enforces_access_control_or_tls() {
+    let endpoints = ["tcp/127.0.0.1:7447".to_string()];
+    for extra in ["ASCENT_BUS_USER", "ASCENT_BUS_TLS_ROOT_CA"] {
+        let env = |k: &str| match k {
+            "ASCENT_BUS_PEER_LISTEN" => Some("tcp/127.0.0.1:0".to_string()),
+            "ASCENT_BUS_USER" | "ASCENT_BUS_PASSWORD" if extra == "ASCENT_BUS_USER" => {
+                Some("estimator".to_string())
+            }
+            "ASCENT_BUS_TLS_ROOT_CA" if extra == k => Some("ca.pem".to_string()),
+            _ => None,
+        };
+        let err = BusConfig::client_with_env("s", &endpoints, env).unwrap_err();
+        assert!(
+            err.to_string().contains("ASCENT_BUS_PEER_LISTEN"),
+            "{extra}: {err}"
+        );
+    }
+    let env = |k: &str| match k {
+        "ASCENT_BUS_PEER_LISTEN" => Some("tcp/127.0.0.1:0".to_string()),
+        "ASCENT_BUS_PEERS" => Some("three".to_string()),
+        _ => None,
+    };
+    let err = BusConfig::client_with_env("s", &endpoints, env).unwrap_err();
+    assert!(err.to_string().contains("three"), "{err}");
+    // Without it, a client as before.
+    let cfg = BusConfig::client_with_env("s", &endpoints, |_| None).unwrap();
+    assert_eq!((cfg.mode, cfg.expect_peers), (Mode::Client, None));
+}

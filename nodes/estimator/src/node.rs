@@ -25,7 +25,7 @@ use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
 use anyhow::{bail, Context};
 use ascent_model::dynamics::Control;
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome, RESEND_AFTER};
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, Sensors,
@@ -240,6 +240,8 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     let mut initialising = args.rejoin;
     let mut rejoined_at: Option<u64> = None;
     let mut dropped = 0u64;
+    let mut lost_once: Option<u64> = None;
+    let mut resent = 0u64;
     let timeout = Duration::from_secs_f64(args.step_timeout_s);
     let mut cmds: BTreeMap<u64, Control<f64>> = BTreeMap::new();
     let mut next_k = 0u64;
@@ -267,12 +269,25 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                 );
             }
             if let Some(s) = sensors.recv_timeout(Duration::from_millis(20))? {
-                if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors) {
+                // The fault: a frame lost on receipt. In lockstep only its first copy is lost
+                // (the plant sends it again), in realtime every copy.
+                if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors)
+                    && (args.realtime || lost_once != Some(s.step))
+                {
+                    lost_once = Some(s.step);
                     dropped += 1;
                     continue;
                 }
                 if s.step >= next_k {
                     break s;
+                }
+                // Lockstep retransmission: the plant sent the frame just answered again, so
+                // an answer may have been lost; send it again (byte for byte).
+                if !args.realtime && s.step + 1 == next_k {
+                    factors.put_again()?;
+                    if estimates.put_again()? {
+                        resent += 1;
+                    }
                 }
             }
         };
@@ -299,9 +314,11 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         }
         // The commands of steps next_k - 1 ..= k - 1 (`None`: the session was stopped).
         let need = |step: u64,
-                    cmds: &mut BTreeMap<u64, Control<f64>>|
+                    cmds: &mut BTreeMap<u64, Control<f64>>,
+                    again: &mut dyn FnMut() -> anyhow::Result<()>|
          -> anyhow::Result<Option<Option<Control<f64>>>> {
             let deadline = Instant::now() + timeout;
+            let mut sent = Instant::now();
             loop {
                 while let Some(c) = commands.try_recv()? {
                     cmds.insert(
@@ -339,6 +356,12 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                     }
                     // Nothing for a while: has the session been stopped (a tracker gone)?
                     None if stopped(control.try_recv()?) => return Ok(None),
+                    // Lockstep: the command may have been lost, or the estimate it answers;
+                    // the estimate sent again makes the tracker send its command again.
+                    None if sent.elapsed() >= RESEND_AFTER => {
+                        again()?;
+                        sent = Instant::now();
+                    }
                     None => {}
                 }
             }
@@ -348,7 +371,13 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             let u = if missing == 0 {
                 None
             } else {
-                match need(missing - 1, &mut cmds)? {
+                match need(missing - 1, &mut cmds, &mut || {
+                    factors.put_again()?;
+                    if estimates.put_again()? {
+                        resent += 1;
+                    }
+                    Ok(())
+                })? {
                     Some(u) => u,
                     None => break 'run,
                 }
@@ -359,7 +388,13 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         let u = if k == 0 {
             None
         } else {
-            match need(k - 1, &mut cmds)? {
+            match need(k - 1, &mut cmds, &mut || {
+                factors.put_again()?;
+                if estimates.put_again()? {
+                    resent += 1;
+                }
+                Ok(())
+            })? {
                 Some(u) => u,
                 None => break 'run,
             }
@@ -376,6 +411,9 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             tracing::warn!(k, "no valid frame yet; nothing published");
         }
         next_k = k + 1;
+    }
+    if resent > 0 {
+        tracing::info!(resent, "estimates sent again (lockstep retransmission)");
     }
     health.put(NodeStatus {
         header: Header::new(SENDER, 0.0),

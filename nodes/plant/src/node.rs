@@ -19,7 +19,7 @@ use crate::sim::{CommandOutcome, Plant, PlantError};
 use crate::wire::{sensors_msg, truth_msg, SENDER};
 use anyhow::{bail, Context};
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome, RESEND_AFTER};
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
     Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl,
@@ -183,6 +183,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     let mut stale = 0u64;
     let mut refused = 0u64;
+    let mut resent = 0u64;
     let mut last_error = String::new();
     let reason = 'flight: loop {
         let k = plant.step();
@@ -231,6 +232,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
             }
         }
         let deadline = Instant::now() + step_timeout;
+        let mut sent = Instant::now();
         let cmd = 'wait: loop {
             if let Some(SessionControl {
                 action: SessionAction::Stop { reason },
@@ -251,7 +253,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                     args.step_timeout_s
                 );
             }
-            match commands.recv_timeout(left.min(Duration::from_millis(50)))? {
+            match commands.recv_timeout(left.min(RESEND_AFTER))? {
                 Some(c) if c.step == k => break Some(c),
                 Some(c) if c.step < k => stale += 1,
                 Some(c) => {
@@ -261,6 +263,16 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                         "command from the future ignored"
                     );
                     stale += 1;
+                }
+                // Nothing yet: send Sensors(k) again (lockstep retransmission). A sample
+                // lost on the way — to the estimator, or its Estimate to the tracker, or the
+                // Command back here — is sent again by the node that sent it when this
+                // reaches it; while the planning gate holds the loop the copies are ignored.
+                None if sent.elapsed() >= RESEND_AFTER => {
+                    if sensors_pub.put_again()? {
+                        resent += 1;
+                    }
+                    sent = Instant::now();
                 }
                 None => {}
             }
@@ -282,6 +294,12 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     };
     if stale > 0 || refused > 0 {
         tracing::info!(stale, refused, "commands ignored");
+    }
+    if resent > 0 {
+        tracing::info!(
+            resent,
+            "Sensors frames sent again while waiting for a command"
+        );
     }
     tracing::info!(%reason, steps = plant.step(), "flight over");
     let t_end = plant.time_s();

@@ -440,6 +440,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
     let mut ests: BTreeMap<u64, Estimate> = BTreeMap::new();
     let mut next_k = 0u64;
     let mut held = 0u64;
+    let mut resent = 0u64;
     'run: loop {
         // 1. The step: lockstep, the plant's next frame (or its estimate); realtime, the next
         //    estimate.
@@ -461,6 +462,10 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                         heard = Instant::now();
                         if e.step >= next_k {
                             ests.insert(e.step, e);
+                        } else if gate && e.step + 1 == next_k && commands.put_again()? {
+                            // The estimate just answered, sent again: the command may have
+                            // been lost (lockstep retransmission, `RESEND_AFTER`).
+                            resent += 1;
                         }
                     }
                     None if heard.elapsed() >= QUIET && stopped(control.try_recv()?) => break 'run,
@@ -503,6 +508,11 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                     Some(e) if e.step == k => est = Some(e),
                     Some(e) if e.step > k => {
                         ests.insert(e.step, e);
+                    }
+                    Some(e) if gate && e.step + 1 == k => {
+                        if commands.put_again()? {
+                            resent += 1;
+                        }
                     }
                     Some(_) => {}
                     None if heard.elapsed() >= QUIET && stopped(control.try_recv()?) => break 'run,
@@ -635,6 +645,9 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
     }
     if held > 0 {
         tracing::warn!(held, "steps flown on a held command (no estimate)");
+    }
+    if resent > 0 {
+        tracing::info!(resent, "commands sent again (lockstep retransmission)");
     }
     health.put(NodeStatus {
         header: Header::new(SENDER, 0.0),
