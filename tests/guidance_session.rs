@@ -19,7 +19,8 @@ fn run(args: &[&str], out: &Path) -> serde_json::Value {
         .expect("run ascent");
     assert!(
         o.status.success(),
-        "ascent run {args:?} failed:\n{}\n{}",
+        "ascent run {args:?} failed ({}):\n{}\n{}",
+        o.status,
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );

@@ -66,7 +66,7 @@ fn session_over_tls_completes_and_plain_tcp_cannot_join() {
     let status = child.wait().unwrap();
     let mut err = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
-    assert!(status.success(), "the TLS session failed: {err}");
+    assert!(status.success(), "the TLS session failed ({status}): {err}");
     let s = summary(&out);
     assert_eq!(s["completed"], true, "{s:#}");
     let (dh, dv, dt) = terminal_errors(&s);

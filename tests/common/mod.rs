@@ -157,8 +157,9 @@ pub fn run_ok(file: &std::path::Path, out: &std::path::Path) -> serde_json::Valu
         .expect("run ascent");
     assert!(
         o.status.success(),
-        "ascent run {} failed:\n{}\n{}",
+        "ascent run {} failed ({}):\n{}\n{}",
         file.display(),
+        o.status,
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );

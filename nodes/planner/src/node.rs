@@ -170,6 +170,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         .filter(|_| !args.rejoin)
         .map(|s| s.next_after(None));
     let mut joined = !args.rejoin;
+    let (mut last_step, mut resent): (Option<u64>, u64) = (None, 0);
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     // Factors by time and commands by step, so a regeneration uses exactly those of its
     // step whatever order the samples arrive in (lockstep determinism).
@@ -211,6 +212,17 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 est = e;
             }
         }
+        // Lockstep retransmission (`ascent_msgs::bus::RESEND_AFTER`): an estimate of a step
+        // already seen means the loop is waiting; the status (and reference) it may be
+        // waiting for could have been lost, so send the last ones again, byte for byte.
+        if !args.realtime && last_step.is_some_and(|s| est.step <= s) {
+            references.put_again()?;
+            if statuses.put_again()? {
+                resent += 1;
+            }
+            continue;
+        }
+        last_step = Some(est.step);
         let t = est.header.sim_time_s;
         if !joined {
             joined = true;
@@ -327,6 +339,9 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 next_due = None;
             }
         }
+    }
+    if resent > 0 {
+        tracing::info!(resent, "statuses sent again (lockstep retransmission)");
     }
     health.put(NodeStatus {
         header: Header::new(SENDER, 0.0),
