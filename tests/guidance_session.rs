@@ -92,7 +92,14 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
             y.solve_time_ms = 0.0;
             assert_eq!(x, y, "message {i}");
         } else {
-            assert!(a.2 == b.2, "message {i} on {} differs", a.0);
+            assert!(
+                a.2 == b.2,
+                "message {i} on {} at {} differs:\n{:02x?}\n{:02x?}",
+                a.0,
+                a.1,
+                a.2,
+                b.2
+            );
         }
     }
     let topics: std::collections::BTreeSet<&str> = ra.iter().map(|m| m.0.as_str()).collect();

@@ -352,6 +352,8 @@ pub fn run_over_bus(
     let mut commands: BTreeMap<u64, Command> = BTreeMap::new();
     let mut references: Vec<(Reference, ReferenceTrajectory)> = Vec::new();
     let mut regens: Vec<RegenRecord> = Vec::new();
+    let mut seen_refs = std::collections::BTreeSet::new();
+    let mut seen_statuses = std::collections::BTreeSet::new();
     let mut end: Option<(f64, f64, f64, f64, f64)> = None;
     let ended;
     let mut last_seen = Instant::now();
@@ -390,13 +392,21 @@ pub fn run_over_bus(
                 },
             });
         }
+        // A lockstep retransmission (`ascent_msgs::bus::RESEND_AFTER`) repeats a message with
+        // its sequence number: taken once.
         while let Some(r) = ref_sub.try_recv()? {
+            if !seen_refs.insert((r.id, r.header.sequence)) {
+                continue;
+            }
             match reference_from_msg(&r) {
                 Ok(rt) => references.push((r, rt)),
                 Err(e) => tracing::warn!(id = r.id, %e, "launcher: reference refused"),
             }
         }
         while let Some(s) = status_sub.try_recv()? {
+            if !seen_statuses.insert((s.request_id, s.header.sequence)) {
+                continue;
+            }
             regens.push(RegenRecord {
                 received_at_s: now_sim,
                 request: s.request_id,
