@@ -366,18 +366,20 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
                 }
             }
         };
+        // What `need` sends while it waits: the last answer again (lockstep retransmission).
+        let mut again = || -> anyhow::Result<()> {
+            factors.put_again()?;
+            if estimates.put_again()? {
+                resent += 1;
+            }
+            Ok(())
+        };
         // Missing frames: coast through them.
         for missing in next_k..k {
             let u = if missing == 0 {
                 None
             } else {
-                match need(missing - 1, &mut cmds, &mut || {
-                    factors.put_again()?;
-                    if estimates.put_again()? {
-                        resent += 1;
-                    }
-                    Ok(())
-                })? {
+                match need(missing - 1, &mut cmds, &mut again)? {
                     Some(u) => u,
                     None => break 'run,
                 }
@@ -388,13 +390,7 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         let u = if k == 0 {
             None
         } else {
-            match need(k - 1, &mut cmds, &mut || {
-                factors.put_again()?;
-                if estimates.put_again()? {
-                    resent += 1;
-                }
-                Ok(())
-            })? {
+            match need(k - 1, &mut cmds, &mut again)? {
                 Some(u) => u,
                 None => break 'run,
             }
