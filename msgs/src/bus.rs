@@ -18,7 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use thiserror::Error;
-use zenoh::bytes::Encoding;
+use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -660,8 +660,9 @@ pub struct TypedPublisher<M: Message> {
     publisher: Publisher<'static>,
     key_expr: String,
     next_sequence: u64,
-    /// The bytes of the last message sent, for [`TypedPublisher::put_again`].
-    last: Option<Vec<u8>>,
+    /// The bytes of the last message sent, for [`TypedPublisher::put_again`] (shared with
+    /// the sample sent, not copied).
+    last: Option<ZBytes>,
     _message: PhantomData<fn(M)>,
 }
 
@@ -678,7 +679,7 @@ impl<M: Message> TypedPublisher<M> {
             key_expr: self.key_expr.clone(),
             source,
         })?;
-        let bytes = codec::encode(msg);
+        let bytes = ZBytes::from(codec::encode(msg));
         self.publisher
             .put(bytes.clone())
             .wait()
