@@ -32,6 +32,8 @@ from ascent_estimator import Estimator, Measurement, Settings  # noqa: E402
 from ascent_model import Vehicle  # noqa: E402
 
 SENDER = "estimator"
+# Lockstep retransmission period, as ascent_msgs::bus::RESEND_AFTER.
+RESEND_AFTER_S = 0.05
 
 
 def log(msg):
@@ -83,12 +85,22 @@ class Publisher:
             reliability=zenoh.Reliability.RELIABLE,
         )
         self.next_sequence = 1
+        self.last = None
 
     def put(self, msg):
         msg.header.sequence = self.next_sequence
         payload = msg.encode()  # validates: an invalid message is not sent
         self.pub.put(payload)
+        self.last = payload
         self.next_sequence += 1
+
+    def put_again(self):
+        """The last message once more, byte for byte (same sequence number): lockstep
+        retransmission. False when nothing was sent yet."""
+        if self.last is None:
+            return False
+        self.pub.put(self.last)
+        return True
 
 
 class Subscriber:
@@ -171,7 +183,19 @@ def run(args):
             s = sensors.items.popleft()
             if s.step >= next_k:
                 return s
+            # Lockstep: the plant sent the frame just answered again, so an answer may have
+            # been lost (the Rust estimator's rule, README "Lockstep retransmission").
+            if not args.realtime and s.step + 1 == next_k:
+                return "again"
         return None
+
+    resent = 0
+
+    def send_again():
+        nonlocal resent
+        factors.put_again()
+        if estimates.put_again():
+            resent += 1
 
     def need(step):
         def pred():
@@ -186,10 +210,16 @@ def run(args):
                 return ("u", cmds[pick] if pick is not None else None)
             return None
 
-        r = bus.wait(pred, time.monotonic() + timeout)
-        if r is None:
-            raise RuntimeError(f"no Command for step {step} on tracker/command within {timeout} s")
-        return r[1]
+        deadline = time.monotonic() + timeout
+        while True:
+            # Lockstep: every RESEND_AFTER without the command, the last answer again (the
+            # command may have been lost, or the estimate it answers).
+            r = bus.wait(pred, min(deadline, time.monotonic() + RESEND_AFTER_S))
+            if r is not None:
+                return r[1]
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f"no Command for step {step} on tracker/command within {timeout} s")
+            send_again()
 
     while True:
         frame = bus.wait(next_frame, time.monotonic() + timeout)
@@ -197,6 +227,9 @@ def run(args):
             raise RuntimeError(f"no Sensors frame on plant/sensors for {timeout} s (expected step {next_k})")
         if frame == "stop":
             break
+        if frame == "again":
+            send_again()
+            continue
         k = frame.step
         for missing in range(next_k, k):
             u = None if missing == 0 else need(missing - 1)
@@ -230,7 +263,7 @@ def run(args):
                                dropped,
                                f"coasted through {coasted} missing frames" if coasted > 0 else ""))
     log(f"stopped after {frames} frames in {wall:.1f} s ({1e3 * wall / max(frames, 1):.2f} ms/frame), "
-        f"{coasted} coasted, {dropped} dropped samples")
+        f"{coasted} coasted, {dropped} dropped samples, {resent} estimates sent again")
     del alive
     bus.z.close()
 

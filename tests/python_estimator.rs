@@ -428,3 +428,140 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
         );
     }
 }
+
+/// Lockstep retransmission (README, "Lockstep retransmission"): an estimator that gets the
+/// frame it has just answered once more, or that waits for the command it needs, sends its
+/// last `Estimate` again, byte for byte (the same sequence number). The test plays plant
+/// and tracker over a real router, against the Rust node and against the Python node.
+#[test]
+fn estimators_send_their_last_answer_again_in_lockstep() {
+    let python = python_venv();
+    let script = Path::new(ROOT).join("python/estimator_node.py");
+    let rust_exe = ascent_exe();
+    check_resend("rust", &rust_exe, &["node", "estimator"]);
+    check_resend("python", &python, &[script.to_str().unwrap()]);
+}
+
+fn check_resend(name: &str, program: &Path, args: &[&str]) {
+    use ascent_msgs::keys::Topic;
+    use ascent_msgs::{
+        Command as CommandMsg, Estimate, Header, SessionAction, SessionControl, Sensors,
+        TrackerStatus,
+    };
+    use std::time::Duration;
+    let dir = scratch_dir(&format!("estimator_resend_{name}"));
+    let (_router, endpoint) = common::start_router();
+    let session = format!("resend-{name}");
+    let bus = common::client(&session, &endpoint);
+    let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate).unwrap();
+    let mut sensors = bus.publisher::<Sensors>(Topic::PlantSensors).unwrap();
+    let mut commands = bus.publisher::<CommandMsg>(Topic::TrackerCommand).unwrap();
+    let mut control = bus
+        .publisher::<SessionControl>(Topic::SessionControl)
+        .unwrap();
+    let watch = bus.watch_alive().unwrap();
+    let log_path = dir.join("estimator.log");
+    let _node = common::Proc(
+        Command::new(program)
+            .args(args)
+            .args(["--session", &session, "--connect", &endpoint])
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&log_path).unwrap())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{name}: spawn {program:?}: {e}")),
+    );
+    common::wait_alive(&watch, "estimator");
+    control
+        .put(SessionControl {
+            header: Header::new("launcher", 0.0),
+            action: SessionAction::Start,
+        })
+        .unwrap();
+    let log = || std::fs::read_to_string(&log_path).unwrap_or_default();
+    let recv = |what: &str| -> Estimate {
+        estimates
+            .recv_timeout(Duration::from_secs(20))
+            .unwrap()
+            .unwrap_or_else(|| panic!("{name}: no {what} within 20 s\n{}", log()))
+    };
+    let mut plant = ascent_plant::Plant::new(
+        std::sync::Arc::new(Vehicle::default_vehicle()),
+        ascent_plant::PlantConfig {
+            duration_s: 1.0,
+            initial_throttle: 2.0,
+            initial_alpha_deg: 5.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    sensors
+        .put(ascent_plant::wire::sensors_msg(&plant.sensors()))
+        .unwrap();
+    let e0 = recv("Estimate(0)");
+    assert_eq!(e0.step, 0, "{name}: {e0:?}");
+    let same = |e: &Estimate| {
+        e.step == e0.step
+            && e.header.sequence == e0.header.sequence
+            && e.altitude_m.to_bits() == e0.altitude_m.to_bits()
+            && e.velocity_mps.to_bits() == e0.velocity_mps.to_bits()
+    };
+
+    // The plant's retransmission of frame 0 (its answer may have been lost): Estimate(0)
+    // again, the same sample.
+    sensors.put_again().unwrap();
+    let again = recv("Estimate(0) again after Sensors(0) again");
+    assert!(same(&again), "{name}: {again:?} is not {e0:?}");
+
+    // Frame 1 without Command(0), which it needs: Estimate(0) again every RESEND_AFTER.
+    plant.apply(2.0, 5f64.to_radians());
+    plant.advance().unwrap();
+    sensors
+        .put(ascent_plant::wire::sensors_msg(&plant.sensors()))
+        .unwrap();
+    let until = Instant::now() + Duration::from_millis(600);
+    let mut copies = 0;
+    while let Some(e) = estimates
+        .recv_timeout(until.saturating_duration_since(Instant::now()))
+        .unwrap()
+    {
+        assert!(same(&e), "{name}: without Command(0), got {e:?}");
+        copies += 1;
+    }
+    assert!(
+        copies >= 3,
+        "{name}: {copies} copies of Estimate(0) in 600 ms while waiting for Command(0)\n{}",
+        log()
+    );
+
+    // Command(0) arrives: Estimate(1), the next sequence number.
+    commands
+        .put(CommandMsg {
+            header: Header::new("tracker", 0.0),
+            step: 0,
+            throttle: 2.0,
+            alpha_rad: 5f64.to_radians(),
+            status: TrackerStatus::Tracking,
+        })
+        .unwrap();
+    let e1 = loop {
+        let e = recv("Estimate(1)");
+        if !same(&e) {
+            break e;
+        }
+    };
+    assert_eq!(
+        (e1.step, e1.header.sequence),
+        (1, e0.header.sequence + 1),
+        "{name}: {e1:?}"
+    );
+    control
+        .put(SessionControl {
+            header: Header::new("launcher", 0.02),
+            action: SessionAction::Stop {
+                reason: "done".into(),
+            },
+        })
+        .unwrap();
+    println!("{name}: {copies} copies of Estimate(0) while waiting for Command(0)");
+}
