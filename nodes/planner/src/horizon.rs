@@ -67,6 +67,15 @@ pub struct PlannerSettings {
     pub terminal_accept_path_angle_deg: f64,
     /// The fallback when the warm solve fails.
     pub continuation: ContinuationSettings,
+    /// A converged warm solve whose final mass is below the plan in force's (moved by the
+    /// state's mass offset at t_k) by more than this fraction of the current mass, while
+    /// the factors are within `branch_factor_change` of the plan's, has left that plan's
+    /// branch for a poorer local optimum: the continuation, which follows the branch, is
+    /// tried first, and the warm plan is taken only if it fails. 0 turns this off.
+    pub branch_mass_drop: f64,
+    /// Largest relative change of any scale factor for which the check above applies (a
+    /// new model may move the optimum far: the Table 3 bias costs 11 t of final mass).
+    pub branch_factor_change: f64,
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -112,9 +121,23 @@ impl Default for ContinuationSettings {
             min_step: 1.0 / 64.0,
             max_failures_at_start: 1,
             carry_violation: 1e-4,
+            // A step whose t_f moves far crawls along the flat valley: the QP's predicted
+            // decrease is first-order small, the constraints' curvature raises the L1
+            // violation by more, and the steps pass only through the second-order
+            // correction or the nonmonotone test. A longer memory of that test (15
+            // accepted iterates instead of 5) lets them pass. The Table 3 recovery at
+            // t = 1 s (`examples/regen_table3.rs 1`, the failed warm solve included) took
+            // 148 iterations instead of 274 with it (memory 0: 608; 10: 162; 20: 148; 25
+            // and 40 wandered at a = 1: 225, 259). ρ = 4 as in the warm solve: the warm
+            // start's multipliers (up to 0.5) belong to the previous problem, and with
+            // ρ = 1 the first steps traded violation for mass. Both together, in the Table 3
+            // closed loop: 167 iterations at t = 1 s (was 249), 199 at t = 10 s (was 276).
+            // The inertia shift, tried here too, made late regenerations of Table 3 fail.
             sqp: SqpSettings {
                 max_iterations: 150,
                 inertia_shift: false,
+                nonmonotone_memory: 15,
+                penalty: 4.0,
                 ..SqpSettings::default()
             },
             max_total_iterations: 1500,
@@ -159,6 +182,13 @@ impl Default for PlannerSettings {
             terminal_accept_velocity_mps: 0.5,
             terminal_accept_path_angle_deg: 0.05,
             continuation: ContinuationSettings::default(),
+            // Under Table 3 at t = 10 s (factors unchanged, the vehicle 190 m, −25 m/s and
+            // +275 kg off the plan) a warm solve that converges reaches t_f 164 s and
+            // 96.4 t instead of the branch's 284 s and 100.8 t, and the flight that follows
+            // fails its late regenerations (−1.1 km): a drop of 4.4 t, where the state's
+            // own deviations move the optimum by tens of kg.
+            branch_mass_drop: 0.01,
+            branch_factor_change: 0.02,
         }
     }
 }
@@ -295,7 +325,25 @@ impl RecedingPlanner {
             && t_prevf - state.t0_s < self.settings.terminal_phase_s;
         // The terminal phase's least-miss plan, kept while the hard problem is retried.
         let mut least_miss: Option<Plan> = None;
-        let result = match self.warm_solve(state, factors) {
+        // A warm plan that left the branch of the plan in force: kept while the
+        // continuation looks for the branch's optimum.
+        let mut off_branch: Option<Plan> = None;
+        let warm = match self.warm_solve(state, factors) {
+            Ok(p) if continuation && self.left_the_branch(&p, state, factors) => {
+                let mut stats = p.stats.clone();
+                stats.message = format!(
+                    "the warm solve left the branch of the plan in force (final mass {:.0} kg)",
+                    p.trajectory.final_mass_kg()
+                );
+                off_branch = Some(p);
+                Err(PlanError::not_converged(stats))
+            }
+            other => other,
+        };
+        let result = match warm {
+            Err(PlanError::NotConverged { stats, .. }) if off_branch.is_some() => {
+                self.continuations(state, factors, *stats, cap)
+            }
             Err(PlanError::NotConverged { stats, .. }) if terminal || continuation => {
                 if terminal {
                     match self.warm_solve_form(state, factors, true) {
@@ -309,18 +357,19 @@ impl RecedingPlanner {
                 if !continuation {
                     return Regeneration::Kept(PlanError::not_converged(*stats));
                 }
-                let before = stats.iterations;
-                match self.continuation(state, factors, *stats, false, cap) {
-                    // Last, the same on a fresh uniform mesh over the remaining horizon,
-                    // with what is left of the iterations.
-                    Err(PlanError::NotConverged { stats, .. }) => {
-                        let left = cap.saturating_sub(stats.iterations - before);
-                        self.continuation(state, factors, *stats, true, left)
-                    }
-                    other => other,
-                }
+                self.continuations(state, factors, *stats, cap)
             }
             other => other,
+        };
+        let result = match (result, off_branch) {
+            (Err(_), Some(mut p)) => {
+                p.stats.message = format!(
+                    "{}; the continuation failed, so it is taken",
+                    p.stats.message
+                );
+                Ok(p)
+            }
+            (r, _) => r,
         };
         let result = match (result, least_miss) {
             (Err(_), Some(p)) if self.miss_below_deviation(&p, state) => Ok(p),
@@ -337,6 +386,26 @@ impl RecedingPlanner {
         match result {
             Ok(plan) => self.accept(plan),
             Err(e) => Regeneration::Kept(e),
+        }
+    }
+
+    /// The continuation on the shifted mesh and, if it fails, the same on a fresh uniform
+    /// mesh over the remaining horizon with what is left of the `cap` iterations; `first`
+    /// is the failed warm solve.
+    fn continuations(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+        first: SolveStats,
+        cap: usize,
+    ) -> Result<Plan, PlanError> {
+        let before = first.iterations;
+        match self.continuation(state, factors, first, false, cap) {
+            Err(PlanError::NotConverged { stats, .. }) => {
+                let left = cap.saturating_sub(stats.iterations - before);
+                self.continuation(state, factors, *stats, true, left)
+            }
+            other => other,
         }
     }
 
@@ -400,6 +469,26 @@ impl RecedingPlanner {
         );
         let [dh, dv, dth] = planned_miss(plan);
         scaled(dh, dv, dth) <= deviation
+    }
+
+    /// Whether the converged warm `plan` left the branch of the plan in force
+    /// ([`PlannerSettings::branch_mass_drop`]).
+    pub fn left_the_branch(&self, plan: &Plan, state: InitialState, factors: ScaleFactors) -> bool {
+        let Some(prev) = self.current.as_ref() else {
+            return false;
+        };
+        let drop = self.settings.branch_mass_drop;
+        let rel = |a: f64, b: f64| ((a - b) / b).abs();
+        let k = prev.factors;
+        let dk = rel(factors.thrust, k.thrust)
+            .max(rel(factors.drag, k.drag))
+            .max(rel(factors.lift, k.lift));
+        if drop <= 0.0 || dk > self.settings.branch_factor_change {
+            return false;
+        }
+        let offset = state.m_kg - self.predicted_state(state).m_kg;
+        let expected = prev.trajectory.final_mass_kg() + offset;
+        plan.trajectory.final_mass_kg() < expected - drop * state.m_kg
     }
 
     /// Whether `plan`'s planned terminal miss is within the terminal-phase acceptance.
@@ -473,6 +562,9 @@ impl RecedingPlanner {
             clamp_command(&limits, from_state),
             clamp_command(&limits, state),
         );
+        if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
+            eprintln!("continuation from {from_state:?}\n          to {state:?}");
+        }
         let (tr0, mut w, mut lambda, mut mu) =
             self.warm_start(from_state, from_factors, remesh, false)?;
         // `total` adds the failed warm solve for the record; the cap counts the

@@ -204,3 +204,43 @@ fn a_least_miss_plan_is_refused_when_it_would_miss_by_more_than_the_vehicle_devi
     assert!(taken.transcription.ocp.terminal_penalty.is_some());
     assert!(taken.tf_s() != tf);
 }
+
+/// The branch guard (`PlannerSettings::branch_mass_drop`): a warm plan whose final mass is
+/// far below that of the plan in force, under the same model, has left its branch (a
+/// poorer local optimum); the same plan after a change of the model has not (the optimum
+/// may move far), and a re-solve from a state on the plan stays on the branch.
+#[test]
+fn a_plan_far_below_the_branch_of_the_plan_in_force_is_flagged_only_under_the_same_model() {
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let mut p = RecedingPlanner::new(vehicle.clone(), PlannerSettings::default());
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    let state = state_on(&p, 20.0, 0.0, 0.0);
+    let same = p.warm_solve(state, ScaleFactors::NOMINAL).unwrap();
+    let m_in_force = p.current().unwrap().trajectory.final_mass_kg();
+    assert!(
+        !p.left_the_branch(&same, state, ScaleFactors::NOMINAL),
+        "re-solve: {} kg against {m_in_force} kg",
+        same.trajectory.final_mass_kg()
+    );
+    // A poorer plan from the same state: the one for 8 % less thrust.
+    let weaker = ScaleFactors {
+        thrust: 0.92,
+        ..ScaleFactors::NOMINAL
+    };
+    let mut w = RecedingPlanner::new(vehicle, PlannerSettings::default());
+    w.cold_start(weaker).unwrap();
+    let poor = w.warm_solve(state, weaker).unwrap();
+    let drop = m_in_force - poor.trajectory.final_mass_kg();
+    assert!(
+        drop > 0.01 * state.m_kg,
+        "the poorer plan is {drop} kg lower"
+    );
+    assert!(
+        p.left_the_branch(&poor, state, ScaleFactors::NOMINAL),
+        "{drop} kg lower under the same model"
+    );
+    assert!(
+        !p.left_the_branch(&poor, state, weaker),
+        "after an 8 % change of K_T the optimum may move"
+    );
+}
