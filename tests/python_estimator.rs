@@ -445,7 +445,7 @@ fn estimators_send_their_last_answer_again_in_lockstep() {
 fn check_resend(name: &str, program: &Path, args: &[&str]) {
     use ascent_msgs::keys::Topic;
     use ascent_msgs::{
-        Command as CommandMsg, Estimate, Header, SessionAction, SessionControl, Sensors,
+        Command as CommandMsg, Estimate, Header, Sensors, SessionAction, SessionControl,
         TrackerStatus,
     };
     use std::time::Duration;
@@ -453,7 +453,9 @@ fn check_resend(name: &str, program: &Path, args: &[&str]) {
     let (_router, endpoint) = common::start_router();
     let session = format!("resend-{name}");
     let bus = common::client(&session, &endpoint);
-    let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate).unwrap();
+    let estimates = bus
+        .subscriber::<Estimate>(Topic::EstimatorEstimate)
+        .unwrap();
     let mut sensors = bus.publisher::<Sensors>(Topic::PlantSensors).unwrap();
     let mut commands = bus.publisher::<CommandMsg>(Topic::TrackerCommand).unwrap();
     let mut control = bus
