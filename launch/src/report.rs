@@ -36,6 +36,9 @@ pub struct Summary {
     pub regeneration_solve_ms_median: f64,
     pub regeneration_solve_ms_max: f64,
     pub failed_regenerations: usize,
+    /// Regenerations that took the terminal phase's least-miss plan: not failed, but the
+    /// plan in force then plans to miss the target (its miss is in the status message).
+    pub least_miss_regenerations: usize,
     pub alpha_rate_limited_share: f64,
     pub wall_time_s: f64,
     pub real_time_factor: f64,
@@ -89,6 +92,14 @@ impl Summary {
             regeneration_solve_ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
             regeneration_solve_ms_max: ms.last().copied().unwrap_or(f64::NAN),
             failed_regenerations: regens.iter().filter(|r| r.status != "converged").count(),
+            least_miss_regenerations: regens
+                .iter()
+                .filter(|r| {
+                    r.status == "converged"
+                        && r.message
+                            .starts_with(ascent_planner::horizon::LEAST_MISS_MESSAGE)
+                })
+                .count(),
             alpha_rate_limited_share: result.alpha_rate_limited_share,
             wall_time_s,
             real_time_factor: result.final_time_s / wall_time_s.max(1e-9),
@@ -123,8 +134,9 @@ impl Summary {
             .filter(|r| r.request > 0 && !r.status.starts_with("skipped"))
             .count();
         println!(
-            "  regenerations        {n} (failed {}), solve time median {:.0} ms, max {:.0} ms",
+            "  regenerations        {n} (failed {}, least-miss {}), solve time median {:.0} ms, max {:.0} ms",
             self.failed_regenerations,
+            self.least_miss_regenerations,
             self.regeneration_solve_ms_median,
             self.regeneration_solve_ms_max
         );
@@ -298,4 +310,60 @@ pub fn figures(dir: &Path, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::
         2,
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::closed_loop::{LoopResult, RegenRecord, TerminalError};
+
+    fn regen(request: u64, status: &str, message: &str) -> RegenRecord {
+        RegenRecord {
+            request,
+            t_s: 5.0 * request as f64,
+            received_at_s: 5.0 * request as f64,
+            status: status.into(),
+            solve_ms: 10.0,
+            iterations: 3,
+            qp_solves: 3,
+            final_time_s: 130.0,
+            final_mass_kg: 112_000.0,
+            message: message.into(),
+        }
+    }
+
+    #[test]
+    fn the_summary_counts_least_miss_plans_apart_from_failed_regenerations() {
+        let least_miss = format!(
+            "{}: planned miss Δh +16.885 m, Δv -5.332 m/s, Δθ -0.0000 deg; ",
+            ascent_planner::horizon::LEAST_MISS_MESSAGE
+        );
+        let result = LoopResult {
+            rows: Vec::new(),
+            regenerations: vec![
+                regen(0, "converged", ""),
+                regen(1, "converged", ""),
+                regen(2, "converged", &least_miss),
+                regen(3, "infeasible", "trust region collapsed"),
+                regen(4, "skipped: terminal phase: t_f - t = 8.4 s < 10.0 s", ""),
+            ],
+            ended: "reached the reference's final time".into(),
+            completed: true,
+            final_time_s: 130.0,
+            terminal_error: TerminalError {
+                altitude_m: 1.0,
+                velocity_mps: 0.1,
+                path_angle_deg: 0.01,
+            },
+            final_mass_kg: 112_000.0,
+            max_dynamic_pressure_pa: 1e5,
+            alpha_rate_limited_share: 0.0,
+            throttle_saturated_share: 0.0,
+        };
+        let s = Summary::new("t", "inprocess", 128_000.0, &result, 1.0, Path::new("."));
+        assert_eq!(s.failed_regenerations, 1);
+        assert_eq!(s.least_miss_regenerations, 1);
+        let json = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["least_miss_regenerations"], 1);
+    }
 }

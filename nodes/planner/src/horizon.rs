@@ -414,7 +414,7 @@ impl RecedingPlanner {
         if plan.transcription.ocp.terminal_penalty.is_some() {
             let [dh, dv, dth] = planned_miss(&plan);
             plan.stats.message = format!(
-                "terminal phase (L1 terminal conditions, after the hard warm solve failed): planned miss Δh {dh:+.3} m, Δv {dv:+.3} m/s, Δθ {dth:+.4} deg; {}",
+                "{LEAST_MISS_MESSAGE}: planned miss Δh {dh:+.3} m, Δv {dv:+.3} m/s, Δθ {dth:+.4} deg; {}",
                 plan.stats.message
             );
         }
@@ -683,6 +683,11 @@ impl RecedingPlanner {
         }
     }
 }
+
+/// How the status message of a regeneration that took the terminal phase's least-miss plan
+/// begins (the plan is in force, but it plans to miss the target).
+pub const LEAST_MISS_MESSAGE: &str =
+    "terminal phase (L1 terminal conditions, after the hard warm solve failed)";
 
 /// The planned terminal miss of `plan` [m, m/s, deg] (zero for a plan of the hard form).
 pub fn planned_miss(plan: &Plan) -> [f64; 3] {
