@@ -34,6 +34,18 @@ fn free_loopback_port() -> u16 {
 }
 
 /// Polls `recv` until a message arrives or [`WAIT`] passes.
+/// A router of session `name` listening on a free loopback port, and its endpoint.
+fn loopback_router(name: &str) -> (Bus, String) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port());
+    let router = Bus::connect(
+        BusConfig::new(session(name))
+            .mode(Mode::Router)
+            .listen(endpoint.clone()),
+    )
+    .unwrap();
+    (router, endpoint)
+}
+
 fn first<M: Message>(sub: &TypedSubscriber<M>) -> M {
     sub.recv_timeout(WAIT)
         .expect("subscription open")
@@ -241,13 +253,7 @@ fn waiting_for_liveliness_names_the_missing_nodes() {
 
 #[test]
 fn two_clients_talk_through_a_router_and_see_each_other_come_and_go() {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port());
-    let router = Bus::connect(
-        BusConfig::new(session("routed"))
-            .mode(Mode::Router)
-            .listen(&endpoint),
-    )
-    .unwrap();
+    let (router, endpoint) = loopback_router("routed");
     let client = |_: &str| {
         Bus::connect(
             BusConfig::new(session("routed"))
@@ -379,13 +385,7 @@ fn config_errors_name_the_setting() {
 /// lockstep-like exchange over the direct links loses nothing.
 #[test]
 fn peers_of_one_router_link_directly_before_connect_returns_and_lose_nothing() {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port());
-    let router = Bus::connect(
-        BusConfig::new(session("mesh"))
-            .mode(Mode::Router)
-            .listen(endpoint.clone()),
-    )
-    .unwrap();
+    let (router, endpoint) = loopback_router("mesh");
     let env = |k: &str| match k {
         "ASCENT_BUS_PEER_LISTEN" => Some("tcp/127.0.0.1:0".to_string()),
         "ASCENT_BUS_PEERS" => Some("2".to_string()),
