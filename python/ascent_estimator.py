@@ -32,7 +32,7 @@ class Settings:
     forgetting: float = 1.0
     model_modification: bool = True
     step_s: float = 0.01
-    theta_max_rad: float = 80.0 * math.pi / 180.0
+    theta_max_rad: float = 88.0 * math.pi / 180.0
     v_min_mps: float = 1.0
     min_batch_frames: int = 2
     min_rcond: float = 1e-10

@@ -18,6 +18,7 @@ use ascent_model::dynamics::Control;
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{Plan, PlannerSettings, RecedingPlanner, Regeneration};
 use ascent_planner::problem::InitialState;
+use ascent_planner::solution::interval_errors;
 use ascent_plant::{Plant, PlantConfig, TruthFrame};
 use ascent_tracker::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState};
 use serde::Serialize;
@@ -257,6 +258,18 @@ pub fn run(
                 let plan = matches!(out, Regeneration::Updated(_))
                     .then(|| planner.current())
                     .flatten();
+                if let (Some(p), Some(_)) = (plan, std::env::var_os("ASCENT_TRACE_REGEN")) {
+                    // The new plan's re-integration error, interval by interval.
+                    let e = interval_errors(&p.transcription, &p.trajectory, 40);
+                    let worst = e.iter().cloned().fold(0.0, f64::max);
+                    let k = e.iter().position(|&x| x == worst).unwrap_or(0);
+                    let (mesh, ts) = (&p.transcription.mesh, &p.trajectory.t_s);
+                    let (a, n) = (mesh.offset(k), mesh.degrees()[k]);
+                    eprintln!(
+                        "plan {request}: worst interval error {worst:.1e} in #{k} [{:.1}, {:.1}] s, N = {n}",
+                        ts[a], ts[a + n]
+                    );
+                }
                 regenerations.push(regen_record(request, t, &out, plan));
                 match &out {
                     Regeneration::Updated(_) => {

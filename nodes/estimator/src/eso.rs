@@ -45,7 +45,10 @@ pub struct EsoSettings {
     pub delta0: f64,
     /// Integration (sensor) period [s]. Default 0.01.
     pub step_s: f64,
-    /// Bound on |z3| [rad]; guards the division by cos z3. Default 80°.
+    /// Bound on |z3| [rad]; guards the division by cos z3. Default 88°: above the plan's
+    /// 85° path-angle bound with room for the vehicle's overshoot. (At 80° the Table 3 plan,
+    /// which climbs at up to 84°, held z3 on the guard for seconds: e3 never closed, z5
+    /// wound up to 44 m/s² and the path angle left its reference by 9°.)
     pub theta_max_rad: f64,
     /// Lower bound on the divisor z2 [m/s]. Default 1.
     pub v_min_mps: f64,
@@ -59,7 +62,7 @@ impl Default for EsoSettings {
             omega_theta: 0.5,
             delta0: 0.2,
             step_s: 0.01,
-            theta_max_rad: 80f64.to_radians(),
+            theta_max_rad: 88f64.to_radians(),
             v_min_mps: 1.0,
         }
     }

@@ -203,3 +203,48 @@ fn eso_rejects_non_finite_measurements_and_settings_name_the_field() {
     };
     assert!(s.validate().unwrap_err().to_string().contains("eso.delta0"));
 }
+
+/// The Table 3 plan climbs at up to 85° (the plan's bound), and the vehicle overshoots it.
+/// The guard on z3 (the division by cos z3 in e3) must lie above that: at 80° it held z3 on
+/// the guard, e3 never closed, z5 wound up to 44 m/s² and the tracker lost the path angle
+/// by 9°. From 83° the ESO with its default guard follows; with the old 80° guard it cannot.
+#[test]
+fn eso_follows_a_climb_steeper_than_80_degrees() {
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let steep = State {
+        theta: 83f64.to_radians(),
+        ..X0
+    };
+    let follow_steep = |settings: EsoSettings| {
+        let mut p = Plant::with_state(veh.clone(), PlantConfig::default(), steep).unwrap();
+        p.apply(U.throttle, U.alpha);
+        let z0 = EsoEstimate::from_measurement(&meas(&p.sensors()), p.state().theta);
+        let mut eso = Eso::new(settings, z0, ScaleFactors::NOMINAL).unwrap();
+        let (mut max_theta_deg, mut max_z5) = (0.0f64, 0.0f64);
+        let (mut min_truth_deg, mut max_truth_deg) = (f64::INFINITY, 0.0f64);
+        while p.time_s() < 2.0 - 1e-9 {
+            let s = p.sensors();
+            let z = eso.estimate();
+            min_truth_deg = min_truth_deg.min(p.state().theta.to_degrees());
+            max_truth_deg = max_truth_deg.max(p.state().theta.to_degrees());
+            max_theta_deg = max_theta_deg.max((z.theta_rad - p.state().theta).abs().to_degrees());
+            max_z5 = max_z5.max(z.dist_theta_mps2.abs());
+            eso.step(&veh, &meas(&s), &p.command());
+            p.advance().unwrap();
+        }
+        (max_theta_deg, max_z5, [min_truth_deg, max_truth_deg])
+    };
+    let (e, z5, truth) = follow_steep(EsoSettings::default());
+    println!("guard 88°: max |θ error| {e:.4}°, max |z5| {z5:.3} m/s², truth in {truth:.2?}°");
+    assert!(
+        truth[0] > 81.0 && truth[1] < 88.0,
+        "the climb stays between the old guard and the new one: {truth:?}°"
+    );
+    assert!(e < 0.05 && z5 < 0.5, "{e}°, z5 {z5}");
+    let (e80, z5_80, _) = follow_steep(EsoSettings {
+        theta_max_rad: 80f64.to_radians(),
+        ..EsoSettings::default()
+    });
+    println!("guard 80°: max |θ error| {e80:.4}°, max |z5| {z5_80:.3} m/s²");
+    assert!(e80 > 1.0, "{e80}°");
+}

@@ -30,7 +30,7 @@
 //! reference then flies the vehicle to the end.
 
 use crate::guess::ColdGuess;
-use crate::mesh::{Mesh, MeshError};
+use crate::mesh::{FirstInterval, Mesh, MeshError};
 use crate::problem::{InitialState, Ocp, PlanningMargins, ProblemError};
 use crate::solution::Trajectory;
 use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
@@ -76,6 +76,8 @@ pub struct PlannerSettings {
     /// Largest relative change of any scale factor for which the check above applies (a
     /// new model may move the optimum far: the Table 3 bias costs 11 t of final mass).
     pub branch_factor_change: f64,
+    /// How the shifted mesh's first interval keeps its points (see [`FirstInterval`]).
+    pub shift_first_interval: FirstInterval,
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -189,6 +191,7 @@ impl Default for PlannerSettings {
             // own deviations move the optimum by tens of kg.
             branch_mass_drop: 0.01,
             branch_factor_change: 0.02,
+            shift_first_interval: FirstInterval::KeepDegree,
         }
     }
 }
@@ -318,6 +321,18 @@ impl RecedingPlanner {
                 t_prevf - state.t0_s,
                 self.settings.min_remaining_s
             ));
+        }
+        if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
+            // The vehicle's offset from the plan in force at t_k.
+            let q = self.predicted_state(state);
+            eprintln!(
+                "offset at {:.1} s: h {:+.2} m, v {:+.3} m/s, θ {:+.4}°, m {:+.1} kg",
+                state.t0_s,
+                state.h_m - q.h_m,
+                state.v_mps - q.v_mps,
+                (state.theta_rad - q.theta_rad).to_degrees(),
+                state.m_kg - q.m_kg
+            );
         }
         let continuation = self.settings.continuation.enabled;
         let cap = self.settings.continuation.max_total_iterations;
@@ -523,7 +538,12 @@ impl RecedingPlanner {
         l1_terminal: bool,
     ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
         let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
-        let shifted = prev.mesh().shift(prev.t0_s(), prev.tf_s(), state.t0_s)?;
+        let shifted = prev.mesh().shift_with(
+            prev.t0_s(),
+            prev.tf_s(),
+            state.t0_s,
+            self.settings.shift_first_interval,
+        )?;
         let mut ocp = prev.transcription.ocp.clone();
         ocp.initial = clamp_command(&ocp.limits, state);
         ocp.factors = factors;

@@ -279,11 +279,25 @@ impl Mesh {
     /// is merged into interval n + 1 (which keeps its N); then M_k = M_{k−1} − n. If interval
     /// n is the last one, it is kept with N_k(1) = max(count, 1). Every boundary after t_k
     /// keeps its absolute time.
+    ///
+    /// This is the paper's rule, [`FirstInterval::PaperCount`]; [`Mesh::shift_with`] takes
+    /// the rule for N_k(1).
     pub fn shift(
         &self,
         t_prev_start: f64,
         t_prev_final: f64,
         t_k: f64,
+    ) -> Result<ShiftedMesh, MeshError> {
+        self.shift_with(t_prev_start, t_prev_final, t_k, FirstInterval::PaperCount)
+    }
+
+    /// [`Mesh::shift`] with `first` choosing N_k(1) of an unmerged first interval.
+    pub fn shift_with(
+        &self,
+        t_prev_start: f64,
+        t_prev_final: f64,
+        t_k: f64,
+        first_rule: FirstInterval,
     ) -> Result<ShiftedMesh, MeshError> {
         for (name, value) in [
             ("t_prev_start", t_prev_start),
@@ -342,7 +356,10 @@ impl Mesh {
             fr.push(first);
             fr.extend(later);
             let mut deg = Vec::with_capacity(m_old - n);
-            deg.push(kept.max(1));
+            deg.push(match first_rule {
+                FirstInterval::PaperCount => kept.max(1),
+                FirstInterval::KeepDegree => self.degrees[n],
+            });
             deg.extend_from_slice(&self.degrees[n + 1..]);
             (fr, deg, (n..m_old).collect())
         };
@@ -362,6 +379,21 @@ impl Mesh {
             old_positions,
         })
     }
+}
+
+/// N_k(1), the degree of the first interval of a shifted mesh when it is not merged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FirstInterval {
+    /// The paper's step 3: the points of interval n at or after t_k. Late in an interval
+    /// this leaves one or two points for seconds of flight: under Table 3 such first
+    /// intervals (N = 1 over 5-7 s) re-integrate with relative errors of 1e-2 to 1e-1, and
+    /// the vehicle, tracking them, is up to 100 m off the plan at the next cycle.
+    PaperCount,
+    /// Interval n's degree N_{k−1}(n): the old state polynomial restricted to the remainder
+    /// is a polynomial of that degree, so the warm start reproduces it exactly, and the
+    /// first interval is resolved as finely as before (more finely: it is shorter).
+    KeepDegree,
 }
 
 /// Result of [`Mesh::shift`]: the new mesh over [t_k, t_{f,k−1}] and its link to the old one.

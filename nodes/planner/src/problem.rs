@@ -28,6 +28,9 @@ impl Default for PlanningMargins {
     }
 }
 
+/// Largest |θ| of an initial state [rad], just under 90°.
+pub const INITIAL_PATH_ANGLE_MAX_RAD: f64 = 89.9 * std::f64::consts::PI / 180.0;
+
 /// The limits the plan obeys: Table 2 with the planning margins, plus the bounds that keep
 /// every trial point inside the model's domain.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -252,11 +255,13 @@ impl Ocp {
             l.velocity_min_mps,
             l.velocity_max_mps,
         )?;
+        // The measured state may overshoot the plan's path-angle bound (node 0 is fixed, the
+        // bound holds from the next node on); the model itself only needs |θ| < 90°.
         within(
             "initial path angle [rad]",
             i.theta_rad,
-            -l.path_angle_max_rad,
-            l.path_angle_max_rad,
+            -INITIAL_PATH_ANGLE_MAX_RAD,
+            INITIAL_PATH_ANGLE_MAX_RAD,
         )?;
         within(
             "initial mass [kg]",

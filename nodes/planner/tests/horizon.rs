@@ -3,9 +3,10 @@
 
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{PlanError, PlannerSettings, RecedingPlanner, Regeneration};
-use ascent_planner::mesh::Mesh;
+use ascent_planner::mesh::{FirstInterval, Mesh};
 use ascent_planner::problem::InitialState;
 use ascent_planner::refine::{next_mesh, RefineSettings};
+use ascent_planner::solution::interval_errors;
 use std::sync::Arc;
 
 fn state_on(planner: &RecedingPlanner, t: f64, dh: f64, dv: f64) -> InitialState {
@@ -69,6 +70,36 @@ fn regenerations_along_the_reference_converge_and_shrink_the_mesh() {
         "{} vs {m0}",
         plan.trajectory.final_mass_kg()
     );
+}
+
+/// A regeneration late in the off-board plan's first interval (the pull-up): keeping that
+/// interval's degree ([`FirstInterval::KeepDegree`], the default) resolves the remainder as
+/// well as before; the paper's count leaves it one point, and the re-integration error of
+/// the new plan's first interval grows by orders of magnitude. Under Table 3 such first
+/// intervals put the vehicle up to 100 m off its plan by the next cycle.
+#[test]
+fn a_regeneration_late_in_an_interval_keeps_the_first_interval_accurate() {
+    let first_interval = |rule| {
+        let settings = PlannerSettings {
+            shift_first_interval: rule,
+            ..PlannerSettings::default()
+        };
+        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+        p.cold_start(ScaleFactors::NOMINAL).unwrap();
+        // The off-board mesh is uniform: its first interval is [0, t_f/16] ≈ [0, 7.9 s].
+        let t = 0.8 * p.current().unwrap().tf_s() / 16.0;
+        let out = p.regenerate(state_on(&p, t, 0.0, 0.0), ScaleFactors::NOMINAL);
+        assert!(matches!(out, Regeneration::Updated(_)), "{rule:?}: {out:?}");
+        let plan = p.current().unwrap();
+        let e = interval_errors(&plan.transcription, &plan.trajectory, 40);
+        (plan.mesh().degrees()[0], e[0])
+    };
+    let (n_keep, e_keep) = first_interval(FirstInterval::KeepDegree);
+    let (n_paper, e_paper) = first_interval(FirstInterval::PaperCount);
+    println!("first interval: kept degree N = {n_keep}, error {e_keep:.2e}; paper's count N = {n_paper}, error {e_paper:.2e}");
+    assert_eq!(n_keep, 6);
+    assert!(n_paper < n_keep);
+    assert!(e_keep < 0.1 * e_paper, "{e_keep:e} vs {e_paper:e}");
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The hp mesh: construction, node layout, piecewise interpolation and the shift (7)–(9).
 
 use ascent_planner::lgr::LgrInterval;
-use ascent_planner::mesh::{Mesh, MeshError, ShiftedMesh, SLIVER_FRACTION};
+use ascent_planner::mesh::{FirstInterval, Mesh, MeshError, ShiftedMesh, SLIVER_FRACTION};
 
 /// A non-uniform mesh: M = 5, I = (0.1, 0.25, 0.3, 0.2, 0.15), N = (4, 6, 3, 8, 5).
 fn sample_mesh() -> Mesh {
@@ -456,6 +456,49 @@ fn mesh_shift_resample_reproduces_the_old_solution_at_the_new_nodes() {
     for (g, s_old) in guess.iter().zip(&sh.old_positions) {
         assert!((g - f(*s_old)).abs() < 1e-13);
     }
+}
+
+#[test]
+fn a_shift_that_keeps_the_degree_carries_the_old_polynomial_over_the_remainder_exactly() {
+    let old = sample_mesh();
+    let f = piecewise_poly(&old);
+    let old_values: Vec<f64> = old.node_positions().into_iter().map(&f).collect();
+    // r = 0.42 lies in interval 2 (N = 3), of whose points two lie after r.
+    let t_k = T_PREV + 0.42 * (TF_PREV - T_PREV);
+    let (old_span, new_span) = (TF_PREV - T_PREV, TF_PREV - t_k);
+    // Largest gap, over the new first interval, between the new mesh's interpolant of the
+    // resampled values and the old polynomial.
+    let gap = |rule| {
+        let sh = old.shift_with(T_PREV, TF_PREV, t_k, rule).unwrap();
+        let guess = sh.resample(&old, &old_values);
+        let (a, b) = sh.mesh.interval_bounds(0);
+        (0..=50)
+            .map(|i| a + (b - a) * i as f64 / 50.0)
+            .map(|s| {
+                let s_old = (t_k + s * new_span - T_PREV) / old_span;
+                (sh.mesh.interpolate(&guess, s) - f(s_old)).abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let keep = old
+        .shift_with(T_PREV, TF_PREV, t_k, FirstInterval::KeepDegree)
+        .unwrap();
+    assert_eq!(keep.mesh.degrees(), &[3, 8, 5]);
+    assert_eq!(
+        old.shift(T_PREV, TF_PREV, t_k).unwrap().mesh.degrees(),
+        &[2, 8, 5]
+    );
+    let (g_keep, g_paper) = (
+        gap(FirstInterval::KeepDegree),
+        gap(FirstInterval::PaperCount),
+    );
+    assert!(g_keep < 1e-12, "keeping N = 3: {g_keep:e}");
+    assert!(
+        g_paper > 1e-4,
+        "the paper's N = 2 cannot carry a cubic: {g_paper:e}"
+    );
+    // Every later interval, and the horizon's bookkeeping, are the paper's.
+    check_shift(&old, &keep, t_k);
 }
 
 #[test]

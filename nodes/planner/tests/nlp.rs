@@ -156,6 +156,20 @@ fn bad_problems_give_typed_errors() {
         bad.validate(),
         Err(ProblemError::OutOfEnvelope { .. })
     ));
+    // A measured state may overshoot the plan's 85° path-angle bound (the vehicle did, to
+    // 86.7°, under Table 3): it is a valid start. Only |θ| ≥ 90° is not.
+    let mut steep = ocp.clone();
+    steep.initial.theta_rad = 86.7f64.to_radians();
+    assert!(steep.limits.path_angle_max_rad < steep.initial.theta_rad);
+    assert!(steep.validate().is_ok(), "{:?}", steep.validate());
+    steep.initial.theta_rad = 90.5f64.to_radians();
+    assert!(matches!(
+        steep.validate(),
+        Err(ProblemError::OutOfEnvelope {
+            what: "initial path angle [rad]",
+            ..
+        })
+    ));
     let mut bad = ocp.clone();
     bad.factors.thrust = -1.0;
     assert!(matches!(
