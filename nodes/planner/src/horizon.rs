@@ -105,6 +105,11 @@ pub struct ContinuationSettings {
     /// the step (under Table 3 at 10 s and 270 s, five halvings from a = 0.25 failed with
     /// 100-150 iterations each, then the fresh-mesh continuation converged in 40-70).
     pub max_failures_at_start: usize,
+    /// It gives up after this many failed steps in all: under Table 3 at t = 10 s (the
+    /// vehicle 0.5° steeper than the plan, near its 85° bound) the shifted-mesh steps from
+    /// a = 0.75 wandered between branches (t_f 251-264 s against 284 s) for eight failed
+    /// steps and 1200 iterations; the fresh-mesh continuation then converged in 111.
+    pub max_failures: usize,
     /// Largest max. violation of a non-converged iterate that is handed on.
     pub carry_violation: f64,
     /// SQP settings of every step. No time budget: the outcome must not depend on wall time.
@@ -122,6 +127,7 @@ impl Default for ContinuationSettings {
             carried_step: 0.1,
             min_step: 1.0 / 64.0,
             max_failures_at_start: 1,
+            max_failures: 2,
             carry_violation: 1e-4,
             // A step whose t_f moves far crawls along the flat valley: the QP's predicted
             // decrease is first-order small, the constraints' curvature raises the L1
@@ -355,6 +361,9 @@ impl RecedingPlanner {
             }
             other => other,
         };
+        if let (Err(e), Some(_)) = (&warm, std::env::var_os("ASCENT_TRACE_REGEN")) {
+            eprintln!("warm solve at {:.1} s: {e}", state.t0_s);
+        }
         let result = match warm {
             Err(PlanError::NotConverged { stats, .. }) if off_branch.is_some() => {
                 self.continuations(state, factors, *stats, cap)
@@ -593,7 +602,7 @@ impl RecedingPlanner {
         let (mut a, mut step, mut steps, mut iterations) = (0.0f64, cs.first_step, 0usize, 0usize);
         let mut last = first;
         let mut multipliers_reset = false;
-        let mut failures_at_start = 0;
+        let (mut failures_at_start, mut failures) = (0, 0);
         while iterations < max_iterations && step >= cs.min_step {
             let a_try = (a + step).min(1.0);
             let mut ocp = tr0.ocp.clone();
@@ -667,6 +676,10 @@ impl RecedingPlanner {
                     if failures_at_start >= cs.max_failures_at_start {
                         break;
                     }
+                }
+                failures += 1;
+                if failures >= cs.max_failures {
+                    break;
                 }
                 step *= 0.5;
             }
