@@ -128,6 +128,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "unknown_shift_rule",
+            format!("{BASE}[planner]\nshift_first_interval = \"paper_cnt\"\n"),
+            vec!["shift_first_interval".into(), "paper_count".into()],
+            5,
+        ),
+        (
             "negative_gain",
             format!("{BASE}[tracker]\nkappa_v1 = -0.1\n"),
             vec!["tracker.kappa_v1".into()],

@@ -232,6 +232,13 @@ pub struct PlannerSection {
     pub sqp: ascent_planner::sqp::SqpSettings,
     #[serde(default)]
     pub guess: ascent_planner::guess::ColdGuess,
+    /// `keep_degree` (the default) or `paper_count` (the paper's step 3).
+    #[serde(default = "default_first_interval")]
+    pub shift_first_interval: ascent_planner::mesh::FirstInterval,
+}
+
+fn default_first_interval() -> ascent_planner::mesh::FirstInterval {
+    ascent_planner::horizon::PlannerSettings::default().shift_first_interval
 }
 
 fn default_intervals() -> usize {
@@ -249,6 +256,7 @@ impl Default for PlannerSection {
             margins: Default::default(),
             sqp: Default::default(),
             guess: Default::default(),
+            shift_first_interval: default_first_interval(),
         }
     }
 }
@@ -635,6 +643,7 @@ impl Launch {
                 ..d.warm
             },
             guess: p.guess,
+            shift_first_interval: p.shift_first_interval,
             ..d
         }
     }
