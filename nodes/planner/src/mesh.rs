@@ -291,7 +291,7 @@ impl Mesh {
         self.shift_with(t_prev_start, t_prev_final, t_k, FirstInterval::PaperCount)
     }
 
-    /// [`Mesh::shift`] with `first` choosing N_k(1) of an unmerged first interval.
+    /// [`Mesh::shift`] with `first_rule` choosing N_k(1) of an unmerged first interval.
     pub fn shift_with(
         &self,
         t_prev_start: f64,
