@@ -134,6 +134,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "negative_path_angle_penalty",
+            format!("{BASE}[planner]\npath_angle_penalty = -1.0\n"),
+            vec!["planner.path_angle_penalty".into(), "≥ 0".into()],
+            5,
+        ),
+        (
             "negative_gain",
             format!("{BASE}[tracker]\nkappa_v1 = -0.1\n"),
             vec!["tracker.kappa_v1".into()],

@@ -266,8 +266,10 @@ pub fn run(
                     let (mesh, ts) = (&p.transcription.mesh, &p.trajectory.t_s);
                     let (a, n) = (mesh.offset(k), mesh.degrees()[k]);
                     eprintln!(
-                        "plan {request}: worst interval error {worst:.1e} in #{k} [{:.1}, {:.1}] s, N = {n}",
-                        ts[a], ts[a + n]
+                        "plan {request}: worst interval error {worst:.1e} in #{k} [{:.1}, {:.1}] s, N = {n}; θ − θ_max up to {:+.3}°; {}",
+                        ts[a], ts[a + n],
+                        p.transcription.path_angle_excess(&p.w).to_degrees(),
+                        p.stats.message
                     );
                 }
                 regenerations.push(regen_record(request, t, &out, plan));

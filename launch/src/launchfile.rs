@@ -235,6 +235,13 @@ pub struct PlannerSection {
     /// `keep_degree` (the default) or `paper_count` (the paper's step 3).
     #[serde(default = "default_first_interval")]
     pub shift_first_interval: ascent_planner::mesh::FirstInterval,
+    /// Weight of the soft path-angle bound in regenerations (per rad and node); 0: hard.
+    #[serde(default = "default_path_angle_penalty")]
+    pub path_angle_penalty: f64,
+}
+
+fn default_path_angle_penalty() -> f64 {
+    ascent_planner::horizon::PlannerSettings::default().path_angle_penalty
 }
 
 fn default_first_interval() -> ascent_planner::mesh::FirstInterval {
@@ -257,6 +264,7 @@ impl Default for PlannerSection {
             sqp: Default::default(),
             guess: Default::default(),
             shift_first_interval: default_first_interval(),
+            path_angle_penalty: default_path_angle_penalty(),
         }
     }
 }
@@ -478,6 +486,14 @@ impl Launch {
                 format!("must be within 1..=40, found {}", spec.planner.mesh_degree),
             ));
         }
+        let w = spec.planner.path_angle_penalty;
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(invalid(
+                "planner",
+                "path_angle_penalty",
+                format!("must be a weight ≥ 0 (0: the hard bound), found {w}"),
+            ));
+        }
         if spec.planner.mesh_intervals == 0 {
             return Err(invalid(
                 "planner",
@@ -644,6 +660,7 @@ impl Launch {
             },
             guess: p.guess,
             shift_first_interval: p.shift_first_interval,
+            path_angle_penalty: p.path_angle_penalty,
             ..d
         }
     }

@@ -78,6 +78,10 @@ pub struct PlannerSettings {
     pub branch_factor_change: f64,
     /// How the shifted mesh's first interval keeps its points (see [`FirstInterval`]).
     pub shift_first_interval: FirstInterval,
+    /// Weight W of the soft path-angle bound in the regenerations (`Ocp::path_angle_penalty`,
+    /// per rad of overshoot and node); 0 keeps the bound hard. The off-board solve starts
+    /// level and keeps it hard.
+    pub path_angle_penalty: f64,
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -198,6 +202,7 @@ impl Default for PlannerSettings {
             branch_mass_drop: 0.01,
             branch_factor_change: 0.02,
             shift_first_interval: FirstInterval::KeepDegree,
+            path_angle_penalty: 1.0,
         }
     }
 }
@@ -442,6 +447,16 @@ impl RecedingPlanner {
                 plan.stats.message
             );
         }
+        // The soft path-angle bound: say when the plan needs it (a feasible problem's optimum
+        // keeps the bound; a vehicle that cannot keep it gets the plan that overshoots least).
+        let excess = plan.transcription.path_angle_excess(&plan.w);
+        if plan.transcription.ocp.path_angle_penalty.is_some() && excess > PATH_ANGLE_REPORT_RAD {
+            plan.stats.message = format!(
+                "path-angle bound exceeded by {:.3} deg (soft bound); {}",
+                excess.to_degrees(),
+                plan.stats.message
+            );
+        }
         let stats = plan.stats.clone();
         self.current = Some(plan);
         Regeneration::Updated(stats)
@@ -557,6 +572,8 @@ impl RecedingPlanner {
         ocp.initial = clamp_command(&ocp.limits, state);
         ocp.factors = factors;
         ocp.terminal_penalty = l1_terminal.then_some(self.settings.terminal_penalty);
+        ocp.path_angle_penalty =
+            (self.settings.path_angle_penalty > 0.0).then_some(self.settings.path_angle_penalty);
         ocp.validate()?;
         let tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);
@@ -716,6 +733,9 @@ impl RecedingPlanner {
         }
     }
 }
+
+/// An overshoot of the soft path-angle bound below this [rad] is the solver's tolerance.
+const PATH_ANGLE_REPORT_RAD: f64 = 1e-5;
 
 /// How the status message of a regeneration that took the terminal phase's least-miss plan
 /// begins (the plan is in force, but it plans to miss the target).

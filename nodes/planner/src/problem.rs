@@ -127,6 +127,16 @@ pub struct Ocp {
     /// in a biased flight — the solution is the plan that misses the target least, instead
     /// of no plan at all.
     pub terminal_penalty: Option<f64>,
+    /// The soft form of the path-angle bound: with `Some(W)` the bound θ ≤ θ_max of every
+    /// node after the first becomes θ_j − e_j ≤ θ_max with a slack e_j ≥ 0 [rad] and W·Σe_j
+    /// added to the objective (an exact L1 penalty), while θ itself keeps only the model's
+    /// bound |θ| < 89.9°. The bound is of order two in the controls (α̇ → α → θ̇): a
+    /// vehicle climbing towards it faster than the rate limits can stop may not be able to
+    /// meet it at the next nodes, and the hard problem is then infeasible (under Table 3 at
+    /// t = 10 s, 0.5° steeper than the plan at 76°, the warm solve stalled with a
+    /// linearised violation of 2e-3). With W above the bound's multipliers the optimum of a
+    /// feasible problem is the same; otherwise the plan overshoots least.
+    pub path_angle_penalty: Option<f64>,
 }
 
 /// Why a problem cannot be posed.
@@ -143,6 +153,8 @@ pub enum ProblemError {
     },
     #[error("scale factor {what} = {value} must be positive")]
     BadFactor { what: &'static str, value: f64 },
+    #[error("{what} = {value} must be positive")]
+    BadWeight { what: &'static str, value: f64 },
     #[error("infeasible boundary condition: {0}")]
     Infeasible(String),
 }
@@ -178,6 +190,7 @@ impl Ocp {
             terminal,
             limits,
             terminal_penalty: None,
+            path_angle_penalty: None,
         };
         ocp.validate()?;
         Ok(ocp)
@@ -299,6 +312,16 @@ impl Ocp {
             l.velocity_min_mps,
             l.velocity_max_mps,
         )?;
+        for (what, w) in [
+            ("terminal penalty weight", self.terminal_penalty),
+            ("path-angle penalty weight", self.path_angle_penalty),
+        ] {
+            if let Some(w) = w {
+                if !(w.is_finite() && w > 0.0) {
+                    return Err(ProblemError::BadWeight { what, value: w });
+                }
+            }
+        }
         if l.throttle_max <= l.throttle_min {
             return Err(ProblemError::Infeasible(format!(
                 "planning throttle range [{}, {}] is empty",

@@ -226,6 +226,7 @@ pub fn solve(
     let (lb, ub) = tr.bounds();
     let n = tr.n_var;
     let mut w: Vec<f64> = (0..n).map(|i| w0[i].clamp(lb[i], ub[i])).collect();
+    tr.complete_slacks(&mut w);
     let fixed: Vec<usize> = (0..n).filter(|&i| lb[i] == ub[i]).collect();
     let g = tr.objective_gradient();
     let mut mult = match lambda0 {

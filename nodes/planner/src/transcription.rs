@@ -10,10 +10,12 @@
 //! Constraints: the Radau defects Σ_l D_il X̃_l − (Δs_k/2) T̃ F(X̃_i, Ũ_i) = 0 at every
 //! collocation node, the terminal conditions (5) in km / Mach / 10°, and the dynamic
 //! pressure q/q_max − 1 ≤ 0 (4) at every node. Bounds hold φ, α, v, m, θ, h, the rates and
-//! T̃ so that no trial point leaves the model's domain.
+//! T̃ so that no trial point leaves the model's domain. In the soft form of the path-angle
+//! bound (`Ocp::path_angle_penalty`) the rows θ_j − e_j − θ_max ≤ 0 of the nodes after the
+//! first follow the q rows, and their slacks e_j follow the terminal slacks.
 
 use crate::mesh::Mesh;
-use crate::problem::Ocp;
+use crate::problem::{Ocp, INITIAL_PATH_ANGLE_MAX_RAD};
 use crate::sparse::PatternMatrix;
 use ascent_model::dynamics::{derivatives, Control, State};
 use ascent_model::num_dual::{hessian, jacobian, Dual2SVec64, DualSVec64};
@@ -107,11 +109,17 @@ impl Transcription {
     pub fn new(ocp: Ocp, mesh: Mesh) -> Self {
         let n_nodes = mesh.node_count();
         let n_coll = n_nodes - 1;
-        // States, rates, T̃, and the six terminal slacks of the terminal-phase form.
+        // States, rates, T̃, the six terminal slacks of the terminal-phase form and the
+        // path-angle slacks of its soft form (one per node after the first).
         let n_slack = if ocp.terminal_penalty.is_some() { 6 } else { 0 };
-        let n_var = 7 * n_nodes + 2 * n_coll + 1 + n_slack;
+        let n_path = if ocp.path_angle_penalty.is_some() {
+            n_nodes - 1
+        } else {
+            0
+        };
+        let n_var = 7 * n_nodes + 2 * n_coll + 1 + n_slack + n_path;
         let n_eq = 7 * n_coll + 3;
-        let n_ineq = n_nodes;
+        let n_ineq = n_nodes + n_path;
         let mut units = STATE_UNITS;
         units[4] = ocp.vehicle.m0;
         let mut coll_interval = Vec::with_capacity(n_coll);
@@ -158,6 +166,12 @@ impl Transcription {
             ineq.push((j, t.x(j, 0)));
             ineq.push((j, t.x(j, 2)));
         }
+        for j in 1..n_nodes {
+            if let Some(e) = t.path_angle_slack(j) {
+                ineq.push((n_nodes + j - 1, t.x(j, 3)));
+                ineq.push((n_nodes + j - 1, e));
+            }
+        }
         t.jac_ineq = PatternMatrix::new(n_ineq, n_var, &ineq, false);
         let mut h = Vec::new();
         t.emit_hess_pattern(&mut h);
@@ -187,6 +201,34 @@ impl Transcription {
         self.ocp
             .terminal_penalty
             .map(|_| (self.t() + 1 + 2 * r, self.t() + 2 + 2 * r))
+    }
+    /// Index of the path-angle slack e_j of node j ≥ 1, in the soft form of the bound
+    /// (`Ocp::path_angle_penalty`).
+    #[inline]
+    pub fn path_angle_slack(&self, j: usize) -> Option<usize> {
+        let base = self.t()
+            + 1
+            + if self.ocp.terminal_penalty.is_some() {
+                6
+            } else {
+                0
+            };
+        (j >= 1 && self.ocp.path_angle_penalty.is_some()).then(|| base + j - 1)
+    }
+    /// Largest θ_j − θ_max over the nodes after the first [rad] (≤ 0 where the bound holds).
+    pub fn path_angle_excess(&self, w: &[f64]) -> f64 {
+        (1..self.n_nodes)
+            .map(|j| w[self.x(j, 3)] - self.ocp.limits.path_angle_max_rad)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+    /// Sets every path-angle slack to its least feasible value max(0, θ_j − θ_max), the
+    /// start of a solve (a warm start comes from a plan without them).
+    pub fn complete_slacks(&self, w: &mut [f64]) {
+        for j in 1..self.n_nodes {
+            if let Some(e) = self.path_angle_slack(j) {
+                w[e] = w[e].max(w[self.x(j, 3)] - self.ocp.limits.path_angle_max_rad);
+            }
+        }
     }
     /// The terminal rows' scaled misses c_f (h in km, v in a(h_f), θ in 10°) at w.
     pub fn terminal_miss(&self, w: &[f64]) -> [f64; 3] {
@@ -232,6 +274,11 @@ impl Transcription {
             for r in 0..7 {
                 lb[self.x(j, r)] = state_lo[r];
                 ub[self.x(j, r)] = state_hi[r];
+            }
+            // The soft form: the row with the slack holds θ_max, the bound only the model's.
+            if let Some(e) = self.path_angle_slack(j) {
+                ub[self.x(j, 3)] = INITIAL_PATH_ANGLE_MAX_RAD;
+                lb[e] = 0.0;
             }
         }
         for i in 0..self.n_coll {
@@ -342,9 +389,16 @@ impl Transcription {
                 penalty += weight * (w[p] + w[n]);
             }
         }
-        let c_ineq = (0..self.n_nodes)
+        let mut c_ineq: Vec<f64> = (0..self.n_nodes)
             .map(|j| self.q_scaled(w[self.x(j, 0)], w[self.x(j, 2)]))
             .collect();
+        if let Some(weight) = self.ocp.path_angle_penalty {
+            for j in 1..self.n_nodes {
+                let e = self.path_angle_slack(j).expect("soft form");
+                c_ineq.push(w[self.x(j, 3)] - w[e] - self.ocp.limits.path_angle_max_rad);
+                penalty += weight * w[e];
+            }
+        }
         Evaluation {
             objective: -w[self.x(last, 4)] + penalty,
             c_eq,
@@ -362,6 +416,11 @@ impl Transcription {
             {
                 g[p] = weight;
                 g[n] = weight;
+            }
+        }
+        if let Some(weight) = self.ocp.path_angle_penalty {
+            for j in 1..self.n_nodes {
+                g[self.path_angle_slack(j).expect("soft form")] = weight;
             }
         }
         g
@@ -443,6 +502,12 @@ impl Transcription {
             );
             vi.push(g[0]);
             vi.push(g[1]);
+        }
+        for j in 1..self.n_nodes {
+            if self.path_angle_slack(j).is_some() {
+                vi.push(1.0);
+                vi.push(-1.0);
+            }
         }
         self.jac_ineq.assemble(&vi);
     }

@@ -275,3 +275,90 @@ fn a_plan_far_below_the_branch_of_the_plan_in_force_is_flagged_only_under_the_sa
         "after an 8 % change of K_T the optimum may move"
     );
 }
+
+/// The path-angle bound is of order two in the controls (α̇ → α → θ̇): a vehicle climbing
+/// towards the plan's 85° faster than the plan cannot always be stopped there within the
+/// rate limits. Under the Table 3 model, 0.5° steeper than the off-board plan at t = 8 s,
+/// the hard bound leaves the warm solve without a feasible point (the trust region
+/// collapses at a violation of 1e-3); the soft bound (the default) converges to the plan
+/// that overshoots least and keeps the bound again once it has come back. From states on
+/// the plan both forms give the same optimum: the penalty is exact there.
+#[test]
+fn a_climb_that_cannot_stop_at_the_path_angle_bound_gets_the_plan_that_overshoots_least() {
+    use ascent_planner::problem::PlanningMargins;
+    let table3 = ScaleFactors {
+        thrust: 0.665,
+        drag: 0.91,
+        lift: 0.91,
+    };
+    let planner = |penalty: f64| {
+        let mut settings = PlannerSettings {
+            margins: PlanningMargins {
+                throttle_max: Some(1.9),
+                rate_fraction: 0.8,
+            },
+            path_angle_penalty: penalty,
+            ..PlannerSettings::default()
+        };
+        // Iterations, not wall time, bound these solves.
+        settings.warm.time_budget_s = None;
+        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+        p.cold_start(table3).unwrap();
+        p
+    };
+    let (soft, hard) = (planner(1.0), planner(0.0));
+    let plan = soft.current().unwrap();
+    let bound = plan.transcription.ocp.limits.path_angle_max_rad;
+    let peak = plan
+        .trajectory
+        .theta_rad
+        .iter()
+        .cloned()
+        .fold(f64::MIN, f64::max);
+    assert!(
+        (peak - bound).abs() < 1e-6,
+        "the off-board plan rides the bound: θ up to {}°",
+        peak.to_degrees()
+    );
+    for t in [8.0, 12.0] {
+        let on = state_on(&soft, t, 0.0, 0.0);
+        let (s, h) = (
+            soft.warm_solve(on, table3).unwrap(),
+            hard.warm_solve(on, table3).unwrap(),
+        );
+        let (ms, mh) = (s.trajectory.final_mass_kg(), h.trajectory.final_mass_kg());
+        println!("t = {t} s on the plan: soft {ms:.2} kg, hard {mh:.2} kg");
+        assert!((ms - mh).abs() < 0.1, "t = {t}: {ms} vs {mh} kg");
+        assert!(s.transcription.path_angle_excess(&s.w) < 1e-6);
+    }
+    let mut steep = state_on(&soft, 8.0, 0.0, 0.0);
+    steep.theta_rad += 0.5f64.to_radians();
+    match hard.warm_solve(steep, table3) {
+        Err(PlanError::NotConverged {
+            status, message, ..
+        }) => {
+            println!("hard bound, 0.5° steeper: {status:?}: {message}")
+        }
+        other => panic!("the hard problem was expected to fail: {other:?}"),
+    }
+    let p = soft.warm_solve(steep, table3).unwrap();
+    let excess = p.transcription.path_angle_excess(&p.w);
+    let x = &p.trajectory;
+    let back = (0..x.t_s.len())
+        .rev()
+        .find(|&j| x.theta_rad[j] > bound + 1e-6)
+        .map(|j| x.t_s[j])
+        .unwrap_or(steep.t0_s);
+    println!(
+        "soft bound, 0.5° steeper: {} iterations, overshoot {:.3}°, back under the bound from {back:.1} s, m_f {:.1} kg",
+        p.stats.iterations,
+        excess.to_degrees(),
+        x.final_mass_kg()
+    );
+    assert!(
+        excess > 0.0 && excess < 0.5f64.to_radians(),
+        "{}°",
+        excess.to_degrees()
+    );
+    assert!(back < steep.t0_s + 15.0, "over the bound until {back} s");
+}

@@ -47,11 +47,39 @@ fn dense_column(m: &ascent_planner::sparse::PatternMatrix, c: usize) -> Vec<f64>
     col
 }
 
+/// `nominal()` in its soft forms: the terminal conditions and the path-angle bound as L1
+/// penalties (their slacks side by side after T̃), every slack positive.
+fn nominal_soft() -> (Transcription, Vec<f64>) {
+    let mut ocp = nominal().ocp;
+    ocp.terminal_penalty = Some(1.0);
+    ocp.path_angle_penalty = Some(1.0);
+    let tr = Transcription::new(ocp, Mesh::uniform(8, 5).unwrap());
+    let mut w = interior_guess(&tr);
+    let slacks = tr.t() + 1..tr.n_var;
+    assert_eq!(
+        slacks.len(),
+        6 + tr.n_nodes - 1,
+        "terminal and path-angle slacks"
+    );
+    for (k, i) in slacks.enumerate() {
+        w[i] = 0.01 * (1 + k % 5) as f64;
+    }
+    (tr, w)
+}
+
 #[test]
 fn constraint_jacobian_equals_central_differences() {
-    let mut tr = nominal();
-    let w = interior_guess(&tr);
+    let hard = nominal();
+    let w_hard = interior_guess(&hard);
+    for (mut tr, w) in [(hard, w_hard), nominal_soft()] {
+        check_first_derivatives(&mut tr, &w);
+    }
+}
+
+fn check_first_derivatives(tr: &mut Transcription, w: &[f64]) {
+    let w = w.to_vec();
     tr.jacobians(&w);
+    let g = tr.objective_gradient();
     let mut worst: f64 = 0.0;
     for c in 0..tr.n_var {
         let step = 1e-6 * (1.0 + w[c].abs());
@@ -60,6 +88,12 @@ fn constraint_jacobian_equals_central_differences() {
         let mut wm = w.clone();
         wm[c] -= step;
         let (ep, em) = (tr.evaluate(&wp), tr.evaluate(&wm));
+        let fd_obj = (ep.objective - em.objective) / (2.0 * step);
+        assert!(
+            (g[c] - fd_obj).abs() < 1e-6,
+            "df/dw[{c}]: {} vs {fd_obj}",
+            g[c]
+        );
         let col = dense_column(&tr.jac_eq, c);
         for r in 0..tr.n_eq {
             let fd = (ep.c_eq[r] - em.c_eq[r]) / (2.0 * step);
@@ -176,6 +210,21 @@ fn bad_problems_give_typed_errors() {
         bad.validate(),
         Err(ProblemError::BadFactor { what: "K_T", .. })
     ));
+    for w in [0.0, -1.0, f64::NAN] {
+        let mut bad = ocp.clone();
+        bad.path_angle_penalty = Some(w);
+        assert!(
+            matches!(
+                bad.validate(),
+                Err(ProblemError::BadWeight {
+                    what: "path-angle penalty weight",
+                    ..
+                })
+            ),
+            "W = {w}: {:?}",
+            bad.validate()
+        );
+    }
     let mut bad = ocp.clone();
     bad.terminal.h_m = 2_000.0; // Mach 8 at 2 km: q far above q_max
     assert!(
