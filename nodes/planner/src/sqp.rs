@@ -227,6 +227,8 @@ pub fn solve(
     let n = tr.n_var;
     let mut w: Vec<f64> = (0..n).map(|i| w0[i].clamp(lb[i], ub[i])).collect();
     tr.complete_slacks(&mut w);
+    // The QP's P keeps one pattern for the whole solve.
+    tr.use_augmented_pattern(settings.convexify == Convexify::Augmented);
     let fixed: Vec<usize> = (0..n).filter(|&i| lb[i] == ub[i]).collect();
     let g = tr.objective_gradient();
     let mut mult = match lambda0 {

@@ -85,7 +85,10 @@ pub struct Transcription {
     coll_interval: Vec<(usize, usize)>,
     pub jac_eq: PatternMatrix,
     pub jac_ineq: PatternMatrix,
+    /// The Hessian's pattern: the node blocks and the diagonal, and in the augmented mode
+    /// also J_EᵀJ_E ([`Transcription::use_augmented_pattern`]).
     pub hess: PatternMatrix,
+    augmented_pattern: bool,
     /// Per equality row, the (column, slot in jac_eq.csc.nzval) of its entries.
     jac_rows: Vec<Vec<(usize, usize)>>,
     /// σ of the last successful augmentation (the next assembly starts from σ/10).
@@ -145,6 +148,7 @@ impl Transcription {
             jac_eq: PatternMatrix::new(0, 0, &[], false),
             jac_ineq: PatternMatrix::new(0, 0, &[], false),
             hess: PatternMatrix::new(0, 0, &[], true),
+            augmented_pattern: false,
             jac_rows: Vec::new(),
             sigma: 1.0,
             tau: 0.0,
@@ -173,9 +177,8 @@ impl Transcription {
             }
         }
         t.jac_ineq = PatternMatrix::new(n_ineq, n_var, &ineq, false);
-        let mut h = Vec::new();
-        t.emit_hess_pattern(&mut h);
-        t.hess = PatternMatrix::new(n_var, n_var, &h, true);
+        t.augmented_pattern = true;
+        t.use_augmented_pattern(false);
         t
     }
 
@@ -527,7 +530,21 @@ impl Transcription {
         ]
     }
 
-    fn emit_hess_pattern(&self, out: &mut Vec<(usize, usize)>) {
+    /// Switches the Hessian's pattern. J_EᵀJ_E couples every variable of an interval with
+    /// every other: the augmented pattern holds about six times the entries of the blocks
+    /// alone, and the QP solver pays for each — stored as zeros too — in its products and
+    /// its factorisation fill. The clipped and mirrored modes need only the blocks.
+    pub fn use_augmented_pattern(&mut self, on: bool) {
+        if on == self.augmented_pattern {
+            return;
+        }
+        let mut h = Vec::new();
+        self.emit_hess_pattern(&mut h, on);
+        self.hess = PatternMatrix::new(self.n_var, self.n_var, &h, true);
+        self.augmented_pattern = on;
+    }
+
+    fn emit_hess_pattern(&self, out: &mut Vec<(usize, usize)>, augmented: bool) {
         for j in 0..self.n_nodes {
             let (idx, dim): (Vec<usize>, usize) = if j < self.n_coll {
                 (self.block_indices(j).to_vec(), 9)
@@ -541,10 +558,12 @@ impl Transcription {
             }
         }
         // J_EᵀJ_E (for the augmented mode), then the diagonal.
-        for row in &self.jac_rows {
-            for a in 0..row.len() {
-                for b in a..row.len() {
-                    out.push((row[a].0, row[b].0));
+        if augmented {
+            for row in &self.jac_rows {
+                for a in 0..row.len() {
+                    for b in a..row.len() {
+                        out.push((row[a].0, row[b].0));
+                    }
                 }
             }
         }
@@ -573,6 +592,7 @@ impl Transcription {
         prox: f64,
     ) -> HessianInfo {
         if mode == Convexify::Augmented {
+            self.use_augmented_pattern(true);
             let exact = self.hessian_blocks(w, lambda, mu, None, delta);
             let block_vals = exact.0;
             let mut jtj = Vec::new();

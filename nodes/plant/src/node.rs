@@ -182,6 +182,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     let wall_start = Instant::now();
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     let mut stale = 0u64;
+    let mut round_trips_us: Vec<f64> = Vec::new();
     let mut refused = 0u64;
     let mut resent = 0u64;
     let mut last_error = String::new();
@@ -233,6 +234,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         }
         let deadline = Instant::now() + step_timeout;
         let mut sent = Instant::now();
+        let published = sent;
         let cmd = 'wait: loop {
             if let Some(SessionControl {
                 action: SessionAction::Stop { reason },
@@ -254,7 +256,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
                 );
             }
             match commands.recv_timeout(left.min(RESEND_AFTER))? {
-                Some(c) if c.step == k => break Some(c),
+                Some(c) if c.step == k => {
+                    round_trips_us.push(published.elapsed().as_secs_f64() * 1e6);
+                    break Some(c);
+                }
                 Some(c) if c.step < k => stale += 1,
                 Some(c) => {
                     tracing::warn!(
@@ -294,6 +299,20 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     };
     if stale > 0 || refused > 0 {
         tracing::info!(stale, refused, "commands ignored");
+    }
+    if !round_trips_us.is_empty() {
+        // Wall time from Sensors(k) to Command(k): the bus loop's latency (and, at the
+        // planning gate, the regenerations).
+        round_trips_us.sort_by(f64::total_cmp);
+        let q = |p: f64| round_trips_us[((round_trips_us.len() - 1) as f64 * p).round() as usize];
+        tracing::info!(
+            steps = round_trips_us.len(),
+            p50_us = q(0.5).round(),
+            p90_us = q(0.9).round(),
+            p99_us = q(0.99).round(),
+            total_s = round_trips_us.iter().sum::<f64>() * 1e-6,
+            "Sensors → Command round trips"
+        );
     }
     if resent > 0 {
         tracing::info!(
