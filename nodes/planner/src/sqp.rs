@@ -55,6 +55,11 @@ pub struct SqpSettings {
     /// undetermined and run to the trust region, and the SQP crawls. The weight vanishes
     /// with the stationarity measure, so the fast local convergence is kept. 0: off.
     pub rate_proximal: f64,
+    /// Objective-gap tolerance, relative to max(1, |f|): a feasible iterate whose QP
+    /// predicts less decrease than this (trust region inactive) and whose stationarity is
+    /// within ten times `stationarity_tol` has converged. f is −m_f/m0, so 1e-6 is 0.13 kg
+    /// of the default vehicle's final mass. 0: off.
+    pub objective_gap_tol: f64,
     /// The QP solver's own settings.
     pub qp: QpSettings,
 }
@@ -77,6 +82,7 @@ impl Default for SqpSettings {
             inertia_shift: true,
             nonmonotone_memory: 5,
             rate_proximal: 1e-2,
+            objective_gap_tol: 1e-6,
             qp: QpSettings::default(),
         }
     }
@@ -102,6 +108,12 @@ impl SqpSettings {
             return Err(format!(
                 "sqp.rate_proximal must be non-negative, found {}",
                 self.rate_proximal
+            ));
+        }
+        if !(self.objective_gap_tol.is_finite() && self.objective_gap_tol >= 0.0) {
+            return Err(format!(
+                "sqp.objective_gap_tol must be non-negative, found {}",
+                self.objective_gap_tol
             ));
         }
         if self.max_iterations == 0 {
@@ -521,6 +533,35 @@ pub fn solve(
             );
         }
         let merit0 = ev.objective + rho * viol0;
+        // The objective gap: at a feasible point, with the trust region inactive, the convex
+        // QP model's decrease bounds what a step can still gain. Below the tolerance the
+        // iterate is an optimum to that accuracy when the stationarity measure agrees within
+        // a factor of ten. (Under Table 3 the last continuation step at t = 1 s spent 37 of
+        // its 49 iterations with violation 1e-8, stationarity 2.5-3.1e-5 against 1e-5 and
+        // predicted gains of 1e-6 to 1e-7 of m0: an α̇ of one node, without curvature of its
+        // own, crept by 0.02°/s per iteration for 0.1 kg of fuel.)
+        if settings.objective_gap_tol > 0.0
+            && pred <= settings.objective_gap_tol * ev.objective.abs().max(1.0)
+            && max_violation(&ev) <= settings.feasibility_tol
+            && d_norm < 0.5 * radius
+        {
+            let qp_mult = Multipliers {
+                lambda: sol.lambda.clone(),
+                mu: sol.mu.clone(),
+                nu_lo: sol.nu_lo.clone(),
+                nu_hi: sol.nu_hi.clone(),
+            };
+            let stat = stationarity(tr, &w, &g, &qp_mult, &lb, &ub);
+            if stat <= 10.0 * settings.stationarity_tol * qp_mult.scale() {
+                stats.stationarity = stat;
+                stats.status = SolveStatus::Converged;
+                stats.message = format!(
+                    "objective gap: the QP predicts at most {pred:.1e} (stationarity {stat:.2e})"
+                );
+                mult = qp_mult;
+                break;
+            }
+        }
         // pred ≥ 0 holds for the exact QP optimum (d = 0 is feasible for it); a tiny or
         // negative value means the QP cannot improve on d = 0 to its own accuracy.
         if pred <= 1e-12 * merit0.abs().max(1.0)
