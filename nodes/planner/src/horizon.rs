@@ -32,7 +32,7 @@
 use crate::guess::ColdGuess;
 use crate::mesh::{FirstInterval, Mesh, MeshError};
 use crate::problem::{InitialState, Ocp, PlanningMargins, ProblemError};
-use crate::solution::Trajectory;
+use crate::solution::{interval_errors, Trajectory};
 use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
 use crate::transcription::{Convexify, Transcription, TIME_UNIT};
 use ascent_model::{ScaleFactors, Vehicle};
@@ -82,6 +82,9 @@ pub struct PlannerSettings {
     /// per rad of overshoot and node); 0 keeps the bound hard. The off-board solve starts
     /// level and keeps it hard.
     pub path_angle_penalty: f64,
+    /// Largest re-integration error of a regenerated plan's intervals: beyond it the plan
+    /// is re-solved once on an hp-refined mesh. 0 turns this off.
+    pub refine_tolerance: f64,
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -203,6 +206,7 @@ impl Default for PlannerSettings {
             branch_factor_change: 0.02,
             shift_first_interval: FirstInterval::KeepDegree,
             path_angle_penalty: 1.0,
+            refine_tolerance: 5e-3,
         }
     }
 }
@@ -413,9 +417,90 @@ impl RecedingPlanner {
             (r, _) => r,
         };
         match result {
-            Ok(plan) => self.accept(plan),
+            Ok(plan) => {
+                let plan = self.refined(plan);
+                self.accept(plan)
+            }
             Err(e) => Regeneration::Kept(e),
         }
+    }
+
+    /// `plan` re-solved once on an hp-refined mesh ([`crate::refine::next_mesh`]) when an
+    /// interval's re-integration error exceeds `refine_tolerance`; the tracker flies the
+    /// collocation polynomials, so an inaccurate interval is a reference the vehicle cannot
+    /// fly. When t_f moves far the shifted mesh stretches with it: under Table 5 (+,+,−)
+    /// the plan made at t = 1 s (t_f 126 → 274 s) had its first interval over
+    /// [1.0, 16.1] s with N = 6 across the pull-up, a relative error of 0.1, and the
+    /// vehicle that flew it looped through the vertical. A re-solve that fails keeps
+    /// `plan`.
+    fn refined(&self, plan: Plan) -> Plan {
+        let tol = self.settings.refine_tolerance;
+        if tol <= 0.0 {
+            return plan;
+        }
+        // A large error splits the interval (degree ≤ 8): across the pull-up raising the
+        // degree 6 → 9 left 3e-2 of the 0.1 above.
+        let rs = crate::refine::RefineSettings {
+            tolerance: tol,
+            max_degree: 8,
+            ..Default::default()
+        };
+        let n0 = plan.transcription.n_nodes;
+        let first = plan.stats.message.clone();
+        let mut stats = plan.stats.clone();
+        let mut plan = plan;
+        let mut worst_before = None;
+        for _ in 0..REFINE_PASSES {
+            let errors = interval_errors(&plan.transcription, &plan.trajectory, rs.substeps);
+            let worst = errors.iter().cloned().fold(0.0, f64::max);
+            worst_before.get_or_insert(worst);
+            let Ok(Some(mesh)) = crate::refine::next_mesh(plan.mesh(), &errors, &rs) else {
+                break;
+            };
+            let mut tr = Transcription::new(plan.transcription.ocp.clone(), mesh);
+            let w0 = crate::refine::transfer(&plan.transcription, &plan.w, &tr);
+            let r = solve(&mut tr, &w0, None, &self.settings.warm);
+            if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
+                eprintln!(
+                    "refinement at {:.1} s: worst interval error {worst:.1e}, {} → {} nodes, re-solve {:?} in {} iterations",
+                    plan.t0_s(),
+                    plan.transcription.n_nodes,
+                    tr.n_nodes,
+                    r.stats.status,
+                    r.stats.iterations
+                );
+            }
+            add_work(&mut stats, &r.stats);
+            if r.stats.status != SolveStatus::Converged {
+                break;
+            }
+            let factors = plan.factors;
+            let mut s = r.stats.clone();
+            s.message = first.clone();
+            match Plan::from_solve(tr, crate::sqp::SqpResult { stats: s, ..r }, factors) {
+                Ok(p) => plan = p,
+                Err(_) => break,
+            }
+        }
+        if plan.transcription.n_nodes != n0 {
+            let work = stats;
+            stats = plan.stats.clone();
+            stats.iterations = work.iterations;
+            stats.qp_solves = work.qp_solves;
+            stats.ip_iterations = work.ip_iterations;
+            stats.second_order_corrections = work.second_order_corrections;
+            stats.rejected_steps = work.rejected_steps;
+            stats.hessian_fallbacks = work.hessian_fallbacks;
+            stats.times = work.times;
+            stats.message = format!(
+                "{first}{}refined (worst interval error {:.1e}, {n0} → {} nodes)",
+                if first.is_empty() { "" } else { "; " },
+                worst_before.unwrap_or(0.0),
+                plan.transcription.n_nodes
+            );
+            plan.stats = stats;
+        }
+        plan
     }
 
     /// The continuation on the shifted mesh and, if it fails, the same on a fresh uniform
@@ -733,6 +818,9 @@ impl RecedingPlanner {
         }
     }
 }
+
+/// Most re-solves of one regeneration's hp refinement ([`PlannerSettings::refine_tolerance`]).
+const REFINE_PASSES: usize = 3;
 
 /// An overshoot of the soft path-angle bound below this [rad] is the solver's tolerance.
 const PATH_ANGLE_REPORT_RAD: f64 = 1e-5;

@@ -47,6 +47,11 @@ pub struct PlanLimits {
     pub q_max_pa: f64,
     /// |θ| bound of the plan [rad]: the observer divides by cos θ (17).
     pub path_angle_max_rad: f64,
+    /// Hard cap of θ in the soft form of that bound (`Ocp::path_angle_penalty`) [rad]: below
+    /// the observer's 88° guard, so that a plan that must overshoot stays one the vehicle
+    /// can be tracked along. Under Table 5 (+,+,−) the least overshoot from t = 5 s was
+    /// 4.9°, up to the model's 89.9°, and the vehicle flying it looped through the vertical.
+    pub path_angle_soft_cap_rad: f64,
     /// Lowest velocity a trial point may take [m/s] (θ̇ divides by v).
     pub velocity_min_mps: f64,
     pub velocity_max_mps: f64,
@@ -78,6 +83,7 @@ impl PlanLimits {
             alpha_rate_max_rad_s: l.alpha_rate_max_rad_s * r,
             q_max_pa: l.q_max_pa,
             path_angle_max_rad: 85f64.to_radians(),
+            path_angle_soft_cap_rad: 87f64.to_radians(),
             velocity_min_mps: 50.0,
             velocity_max_mps: 0.98 * l.mach_max * veh.atmosphere.speed_of_sound(h_hi.min(80_000.0)),
             altitude_min_m: h_lo,
@@ -129,8 +135,8 @@ pub struct Ocp {
     pub terminal_penalty: Option<f64>,
     /// The soft form of the path-angle bound: with `Some(W)` the bound θ ≤ θ_max of every
     /// node after the first becomes θ_j − e_j ≤ θ_max with a slack e_j ≥ 0 [rad] and W·Σe_j
-    /// added to the objective (an exact L1 penalty), while θ itself keeps only the model's
-    /// bound |θ| < 89.9°. The bound is of order two in the controls (α̇ → α → θ̇): a
+    /// added to the objective (an exact L1 penalty), while θ itself keeps only the hard cap
+    /// `PlanLimits::path_angle_soft_cap_rad` (87°). The bound is of order two in the controls (α̇ → α → θ̇): a
     /// vehicle climbing towards it faster than the rate limits can stop may not be able to
     /// meet it at the next nodes, and the hard problem is then infeasible (under Table 3 at
     /// t = 10 s, 0.5° steeper than the plan at 76°, the warm solve stalled with a

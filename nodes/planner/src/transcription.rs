@@ -11,8 +11,10 @@
 //! collocation node, the terminal conditions (5) in km / Mach / 10°, and the dynamic
 //! pressure q/q_max − 1 ≤ 0 (4) at every node. Bounds hold φ, α, v, m, θ, h, the rates and
 //! T̃ so that no trial point leaves the model's domain. In the soft form of the path-angle
-//! bound (`Ocp::path_angle_penalty`) the rows θ_j − e_j − θ_max ≤ 0 of the nodes after the
-//! first follow the q rows, and their slacks e_j follow the terminal slacks.
+//! bound (`Ocp::path_angle_penalty`) the rows θ − e − θ_max ≤ 0 follow the q rows — one
+//! per node after the first and one per midpoint between neighbouring nodes, where θ is the
+//! interval's polynomial (linear in its node values) — and their slacks e follow the
+//! terminal slacks.
 
 use crate::mesh::Mesh;
 use crate::problem::{Ocp, INITIAL_PATH_ANGLE_MAX_RAD};
@@ -89,6 +91,8 @@ pub struct Transcription {
     /// also J_EᵀJ_E ([`Transcription::use_augmented_pattern`]).
     pub hess: PatternMatrix,
     augmented_pattern: bool,
+    /// The soft path-angle rows: θ at a node or midpoint as weights on node values.
+    path_rows: Vec<Vec<(usize, f64)>>,
     /// Per equality row, the (column, slot in jac_eq.csc.nzval) of its entries.
     jac_rows: Vec<Vec<(usize, usize)>>,
     /// σ of the last successful augmentation (the next assembly starts from σ/10).
@@ -115,11 +119,12 @@ impl Transcription {
         // States, rates, T̃, the six terminal slacks of the terminal-phase form and the
         // path-angle slacks of its soft form (one per node after the first).
         let n_slack = if ocp.terminal_penalty.is_some() { 6 } else { 0 };
-        let n_path = if ocp.path_angle_penalty.is_some() {
-            n_nodes - 1
+        let path_rows = if ocp.path_angle_penalty.is_some() {
+            path_angle_rows(&mesh)
         } else {
-            0
+            Vec::new()
         };
+        let n_path = path_rows.len();
         let n_var = 7 * n_nodes + 2 * n_coll + 1 + n_slack + n_path;
         let n_eq = 7 * n_coll + 3;
         let n_ineq = n_nodes + n_path;
@@ -149,6 +154,7 @@ impl Transcription {
             jac_ineq: PatternMatrix::new(0, 0, &[], false),
             hess: PatternMatrix::new(0, 0, &[], true),
             augmented_pattern: false,
+            path_rows,
             jac_rows: Vec::new(),
             sigma: 1.0,
             tau: 0.0,
@@ -170,11 +176,11 @@ impl Transcription {
             ineq.push((j, t.x(j, 0)));
             ineq.push((j, t.x(j, 2)));
         }
-        for j in 1..n_nodes {
-            if let Some(e) = t.path_angle_slack(j) {
-                ineq.push((n_nodes + j - 1, t.x(j, 3)));
-                ineq.push((n_nodes + j - 1, e));
+        for (r, row) in t.path_rows.iter().enumerate() {
+            for &(j, _) in row {
+                ineq.push((n_nodes + r, t.x(j, 3)));
             }
+            ineq.push((n_nodes + r, t.path_angle_slack(r).expect("soft form")));
         }
         t.jac_ineq = PatternMatrix::new(n_ineq, n_var, &ineq, false);
         t.augmented_pattern = true;
@@ -205,10 +211,9 @@ impl Transcription {
             .terminal_penalty
             .map(|_| (self.t() + 1 + 2 * r, self.t() + 2 + 2 * r))
     }
-    /// Index of the path-angle slack e_j of node j ≥ 1, in the soft form of the bound
-    /// (`Ocp::path_angle_penalty`).
+    /// Index of the slack of soft path-angle row r (`Ocp::path_angle_penalty`).
     #[inline]
-    pub fn path_angle_slack(&self, j: usize) -> Option<usize> {
+    pub fn path_angle_slack(&self, r: usize) -> Option<usize> {
         let base = self.t()
             + 1
             + if self.ocp.terminal_penalty.is_some() {
@@ -216,21 +221,32 @@ impl Transcription {
             } else {
                 0
             };
-        (j >= 1 && self.ocp.path_angle_penalty.is_some()).then(|| base + j - 1)
+        (r < self.path_rows.len()).then(|| base + r)
     }
-    /// Largest θ_j − θ_max over the nodes after the first [rad] (≤ 0 where the bound holds).
+    /// θ of soft path-angle row r at w [rad].
+    fn path_row_theta(&self, r: usize, w: &[f64]) -> f64 {
+        self.path_rows[r]
+            .iter()
+            .map(|&(j, c)| c * w[self.x(j, 3)])
+            .sum()
+    }
+    /// Largest θ − θ_max over the nodes after the first and, in the soft form, the
+    /// midpoints between nodes [rad] (≤ 0 where the bound holds).
     pub fn path_angle_excess(&self, w: &[f64]) -> f64 {
-        (1..self.n_nodes)
-            .map(|j| w[self.x(j, 3)] - self.ocp.limits.path_angle_max_rad)
+        let nodes = (1..self.n_nodes).map(|j| w[self.x(j, 3)]);
+        let rows = (0..self.path_rows.len()).map(|r| self.path_row_theta(r, w));
+        nodes
+            .chain(rows)
+            .map(|th| th - self.ocp.limits.path_angle_max_rad)
             .fold(f64::NEG_INFINITY, f64::max)
     }
-    /// Sets every path-angle slack to its least feasible value max(0, θ_j − θ_max), the
-    /// start of a solve (a warm start comes from a plan without them).
+    /// Sets every path-angle slack to its least feasible value max(0, θ − θ_max), the start
+    /// of a solve (a warm start comes from a plan without them).
     pub fn complete_slacks(&self, w: &mut [f64]) {
-        for j in 1..self.n_nodes {
-            if let Some(e) = self.path_angle_slack(j) {
-                w[e] = w[e].max(w[self.x(j, 3)] - self.ocp.limits.path_angle_max_rad);
-            }
+        for r in 0..self.path_rows.len() {
+            let e = self.path_angle_slack(r).expect("soft form");
+            let over = self.path_row_theta(r, w) - self.ocp.limits.path_angle_max_rad;
+            w[e] = w[e].max(over);
         }
     }
     /// The terminal rows' scaled misses c_f (h in km, v in a(h_f), θ in 10°) at w.
@@ -278,11 +294,16 @@ impl Transcription {
                 lb[self.x(j, r)] = state_lo[r];
                 ub[self.x(j, r)] = state_hi[r];
             }
-            // The soft form: the row with the slack holds θ_max, the bound only the model's.
-            if let Some(e) = self.path_angle_slack(j) {
-                ub[self.x(j, 3)] = INITIAL_PATH_ANGLE_MAX_RAD;
-                lb[e] = 0.0;
+            // The soft form: the rows with slacks hold θ_max, the bound only the cap.
+            if j >= 1 && !self.path_rows.is_empty() {
+                ub[self.x(j, 3)] = l.path_angle_soft_cap_rad.min(INITIAL_PATH_ANGLE_MAX_RAD);
             }
+        }
+        for r in 0..self.path_rows.len() {
+            let e = self.path_angle_slack(r).expect("soft form");
+            lb[e] = 0.0;
+            // Between nodes the cap holds through the slack.
+            ub[e] = (l.path_angle_soft_cap_rad - l.path_angle_max_rad).max(0.0);
         }
         for i in 0..self.n_coll {
             lb[self.u(i, 0)] = l.throttle_rate_min / RATE_UNITS[0];
@@ -396,9 +417,9 @@ impl Transcription {
             .map(|j| self.q_scaled(w[self.x(j, 0)], w[self.x(j, 2)]))
             .collect();
         if let Some(weight) = self.ocp.path_angle_penalty {
-            for j in 1..self.n_nodes {
-                let e = self.path_angle_slack(j).expect("soft form");
-                c_ineq.push(w[self.x(j, 3)] - w[e] - self.ocp.limits.path_angle_max_rad);
+            for r in 0..self.path_rows.len() {
+                let e = self.path_angle_slack(r).expect("soft form");
+                c_ineq.push(self.path_row_theta(r, w) - w[e] - self.ocp.limits.path_angle_max_rad);
                 penalty += weight * w[e];
             }
         }
@@ -422,8 +443,8 @@ impl Transcription {
             }
         }
         if let Some(weight) = self.ocp.path_angle_penalty {
-            for j in 1..self.n_nodes {
-                g[self.path_angle_slack(j).expect("soft form")] = weight;
+            for r in 0..self.path_rows.len() {
+                g[self.path_angle_slack(r).expect("soft form")] = weight;
             }
         }
         g
@@ -506,11 +527,9 @@ impl Transcription {
             vi.push(g[0]);
             vi.push(g[1]);
         }
-        for j in 1..self.n_nodes {
-            if self.path_angle_slack(j).is_some() {
-                vi.push(1.0);
-                vi.push(-1.0);
-            }
+        for row in &self.path_rows {
+            vi.extend(row.iter().map(|&(_, c)| c));
+            vi.push(-1.0);
         }
         self.jac_ineq.assemble(&vi);
     }
@@ -814,4 +833,31 @@ fn make_psd<const N: usize>(
         *block = nalgebra::SMatrix::<f64, N, N>::from_fn(|a, b| 0.5 * (m[(a, b)] + m[(b, a)]));
     }
     changed
+}
+
+/// The soft path-angle rows of `mesh`: every node after the first, then every midpoint
+/// between neighbouring nodes, each as the weights of the node values that give θ there (the
+/// interval's Lagrange polynomial). A coarse interval can climb past the bound between its
+/// nodes: under Table 5 (+,+,−) a plan on a fresh uniform mesh (22.8 s per interval) kept
+/// 85° at its nodes and reached 91.5° between them, and the vehicle that flew it went over
+/// the vertical, where its altitude no longer tells the observer θ from 180° − θ.
+fn path_angle_rows(mesh: &Mesh) -> Vec<Vec<(usize, f64)>> {
+    let n = mesh.node_count();
+    let mut rows: Vec<Vec<(usize, f64)>> = (1..n).map(|j| vec![(j, 1.0)]).collect();
+    let s = mesh.node_positions();
+    let mut unit = vec![0.0; n];
+    for k in 0..mesh.interval_count() {
+        let (o, nk) = (mesh.offset(k), mesh.degrees()[k]);
+        for l in 0..nk {
+            let mid = 0.5 * (s[o + l] + s[o + l + 1]);
+            let mut row = Vec::with_capacity(nk + 1);
+            for j in o..=o + nk {
+                unit[j] = 1.0;
+                row.push((j, mesh.interpolate(&unit, mid)));
+                unit[j] = 0.0;
+            }
+            rows.push(row);
+        }
+    }
+    rows
 }
