@@ -485,13 +485,7 @@ impl RecedingPlanner {
         if plan.transcription.n_nodes != n0 {
             let work = stats;
             stats = plan.stats.clone();
-            stats.iterations = work.iterations;
-            stats.qp_solves = work.qp_solves;
-            stats.ip_iterations = work.ip_iterations;
-            stats.second_order_corrections = work.second_order_corrections;
-            stats.rejected_steps = work.rejected_steps;
-            stats.hessian_fallbacks = work.hessian_fallbacks;
-            stats.times = work.times;
+            set_work(&mut stats, &work);
             stats.message = format!(
                 "{first}{}refined (worst interval error {:.1e}, {n0} → {} nodes)",
                 if first.is_empty() { "" } else { "; " },
@@ -740,12 +734,7 @@ impl RecedingPlanner {
                     && r.w.iter().all(|v| v.is_finite()));
             if converged && a_try >= 1.0 {
                 let mut stats = r.stats.clone();
-                stats.iterations = total.iterations;
-                stats.qp_solves = total.qp_solves;
-                stats.second_order_corrections = total.second_order_corrections;
-                stats.rejected_steps = total.rejected_steps;
-                stats.hessian_fallbacks = total.hessian_fallbacks;
-                stats.times = total.times;
+                set_work(&mut stats, &total);
                 stats.message = format!(
                     "continuation{}: {steps} steps after the warm solve failed",
                     if remesh { " on a fresh mesh" } else { "" }
@@ -916,6 +905,17 @@ fn with_first_node(tr: &Transcription, w: &[f64]) -> Vec<f64> {
         }
     }
     w
+}
+
+/// `stats` with the work counters of `work` (the sum over several solves).
+fn set_work(stats: &mut SolveStats, work: &SolveStats) {
+    stats.iterations = work.iterations;
+    stats.qp_solves = work.qp_solves;
+    stats.ip_iterations = work.ip_iterations;
+    stats.second_order_corrections = work.second_order_corrections;
+    stats.rejected_steps = work.rejected_steps;
+    stats.hessian_fallbacks = work.hessian_fallbacks;
+    stats.times = work.times;
 }
 
 fn add_work(total: &mut SolveStats, s: &SolveStats) {

@@ -362,3 +362,56 @@ fn a_climb_that_cannot_stop_at_the_path_angle_bound_gets_the_plan_that_overshoot
     );
     assert!(back < steep.t0_s + 15.0, "over the bound until {back} s");
 }
+
+/// The objective-gap test (`SqpSettings::objective_gap_tol`) ends the continuation's crawl
+/// at the optimum the stationarity test reaches, to its tolerance (1e-6 of |f|: 0.13 kg):
+/// the first Table 3 regeneration (t = 1 s, the factor jump from the nominal off-board plan
+/// to the identified bias), with and without it. The iteration counts show that it acted.
+#[test]
+fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
+    use ascent_planner::problem::PlanningMargins;
+    let table3 = ScaleFactors {
+        thrust: 0.665,
+        drag: 0.91,
+        lift: 0.91,
+    };
+    let at1 = InitialState {
+        t0_s: 1.0,
+        h_m: 5.072614898866179,
+        s_m: 120.23351487102987,
+        v_mps: 158.87055652667755,
+        theta_rad: 0.08110876159800237,
+        m_kg: 127729.56572699467,
+        throttle: Some(1.9),
+        alpha_rad: Some(0.14087499654480867),
+    };
+    let regenerate = |gap: f64| {
+        let mut settings = PlannerSettings {
+            margins: PlanningMargins {
+                throttle_max: Some(1.9),
+                rate_fraction: 0.8,
+            },
+            ..PlannerSettings::default()
+        };
+        settings.warm.time_budget_s = None;
+        settings.warm.objective_gap_tol = gap;
+        settings.continuation.sqp.objective_gap_tol = gap;
+        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+        p.cold_start(ScaleFactors::NOMINAL).unwrap();
+        let stats = match p.regenerate(at1, table3) {
+            Regeneration::Updated(s) => s,
+            other => panic!("gap {gap}: {other:?}"),
+        };
+        (
+            p.current().unwrap().trajectory.final_mass_kg(),
+            stats.iterations,
+        )
+    };
+    let (m_gap, it_gap) = regenerate(1e-6);
+    let (m_stat, it_stat) = regenerate(0.0);
+    println!(
+        "with the gap test: {m_gap:.3} kg, {it_gap} iterations; without: {m_stat:.3} kg, {it_stat}"
+    );
+    assert_ne!(it_gap, it_stat, "the gap test did not act");
+    assert!((m_gap - m_stat).abs() < 0.13, "{m_gap} vs {m_stat} kg");
+}
