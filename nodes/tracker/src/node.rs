@@ -56,6 +56,8 @@ const PLANNER_LOSS_PACE_S: f64 = 10.0;
 
 /// How long the tracker waits without any message before it looks for the launcher's `Stop`.
 const QUIET: Duration = Duration::from_millis(20);
+/// How long a vanished estimator is taken for the end of the session first.
+const STOP_GRACE: Duration = Duration::from_millis(250);
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrackerArgs {
@@ -520,6 +522,16 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                 }
                 peers.poll(t)?;
                 if wait_long && peers.estimator_lost_at.is_some() {
+                    // At the end of a session the estimator can exit before the launcher's
+                    // Stop is read here: a Stop within a moment ends the run instead of a
+                    // held command (the nominal record once differed in the tracker's last
+                    // status by this race).
+                    let until = Instant::now() + STOP_GRACE;
+                    while Instant::now() < until {
+                        if stopped(control.recv_timeout(Duration::from_millis(5))?) {
+                            break 'run;
+                        }
+                    }
                     break;
                 }
             }
