@@ -314,3 +314,79 @@ fn monotone_acceptance_and_settings_validation() {
     assert!(bad.validate().is_err());
     assert!(SqpSettings::default().validate().is_ok());
 }
+
+#[test]
+fn cold_solves_from_guesses_that_used_to_fail_reach_the_optimum() {
+    // (300 s, φ 2, α 5°) hit the iteration limit at 110.9 t and (150 s, φ 1.5, α 2°)
+    // diverged before the globalisation work (centred augmentation, steering, nonmonotone
+    // acceptance, rate proximal term).
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let ocp = Ocp::from_mission(veh, ScaleFactors::NOMINAL, &PlanningMargins::default()).unwrap();
+    for (tf, phi, alpha) in [(300.0, 2.0, 5.0), (150.0, 1.5, 2.0)] {
+        let mut tr = Transcription::new(ocp.clone(), Mesh::uniform(16, 6).unwrap());
+        let guess = ColdGuess {
+            horizon_s: tf,
+            throttle: phi,
+            alpha_deg: alpha,
+            ..Default::default()
+        };
+        let w0 = guess.vector(&tr);
+        let r = solve(&mut tr, &w0, None, &SqpSettings::default());
+        let traj = Trajectory::from_vector(&tr, &r.w);
+        println!("guess ({tf}, {phi}, {alpha}): {:?}", r.stats);
+        assert_eq!(
+            r.stats.status,
+            SolveStatus::Converged,
+            "{}",
+            r.stats.message
+        );
+        let mf = traj.final_mass_kg();
+        assert!((mf - 112_018.0).abs() < 112.0, "final mass {mf}");
+    }
+}
+
+/// The soft path-angle rows hold θ at the nodes and at the midpoints between them, as the
+/// interval's polynomial through its nodes: node values from a quadratic in the mesh
+/// position give the quadratic itself at every midpoint (degree ≥ 2 reproduces it exactly),
+/// so a bulge between nodes is seen.
+#[test]
+fn soft_path_angle_rows_bound_the_polynomial_between_nodes() {
+    let (tr, mut w) = nominal_soft();
+    let s = tr.mesh.node_positions();
+    let bound = tr.ocp.limits.path_angle_max_rad;
+    // A parabola peaking 0.02 rad above the bound at s = 0.03, between the first nodes.
+    let q = |x: f64| bound + 0.02 - 4000.0 * (x - 0.03) * (x - 0.03);
+    for (j, &x) in s.iter().enumerate() {
+        w[tr.x(j, 3)] = q(x);
+    }
+    let mut expected = f64::MIN;
+    for j in 1..tr.n_nodes {
+        expected = expected.max(q(s[j]) - bound);
+    }
+    for k in 0..tr.mesh.interval_count() {
+        let o = tr.mesh.offset(k);
+        for l in 0..tr.mesh.degrees()[k] {
+            expected = expected.max(q(0.5 * (s[o + l] + s[o + l + 1])) - bound);
+        }
+    }
+    let nodes_only = (1..tr.n_nodes)
+        .map(|j| q(s[j]) - bound)
+        .fold(f64::MIN, f64::max);
+    assert!(expected > nodes_only + 1e-3, "the bulge lies between nodes");
+    let excess = tr.path_angle_excess(&w);
+    assert!((excess - expected).abs() < 1e-9, "{excess} vs {expected}");
+    // And the rows' values themselves: c_ineq after the q rows is θ − e − θ_max.
+    let mut w0 = w.clone();
+    for i in tr.t() + 7..tr.n_var {
+        w0[i] = 0.0;
+    }
+    let ev = tr.evaluate(&w0);
+    let worst_row = ev.c_ineq[tr.n_nodes..]
+        .iter()
+        .cloned()
+        .fold(f64::MIN, f64::max);
+    assert!(
+        (worst_row - expected).abs() < 1e-9,
+        "{worst_row} vs {expected}"
+    );
+}
