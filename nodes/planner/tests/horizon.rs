@@ -4,10 +4,22 @@
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{PlanError, PlannerSettings, RecedingPlanner, Regeneration};
 use ascent_planner::mesh::{FirstInterval, Mesh};
-use ascent_planner::problem::InitialState;
+use ascent_planner::problem::{InitialState, PlanningMargins};
 use ascent_planner::refine::{next_mesh, RefineSettings};
 use ascent_planner::solution::interval_errors;
 use std::sync::Arc;
+
+/// The Table 3 bias as RLS identifies it, and the planning margins of the paper's launch
+/// files (φ ≤ 1.9, rates × 0.8).
+const TABLE3: ScaleFactors = ScaleFactors {
+    thrust: 0.665,
+    drag: 0.91,
+    lift: 0.91,
+};
+const TABLE3_MARGINS: PlanningMargins = PlanningMargins {
+    throttle_max: Some(1.9),
+    rate_fraction: 0.8,
+};
 
 fn state_on(planner: &RecedingPlanner, t: f64, dh: f64, dv: f64) -> InitialState {
     let plan = planner.current().unwrap();
@@ -285,18 +297,10 @@ fn a_plan_far_below_the_branch_of_the_plan_in_force_is_flagged_only_under_the_sa
 /// the plan both forms give the same optimum: the penalty is exact there.
 #[test]
 fn a_climb_that_cannot_stop_at_the_path_angle_bound_gets_the_plan_that_overshoots_least() {
-    use ascent_planner::problem::PlanningMargins;
-    let table3 = ScaleFactors {
-        thrust: 0.665,
-        drag: 0.91,
-        lift: 0.91,
-    };
+    let table3 = TABLE3;
     let planner = |penalty: f64| {
         let mut settings = PlannerSettings {
-            margins: PlanningMargins {
-                throttle_max: Some(1.9),
-                rate_fraction: 0.8,
-            },
+            margins: TABLE3_MARGINS,
             path_angle_penalty: penalty,
             ..PlannerSettings::default()
         };
@@ -369,12 +373,7 @@ fn a_climb_that_cannot_stop_at_the_path_angle_bound_gets_the_plan_that_overshoot
 /// to the identified bias), with and without it. The iteration counts show that it acted.
 #[test]
 fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
-    use ascent_planner::problem::PlanningMargins;
-    let table3 = ScaleFactors {
-        thrust: 0.665,
-        drag: 0.91,
-        lift: 0.91,
-    };
+    let table3 = TABLE3;
     let at1 = InitialState {
         t0_s: 1.0,
         h_m: 5.072614898866179,
@@ -387,10 +386,7 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
     };
     let regenerate = |gap: f64| {
         let mut settings = PlannerSettings {
-            margins: PlanningMargins {
-                throttle_max: Some(1.9),
-                rate_fraction: 0.8,
-            },
+            margins: TABLE3_MARGINS,
             ..PlannerSettings::default()
         };
         settings.warm.time_budget_s = None;
