@@ -359,27 +359,23 @@ fn soft_path_angle_rows_bound_the_polynomial_between_nodes() {
     for (j, &x) in s.iter().enumerate() {
         w[tr.x(j, 3)] = q(x);
     }
-    let mut expected = f64::MIN;
-    for j in 1..tr.n_nodes {
-        expected = expected.max(q(s[j]) - bound);
-    }
+    let nodes_only = s[1..]
+        .iter()
+        .map(|&x| q(x) - bound)
+        .fold(f64::MIN, f64::max);
+    let mut expected = nodes_only;
     for k in 0..tr.mesh.interval_count() {
         let o = tr.mesh.offset(k);
         for l in 0..tr.mesh.degrees()[k] {
             expected = expected.max(q(0.5 * (s[o + l] + s[o + l + 1])) - bound);
         }
     }
-    let nodes_only = (1..tr.n_nodes)
-        .map(|j| q(s[j]) - bound)
-        .fold(f64::MIN, f64::max);
     assert!(expected > nodes_only + 1e-3, "the bulge lies between nodes");
     let excess = tr.path_angle_excess(&w);
     assert!((excess - expected).abs() < 1e-9, "{excess} vs {expected}");
     // And the rows' values themselves: c_ineq after the q rows is θ − e − θ_max.
     let mut w0 = w.clone();
-    for i in tr.t() + 7..tr.n_var {
-        w0[i] = 0.0;
-    }
+    w0[tr.t() + 7..].iter_mut().for_each(|v| *v = 0.0);
     let ev = tr.evaluate(&w0);
     let worst_row = ev.c_ineq[tr.n_nodes..]
         .iter()
