@@ -79,11 +79,11 @@ pub struct PlannerSettings {
     /// How the shifted mesh's first interval keeps its points (see [`FirstInterval`]).
     pub shift_first_interval: FirstInterval,
     /// Weight W of the soft path-angle bound in the regenerations (`Ocp::path_angle_penalty`,
-    /// per rad of overshoot and node); 0 keeps the bound hard. The off-board solve starts
+    /// per rad of overshoot at each node and midpoint); 0 keeps the bound hard. The off-board solve starts
     /// level and keeps it hard.
     pub path_angle_penalty: f64,
     /// Largest re-integration error of a regenerated plan's intervals: beyond it the plan
-    /// is re-solved once on an hp-refined mesh. 0 turns this off.
+    /// is re-solved on an hp-refined mesh, up to three times. 0 turns this off.
     pub refine_tolerance: f64,
 }
 
@@ -425,14 +425,16 @@ impl RecedingPlanner {
         }
     }
 
-    /// `plan` re-solved once on an hp-refined mesh ([`crate::refine::next_mesh`]) when an
-    /// interval's re-integration error exceeds `refine_tolerance`; the tracker flies the
+    /// `plan` re-solved on hp-refined meshes ([`crate::refine::next_mesh`], at most
+    /// `REFINE_PASSES` times) while an interval's re-integration error exceeds
+    /// `refine_tolerance`; the tracker flies the
     /// collocation polynomials, so an inaccurate interval is a reference the vehicle cannot
     /// fly. When t_f moves far the shifted mesh stretches with it: under Table 5 (+,+,−)
     /// the plan made at t = 1 s (t_f 126 → 274 s) had its first interval over
     /// [1.0, 16.1] s with N = 6 across the pull-up, a relative error of 0.1, and the
-    /// vehicle that flew it looped through the vertical. A re-solve that fails keeps
-    /// `plan`.
+    /// vehicle that flew it looped through the vertical. A re-solve that fails keeps the
+    /// last converged plan. (`refine::solve_refined` is the same loop for a cold solve; here
+    /// the first solve is already done.)
     fn refined(&self, plan: Plan) -> Plan {
         let tol = self.settings.refine_tolerance;
         if tol <= 0.0 {
