@@ -194,6 +194,18 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "kill_down_without_a_restart",
+            format!("{BASE}[faults]\nkill = [{{ node = \"planner\", at_s = 2.0, down_s = 1.0 }}]\n"),
+            vec!["faults.kill".into(), "down_s".into(), "on-failure".into()],
+            5,
+        ),
+        (
+            "kill_down_negative",
+            format!("{BASE}[nodes.planner]\nrestart = \"on-failure\"\n[faults]\nkill = [{{ node = \"planner\", at_s = 2.0, down_s = -1.0 }}]\n"),
+            vec!["faults.kill".into(), "down_s".into()],
+            7,
+        ),
+        (
             "delay_references_in_lockstep",
             format!("{BASE}[faults]\ndelay_references_s = 0.5\n"),
             vec!["faults.delay_references_s".into(), "realtime".into()],

@@ -1,13 +1,15 @@
 //! Node faults over the real bus (every node its own process, lockstep on the nominal case),
 //! injected by the launch file's `[faults] kill` (the launcher sends SIGKILL once the plant's
-//! time passes `at_s`):
+//! time passes `at_s`; the plant's fault barriers make that a defined step, and `down_s` the
+//! restart's step, so each record below has the same shape in every run):
 //!
-//! - the planner killed at 20 s and restarted (`restart = "on-failure"`): the tracker's gate
-//!   releases the regeneration it waited for, the tracker flies the last reference, the
+//! - the planner killed at 20 s and restarted at 22 s (`restart = "on-failure"`): the
+//!   regeneration due at 20 s is not answered, the tracker flies the last reference, the
 //!   planner re-joins and regenerates; the session completes;
-//! - the estimator killed at 32 s (between two regenerations) and restarted: the tracker holds its last command while no
-//!   estimate comes (`StaleEstimate`), the new estimator initialises mid-flight and tracking
-//!   resumes; the session completes;
+//! - the estimator killed at 32 s (between two regenerations) and restarted at 32.3 s: the
+//!   tracker holds its last command while no estimate comes (`StaleEstimate`) and over the
+//!   new estimator's rejoin window, exactly those steps; tracking resumes after it and the
+//!   session completes;
 //! - the tracker killed at 30 s (not restartable): the plant holds the last command for
 //!   `[plant] tracker_loss_hold_s`, then ends the session, not completed, naming the tracker.
 //!
@@ -15,8 +17,11 @@
 //! log file of the restarted node, the gap it left in the record).
 mod common;
 
-use ascent_msgs::{Command, Estimate, PlannerStatus, TrackerStatus, Truth};
+use ascent_msgs::{
+    Command, Estimate, EstimatorStatus, PlannerStatus, Sensors, TrackerStatus, Truth,
+};
 use common::{fault_events, launch_variant, recorded, run_ok, scratch_dir, terminal_errors};
+use std::collections::BTreeSet;
 
 fn nominal_with(dir: &std::path::Path, name: &str, extra: &str) -> std::path::PathBuf {
     launch_variant(dir, "paper/nominal.toml", name, "", extra)
@@ -29,7 +34,7 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
     let file = nominal_with(
         &dir,
         "kill_planner",
-        "[nodes.planner]\nrestart = \"on-failure\"\nmax_restarts = 2\n\n[faults]\nkill = [{ node = \"planner\", at_s = 20.0 }]\n",
+        "[nodes.planner]\nrestart = \"on-failure\"\nmax_restarts = 2\n\n[faults]\nkill = [{ node = \"planner\", at_s = 20.0, down_s = 2.0 }]\n",
     );
     let out = dir.join("run");
     let s = run_ok(&file, &out);
@@ -37,7 +42,8 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
     let ev = fault_events(&s);
     println!("terminal errors: {dh:+.3} m {dv:+.3} m/s {dt:+.4} deg; faults {ev:?}");
     assert_eq!(s["completed"], true, "{s:#}");
-    // The kill, the restart and the new token, in that order, just after 20 s.
+    // The kill at the step of 20 s, the restart and the new token at the step of 22 s (the
+    // plant's fault barriers hold those steps).
     let at = |what: &str| {
         ev.iter()
             .find(|(n, e, _)| n == "planner" && e == what)
@@ -45,8 +51,17 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
             .2
     };
     let killed = at("killed");
-    assert!((20.0..20.5).contains(&killed), "killed at {killed}");
-    assert!(at("restarted") >= killed && at("alive") >= at("restarted"));
+    assert!((killed - 20.0).abs() < 1e-6, "killed at {killed}");
+    assert!(
+        (at("restarted") - 22.0).abs() < 1e-6,
+        "restarted at {}",
+        at("restarted")
+    );
+    assert!(
+        (22.0 - 1e-6..22.5).contains(&at("alive")),
+        "its token at {}",
+        at("alive")
+    );
     let log = std::fs::read_to_string(out.join("planner.restart1.log")).expect("restart log");
     assert!(log.contains("rejoining"), "{log}");
     // The record: no regeneration answered between the kill and the re-join (the gap), and
@@ -56,8 +71,8 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
     let last = *ids.iter().max().unwrap();
     let missing: Vec<u64> = (1..=last).filter(|n| !ids.contains(n)).collect();
     println!("requests answered {ids:?}; missing {missing:?}");
-    assert!(!missing.is_empty(), "no gap in the regenerations: {ids:?}");
-    assert!(missing.iter().all(|&n| n >= 4), "{missing:?}");
+    // Only the regeneration due at 20 s, the step the planner died before, has no answer.
+    assert_eq!(missing, [4], "answered {ids:?}");
     let rejoined = at("alive");
     let after: Vec<&PlannerStatus> = statuses
         .iter()
@@ -71,16 +86,10 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
     // The tracker released the gate rather than waiting out its timeout: the log says so.
     let tracker_log = std::fs::read_to_string(out.join("tracker.log")).unwrap();
     assert!(tracker_log.contains("the planner is gone"), "{tracker_log}");
-    // Within Table 5's worst case (0.153 m, 0.72 m/s, 0.066°), as without the fault: the
-    // restart took about a second of flight (lockstep is paced at real time meanwhile).
+    // Within Table 5's worst case (0.153 m, 0.72 m/s, 0.066°), as without the fault.
     assert!(
         dh.abs() < 0.153 && dv.abs() < 0.72 && dt.abs() < 0.066,
         "{dh} {dv} {dt}"
-    );
-    assert!(
-        rejoined - killed < 5.0,
-        "the planner was away {} s",
-        rejoined - killed
     );
 }
 
@@ -91,7 +100,7 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
     let file = nominal_with(
         &dir,
         "kill_estimator",
-        "[nodes.estimator]\nrestart = \"on-failure\"\n\n[faults]\nkill = [{ node = \"estimator\", at_s = 32.0 }]\n",
+        "[nodes.estimator]\nrestart = \"on-failure\"\n\n[faults]\nkill = [{ node = \"estimator\", at_s = 32.0, down_s = 0.3 }]\n",
     );
     let out = dir.join("run");
     let s = run_ok(&file, &out);
@@ -104,35 +113,65 @@ fn estimator_killed_mid_flight_the_tracker_holds_and_a_new_estimator_takes_over(
         .any(|(n, e, t)| n == "estimator" && e == "killed" && *t >= 32.0));
     assert!(ev
         .iter()
-        .any(|(n, e, _)| n == "estimator" && e == "restarted"));
+        .any(|(n, e, t)| n == "estimator" && e == "restarted" && *t + 1e-9 >= 32.3));
     let log = std::fs::read_to_string(out.join("estimator.restart1.log")).expect("restart log");
     assert!(log.contains("observer initialised"), "{log}");
-    // The gap: steps without an estimate, each answered with the held command.
+
+    // The shape the fault barriers define, the same in every run (docs/faults.md): the
+    // estimator dies after answering the step before 32.0 s and before it sees that step;
+    // its restart sees the step at 32.3 s first, answers its 0.3 s rejoin window
+    // `Initialising`, and estimates from the step after the window on.
+    let sensors: Vec<Sensors> = recorded(&out, "plant/sensors");
+    let first_at = |t0: f64| {
+        sensors
+            .iter()
+            .find(|f| f.header.sim_time_s + 1e-9 >= t0)
+            .unwrap()
+            .step
+    };
+    let (killed, back) = (first_at(32.0), first_at(32.3));
+    let resumed = back + 30; // 0.3 s of 0.01 s steps
     let commands: Vec<Command> = recorded(&out, "tracker/command");
-    let held: Vec<&Command> = commands
+    let held: BTreeSet<u64> = commands
         .iter()
         .filter(|c| c.status == TrackerStatus::StaleEstimate)
+        .map(|c| c.step)
         .collect();
     let estimates: Vec<Estimate> = recorded(&out, "estimator/estimate");
-    let est_steps: std::collections::BTreeSet<u64> = estimates.iter().map(|e| e.step).collect();
-    let (first, last) = (
-        held.first().expect("no held command").header.sim_time_s,
-        held.last().unwrap().header.sim_time_s,
-    );
+    let steps_with = |ok: bool| -> BTreeSet<u64> {
+        estimates
+            .iter()
+            .filter(|e| (e.status != EstimatorStatus::Initialising) == ok)
+            .map(|e| e.step)
+            .collect()
+    };
+    let (flown, initialising) = (steps_with(true), steps_with(false));
     println!(
-        "{} steps held from t = {first:.2} to {last:.2} s; {} estimates",
+        "held steps {:?}..={:?} ({}), initialising {:?}..={:?}; killed at step {killed}, back at {back}",
+        held.first(),
+        held.last(),
         held.len(),
-        estimates.len()
+        initialising.first(),
+        initialising.last()
     );
-    assert!(first >= 32.0, "held from {first}");
-    assert!(held.iter().all(|c| !est_steps.contains(&c.step)));
+    assert_eq!(held, (killed..resumed).collect::<BTreeSet<u64>>());
+    assert_eq!(initialising, (back..resumed).collect::<BTreeSet<u64>>());
+    let last_step = commands.iter().map(|c| c.step).max().unwrap();
+    let expected_flown: BTreeSet<u64> = (0..killed).chain(resumed..=last_step).collect();
+    assert!(
+        expected_flown.is_subset(&flown) && flown.is_disjoint(&held),
+        "estimates at held steps: {:?}; steps without one: {:?}",
+        flown.intersection(&held).collect::<Vec<_>>(),
+        expected_flown
+            .difference(&flown)
+            .take(10)
+            .collect::<Vec<_>>()
+    );
     // Each held command is the command of the step before: the hold.
-    for c in &held {
+    for c in commands.iter().filter(|c| held.contains(&c.step)) {
         let prev = commands.iter().find(|p| p.step + 1 == c.step).unwrap();
         assert_eq!((prev.throttle, prev.alpha_rad), (c.throttle, c.alpha_rad));
     }
-    // Estimates again after the hold, to the end.
-    assert!(estimates.iter().any(|e| e.header.sim_time_s > last + 10.0));
     assert!(
         dh.abs() < 0.5 && dv.abs() < 0.1 && dt.abs() < 0.01,
         "{dh} {dv} {dt}"
@@ -166,16 +205,16 @@ fn tracker_killed_the_plant_holds_then_ends_the_session_naming_the_tracker() {
     let t_cmd = commands.last().unwrap().header.sim_time_s;
     let t_end = truths.last().unwrap().header.sim_time_s;
     println!("last command at {t_cmd:.2} s, last truth at {t_end:.2} s");
-    assert!((29.95..30.5).contains(&t_cmd), "{t_cmd}");
+    // The barrier: the tracker died after answering the step before 30 s, in every run.
+    assert!((t_cmd - 29.99).abs() < 1e-6, "last command at {t_cmd}");
     let final_time = s["final_time_s"].as_f64().unwrap();
     assert!(
         (final_time - t_end).abs() < 0.011,
         "{final_time} vs {t_end}"
     );
     assert!(
-        (1.45..1.7).contains(&(t_end - t_cmd)),
-        "held for {} s",
-        t_end - t_cmd
+        (t_end - 31.5).abs() < 1e-6,
+        "the hold of 1.5 s from 30 s ended at {t_end}"
     );
     // The controls stay as they were (zero-order hold) to the end.
     let hold: Vec<&Truth> = truths

@@ -2,15 +2,19 @@
 //! happened to the nodes, written into `summary.json` (`faults`).
 //!
 //! - Node kills: the launcher sends SIGKILL to a node's process as soon as it sees a `Truth`
-//!   frame at or past `at_s` (in lockstep the loop is then at most a few steps further).
-//!   What follows is the restart policy's business (`[nodes.<name>] restart`).
+//!   frame at or past `at_s`. In lockstep the plant holds that step at a fault barrier
+//!   (`ascent_plant::barrier`) until the node's token has vanished, so the node dies after
+//!   answering step k − 1 and before it sees step k, in every run. What follows is the
+//!   restart policy's business (`[nodes.<name>] restart`); with `down_s` the restart waits
+//!   until `at_s + down_s`, and in lockstep the plant holds that step until the new token is
+//!   there (docs/faults.md says what is and is not the same from run to run).
 //! - Message faults are options of the nodes that apply them, passed by the launcher: the
 //!   estimator drops `drop_sensors` of the Sensors frames on receipt (`--drop-sensors`,
 //!   `--fault-seed`; in lockstep the first copy only, which the plant's retransmission
 //!   recovers), the tracker applies references `delay_references_s` late
 //!   (`--reference-delay-s`, realtime only).
 
-use crate::launchfile::FaultsSection;
+use crate::launchfile::{FaultsSection, KillFault};
 use serde::Serialize;
 
 /// One event in the life of a node during a session, at the plant's simulated time.
@@ -28,28 +32,40 @@ pub struct FaultEvent {
 /// The kills still to do, in time order.
 #[derive(Debug, Clone)]
 pub struct KillSchedule {
-    pending: Vec<(f64, String)>,
+    pending: Vec<KillFault>,
 }
 
 impl KillSchedule {
     pub fn new(faults: &FaultsSection) -> Self {
-        let mut pending: Vec<(f64, String)> = faults
-            .kill
-            .iter()
-            .map(|k| (k.at_s, k.node.clone()))
-            .collect();
-        pending.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut pending = faults.kill.clone();
+        pending.sort_by(|a, b| b.at_s.total_cmp(&a.at_s));
         KillSchedule { pending }
     }
 
-    /// The nodes to kill now that the plant's time is `now_s`.
-    pub fn due(&mut self, now_s: f64) -> Vec<String> {
+    /// The kills due now that the plant's time is `now_s` (the plant's barrier rule).
+    pub fn due(&mut self, now_s: f64) -> Vec<KillFault> {
         let mut out = Vec::new();
-        while self.pending.last().is_some_and(|(t, _)| now_s + 1e-9 >= *t) {
-            out.push(self.pending.pop().expect("checked").1);
+        while self.pending.last().is_some_and(|k| now_s + 1e-9 >= k.at_s) {
+            out.push(self.pending.pop().expect("checked"));
         }
         out
     }
+}
+
+/// The plant's `--fault-barrier` options of a lockstep session: one `gone` barrier per kill,
+/// and a `back` barrier per kill with a `down_s` (the restart).
+pub fn plant_barriers(faults: &FaultsSection) -> Vec<String> {
+    let mut out = Vec::new();
+    for k in &faults.kill {
+        out.extend([
+            "--fault-barrier".into(),
+            format!("{}:gone@{}", k.node, k.at_s),
+        ]);
+        if let Some(t) = k.restart_at_s() {
+            out.extend(["--fault-barrier".into(), format!("{}:back@{t}", k.node)]);
+        }
+    }
+    out
 }
 
 /// The extra options of each node for the message faults.
@@ -72,7 +88,6 @@ pub fn node_options(faults: &FaultsSection, session_seed: u64, node: &str) -> Ve
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::launchfile::KillFault;
 
     #[test]
     fn kills_come_due_in_time_order_once() {
@@ -81,19 +96,37 @@ mod tests {
                 KillFault {
                     node: "tracker".into(),
                     at_s: 30.0,
+                    down_s: None,
                 },
                 KillFault {
                     node: "planner".into(),
                     at_s: 20.0,
+                    down_s: Some(2.0),
                 },
             ],
             ..Default::default()
         };
         let mut k = KillSchedule::new(&f);
         assert!(k.due(19.99).is_empty());
-        assert_eq!(k.due(20.0), vec!["planner".to_string()]);
+        assert_eq!(k.due(20.0)[0].node, "planner");
         assert!(k.due(25.0).is_empty());
-        assert_eq!(k.due(40.0), vec!["tracker".to_string()]);
+        assert_eq!(k.due(40.0)[0].node, "tracker");
         assert!(k.due(50.0).is_empty());
+        // The plant's barriers: gone at each kill, back at the planner's restart.
+        assert_eq!(
+            plant_barriers(&f),
+            [
+                "--fault-barrier",
+                "tracker:gone@30",
+                "--fault-barrier",
+                "planner:gone@20",
+                "--fault-barrier",
+                "planner:back@22"
+            ]
+        );
+        // Each parses as the plant reads it.
+        for b in plant_barriers(&f).iter().skip(1).step_by(2) {
+            b.parse::<ascent_plant::barrier::FaultBarrier>().unwrap();
+        }
     }
 }

@@ -248,6 +248,9 @@ pub fn run_over_bus(
                 "--tracker-loss-hold-s".into(),
                 spec.plant.tracker_loss_hold_s.to_string(),
             ]);
+            if realtime.is_none() {
+                args.extend(crate::faults::plant_barriers(&spec.faults));
+            }
         }
         if let Some(speed) = realtime {
             match node {
@@ -293,7 +296,7 @@ pub fn run_over_bus(
                      now: f64|
      -> anyhow::Result<()> {
         for p in procs.iter_mut() {
-            match p.poll()? {
+            match p.poll(now)? {
                 Poll::Running => {}
                 Poll::Restarted { restart, how } => faults.push(FaultEvent {
                     node: p.spec.name.clone(),
@@ -375,11 +378,12 @@ pub fn run_over_bus(
                 detail: detail.into(),
             });
         }
-        for node in kills.due(now_sim) {
+        for kill in kills.due(now_sim) {
+            let node = kill.node.clone();
             let killed = procs
                 .iter_mut()
                 .find(|p| p.spec.name == node)
-                .is_some_and(|p| p.kill());
+                .is_some_and(|p| p.kill(kill.restart_at_s()));
             tracing::warn!(%node, t = now_sim, killed, "fault injection: SIGKILL");
             faults.push(FaultEvent {
                 node,

@@ -32,7 +32,9 @@
 //! max_restarts = 2         # (planner and estimator only), at most this many times
 //!
 //! [faults]                 # fault injection (see `FaultsSection`)
-//! kill = [{ node = "planner", at_s = 20.0 }]   # SIGKILL once the plant's time passes at_s
+//! kill = [{ node = "planner", at_s = 20.0, down_s = 2.0 }]   # SIGKILL once the plant's
+//!                          # time passes at_s; restarted (if its restart policy says so)
+//!                          # down_s later (default: at once). Lockstep: at defined steps
 //! drop_sensors = 0.1       # share of Sensors frames the estimator loses (lockstep: once)
 //! delay_references_s = 0.5 # realtime: the tracker applies each reference this much later
 //! seed = 7                 # of the drops (default: the session seed)
@@ -114,6 +116,18 @@ pub struct FaultsSection {
 pub struct KillFault {
     pub node: String,
     pub at_s: f64,
+    /// How long the node stays down [s of simulated time] before its restart policy may
+    /// start it again; `None`: at once. In lockstep the restart then lands at a defined step
+    /// too (the plant's `back` barrier), so the whole fault has the same shape in every run.
+    #[serde(default)]
+    pub down_s: Option<f64>,
+}
+
+impl KillFault {
+    /// Simulated time at which the node may be started again.
+    pub fn restart_at_s(&self) -> Option<f64> {
+        self.down_s.map(|d| self.at_s + d)
+    }
 }
 
 impl FaultsSection {
@@ -738,6 +752,32 @@ fn validate_faults(
                     k.node
                 ),
             ));
+        }
+        if let Some(d) = k.down_s {
+            let restarts = spec
+                .nodes
+                .get(&k.node)
+                .is_some_and(|n| n.restart_policy() == RestartPolicy::OnFailure);
+            if !restarts {
+                return Err(invalid(
+                    "faults",
+                    "kill",
+                    format!(
+                        "{}: down_s is the time before the restart, but [nodes.{}] restart is not \"on-failure\"",
+                        k.node, k.node
+                    ),
+                ));
+            }
+            if !(d.is_finite() && d > 0.0 && k.at_s + d < spec.session.duration_s) {
+                return Err(invalid(
+                    "faults",
+                    "kill",
+                    format!(
+                        "{}: down_s must be > 0 and end within duration_s = {}, found {d}",
+                        k.node, spec.session.duration_s
+                    ),
+                ));
+            }
         }
         if !(k.at_s.is_finite() && k.at_s > 0.0 && k.at_s < spec.session.duration_s) {
             return Err(invalid(

@@ -243,18 +243,14 @@ impl SpawnSpec {
 /// What [`Supervised::poll`] found.
 #[derive(Debug)]
 pub enum Poll {
+    /// Running, or killed and waiting for its restart time.
     Running,
     /// The node died and was started again (with `--rejoin`): the restart's number and how
     /// the previous process ended.
-    Restarted {
-        restart: u32,
-        how: String,
-    },
+    Restarted { restart: u32, how: String },
     /// The node the launcher killed on purpose (`[faults] kill`) ended and is not restarted:
     /// the session goes on without it.
-    Gone {
-        how: String,
-    },
+    Gone { how: String },
 }
 
 /// A node process under the launch file's restart policy.
@@ -266,6 +262,10 @@ pub struct Supervised {
     process: Option<NodeProcess>,
     /// The launcher killed the current process itself.
     killed: bool,
+    /// A killed node's restart waits until the plant's time reaches this ([`KillFault::down_s`]).
+    ///
+    /// [`KillFault::down_s`]: crate::launchfile::KillFault::down_s
+    restart_at_s: Option<f64>,
 }
 
 impl Supervised {
@@ -288,11 +288,13 @@ impl Supervised {
             restarts: 0,
             process: Some(p),
             killed: false,
+            restart_at_s: None,
         })
     }
 
-    /// SIGKILL the node (fault injection). `false` if it was not running.
-    pub fn kill(&mut self) -> bool {
+    /// SIGKILL the node (fault injection); its restart, if any, not before the plant's time
+    /// `restart_at_s` (at once if `None`). `false` if it was not running.
+    pub fn kill(&mut self, restart_at_s: Option<f64>) -> bool {
         let Some(p) = self.process.as_mut() else {
             return false;
         };
@@ -301,12 +303,13 @@ impl Supervised {
         }
         let _ = p.child.kill();
         self.killed = true;
+        self.restart_at_s = restart_at_s;
         true
     }
 
     /// Check the process: restart it if it died and the policy allows, report a killed one
     /// as gone, and fail with the node's name, exit code and last log lines otherwise.
-    pub fn poll(&mut self) -> anyhow::Result<Poll> {
+    pub fn poll(&mut self, now_s: f64) -> anyhow::Result<Poll> {
         let Some(p) = self.process.as_mut() else {
             return Ok(Poll::Running);
         };
@@ -325,9 +328,13 @@ impl Supervised {
             }
             return Err(p.death_report().expect("it has exited"));
         }
+        if self.killed && self.restart_at_s.is_some_and(|t| now_s + 1e-9 < t) {
+            return Ok(Poll::Running);
+        }
         let mut old = self.process.take().expect("checked");
         old.finish(std::time::Duration::from_secs(1));
         self.restarts += 1;
+        self.restart_at_s = None;
         self.killed = false;
         let mut args = self.spec.args.clone();
         args.push("--rejoin".into());

@@ -15,7 +15,9 @@
 //! ignores the frames queued before its liveliness token, then collects `--rejoin-window-s`
 //! of frames and initialises the observer at the last one with the path angle the altitude
 //! and velocity imply (sin θ = Δh / (v̄ Δt) over the window) instead of the launch value, and
-//! publishes from there on (the tracker holds its last command meanwhile).
+//! publishes from there on. It answers each frame of the window with an `Initialising`
+//! estimate (the measured values): the tracker holds its last command at those steps, and
+//! knows from them that the estimator is back, so it waits for the first real estimate.
 //!
 //! Fault injection (`--drop-sensors F`): the share F of the Sensors frames is dropped on
 //! receipt, frame k when a hash of (`--fault-seed`, k) falls below F — the same frames in
@@ -152,6 +154,24 @@ pub fn measurement(s: &Sensors) -> Measurement {
         range_m: s.range_m,
         overload_x: s.overload_x,
         overload_y: s.overload_y,
+    }
+}
+
+/// A rejoining estimator's answer to a frame of its initialisation window: the measured
+/// values, the path angle of the window so far, no disturbance, status `Initialising`
+/// (nothing to fly on).
+pub fn initialising_estimate(first: &Sensors, frame: &Sensors) -> Estimate {
+    Estimate {
+        header: Header::new(SENDER, frame.header.sim_time_s),
+        step: frame.step,
+        altitude_m: frame.altitude_m,
+        velocity_mps: frame.velocity_mps,
+        path_angle_rad: path_angle_between(first, frame),
+        range_m: frame.range_m,
+        mass_kg: frame.mass_kg,
+        disturbance_v_mps2: 0.0,
+        disturbance_theta_mps2: 0.0,
+        status: EstimatorStatus::Initialising,
     }
 }
 
@@ -296,6 +316,10 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             // Rejoining: collect the window, then start the observer at its last frame.
             let first = window_start.get_or_insert_with(|| frame.clone());
             if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < args.rejoin_window_s {
+                // Each frame of the window is answered, marked `Initialising`: the tracker
+                // holds these steps and knows the estimator is back (no factors yet).
+                estimates.put(initialising_estimate(first, &frame))?;
+                next_k = k + 1;
                 continue;
             }
             let theta = path_angle_between(first, &frame);

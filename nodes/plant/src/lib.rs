@@ -6,6 +6,8 @@
 //! Pure and deterministic: no bus, no clock. The node binary (`ascent-plant`) wires it to
 //! the bus; the same library runs in one process for campaigns.
 
+#[cfg(feature = "node")]
+pub mod barrier;
 pub mod config;
 pub mod integrator;
 #[cfg(feature = "node")]

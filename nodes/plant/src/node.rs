@@ -8,12 +8,16 @@
 //!    If the tracker's liveliness token vanishes (killed, crashed), the plant stops waiting
 //!    for commands: it holds the last one for `--tracker-loss-hold-s` of simulated time (a
 //!    tracker whose token comes back within it is waited for again), then ends the flight
-//!    with a reason that names the tracker;
+//!    with a reason that names the tracker. At a fault barrier (`--fault-barrier`, lockstep
+//!    `[faults] kill`) the plant publishes `Truth(k)` first and `Sensors(k)` only once the
+//!    killed node's token has vanished, or the restarted node's token is back
+//!    ([`crate::barrier`]);
 //! 4. at the end of the duration, on leaving the envelope, or on `Stop`: publish `PlantDone`
 //!    and a final `NodeStatus`, then wait (bounded) for the launcher's `Stop` and exit.
 //!
 //! Every wait has a timeout whose error names what it waited for.
 
+use crate::barrier::{Barriers, FaultBarrier, Presence};
 use crate::config::PlantConfig;
 use crate::sim::{CommandOutcome, Plant, PlantError};
 use crate::wire::{sensors_msg, truth_msg, SENDER};
@@ -56,44 +60,90 @@ pub struct PlantArgs {
     /// simulated time], then end the flight.
     #[arg(long, default_value_t = 1.0)]
     pub tracker_loss_hold_s: f64,
+    /// Lockstep fault barrier `NODE:gone@T` or `NODE:back@T` (repeatable): at the first step
+    /// at or after T, publish `Truth` and hold `Sensors` until the node's liveliness token has
+    /// vanished (gone) or is there (back). The launcher passes these for `[faults] kill`.
+    #[arg(long)]
+    pub fault_barrier: Vec<FaultBarrier>,
 }
 
-/// The tracker as the plant sees it, from its liveliness token.
-struct TrackerLink {
+/// The other nodes as the plant sees them, from their liveliness tokens: the tracker's
+/// loss (the hold, then the end of the flight) and the fault barriers' conditions.
+struct Tokens {
     watch: ascent_msgs::bus::AliveWatch,
+    present: std::collections::BTreeSet<String>,
     /// Simulated time at which the tracker's token vanished; `None` while it is there.
-    lost_at: Option<f64>,
+    tracker_lost_at: Option<f64>,
     hold_s: f64,
 }
 
-impl TrackerLink {
-    /// Take in liveliness changes; `Some(reason)` once the hold after a loss is over.
-    fn check(&mut self, t: f64) -> anyhow::Result<Option<String>> {
+impl Tokens {
+    /// Take in liveliness changes seen by now (the flight is at simulated time `t`).
+    fn poll(&mut self, t: f64) -> anyhow::Result<()> {
         use ascent_msgs::bus::AliveEvent;
         while let Some(ev) = self.watch.recv_timeout(Duration::ZERO)? {
             match ev {
-                AliveEvent::Gone(n) if n.as_str() == "tracker" => {
-                    tracing::warn!(
-                        t,
-                        hold_s = self.hold_s,
-                        "the tracker is gone: holding the last command"
-                    );
-                    self.lost_at.get_or_insert(t);
+                AliveEvent::Gone(n) => {
+                    self.present.remove(n.as_str());
+                    if n.as_str() == "tracker" {
+                        tracing::warn!(
+                            t,
+                            hold_s = self.hold_s,
+                            "the tracker is gone: holding the last command"
+                        );
+                        self.tracker_lost_at.get_or_insert(t);
+                    }
                 }
-                AliveEvent::Alive(n) if n.as_str() == "tracker" && self.lost_at.is_some() => {
-                    tracing::warn!(t, "the tracker is back: waiting for its commands again");
-                    self.lost_at = None;
+                AliveEvent::Alive(n) => {
+                    if n.as_str() == "tracker" && self.tracker_lost_at.is_some() {
+                        tracing::warn!(t, "the tracker is back: waiting for its commands again");
+                        self.tracker_lost_at = None;
+                    }
+                    self.present.insert(n.as_str().to_string());
                 }
-                _ => {}
             }
         }
-        Ok(match self.lost_at {
+        Ok(())
+    }
+
+    /// Take in liveliness changes; `Some(reason)` once the hold after a tracker loss is over.
+    fn check(&mut self, t: f64) -> anyhow::Result<Option<String>> {
+        self.poll(t)?;
+        Ok(match self.tracker_lost_at {
             Some(lost) if t + 1e-9 >= lost + self.hold_s => Some(format!(
                 "tracker lost: its liveliness token vanished at t = {lost:.2} s and no tracker came back; the plant held the last command for {:.2} s",
                 self.hold_s
             )),
             _ => None,
         })
+    }
+
+    /// Hold the flight at a fault barrier until its condition holds (bounded by `timeout`).
+    fn wait_for(&mut self, b: &FaultBarrier, t: f64, timeout: Duration) -> anyhow::Result<()> {
+        let deadline = Instant::now() + timeout;
+        let met = |s: &Self| match b.presence {
+            Presence::Gone => !s.present.contains(&b.node),
+            Presence::Back => s.present.contains(&b.node),
+        };
+        loop {
+            self.poll(t)?;
+            if met(self) {
+                tracing::info!(t, barrier = %b, "fault barrier passed");
+                return Ok(());
+            }
+            if Instant::now() >= deadline {
+                bail!(
+                    "plant: fault barrier {b} at t = {t:.3} s: the liveliness token of `{}` is still {} after {} s",
+                    b.node,
+                    match b.presence {
+                        Presence::Gone => "there",
+                        Presence::Back => "missing",
+                    },
+                    timeout.as_secs_f64()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 }
 
@@ -133,11 +183,18 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         "--tracker-loss-hold-s must be >= 0, found {}",
         args.tracker_loss_hold_s
     );
-    let mut tracker_link = TrackerLink {
+    let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
+    let mut tokens = Tokens {
         watch: bus.watch_alive()?,
-        lost_at: None,
+        present: Default::default(),
+        tracker_lost_at: None,
         hold_s: args.tracker_loss_hold_s,
     };
+    anyhow::ensure!(
+        args.fault_barrier.is_empty() || args.realtime_speed.is_none(),
+        "--fault-barrier is for lockstep sessions (a realtime plant never waits)"
+    );
+    let mut barriers = Barriers::new(args.fault_barrier.clone());
     let _alive = bus.declare_alive(&node)?;
     tracing::info!(session = %args.session, "plant ready");
 
@@ -180,7 +237,6 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         }
     }
     let wall_start = Instant::now();
-    let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     let mut stale = 0u64;
     let mut round_trips_us: Vec<f64> = Vec::new();
     let mut refused = 0u64;
@@ -188,13 +244,24 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
     let mut last_error = String::new();
     let reason = 'flight: loop {
         let k = plant.step();
-        // Sensors first: they start the step's chain (estimator, tracker, back here).
-        sensors_pub.put(sensors_msg(&plant.sensors()))?;
-        truth_pub.put(truth_msg(&plant.truth()))?;
+        let due = barriers.take_due(plant.time_s());
+        if due.is_empty() {
+            // Sensors first: they start the step's chain (estimator, tracker, back here).
+            sensors_pub.put(sensors_msg(&plant.sensors()))?;
+            truth_pub.put(truth_msg(&plant.truth()))?;
+        } else {
+            // A fault barrier: Truth(k) tells the launcher to kill (or restart) the node;
+            // Sensors(k) only once that has happened.
+            truth_pub.put(truth_msg(&plant.truth()))?;
+            for b in &due {
+                tokens.wait_for(b, plant.time_s(), step_timeout)?;
+            }
+            sensors_pub.put(sensors_msg(&plant.sensors()))?;
+        }
         if plant.finished() {
             break format!("duration {} s flown", plant.config().duration_s);
         }
-        if let Some(reason) = tracker_link.check(plant.time_s())? {
+        if let Some(reason) = tokens.check(plant.time_s())? {
             last_error = reason.clone();
             break reason;
         }
@@ -243,8 +310,8 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
             {
                 break 'flight format!("stopped by the launcher: {reason}");
             }
-            tracker_link.check(plant.time_s())?;
-            if tracker_link.lost_at.is_some() {
+            tokens.check(plant.time_s())?;
+            if tokens.tracker_lost_at.is_some() {
                 break 'wait None;
             }
             let left = deadline.saturating_duration_since(Instant::now());

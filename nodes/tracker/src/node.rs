@@ -24,8 +24,10 @@
 //!   `Estimate(k)` the tracker holds its last command for step k (status `StaleEstimate`),
 //!   after waiting up to `--estimate-grace-s` of wall time for it at each step — so while an
 //!   estimator restarts, the loop advances slowly in simulated time (at most
-//!   step / grace, 0.5 s of flight per second at the defaults). It tracks again from the
-//!   first estimate of the new estimator. In realtime the tracker publishes nothing without
+//!   step / grace, 0.5 s of flight per second at the defaults). A new estimator's token, or
+//!   any estimate of it, makes the tracker wait for each step's estimate again; it holds at
+//!   the steps the new estimator answers `Initialising` (its rejoin window) and tracks again
+//!   from its first real estimate. In realtime the tracker publishes nothing without
 //!   estimates and the plant holds the last command.
 
 use crate::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState};
@@ -37,8 +39,8 @@ use ascent_msgs::bus::{
 };
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
-    Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, PlanOutcome, PlannerStatus,
-    Reference, Sensors, SessionAction, SessionControl, TrackerStatus,
+    Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, PlanOutcome,
+    PlannerStatus, Reference, Sensors, SessionAction, SessionControl, TrackerStatus,
 };
 use ascent_planner::schedule::Schedule;
 use serde::Deserialize;
@@ -334,6 +336,12 @@ impl Peers {
                     self.planner_since = None;
                     self.planner_lost.get_or_insert((t, Instant::now()));
                 }
+                AliveEvent::Alive(n)
+                    if n.as_str() == "estimator" && self.estimator_lost_at.is_some() =>
+                {
+                    tracing::warn!(t, "the estimator is back: its estimates are awaited again");
+                    self.estimator_lost_at = None;
+                }
                 AliveEvent::Gone(n) if n.as_str() == "estimator" => {
                     tracing::warn!(
                         t,
@@ -497,15 +505,20 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         // 2. Its estimate: waited for while the estimator is there, briefly while it is gone.
         let mut est = ests.remove(&k);
         if est.is_none() {
-            let wait_long = peers.estimator_lost_at.is_none();
-            let deadline = Instant::now()
-                + if wait_long {
-                    timeout
-                } else {
-                    Duration::from_secs_f64(args.estimate_grace_s)
-                };
+            let was_there = peers.estimator_lost_at.is_none();
+            let started = Instant::now();
+            let grace = Duration::from_secs_f64(args.estimate_grace_s);
+            // A token that comes back during the grace makes the wait a long one again.
+            let waited_out = |peers: &Peers| {
+                started.elapsed()
+                    >= if peers.estimator_lost_at.is_none() {
+                        timeout
+                    } else {
+                        grace
+                    }
+            };
             let heard = Instant::now();
-            while est.is_none() && Instant::now() < deadline {
+            while est.is_none() && !waited_out(&peers) {
                 match estimates.recv_timeout(Duration::from_millis(1))? {
                     Some(e) if e.step == k => est = Some(e),
                     Some(e) if e.step > k => {
@@ -521,7 +534,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                     None => {}
                 }
                 peers.poll(t)?;
-                if wait_long && peers.estimator_lost_at.is_some() {
+                if was_there && peers.estimator_lost_at.is_some() {
                     // At the end of a session the estimator can exit before the launcher's
                     // Stop is read here: a Stop within a moment ends the run instead of a
                     // held command (the nominal record once differed in the tracker's last
@@ -535,7 +548,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                     break;
                 }
             }
-            if est.is_none() && wait_long && peers.estimator_lost_at.is_none() {
+            if est.is_none() && peers.estimator_lost_at.is_none() {
                 bail!(
                     "tracker: no Estimate for step {k} (t = {t} s) on estimator/estimate within {} s",
                     args.step_timeout_s
@@ -547,6 +560,9 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                 tracing::warn!(t, lost_s = lost, held, "estimates again: tracking resumes");
             }
         }
+        // An estimator that is (re)initialising publishes estimates without values to fly on:
+        // the step is held as if none had come.
+        let est = est.filter(|e| e.status != EstimatorStatus::Initialising);
         // 3. Its factors (same time).
         let factors = match &est {
             None => None,
