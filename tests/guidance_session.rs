@@ -138,9 +138,13 @@ fn realtime_session_runs_the_planner_asynchronously_to_the_tracker() {
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["completed"], true, "{s:#}");
     let e = &s["terminal_error"];
-    assert!(e["altitude_m"].as_f64().unwrap().abs() < 5.0, "{e}");
-    assert!(e["velocity_mps"].as_f64().unwrap().abs() < 5.0, "{e}");
-    assert!(e["path_angle_deg"].as_f64().unwrap().abs() < 0.1, "{e}");
+    common::assert_realtime(
+        &s,
+        e["altitude_m"].as_f64().unwrap().abs() < 5.0
+            && e["velocity_mps"].as_f64().unwrap().abs() < 5.0
+            && e["path_angle_deg"].as_f64().unwrap().abs() < 0.1,
+        &format!("terminal errors within 5 m, 5 m/s, 0.1° ({e})"),
+    );
     // The references arrive when their solves end, in simulated time t_r + latency × speed:
     // not held to t_r + d as in lockstep, and at times unrelated to the regeneration grid.
     let regens = s["regenerations"].as_array().unwrap();

@@ -29,9 +29,10 @@ fn realtime_session_with_dropped_sensors_and_late_references_completes() {
     assert_eq!(s["completed"], true, "{s:#}");
     // Realtime results vary with the solves' latency: from run to run here, Δh between
     // -0.13 and +35 m (the last reference, flown late, over the final 20 s).
-    assert!(
+    common::assert_realtime(
+        &s,
         dh.abs() < 100.0 && dv.abs() < 10.0 && dt.abs() < 0.5,
-        "{dh} {dv} {dt}"
+        &format!("terminal errors within 100 m, 10 m/s, 0.5° ({dh} m, {dv} m/s, {dt}°)"),
     );
 
     // Dropped frames: exactly those the seeded hash names have no estimate.

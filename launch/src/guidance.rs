@@ -362,6 +362,7 @@ pub fn run_over_bus(
     let mut last_seen = Instant::now();
     let stall = Duration::from_secs_f64(spec.session.step_timeout_s + GATE_ALLOWANCE_S + 40.0);
     let mut last_progress = 0.0;
+    let mut pacing = realtime.map(crate::pacing::Pacing::new);
     loop {
         let now_sim = truths.last().map_or(0.0, |t| t.header.sim_time_s);
         supervise(&mut procs, &mut faults, now_sim)?;
@@ -431,6 +432,9 @@ pub fn run_over_bus(
             factors.insert(f.header.sim_time_s.to_bits(), f);
         }
         while let Some(c) = cmd_sub.try_recv()? {
+            if let Some(p) = pacing.as_mut() {
+                p.command(c.header.sim_time_s);
+            }
             commands.insert(c.step, c);
         }
         if let Some(d) = done_sub.try_recv()? {
@@ -452,6 +456,9 @@ pub fn run_over_bus(
         };
         last_seen = Instant::now();
         let now = t.header.sim_time_s;
+        if let Some(p) = pacing.as_mut() {
+            p.truth(now);
+        }
         if !quiet && now >= last_progress + 10.0 {
             last_progress = now;
             eprint!(
@@ -631,6 +638,7 @@ pub fn run_over_bus(
     let mut summary = Summary::new(&name, mode, veh.m0, &result, wall_s, run_dir);
     summary.record = Some(record);
     summary.faults = faults;
+    summary.pacing = pacing.map(|p| p.report());
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

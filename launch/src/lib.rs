@@ -15,6 +15,7 @@ pub mod faults;
 pub mod figures;
 pub mod guidance;
 pub mod launchfile;
+pub mod pacing;
 pub mod record;
 pub mod report;
 pub mod router;

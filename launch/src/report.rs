@@ -49,6 +49,9 @@ pub struct Summary {
     /// start), in order; empty in a session without faults.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::faults::FaultEvent>,
+    /// Realtime sessions: whether the machine kept `speed` × wall time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pacing: Option<crate::pacing::PacingReport>,
 }
 
 impl Summary {
@@ -106,6 +109,7 @@ impl Summary {
             run_dir: run_dir.to_path_buf(),
             record: None,
             faults: Vec::new(),
+            pacing: None,
         }
     }
 
@@ -148,6 +152,9 @@ impl Summary {
             "  wall time            {:.2} s ({:.1}x real time)",
             self.wall_time_s, self.real_time_factor
         );
+        if let Some(p) = &self.pacing {
+            println!("  pacing               {}", p.describe());
+        }
         for f in &self.faults {
             println!(
                 "  fault                t = {:>7.2} s  {:<9} {:<9} {}",

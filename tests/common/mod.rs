@@ -248,3 +248,27 @@ pub fn wait_for_file(path: &std::path::Path) -> String {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+/// A realtime session's bound: on failure, say whether the machine kept pace (the summary's
+/// `pacing`), so that a loaded machine is told apart from a wrong behaviour.
+pub fn assert_realtime(s: &serde_json::Value, ok: bool, what: &str) {
+    let p = &s["pacing"];
+    assert!(p.is_object(), "a realtime summary has its `pacing`: {s:#}");
+    let kept = p["kept_pace"].as_bool().unwrap_or(false);
+    let pacing = format!(
+        "achieved {:.2}x of {}x, max lag {:.3} s, command latency p99 {:.3} s, max {:.3} s",
+        p["achieved_speed"].as_f64().unwrap_or(f64::NAN),
+        p["speed"],
+        p["max_lag_s"].as_f64().unwrap_or(f64::NAN),
+        p["command_latency_p99_s"].as_f64().unwrap_or(f64::NAN),
+        p["command_latency_max_s"].as_f64().unwrap_or(f64::NAN),
+    );
+    if ok {
+        println!("{what}: ok ({pacing})");
+        return;
+    }
+    if kept {
+        panic!("{what}: FAILED with the machine on pace ({pacing}): a guidance failure");
+    }
+    panic!("{what}: FAILED, but the machine could not keep pace ({pacing}): the run says nothing about the guidance; rerun it on an unloaded machine");
+}
