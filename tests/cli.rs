@@ -111,3 +111,43 @@ fn validate_names_file_line_and_key_of_a_bad_launch_file() {
         );
     }
 }
+
+/// A flight that runs to its end but misses its mission (Table 3 on the off-board reference
+/// alone: the vehicle loops) makes `ascent run` exit with its own code, 3, and the summary's
+/// verdict names every bound it missed; a clean flight exits 0 with a successful verdict.
+#[test]
+fn a_missed_mission_exits_with_its_own_code_and_names_the_bounds() {
+    let dir = common::scratch_dir("cli_verdict");
+    let run = |file: &str, out: &str| {
+        let path = format!("{}/launch/paper/{file}", env!("CARGO_MANIFEST_DIR"));
+        let out_dir = dir.join(out).display().to_string();
+        let o = Command::new(common::ascent_exe())
+            .args(["run", &path, "--in-process", "--out", &out_dir])
+            .output()
+            .unwrap();
+        (o, common::summary(&dir.join(out)))
+    };
+    let (o, s) = run("table3_no_regen.toml", "missed");
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(
+        o.status.code(),
+        Some(common::MISSION_MISSED_EXIT),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = &s["verdict"];
+    assert_eq!(v["success"], false, "{v}");
+    let checks: Vec<&str> = v["misses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["check"].as_str().unwrap())
+        .collect();
+    for c in ["altitude", "velocity", "looped"] {
+        assert!(checks.contains(&c), "{c} not in {checks:?}");
+    }
+    assert!(String::from_utf8_lossy(&o.stdout).contains("verdict              MISSED"));
+    let (o, s) = run("nominal.toml", "nominal");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(s["verdict"]["success"], true, "{}", s["verdict"]);
+}

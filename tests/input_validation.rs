@@ -194,6 +194,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "success_bound_not_positive",
+            format!("{BASE}[success]\nvelocity_mps = 0.0\n"),
+            vec!["success.velocity_mps".into(), "positive".into()],
+            5,
+        ),
+        (
             "kill_down_without_a_restart",
             format!("{BASE}[faults]\nkill = [{{ node = \"planner\", at_s = 2.0, down_s = 1.0 }}]\n"),
             vec!["faults.kill".into(), "down_s".into(), "on-failure".into()],

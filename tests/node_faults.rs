@@ -191,6 +191,9 @@ fn tracker_killed_the_plant_holds_then_ends_the_session_naming_the_tracker() {
     let s = run_ok(&file, &out);
     println!("{}: {}", s["completed"], s["end_reason"]);
     assert_eq!(s["completed"], false, "{s:#}");
+    // The verdict: missed, first of all because the flight did not complete.
+    assert_eq!(s["verdict"]["success"], false, "{}", s["verdict"]);
+    assert_eq!(s["verdict"]["misses"][0]["check"], "not_completed");
     let reason = s["end_reason"].as_str().unwrap();
     assert!(reason.contains("tracker lost"), "{reason}");
     assert!(reason.contains("1.50 s"), "{reason}");

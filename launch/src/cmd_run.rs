@@ -73,7 +73,7 @@ pub fn run_in_process(
     if !quiet {
         eprintln!();
     }
-    let summary = Summary::new(
+    let mut summary = Summary::new(
         &launch.spec.session.name,
         "inprocess",
         launch.vehicle.m0,
@@ -81,6 +81,7 @@ pub fn run_in_process(
         wall.elapsed().as_secs_f64(),
         run_dir,
     );
+    summary.verdict = Some(crate::verdict::of_run(launch, &result));
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

@@ -639,6 +639,7 @@ pub fn run_over_bus(
     summary.record = Some(record);
     summary.faults = faults;
     summary.pacing = pacing.map(|p| p.report());
+    summary.verdict = Some(crate::verdict::of_run(launch, &result));
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

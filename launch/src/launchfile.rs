@@ -3,7 +3,7 @@
 //! ```toml
 //! [session]
 //! name = "table3"          # key prefix: ascent/<name>/...
-//! mode = "lockstep"        # the only mode so far
+//! mode = "lockstep"        # lockstep (default) | realtime (with speed) | inprocess
 //! duration_s = 130.0
 //! step_s = 0.01
 //! seed = 1
@@ -30,6 +30,12 @@
 //! [nodes.planner]          # how a node runs; built in if absent
 //! restart = "on-failure"   # "never" (default) | "on-failure": respawn a node that dies
 //! max_restarts = 2         # (planner and estimator only), at most this many times
+//!
+//! [success]                # the verdict's bounds (these are the defaults); a flight that
+//! altitude_m = 10.0        # misses one makes `ascent run` exit with code 3
+//! velocity_mps = 1.0
+//! path_angle_deg = 0.1
+//! max_path_angle_deg = 120.0   # past it the vehicle looped
 //!
 //! [faults]                 # fault injection (see `FaultsSection`)
 //! kill = [{ node = "planner", at_s = 20.0, down_s = 2.0 }]   # SIGKILL once the plant's
@@ -85,6 +91,9 @@ pub struct LaunchFile {
     /// Fault injection (`[faults]`).
     #[serde(default)]
     pub faults: FaultsSection,
+    /// The mission's success bounds (`[success]`): the flight's verdict.
+    #[serde(default)]
+    pub success: crate::verdict::SuccessBounds,
 }
 
 /// `[faults]`: faults the launcher injects into a bus session, for testing the guidance's
@@ -575,6 +584,13 @@ impl Launch {
             ));
         }
         validate_faults(&spec, &invalid)?;
+        if let Some((key, v)) = spec.success.invalid_key() {
+            return Err(invalid(
+                "success",
+                key,
+                format!("must be a positive bound, found {v}"),
+            ));
+        }
         if spec.bus.tls && spec.bus.access_control {
             return Err(invalid(
                 "bus",

@@ -22,3 +22,4 @@ pub mod router;
 pub mod session;
 pub mod supervisor;
 pub mod tls;
+pub mod verdict;

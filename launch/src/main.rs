@@ -92,14 +92,19 @@ fn main() -> std::process::ExitCode {
             out,
             connect,
             in_process,
-        } => ascent_launch::cmd_run::run(&ascent_launch::cmd_run::RunRequest {
+        } => match ascent_launch::cmd_run::run(&ascent_launch::cmd_run::RunRequest {
             launch_file,
             out,
             connect,
             in_process,
             quiet: false,
-        })
-        .map(|_| ()),
+        }) {
+            // The flight ran but missed its mission: a code of its own (scripts and CI).
+            Ok(Some(s)) if s.verdict.as_ref().is_some_and(|v| !v.success) => {
+                return std::process::ExitCode::from(ascent_launch::verdict::MISSION_MISSED_EXIT)
+            }
+            r => r.map(|_| ()),
+        },
         Command::Validate { launch_file } => ascent_launch::launchfile::Launch::load(&launch_file)
             .map(|l| {
                 println!(

@@ -52,6 +52,8 @@ pub struct Summary {
     /// Realtime sessions: whether the machine kept `speed` × wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pacing: Option<crate::pacing::PacingReport>,
+    /// Did the mission succeed (`[success]` bounds, q_max, no loop)?
+    pub verdict: Option<crate::verdict::Verdict>,
 }
 
 impl Summary {
@@ -110,6 +112,7 @@ impl Summary {
             record: None,
             faults: Vec::new(),
             pacing: None,
+            verdict: None,
         }
     }
 
@@ -152,6 +155,9 @@ impl Summary {
             "  wall time            {:.2} s ({:.1}x real time)",
             self.wall_time_s, self.real_time_factor
         );
+        if let Some(v) = &self.verdict {
+            println!("  verdict              {}", v.describe());
+        }
         if let Some(p) = &self.pacing {
             println!("  pacing               {}", p.describe());
         }

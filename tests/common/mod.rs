@@ -155,8 +155,10 @@ pub fn run_ok(file: &std::path::Path, out: &std::path::Path) -> serde_json::Valu
         ])
         .output()
         .expect("run ascent");
+    // Exit code 0: the mission succeeded; 3: the flight ran but missed it (the summary's
+    // verdict says which bound), for the tests that fly faults; anything else: a failure.
     assert!(
-        o.status.success(),
+        o.status.success() || o.status.code() == Some(MISSION_MISSED_EXIT),
         "ascent run {} failed ({}):\n{}\n{}",
         file.display(),
         o.status,
@@ -164,8 +166,20 @@ pub fn run_ok(file: &std::path::Path, out: &std::path::Path) -> serde_json::Valu
         String::from_utf8_lossy(&o.stderr)
     );
     println!("{}", String::from_utf8_lossy(&o.stdout));
-    summary(out)
+    let s = summary(out);
+    assert_eq!(
+        s["verdict"]["success"].as_bool(),
+        Some(o.status.success()),
+        "the exit code ({}) and the verdict disagree: {}",
+        o.status,
+        s["verdict"]
+    );
+    s
 }
+
+/// `ascent run`'s exit code for a flight that ran but missed its mission
+/// (`ascent_launch::verdict::MISSION_MISSED_EXIT`).
+pub const MISSION_MISSED_EXIT: i32 = 3;
 
 /// A run folder's summary.json.
 pub fn summary(out: &std::path::Path) -> serde_json::Value {
