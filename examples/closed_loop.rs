@@ -1,4 +1,4 @@
-//! The in-process closed loop of issue 4 (no bus): `cargo run --release --example closed_loop -- <case>`
+//! The in-process closed loop (no bus): `cargo run --release --example closed_loop -- <case>`
 //! with case one of nominal, margin, table3, table3-regen, noise.
 use ascent_launch::closed_loop::{run, LoopConfig, Regen};
 use ascent_model::{Bias, Vehicle};

@@ -1,5 +1,5 @@
 //! In-process guidance: the plant, estimator, tracker and (optionally) planner libraries
-//! stepped in one process with no bus, with the lockstep time model of DESIGN.md:
+//! stepped in one process with no bus, with the lockstep time model of docs/design.md:
 //!
 //! * step k: the plant's frame y_k (overloads under u_{k−1}) → [`Estimator::update`] gives
 //!   the estimate at t_k → [`Tracker::step`] gives u_k → the plant holds u_k over [t_k, t_{k+1}];

@@ -77,7 +77,7 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
     let name = spec.session.name.clone();
     let script = launch
         .script()
-        .context("this launch file has no [script]: the closed loop is not available yet")?;
+        .context("this launch file has no [script]: the scripted open-loop session needs one (the closed loop runs through `ascent run`)")?;
     let run_dir = opts
         .out_dir
         .clone()

@@ -25,7 +25,7 @@
 //!
 //! When the factors change ([`Eso::set_factors`]) z4, z5 are shifted by minus the change of
 //! the model acceleration, so the part of the disturbance the new model now explains is not
-//! counted twice (NUMERICS-NOTES, "Estimator and tracker").
+//! counted twice (docs/numerics.md, "Estimator and tracker").
 
 use crate::fal::fal;
 use crate::Measurement;

@@ -2,7 +2,7 @@
 
 /// fal(e, ω, δ) of (18): e/δ^(1−ω) for |e| ≤ δ, sgn(e)|e|^ω otherwise.
 /// Continuous at |e| = δ; ω = 1 gives the linear gain fal(e, 1, δ) = e.
-/// δ carries the units of e (a δ per channel, see NUMERICS-NOTES "Estimator and tracker").
+/// δ carries the units of e (a δ per channel, docs/numerics.md, "Estimator and tracker").
 #[inline]
 pub fn fal(e: f64, omega: f64, delta: f64) -> f64 {
     if e.abs() <= delta {

@@ -16,7 +16,7 @@ pub struct Schedule {
     /// An early first regeneration at this time [s], before the periodic ones. The
     /// off-board plan is made with the nominal model; under a large bias, waiting T_r for the
     /// first correction can leave a state from which the ascent is no longer feasible
-    /// (NUMERICS-NOTES). `None`: periodic only.
+    /// (docs/numerics.md). `None`: periodic only.
     #[serde(default)]
     pub first_s: Option<f64>,
 }

@@ -1,4 +1,4 @@
-//! The plant as a bus node (lockstep protocol of DESIGN.md):
+//! The plant as a bus node (the lockstep protocol of docs/design.md):
 //!
 //! 1. declare its subscribers, then its liveliness token `ascent/<session>/alive/plant`;
 //! 2. wait for `SessionControl::Start`;

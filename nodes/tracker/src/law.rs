@@ -7,7 +7,7 @@
 //! ```
 //!
 //! The paper uses one δ for errors in m, m/s and rad, which is ill-posed
-//! (NUMERICS-NOTES): here each error has its own δ in its own units, and every ω defaults
+//! (docs/numerics.md): here each error has its own δ in its own units, and every ω defaults
 //! to 1, i.e. linear feedback (fal(e, 1, δ) = e). Defaults (notes' prototypes):
 //! κv1 = 0.1 1/s, κv2 = 0, κθ1 = 0.3 1/s, κθ2 = 1e-4 rad/(m·s).
 

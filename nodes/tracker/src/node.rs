@@ -2,7 +2,7 @@
 //! time, take in any new `Reference`, pass the lockstep *planning gate*, step [`Tracker`], and
 //! publish `Command(k)`.
 //!
-//! The planning gate (lockstep, DESIGN.md): regeneration n is planned from the first step at
+//! The planning gate (lockstep, docs/design.md): regeneration n is planned from the first step at
 //! or after its nominal time t_r ([`Schedule`]) and takes effect at t_r + d. The tracker — and
 //! with it the plant, which waits for every command — does not pass t_r + d before the
 //! planner's `PlannerStatus` for request n has arrived (and, when it converged, its

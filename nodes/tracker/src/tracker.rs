@@ -10,7 +10,7 @@
 //!
 //! Feed-forward: v̇_ref and θ̇_ref are the model rates (16) at the reference point with the
 //! factors the reference was planned with — smoother than the polynomial derivative
-//! (NUMERICS-NOTES). The desired accelerations of (20) pass a first-order low-pass of time
+//! (docs/numerics.md). The desired accelerations of (20) pass a first-order low-pass of time
 //! constant [`TrackerSettings::accel_filter_s`]: with sensor noise the observer's high gains
 //! put noise on z2..z5, and unfiltered it drives α into its rate limit most of the flight
 //! (87 % with σ_h = 1 m, σ_v = 0.1 m/s; filtering z4, z5 alone did not help: the θ loop
