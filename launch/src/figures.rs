@@ -75,3 +75,68 @@ pub fn write_panels(
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
+
+/// Figure 6: the solve time of each regeneration on a log axis (one slow solve does not
+/// flatten the others), with horizontal marks (name, ms) such as the deadline d and T_r.
+pub fn write_solve_times(
+    path: &Path,
+    points: &[(f64, f64)],
+    marks: &[(String, f64)],
+) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (640, 360)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let ys = points.iter().map(|p| p.1).chain(marks.iter().map(|m| m.1));
+    let (y0, y1) = ys
+        .filter(|y| y.is_finite() && *y > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+            (a.min(y), b.max(y))
+        });
+    let (x0, x1) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    if !(y0.is_finite() && x0.is_finite()) {
+        return root
+            .present()
+            .with_context(|| format!("cannot write {}", path.display()));
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption("solve time per regeneration", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d((x0 - 1.0)..(x1 + 1.0), ((y0 / 2.0)..(y1 * 2.0)).log_scale())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("t_r [s]")
+        .y_desc("solve time [ms] (log)")
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    chart
+        .draw_series(points.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .label("solve")
+        .legend(|(x, y)| Circle::new((x + 9, y), 3, BLUE.filled()));
+    for (i, (name, ms)) in marks.iter().enumerate() {
+        let c = [RED, MAGENTA, GREEN][i % 3];
+        chart
+            .draw_series(LineSeries::new(
+                [(x0 - 1.0, *ms), (x1 + 1.0, *ms)],
+                c.stroke_width(1),
+            ))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    root.present()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}

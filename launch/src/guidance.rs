@@ -640,6 +640,7 @@ pub fn run_over_bus(
     summary.faults = faults;
     summary.pacing = pacing.map(|p| p.report());
     summary.verdict = Some(crate::verdict::of_run(launch, &result));
+    summary.schedule = launch.schedule().map(Into::into);
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

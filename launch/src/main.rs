@@ -85,6 +85,8 @@ fn main() -> std::process::ExitCode {
                 .unwrap_or_else(|_| "warn,ascent=info".into()),
         )
         .with_writer(std::io::stderr)
+        // Node logs go to files (the launcher pipes them): colour codes only on a terminal.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let result = match cli.command {
         Command::Run {

@@ -54,6 +54,24 @@ pub struct Summary {
     pub pacing: Option<crate::pacing::PacingReport>,
     /// Did the mission succeed (`[success]` bounds, q_max, no loop)?
     pub verdict: Option<crate::verdict::Verdict>,
+    /// The regeneration schedule (T_r, d), if the flight regenerated.
+    pub schedule: Option<ScheduleSummary>,
+}
+
+/// The summary's `schedule`.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct ScheduleSummary {
+    pub period_s: f64,
+    pub delay_s: f64,
+}
+
+impl From<ascent_planner::schedule::Schedule> for ScheduleSummary {
+    fn from(s: ascent_planner::schedule::Schedule) -> Self {
+        ScheduleSummary {
+            period_s: s.period_s,
+            delay_s: s.delay_s,
+        }
+    }
 }
 
 impl Summary {
@@ -113,6 +131,7 @@ impl Summary {
             faults: Vec::new(),
             pacing: None,
             verdict: None,
+            schedule: None,
         }
     }
 
@@ -198,7 +217,7 @@ pub fn write_run(
     w.flush()?;
     let mut f = std::fs::File::create(dir.join("regenerations.json"))?;
     f.write_all(serde_json::to_string_pretty(regens)?.as_bytes())?;
-    figures(dir, rows, regens)
+    figures(dir, rows, regens, summary.schedule.as_ref())
 }
 
 fn series(rows: &[StepRow], f: impl Fn(&StepRow) -> f64) -> Vec<(f64, f64)> {
@@ -212,7 +231,12 @@ fn series(rows: &[StepRow], f: impl Fn(&StepRow) -> f64) -> Vec<(f64, f64)> {
 
 /// The paper's Figures 3–7: trajectory, controls, dynamic pressure, planner CPU time,
 /// estimation errors.
-pub fn figures(dir: &Path, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::Result<()> {
+pub fn figures(
+    dir: &Path,
+    rows: &[StepRow],
+    regens: &[RegenRecord],
+    schedule: Option<&ScheduleSummary>,
+) -> anyhow::Result<()> {
     write_panels(
         &dir.join("fig3_trajectory.svg"),
         "t [s]",
@@ -281,16 +305,15 @@ pub fn figures(dir: &Path, rows: &[StepRow], regens: &[RegenRecord]) -> anyhow::
         .filter(|r| r.request > 0 && r.solve_ms > 0.0)
         .map(|r| (r.t_s, r.solve_ms))
         .collect();
-    write_panels(
-        &dir.join("fig6_planner_time.svg"),
-        "t_r [s]",
-        &[Panel {
-            title: "solve time per regeneration",
-            y_label: "ms",
-            series: vec![("solve", cpu)],
-        }],
-        1,
-    )?;
+    let mut marks = Vec::new();
+    if let Some(s) = schedule {
+        marks.push((
+            format!("d = {} s (the deadline at 1x)", s.delay_s),
+            s.delay_s * 1e3,
+        ));
+        marks.push((format!("T_r = {} s", s.period_s), s.period_s * 1e3));
+    }
+    crate::figures::write_solve_times(&dir.join("fig6_planner_time.svg"), &cpu, &marks)?;
     write_panels(
         &dir.join("fig7_estimation.svg"),
         "t [s]",
