@@ -15,6 +15,7 @@
 //!   (`--reference-delay-s`, realtime only).
 
 use crate::launchfile::{FaultsSection, KillFault};
+use ascent_plant::barrier::reached;
 use serde::Serialize;
 
 /// One event in the life of a node during a session, at the plant's simulated time.
@@ -45,7 +46,7 @@ impl KillSchedule {
     /// The kills due now that the plant's time is `now_s` (the plant's barrier rule).
     pub fn due(&mut self, now_s: f64) -> Vec<KillFault> {
         let mut out = Vec::new();
-        while self.pending.last().is_some_and(|k| now_s + 1e-9 >= k.at_s) {
+        while self.pending.last().is_some_and(|k| reached(now_s, k.at_s)) {
             out.push(self.pending.pop().expect("checked"));
         }
         out

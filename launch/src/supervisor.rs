@@ -328,7 +328,11 @@ impl Supervised {
             }
             return Err(p.death_report().expect("it has exited"));
         }
-        if self.killed && self.restart_at_s.is_some_and(|t| now_s + 1e-9 < t) {
+        if self.killed
+            && self
+                .restart_at_s
+                .is_some_and(|t| !ascent_plant::barrier::reached(now_s, t))
+        {
             return Ok(Poll::Running);
         }
         let mut old = self.process.take().expect("checked");

@@ -29,10 +29,17 @@ pub struct FaultBarrier {
     pub at_s: f64,
 }
 
+/// Has the flight, at step time `t`, reached the fault time `at_s`? The one rule of the
+/// plant's barriers and of the launcher's kills and restarts, so that they pick the same step
+/// (times reached by steps of 0.01 s land a hair below their decimal value).
+pub fn reached(t: f64, at_s: f64) -> bool {
+    t + 1e-9 >= at_s
+}
+
 impl FaultBarrier {
     /// Is step time `t` the barrier's step (or past it)?
     pub fn is_due(&self, t: f64) -> bool {
-        t + 1e-9 >= self.at_s
+        reached(t, self.at_s)
     }
 }
 
