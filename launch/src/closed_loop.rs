@@ -75,6 +75,10 @@ pub struct RegenRecord {
     /// Simulated time at which the result reached the launcher (in process: t_r; lockstep:
     /// before t_r + d; realtime: t_r plus the solve's latency × speed).
     pub received_at_s: f64,
+    /// When its reference came into force (NaN without one): t_r + d, or later in a
+    /// deadline-faithful session whose work would have taken longer
+    /// (`ascent_planner::horizon::in_force_from`).
+    pub in_force_from_s: f64,
     pub status: String,
     pub solve_ms: f64,
     pub iterations: usize,
@@ -131,6 +135,7 @@ fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> 
         request,
         t_s: t,
         received_at_s: t,
+        in_force_from_s: f64::NAN,
         status,
         solve_ms: stats.as_ref().map_or(0.0, |s| s.times.total_s * 1e3),
         iterations: stats.as_ref().map_or(0, |s| s.iterations),
@@ -272,14 +277,22 @@ pub fn run(
                         p.stats.message
                     );
                 }
-                regenerations.push(regen_record(request, t, &out, plan));
+                let mut record = regen_record(request, t, &out, plan);
                 match &out {
-                    Regeneration::Updated(_) => {
-                        tracker.offer(reference_of(plan.expect("updated"), request, t + r.delay_s));
+                    Regeneration::Updated(stats) => {
+                        let from = ascent_planner::horizon::in_force_from(
+                            &planner.settings,
+                            t,
+                            r.delay_s,
+                            stats,
+                        );
+                        record.in_force_from_s = from;
+                        tracker.offer(reference_of(plan.expect("updated"), request, from));
                     }
                     Regeneration::Skipped(_) => next_regen = None,
                     Regeneration::Kept(_) => {}
                 }
+                regenerations.push(record);
             }
         }
         let out = tracker.step(veh, t, &est.estimate, est.mass_kg, &est.factors);

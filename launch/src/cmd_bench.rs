@@ -69,11 +69,11 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         return crate::campaign::bench::run(&args.campaign, args.campaign_cases, 2).map(|_| ());
     }
     let vehicle = Arc::new(Vehicle::default_vehicle());
-    let mut settings = PlannerSettings::default();
+    let settings = PlannerSettings::default();
     // Convergence is counted without the wall-time budget (a budget makes it depend on the
     // machine's load); how many solves would overrun the flight budget is printed beside.
-    let budget_s = settings.warm.time_budget_s.unwrap_or(f64::INFINITY);
-    settings.warm.time_budget_s = None;
+    // On time: within the paper's planning delay d = 1 s.
+    let budget_s = 1.0;
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
     let t = std::time::Instant::now();
     let plan = planner.cold_start(ScaleFactors::NOMINAL)?.clone();
@@ -123,7 +123,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             percentile(&times, 0.99),
             times.last().copied().unwrap_or(f64::NAN)
         );
-        println!("  over the in-flight budget of {budget_s} s: {over}");
+        println!("  over the deadline d = {budget_s} s: {over}");
         println!(
             "  iterations (converged): median {:.0}, p90 {:.0}, max {:.0}; QPs: median {:.0}, p90 {:.0}, max {:.0}",
             percentile(&iters, 0.5),

@@ -414,6 +414,7 @@ pub fn run_over_bus(
             }
             regens.push(RegenRecord {
                 received_at_s: now_sim,
+                in_force_from_s: f64::NAN,
                 request: s.request_id,
                 t_s: s.planned_from_s,
                 status: outcome_name(&s),
@@ -545,6 +546,11 @@ pub fn run_over_bus(
         p.finish(Duration::from_secs(10));
     }
     regens.sort_by_key(|r| r.request);
+    for g in regens.iter_mut() {
+        if let Some((r, _)) = references.iter().find(|(r, _)| r.id == g.request) {
+            g.in_force_from_s = r.valid_from_s;
+        }
+    }
     let record = recorder.finish(&run_dir.join("record.mcap"), end.map(|_| t_end))?;
 
     // Rows at the control rate (the steps at which the whole loop ran).
@@ -640,7 +646,7 @@ pub fn run_over_bus(
     summary.faults = faults;
     summary.pacing = pacing.map(|p| p.report());
     summary.verdict = Some(crate::verdict::of_run(launch, &result));
-    summary.schedule = launch.schedule().map(Into::into);
+    summary.set_schedule(launch.schedule().map(Into::into));
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

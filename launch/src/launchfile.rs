@@ -218,7 +218,19 @@ pub struct GuidanceSection {
     pub delay_s: f64,
     /// Early first regeneration [s] (see `ascent_planner::schedule::Schedule`).
     pub first_s: Option<f64>,
+    /// Deadline-faithful regenerations (`ascent_planner::horizon::Budget`): each one ends
+    /// by the next one's due time T_r (in realtime T_r / speed of wall time less
+    /// [`BUS_ALLOWANCE_S`]; in lockstep and in-process the work T_r buys on the reference
+    /// machine), and a lockstep plan comes into force when its work would have delivered
+    /// it in realtime, after t_r + d if it needs longer (then it is counted late).
+    /// `false`: no budget beyond the iteration limits, every plan in force at t_r + d.
+    #[serde(default = "yes")]
+    pub deadline: bool,
 }
+
+/// The wall time a reference needs on the bus, kept out of a realtime deadline: the
+/// realtime pacing check's bound on the sample latency p99 (`pacing.rs`).
+pub const BUS_ALLOWANCE_S: f64 = 0.05;
 
 fn yes() -> bool {
     true
@@ -237,6 +249,7 @@ impl Default for GuidanceSection {
             period_s: default_period(),
             delay_s: one_f(),
             first_s: None,
+            deadline: true,
         }
     }
 }
@@ -615,6 +628,20 @@ impl Launch {
                     .to_string();
                 return Err(invalid("guidance", &key, m));
             }
+            let wall_d = if spec.session.mode == Mode::Realtime {
+                g.delay_s / spec.session.speed
+            } else {
+                g.delay_s
+            };
+            if g.deadline && wall_d <= BUS_ALLOWANCE_S {
+                return Err(invalid(
+                    "guidance",
+                    "delay_s",
+                    format!(
+                        "a deadline of {wall_d} s of wall time (delay_s / speed) leaves no time to solve: the bus alone needs {BUS_ALLOWANCE_S} s"
+                    ),
+                ));
+            }
             if g.delay_s >= g.period_s {
                 return Err(invalid(
                     "guidance",
@@ -671,23 +698,30 @@ impl Launch {
         }
     }
 
-    /// The planner's settings. In lockstep and in-process sessions the regenerations have
-    /// no wall-clock budget (results must not depend on the machine); iteration limits bound
-    /// them instead. In realtime sessions the budget is T_r of simulated time in wall time.
+    /// The planner's settings. The deadline of a regeneration ([`GuidanceSection::deadline`])
+    /// is wall time in realtime sessions and work in lockstep and in-process ones, whose
+    /// results must not depend on the machine.
     pub fn planner_settings(&self) -> ascent_planner::horizon::PlannerSettings {
+        use ascent_planner::horizon::Budget;
         let p = &self.spec.planner;
+        let g = &self.spec.guidance;
         let d = ascent_planner::horizon::PlannerSettings::default();
+        // The next regeneration is due T_r after this one.
+        let budget = match self.spec.session.mode {
+            _ if !g.deadline => Budget::default(),
+            Mode::Realtime => Budget {
+                wall_s: Some(g.period_s / self.spec.session.speed - BUS_ALLOWANCE_S),
+                ip_iterations: None,
+            },
+            Mode::Lockstep | Mode::Inprocess => Budget::work_for(g.period_s),
+        };
         ascent_planner::horizon::PlannerSettings {
             mesh_intervals: p.mesh_intervals,
             mesh_degree: p.mesh_degree,
             margins: p.margins,
             cold: p.sqp,
-            warm: ascent_planner::sqp::SqpSettings {
-                // Realtime: a solve must end before the next regeneration is due.
-                time_budget_s: (self.spec.session.mode == Mode::Realtime)
-                    .then(|| self.spec.guidance.period_s / self.spec.session.speed),
-                ..d.warm
-            },
+            warm: d.warm,
+            budget,
             guess: p.guess,
             shift_first_interval: p.shift_first_interval,
             path_angle_penalty: p.path_angle_penalty,

@@ -15,6 +15,8 @@ pub struct RegenSummary {
     pub request: u64,
     pub t_s: f64,
     pub received_at_s: f64,
+    /// When its reference came into force (null without one).
+    pub in_force_from_s: f64,
     pub solve_ms: f64,
     pub iterations: usize,
     pub status: String,
@@ -36,6 +38,9 @@ pub struct Summary {
     pub regeneration_solve_ms_median: f64,
     pub regeneration_solve_ms_max: f64,
     pub failed_regenerations: usize,
+    /// Regenerations not in force by their deadline t_r + d: cut short by it (status
+    /// `timebudget`, counted among the failed too), or converged but received later.
+    pub late_regenerations: usize,
     /// Regenerations that took the terminal phase's least-miss plan: not failed, but the
     /// plan in force then plans to miss the target (its miss is in the status message).
     pub least_miss_regenerations: usize,
@@ -107,6 +112,7 @@ impl Summary {
                     request: r.request,
                     t_s: r.t_s,
                     received_at_s: r.received_at_s,
+                    in_force_from_s: r.in_force_from_s,
                     solve_ms: r.solve_ms,
                     iterations: r.iterations,
                     status: r.status.clone(),
@@ -115,6 +121,7 @@ impl Summary {
             regeneration_solve_ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
             regeneration_solve_ms_max: ms.last().copied().unwrap_or(f64::NAN),
             failed_regenerations: regens.iter().filter(|r| r.status != "converged").count(),
+            late_regenerations: regens.iter().filter(|r| r.status == "timebudget").count(),
             least_miss_regenerations: regens
                 .iter()
                 .filter(|r| {
@@ -133,6 +140,25 @@ impl Summary {
             verdict: None,
             schedule: None,
         }
+    }
+
+    /// Set the schedule, and count the converged regenerations received after their
+    /// deadline t_r + d (one control step of slack: references are taken in at steps).
+    pub fn set_schedule(&mut self, schedule: Option<ScheduleSummary>) {
+        if let Some(s) = &schedule {
+            let slack = 0.0105;
+            self.late_regenerations += self
+                .regenerations
+                .iter()
+                .filter(|r| {
+                    r.request > 0
+                        && r.status == "converged"
+                        && (r.received_at_s > r.t_s + s.delay_s + slack
+                            || r.in_force_from_s > r.t_s + s.delay_s + slack)
+                })
+                .count();
+        }
+        self.schedule = schedule;
     }
 
     pub fn print(&self) {
@@ -160,8 +186,9 @@ impl Summary {
             .filter(|r| r.request > 0 && !r.status.starts_with("skipped"))
             .count();
         println!(
-            "  regenerations        {n} (failed {}, least-miss {}), solve time median {:.0} ms, max {:.0} ms",
+            "  regenerations        {n} (failed {}, late {}, least-miss {}), solve time median {:.0} ms, max {:.0} ms",
             self.failed_regenerations,
+            self.late_regenerations,
             self.least_miss_regenerations,
             self.regeneration_solve_ms_median,
             self.regeneration_solve_ms_max
@@ -358,6 +385,7 @@ mod tests {
             request,
             t_s: 5.0 * request as f64,
             received_at_s: 5.0 * request as f64,
+            in_force_from_s: f64::NAN,
             status: status.into(),
             solve_ms: 10.0,
             iterations: 3,

@@ -85,6 +85,56 @@ pub struct PlannerSettings {
     /// Largest re-integration error of a regenerated plan's intervals: beyond it the plan
     /// is re-solved on an hp-refined mesh, up to three times. 0 turns this off.
     pub refine_tolerance: f64,
+    /// The budget of one regeneration, all of its solves together ([`Budget`]).
+    pub budget: Budget,
+}
+
+/// The budget of one regeneration: every solve of it (warm solve, continuation steps,
+/// refinement) draws on it, and when it is spent the regeneration ends `TimeBudget` with
+/// the plan in force kept (the paper's rule) and its progress carried into the next one
+/// ([`RecedingPlanner::carried`]). Sessions set it to the regeneration period T_r, by
+/// which the next one is due: realtime ones as wall time, lockstep and in-process ones as
+/// the work T_r buys on the reference machine ([`Budget::work_for`]), which keeps them
+/// deterministic. A plan that needs more than the delay d is late but still flown; a
+/// lockstep session puts it in force when realtime would have it ([`in_force_from`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Budget {
+    /// Wall time from the start of the regeneration [s].
+    pub wall_s: Option<f64>,
+    /// Clarabel interior-point iterations of all the regeneration's QPs.
+    pub ip_iterations: Option<usize>,
+}
+
+/// QP interior-point iterations per second of a whole regeneration on the reference
+/// machine (2-core Xeon VM): 550 in 1.07-1.22 s in the Table 3 closed loop's late
+/// regenerations (97-99 nodes, the QPs about 90 % of the time), rounded down, so that a
+/// lockstep session is if anything later than realtime on that machine.
+pub const REFERENCE_IP_ITERATIONS_PER_S: f64 = 450.0;
+
+/// When a regeneration planned from `t_r` with `delay_s` comes into force: t_r + d, or in a
+/// session with a work budget (lockstep, in-process) later if its work would take longer
+/// than d on the reference machine — the time realtime would have it.
+pub fn in_force_from(settings: &PlannerSettings, t_r: f64, delay_s: f64, work: &SolveStats) -> f64 {
+    let latency = match settings.budget.ip_iterations {
+        Some(_) => work.ip_iterations as f64 / REFERENCE_IP_ITERATIONS_PER_S,
+        None => 0.0,
+    };
+    t_r + delay_s.max(latency)
+}
+
+impl Budget {
+    /// The work `seconds` buy on the reference machine.
+    pub fn work_for(seconds: f64) -> Budget {
+        Budget {
+            wall_s: None,
+            ip_iterations: Some((seconds.max(0.0) * REFERENCE_IP_ITERATIONS_PER_S) as usize),
+        }
+    }
+
+    pub fn is_set(&self) -> bool {
+        self.wall_s.is_some() || self.ip_iterations.is_some()
+    }
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -123,6 +173,11 @@ pub struct ContinuationSettings {
     pub sqp: SqpSettings,
     /// SQP iterations of all steps together (of both continuations of one regeneration).
     pub max_total_iterations: usize,
+    /// When a factor moved by more than this fraction from the plan the solve starts from,
+    /// the continuation starts at once: the plain warm solve of such a jump fails (under
+    /// Table 3 at t = 1 s, nominal → (0.665, 0.91, 0.91): 60 iterations to its 2 s budget
+    /// before the continuation converged in 86). 0 never skips it.
+    pub direct_factor_change: f64,
 }
 
 impl Default for ContinuationSettings {
@@ -156,6 +211,7 @@ impl Default for ContinuationSettings {
                 ..SqpSettings::default()
             },
             max_total_iterations: 1500,
+            direct_factor_change: 0.1,
         }
     }
 }
@@ -181,7 +237,6 @@ impl Default for PlannerSettings {
             // example (50 in-flight cases): median 58 → 43 ms, p99 197 → 160 ms.
             warm: SqpSettings {
                 max_iterations: 60,
-                time_budget_s: Some(2.0),
                 inertia_shift: false,
                 rate_proximal: 0.0,
                 penalty: 4.0,
@@ -207,6 +262,7 @@ impl Default for PlannerSettings {
             shift_first_interval: FirstInterval::KeepDegree,
             path_angle_penalty: 1.0,
             refine_tolerance: 5e-3,
+            budget: Budget::default(),
         }
     }
 }
@@ -298,6 +354,15 @@ pub struct RecedingPlanner {
     vehicle: Arc<Vehicle>,
     pub settings: PlannerSettings,
     current: Option<Plan>,
+    /// The progress of a regeneration its deadline cut short: the last continuation step
+    /// (converged, or feasible to `carry_violation`) — a warm start for the next
+    /// regeneration, never flown.
+    carried: Option<Plan>,
+    /// Set by the continuation while it runs; taken into `carried` at the end.
+    carry: std::cell::RefCell<Option<Plan>>,
+    /// The running regeneration's start and the QP work it has spent.
+    started: std::cell::Cell<Option<std::time::Instant>>,
+    spent_ip: std::cell::Cell<usize>,
 }
 
 impl RecedingPlanner {
@@ -306,11 +371,78 @@ impl RecedingPlanner {
             vehicle,
             settings,
             current: None,
+            carried: None,
+            carry: std::cell::RefCell::new(None),
+            started: std::cell::Cell::new(None),
+            spent_ip: std::cell::Cell::new(0),
         }
     }
 
     pub fn current(&self) -> Option<&Plan> {
         self.current.as_ref()
+    }
+
+    /// The work a late regeneration carried over (see [`Budget`]).
+    pub fn carried(&self) -> Option<&Plan> {
+        self.carried.as_ref()
+    }
+
+    /// The plan a regeneration starts from: the carried work, else the plan in force.
+    fn source(&self) -> Option<&Plan> {
+        self.carried.as_ref().or(self.current.as_ref())
+    }
+
+    /// Whether the running regeneration's deadline has passed.
+    fn out_of_time(&self) -> bool {
+        let d = self.settings.budget;
+        let wall = match (d.wall_s, self.started.get()) {
+            (Some(w), Some(t0)) => t0.elapsed().as_secs_f64() >= w,
+            _ => false,
+        };
+        wall || d.ip_iterations.is_some_and(|m| self.spent_ip.get() >= m)
+    }
+
+    /// One SQP solve within what is left of the regeneration's deadline (a solve that
+    /// cannot start ends `TimeBudget` at once, with the start point as its iterate).
+    fn solve_within(
+        &self,
+        tr: &mut Transcription,
+        w0: &[f64],
+        multipliers: Option<(&[f64], &[f64])>,
+        base: &SqpSettings,
+    ) -> crate::sqp::SqpResult {
+        let d = self.settings.budget;
+        let mut s = *base;
+        if let (Some(w), Some(t0)) = (d.wall_s, self.started.get()) {
+            let left = w - t0.elapsed().as_secs_f64();
+            s.time_budget_s = Some(s.time_budget_s.map_or(left, |b| b.min(left)).max(0.0));
+        }
+        if let Some(m) = d.ip_iterations {
+            let left = m.saturating_sub(self.spent_ip.get());
+            s.max_ip_iterations = Some(s.max_ip_iterations.map_or(left, |b| b.min(left)));
+        }
+        let r = if self.out_of_time() {
+            let mut stats = SolveStats::not_run(SolveStatus::TimeBudget, "deadline passed");
+            stats.penalty = s.penalty;
+            let n = tr.n_var;
+            crate::sqp::SqpResult {
+                w: w0.to_vec(),
+                lambda: multipliers
+                    .map(|m| m.0.to_vec())
+                    .unwrap_or(vec![0.0; tr.n_eq]),
+                mu: multipliers
+                    .map(|m| m.1.to_vec())
+                    .unwrap_or(vec![0.0; tr.n_ineq]),
+                nu_lo: vec![0.0; n],
+                nu_hi: vec![0.0; n],
+                stats,
+            }
+        } else {
+            solve(tr, w0, multipliers, &s)
+        };
+        self.spent_ip
+            .set(self.spent_ip.get() + r.stats.ip_iterations);
+        r
     }
 
     /// The off-board solve from the mission's initial state (Table 1).
@@ -324,8 +456,59 @@ impl RecedingPlanner {
         Ok(self.current.as_ref().expect("just set"))
     }
 
-    /// Regenerate from `state` (its t0 is t_k) with the current scale factors.
+    /// Regenerate from `state` (its t0 is t_k) with the current scale factors, within
+    /// `settings.budget`. A regeneration that misses its deadline keeps the plan in
+    /// force and says so (`TimeBudget`); the continuation's progress is carried into the
+    /// next regeneration, which starts from it.
     pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
+        self.started.set(Some(std::time::Instant::now()));
+        self.spent_ip.set(0);
+        self.carry.replace(None);
+        let r = self.regenerate_inner(state, factors);
+        let late = self.out_of_time();
+        let carry = self.carry.replace(None);
+        match &r {
+            Regeneration::Updated(_) | Regeneration::Skipped(_) => self.carried = None,
+            Regeneration::Kept(_) if late => {
+                if carry.is_some() {
+                    self.carried = carry;
+                }
+            }
+            Regeneration::Kept(_) => self.carried = None,
+        }
+        self.started.set(None);
+        match r {
+            Regeneration::Kept(PlanError::NotConverged { mut stats, .. }) if late => {
+                stats.status = SolveStatus::TimeBudget;
+                stats.message = format!(
+                    "budget spent ({}); the plan in force stays{}: {}",
+                    self.budget_words(),
+                    if self.carried.is_some() {
+                        ", the continuation's progress is carried into the next regeneration"
+                    } else {
+                        ""
+                    },
+                    stats.message
+                );
+                Regeneration::Kept(PlanError::not_converged(*stats))
+            }
+            r => r,
+        }
+    }
+
+    fn budget_words(&self) -> String {
+        let d = self.settings.budget;
+        match (d.wall_s, d.ip_iterations) {
+            (Some(w), Some(m)) => {
+                format!("{w:.3} s of wall time or {m} QP interior-point iterations")
+            }
+            (Some(w), None) => format!("{w:.3} s of wall time"),
+            (None, Some(m)) => format!("{m} QP interior-point iterations"),
+            (None, None) => "none".into(),
+        }
+    }
+
+    fn regenerate_inner(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
         let Some(prev) = self.current.as_ref() else {
             return Regeneration::Kept(PlanError::NoPlan);
         };
@@ -358,7 +541,25 @@ impl RecedingPlanner {
         // A warm plan that left the branch of the plan in force: kept while the
         // continuation looks for the branch's optimum.
         let mut off_branch: Option<Plan> = None;
-        let warm = match self.warm_solve(state, factors) {
+        // A factor jump: the plain warm solve would fail (see `direct_factor_change`).
+        let jump = self
+            .source()
+            .map_or(0.0, |p| factor_change(p.factors, factors));
+        let direct = continuation
+            && self.settings.continuation.direct_factor_change > 0.0
+            && jump > self.settings.continuation.direct_factor_change;
+        let warm = if direct {
+            Err(PlanError::not_converged(SolveStats::not_run(
+                SolveStatus::IterationLimit,
+                format!(
+                    "a factor moved by {:.0} % from the plan's: the continuation starts at once",
+                    100.0 * jump
+                ),
+            )))
+        } else {
+            self.warm_solve(state, factors)
+        };
+        let warm = match warm {
             Ok(p) if continuation && self.left_the_branch(&p, state, factors) => {
                 let mut stats = p.stats.clone();
                 stats.message = format!(
@@ -461,7 +662,13 @@ impl RecedingPlanner {
             };
             let mut tr = Transcription::new(plan.transcription.ocp.clone(), mesh);
             let w0 = crate::refine::transfer(&plan.transcription, &plan.w, &tr);
-            let r = solve(&mut tr, &w0, None, &self.settings.warm);
+            let (l0, m0) = crate::refine::transfer_multipliers(
+                &plan.transcription,
+                &plan.lambda,
+                &plan.mu,
+                &tr,
+            );
+            let r = self.solve_within(&mut tr, &w0, Some((&l0, &m0)), &self.settings.warm);
             if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
                 eprintln!(
                     "refinement at {:.1} s: worst interval error {worst:.1e}, {} → {} nodes, re-solve {:?} in {} iterations",
@@ -561,7 +768,7 @@ impl RecedingPlanner {
         l1_terminal: bool,
     ) -> Result<Plan, PlanError> {
         let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false, l1_terminal)?;
-        let r = solve(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
+        let r = self.solve_within(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
         Plan::from_solve(tr, r, factors)
     }
 
@@ -642,7 +849,7 @@ impl RecedingPlanner {
         remesh: bool,
         l1_terminal: bool,
     ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
-        let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
+        let prev = self.source().ok_or(PlanError::NoPlan)?;
         let shifted = prev.mesh().shift_with(
             prev.t0_s(),
             prev.tf_s(),
@@ -680,10 +887,10 @@ impl RecedingPlanner {
         max_iterations: usize,
     ) -> Result<Plan, PlanError> {
         let cs = self.settings.continuation;
-        let prev = self.current.as_ref().ok_or(PlanError::NoPlan)?;
+        let prev = self.source().ok_or(PlanError::NoPlan)?;
         // a = 0: the current plan's own factors and its state at t_k (where the warm start
         // is exact but for the mesh shift).
-        let (from_factors, from_state) = (prev.factors, self.predicted_state(state));
+        let (from_factors, from_state) = (prev.factors, predicted_state(prev, state));
         let limits = prev.transcription.ocp.limits;
         let (from_state, state) = (
             clamp_command(&limits, from_state),
@@ -701,7 +908,9 @@ impl RecedingPlanner {
         let mut last = first;
         let mut multipliers_reset = false;
         let (mut failures_at_start, mut failures) = (0, 0);
-        while iterations < max_iterations && step >= cs.min_step {
+        // The last step handed on (a > 0): what a deadline carries into the next regeneration.
+        let mut handed_on: Option<Transcription> = None;
+        while iterations < max_iterations && step >= cs.min_step && !self.out_of_time() {
             let a_try = (a + step).min(1.0);
             let mut ocp = tr0.ocp.clone();
             ocp.factors = blend_factors(from_factors, factors, a_try);
@@ -714,7 +923,7 @@ impl RecedingPlanner {
                 max_iterations: cs.sqp.max_iterations.min(max_iterations - iterations),
                 ..cs.sqp
             };
-            let r = solve(&mut tr, &w0, Some((&lambda, &mu)), &sqp);
+            let r = self.solve_within(&mut tr, &w0, Some((&lambda, &mu)), &sqp);
             steps += 1;
             iterations += r.stats.iterations;
             if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
@@ -731,7 +940,10 @@ impl RecedingPlanner {
             add_work(&mut total, &r.stats);
             let converged = r.stats.status == SolveStatus::Converged;
             let carried = converged
-                || (r.stats.status == SolveStatus::IterationLimit
+                || (matches!(
+                    r.stats.status,
+                    SolveStatus::IterationLimit | SolveStatus::TimeBudget
+                ) && r.stats.iterations > 0
                     && r.stats.max_violation <= cs.carry_violation
                     && r.w.iter().all(|v| v.is_finite()));
             if converged && a_try >= 1.0 {
@@ -743,8 +955,9 @@ impl RecedingPlanner {
                 );
                 return Plan::from_solve(tr, crate::sqp::SqpResult { stats, ..r }, factors);
             }
-            last = r.stats;
+            last = r.stats.clone();
             if carried {
+                handed_on = Some(tr);
                 (w, lambda, mu) = (r.w, r.lambda, r.mu);
                 a = a_try;
                 step = if converged {
@@ -777,6 +990,21 @@ impl RecedingPlanner {
                 step *= 0.5;
             }
         }
+        if let (Some(tr), true) = (handed_on, self.out_of_time()) {
+            // The deadline cut the continuation short: its last step (data blended at a)
+            // is the next regeneration's start.
+            let trajectory = Trajectory::from_vector(&tr, &w);
+            let factors = tr.ocp.factors;
+            self.carry.replace(Some(Plan {
+                transcription: tr,
+                w: w.clone(),
+                lambda: lambda.clone(),
+                mu: mu.clone(),
+                trajectory,
+                factors,
+                stats: last.clone(),
+            }));
+        }
         last.iterations = total.iterations;
         last.qp_solves = total.qp_solves;
         last.times = total.times;
@@ -791,23 +1019,37 @@ impl RecedingPlanner {
     /// The current plan's state and command at `state.t0_s` (interpolated), with the
     /// command fixed where `state` fixes it.
     fn predicted_state(&self, state: InitialState) -> InitialState {
-        let Some(p) = self.current.as_ref() else {
-            return state;
-        };
-        let s = ((state.t0_s - p.t0_s()) / (p.tf_s() - p.t0_s())).clamp(0.0, 1.0);
-        let x = &p.trajectory;
-        let at = |v: &[f64]| p.mesh().interpolate(v, s);
-        InitialState {
-            t0_s: state.t0_s,
-            h_m: at(&x.h_m),
-            s_m: at(&x.s_m),
-            v_mps: at(&x.v_mps),
-            theta_rad: at(&x.theta_rad),
-            m_kg: at(&x.m_kg),
-            throttle: state.throttle.map(|_| at(&x.throttle)),
-            alpha_rad: state.alpha_rad.map(|_| at(&x.alpha_rad)),
+        match self.current.as_ref() {
+            Some(p) => predicted_state(p, state),
+            None => state,
         }
     }
+}
+
+/// `p`'s state and command at `state.t0_s` (interpolated), with the command fixed where
+/// `state` fixes it.
+fn predicted_state(p: &Plan, state: InitialState) -> InitialState {
+    let s = ((state.t0_s - p.t0_s()) / (p.tf_s() - p.t0_s())).clamp(0.0, 1.0);
+    let x = &p.trajectory;
+    let at = |v: &[f64]| p.mesh().interpolate(v, s);
+    InitialState {
+        t0_s: state.t0_s,
+        h_m: at(&x.h_m),
+        s_m: at(&x.s_m),
+        v_mps: at(&x.v_mps),
+        theta_rad: at(&x.theta_rad),
+        m_kg: at(&x.m_kg),
+        throttle: state.throttle.map(|_| at(&x.throttle)),
+        alpha_rad: state.alpha_rad.map(|_| at(&x.alpha_rad)),
+    }
+}
+
+/// The largest relative change of any scale factor from `from` to `to`.
+fn factor_change(from: ScaleFactors, to: ScaleFactors) -> f64 {
+    let rel = |a: f64, b: f64| ((a - b) / b).abs();
+    rel(to.thrust, from.thrust)
+        .max(rel(to.drag, from.drag))
+        .max(rel(to.lift, from.lift))
 }
 
 /// Most re-solves of one regeneration's hp refinement ([`PlannerSettings::refine_tolerance`]).

@@ -113,6 +113,66 @@ pub fn transfer(old: &Transcription, w: &[f64], new: &Transcription) -> Vec<f64>
     out
 }
 
+/// Multipliers for `new` from those of a solution on `old` (the same problem, a refined
+/// mesh). The differential-form Radau defect multipliers are the costate times the LGR
+/// weight of the interval's reference points (Garg et al. 2010, Λ_i = w_i p(τ_i)), so the
+/// costate density Λ/w is interpolated in each old interval and multiplied by the new
+/// point's weight; an interval the refinement left alone keeps its multipliers exactly.
+/// The dynamic-pressure rows of an unchanged interval keep theirs, the others start at 0,
+/// and the terminal rows carry over. Without them the re-solve starts as a linear program
+/// whose first trust-region step leaves the converged point (measured under Table 3 at
+/// t = 1 s: a 97 → 98 node re-solve ran 60 iterations to its budget).
+pub fn transfer_multipliers(
+    old: &Transcription,
+    lambda: &[f64],
+    mu: &[f64],
+    new: &Transcription,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut l_new = vec![0.0; new.n_eq];
+    let mut m_new = vec![0.0; new.n_ineq];
+    if lambda.len() != old.n_eq || mu.len() != old.n_ineq {
+        return (l_new, m_new);
+    }
+    let (om, nm) = (&old.mesh, &new.mesh);
+    for k in 0..nm.interval_count() {
+        let (a, b) = nm.interval_bounds(k);
+        let table = nm.lgr(k);
+        let o = nm.offset(k);
+        let (ko, _) = om.locate(0.5 * (a + b));
+        let same = om.degrees()[ko] == nm.degrees()[k] && {
+            let (oa, ob) = om.interval_bounds(ko);
+            (oa - a).abs() < 1e-12 && (ob - b).abs() < 1e-12
+        };
+        let oo = om.offset(ko);
+        if same {
+            for j in 0..nm.degrees()[k] {
+                l_new[7 * (o + j)..7 * (o + j) + 7]
+                    .copy_from_slice(&lambda[7 * (oo + j)..7 * (oo + j) + 7]);
+                m_new[o + j] = mu[oo + j];
+            }
+            continue;
+        }
+        for (j, &tau) in table.points.iter().enumerate() {
+            let s = a + 0.5 * (tau + 1.0) * (b - a);
+            let (ki, tau_old) = om.locate(s);
+            let ot = om.lgr(ki);
+            let oi = om.offset(ki);
+            for r in 0..7 {
+                // The density at the old support points (the end point repeats the last).
+                let mut p: Vec<f64> = (0..ot.n)
+                    .map(|i| lambda[7 * (oi + i) + r] / ot.weights[i])
+                    .collect();
+                p.push(*p.last().unwrap_or(&0.0));
+                l_new[7 * (o + j) + r] = ot.interpolate(&p, tau_old) * table.weights[j];
+            }
+        }
+    }
+    let (te_old, te_new) = (7 * old.n_coll, 7 * new.n_coll);
+    l_new[te_new..te_new + 3].copy_from_slice(&lambda[te_old..te_old + 3]);
+    m_new[new.n_nodes - 1] = mu[old.n_nodes - 1];
+    (l_new, m_new)
+}
+
 /// Solve `ocp` on `mesh` from `w0`, then refine until the interval errors meet the
 /// tolerance (or the passes run out). Returns the last transcription, its solution, the
 /// stats of the last solve and a report per pass.
@@ -149,8 +209,9 @@ pub fn solve_refined(
         };
         let new_tr = Transcription::new(ocp.clone(), mesh);
         let w = transfer(&tr, &r.w, &new_tr);
+        let (l0, m0) = transfer_multipliers(&tr, &r.lambda, &r.mu, &new_tr);
         tr = new_tr;
-        r = solve(&mut tr, &w, None, sqp);
+        r = solve(&mut tr, &w, Some((&l0, &m0)), sqp);
     }
     Ok((tr, r.w, r.stats, passes))
 }

@@ -39,8 +39,12 @@ pub struct SqpSettings {
     pub eigen_floor: f64,
     /// Use the second-order correction on rejected steps.
     pub second_order_correction: bool,
-    /// Wall-time budget; running out of it is a status, not an error.
+    /// Wall-time budget; running out of it is a status (`TimeBudget`), not an error.
     pub time_budget_s: Option<f64>,
+    /// Work budget: Clarabel interior-point iterations of all the solve's QPs. Running out
+    /// of it is the same status; unlike wall time it does not depend on the machine or its
+    /// load, so a lockstep session with a deadline stays deterministic.
+    pub max_ip_iterations: Option<usize>,
     /// When no σ makes the augmented Hessian positive definite, shift its diagonal by
     /// τ = 1e-4, 1e-3, … (inertia correction) before falling back to clipped blocks.
     pub inertia_shift: bool,
@@ -78,6 +82,7 @@ impl Default for SqpSettings {
             eigen_floor: 1e-6,
             second_order_correction: true,
             time_budget_s: None,
+            max_ip_iterations: None,
             plain_qp_first: false,
             inertia_shift: true,
             nonmonotone_memory: 5,
@@ -316,6 +321,14 @@ pub fn solve(
             if start.elapsed() > b {
                 stats.status = SolveStatus::TimeBudget;
                 stats.message = format!("time budget of {:.3} s exhausted", b.as_secs_f64());
+                break;
+            }
+        }
+        if let Some(m) = settings.max_ip_iterations {
+            if stats.ip_iterations >= m {
+                stats.status = SolveStatus::TimeBudget;
+                stats.message =
+                    format!("work budget of {m} QP interior-point iterations exhausted");
                 break;
             }
         }
