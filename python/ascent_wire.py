@@ -1,4 +1,4 @@
-"""The ascent wire format (schema version 1), written from msgs/WIRE.md.
+"""The ascent wire format (schema version 2), written from msgs/WIRE.md.
 
 The messages the estimator node reads (Sensors, Command, SessionControl) and writes
 (Estimate, ModelFactors, NodeStatus), plus the header, as bincode-2 "legacy" bytes:
@@ -15,7 +15,7 @@ import struct
 import sys
 from dataclasses import dataclass, field
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 ENCODING_PREFIX = "application/octet-stream"
 
@@ -146,9 +146,12 @@ class Sensors:
     range_m: float
     overload_x: float
     overload_y: float
+    throttle: float
+    alpha_rad: float
 
-    FMT = "Q6d"
-    FLOATS = ("altitude_m", "velocity_mps", "mass_kg", "range_m", "overload_x", "overload_y")
+    FMT = "Q8d"
+    FLOATS = ("altitude_m", "velocity_mps", "mass_kg", "range_m", "overload_x", "overload_y",
+              "throttle", "alpha_rad")
 
     @classmethod
     def decode(cls, b):

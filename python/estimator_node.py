@@ -5,7 +5,7 @@ documented wire format (msgs/WIRE.md).
 
 Per sensor frame k, after `SessionControl::Start`:
 1. frames k' < k that never arrived are coasted through;
-2. the command of step k - 1 is awaited on tracker/command (bounded wait);
+2. the command held over [t_{k-1}, t_k] is the one the frame reports (throttle, alpha_rad);
 3. the estimator runs, and ModelFactors then Estimate are published with the frame's time.
 On `Stop` a final NodeStatus is published and the node exits.
 
@@ -154,7 +154,6 @@ def run(args):
     factors = bus.publisher("estimator/factors", wire.ModelFactors)
     health = bus.publisher(f"status/{SENDER}", wire.NodeStatus)
     sensors = bus.subscriber("plant/sensors", wire.Sensors)
-    commands = bus.subscriber("tracker/command", wire.Command)
     control = bus.subscriber("session/control", wire.SessionControl)
     alive = bus.declare_alive(SENDER)  # noqa: F841 - alive while the node runs
     log(f"session {args.session}: waiting for Start")
@@ -168,7 +167,7 @@ def run(args):
         return
     t_start = time.monotonic()
     timeout = args.step_timeout_s
-    cmds = {}
+    last_u = None
     next_k = 0
     coasted = 0
     frames = 0
@@ -197,30 +196,6 @@ def run(args):
         if estimates.put_again():
             resent += 1
 
-    def need(step):
-        def pred():
-            while commands.items:
-                c = commands.items.popleft()
-                cmds[c.step] = (c.throttle, c.alpha_rad)
-            if step in cmds:
-                return ("u", cmds[step])
-            if args.realtime:
-                older = [s for s in cmds if s <= step]
-                pick = max(older) if older else (max(cmds) if cmds else None)
-                return ("u", cmds[pick] if pick is not None else None)
-            return None
-
-        deadline = time.monotonic() + timeout
-        while True:
-            # Lockstep: every RESEND_AFTER without the command, the last answer again (the
-            # command may have been lost, or the estimate it answers).
-            r = bus.wait(pred, min(deadline, time.monotonic() + RESEND_AFTER_S))
-            if r is not None:
-                return r[1]
-            if time.monotonic() >= deadline:
-                raise RuntimeError(f"no Command for step {step} on tracker/command within {timeout} s")
-            send_again()
-
     while True:
         frame = bus.wait(next_frame, time.monotonic() + timeout)
         if frame is None:
@@ -231,15 +206,13 @@ def run(args):
             send_again()
             continue
         k = frame.step
-        for missing in range(next_k, k):
-            u = None if missing == 0 else need(missing - 1)
-            est.update(vehicle, None, u)
+        # The command held over [t_{k-1}, t_k], as the frame reports it; frames that never
+        # arrived are coasted through with the last one known.
+        u = None if k == 0 else (frame.throttle, frame.alpha_rad)
+        for _ in range(next_k, k):
+            est.update(vehicle, None, last_u if last_u is not None else u)
             coasted += 1
-        u = None if k == 0 else need(k - 1)
-        with bus.cond:
-            newest = max(cmds) if cmds else None
-            for s in [s for s in cmds if not (s + 1 >= k or s == newest)]:
-                del cmds[s]
+        last_u = u
         y = Measurement(frame.altitude_m, frame.velocity_mps, frame.mass_kg, frame.range_m,
                         frame.overload_x, frame.overload_y)
         out = est.update(vehicle, y, u)
@@ -258,7 +231,7 @@ def run(args):
         next_k = k + 1
 
     wall = time.monotonic() - t_start
-    dropped = sensors.dropped + commands.dropped + control.dropped
+    dropped = sensors.dropped + control.dropped
     health.put(wire.NodeStatus(wire.Header(0, 0.0, SENDER), SENDER, wire.NODE_STATE["Finished"],
                                dropped,
                                f"coasted through {coasted} missing frames" if coasted > 0 else ""))

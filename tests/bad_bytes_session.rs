@@ -32,6 +32,8 @@ fn valid_sensors() -> Sensors {
         range_m: 500.0,
         overload_x: 1.0,
         overload_y: 0.5,
+        throttle: 1.0,
+        alpha_rad: 0.1,
     }
 }
 

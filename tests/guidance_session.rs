@@ -163,3 +163,62 @@ fn realtime_session_runs_the_planner_asynchronously_to_the_tracker() {
         - lags.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(spread > 0.05, "latencies vary with the solves: {lags:?}");
 }
+
+/// The Table 3 bias in realtime at 1×: the estimator pairs each frame's overloads with the
+/// command the plant reports as held while they were measured. Paired with the tracker's
+/// newest command instead, RLS's first factors at 0.52 s had K_D ≈ −6 to −7 (the plant
+/// holds a command one step longer in realtime, and its initial one before the first
+/// command arrives), and the t = 1 s regeneration was refused. Checked on the factors the
+/// record holds: every published factor is the true one once converged, none is negative.
+#[test]
+fn realtime_factors_are_the_true_ones_from_their_first_estimate() {
+    let _serial = common::session_lock();
+    let dir = scratch_dir("realtime_factors");
+    let file = common::launch_variant(
+        &dir,
+        "paper/table3.toml",
+        "rt-factors",
+        "mode = \"realtime\"\nspeed = 1.0",
+        "",
+    );
+    // Three seconds of flight: the first estimates and the first regeneration.
+    let text = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("duration_s = 600.0", "duration_s = 3.0");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("run");
+    let _ = common::run_ok(&file, &out);
+    let factors: Vec<ascent_msgs::ModelFactors> = common::recorded(&out, "estimator/factors");
+    let converged: Vec<_> = factors.iter().filter(|f| f.converged).collect();
+    assert!(
+        converged.len() > 100,
+        "{} converged factors of {}",
+        converged.len(),
+        factors.len()
+    );
+    // Table 3: density −30 %, C_L and C_D +30 %, Isp −5 %.
+    let truth = [0.7 * 0.95, 0.7 * 1.3, 0.7 * 1.3];
+    for f in &factors {
+        let k = [f.k_thrust, f.k_drag, f.k_lift];
+        assert!(
+            k.iter().all(|&x| x > 0.0),
+            "a factor ≤ 0 at t = {}: {k:?}",
+            f.header.sim_time_s
+        );
+        if f.converged {
+            for (x, t) in k.iter().zip(truth) {
+                assert!(
+                    (x - t).abs() < 0.01 * t,
+                    "t = {} s: factors {k:?}, true {truth:?}",
+                    f.header.sim_time_s
+                );
+            }
+        }
+    }
+    let first = converged[0];
+    assert!(
+        first.header.sim_time_s < 0.6,
+        "first converged at {}",
+        first.header.sim_time_s
+    );
+}

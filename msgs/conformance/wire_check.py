@@ -17,10 +17,10 @@ def ws(x): e=x.encode(); return W('Q',len(e))+e
 def wv(t,xs): return W('Q',len(xs))+b''.join(W(t,x) for x in xs)
 
 def header(r):
-    ver,seq,t=r.u('HQd'); assert ver==1; return (ver,seq,t,r.string())
+    ver,seq,t=r.u('HQd'); assert ver==2; return (ver,seq,t,r.string())
 def wh(h): return W('HQd',*h[:3])+ws(h[3])
 
-fixed={'Sensors':'Q6d','Truth':'Q9d','Estimate':'Q7dI','ModelFactors':'3dQB','Command':'Q2dI'}
+fixed={'Sensors':'Q8d','Truth':'Q9d','Estimate':'Q7dI','ModelFactors':'3dQB','Command':'Q2dI'}
 def dec(name,b):
     r=R(b); h=header(r)
     if name in fixed: body=('f',r.u(fixed[name]))

@@ -26,6 +26,11 @@ pub struct Sensors {
     /// Normal overload n_y in body axes (g), eq. (10):
     /// n_y = (D sin α + L cos α) / (m G_0).
     pub overload_y: f64,
+    /// Throttle coefficient φ_t held while the overloads were measured, over
+    /// [t_{k−1}, t_k] (actuator feedback: what the engine was set to, not what was asked).
+    pub throttle: f64,
+    /// Angle of attack α (rad) held over [t_{k−1}, t_k], as measured.
+    pub alpha_rad: f64,
 }
 
 crate::message!(Sensors, "ascent.Sensors", |m, c| {
@@ -36,6 +41,8 @@ crate::message!(Sensors, "ascent.Sensors", |m, c| {
         ("range_m", m.range_m),
         ("overload_x", m.overload_x),
         ("overload_y", m.overload_y),
+        ("throttle", m.throttle),
+        ("alpha_rad", m.alpha_rad),
     ])?;
     c.positive("mass_kg", m.mass_kg)
 });

@@ -24,6 +24,8 @@ pub fn sensors() -> Sensors {
         range_m: 5678.0,
         overload_x: 0.875,
         overload_y: -0.0625,
+        throttle: 1.5,
+        alpha_rad: 0.125,
     }
 }
 

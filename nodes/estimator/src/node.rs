@@ -2,8 +2,12 @@
 //!
 //! 1. frames k' < k that never arrived are coasted through (the observer integrates its
 //!    model; the estimate says `Coasting`);
-//! 2. the command u_{k−1} of step k − 1 is awaited on `tracker/command` (it was published
-//!    before the plant integrated to k, so it is here or in flight; bounded wait);
+//! 2. the command u_{k−1} held over [t_{k−1}, t_k] is taken from the frame itself, which
+//!    reports the throttle and angle of attack its overloads were measured under (the
+//!    plant's actuators, not the tracker's request: in realtime the plant holds a command
+//!    for a step longer than lockstep does, and before the first command it holds its
+//!    initial one — pairing the overloads with the tracker's command instead gave RLS a
+//!    first K_D of −6 to −7 at 0.52 s under Table 3);
 //! 3. [`Estimator::update`] runs, and `ModelFactors` then `Estimate` are published with the
 //!    frame's time (the tracker pairs them by that time).
 //!
@@ -27,14 +31,13 @@ use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
 use anyhow::{bail, Context};
 use ascent_model::dynamics::Control;
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome, RESEND_AFTER};
+use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::{
-    Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, Sensors,
-    SessionAction, SessionControl,
+    Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, Sensors, SessionAction,
+    SessionControl,
 };
 use serde::Deserialize;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -146,6 +149,14 @@ impl EstimatorConfig {
     }
 }
 
+/// The command a frame reports as held over [t_{k−1}, t_k].
+pub fn applied_command(s: &Sensors) -> Control<f64> {
+    Control {
+        throttle: s.throttle,
+        alpha: s.alpha_rad,
+    }
+}
+
 pub fn measurement(s: &Sensors) -> Measurement {
     Measurement {
         altitude_m: s.altitude_m,
@@ -238,7 +249,6 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     let mut factors = bus.publisher(Topic::EstimatorFactors)?;
     let mut health = bus.publisher(Topic::NodeStatus(node.clone()))?;
     let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
-    let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
     let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
     let _alive = if args.rejoin {
         tracing::warn!("rejoining a session in flight: initialising from the next frames");
@@ -258,12 +268,11 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     // Rejoining: the first frame of the initialisation window, until the observer starts.
     let mut window_start: Option<Sensors> = None;
     let mut initialising = args.rejoin;
-    let mut rejoined_at: Option<u64> = None;
     let mut dropped = 0u64;
     let mut lost_once: Option<u64> = None;
     let mut resent = 0u64;
     let timeout = Duration::from_secs_f64(args.step_timeout_s);
-    let mut cmds: BTreeMap<u64, Control<f64>> = BTreeMap::new();
+    let mut last_u: Option<Control<f64>> = None;
     let mut next_k = 0u64;
     let mut coasted = 0u64;
     let stopped = |c: Option<SessionControl>| {
@@ -333,95 +342,17 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             settings.initial_path_angle_rad = theta;
             est = crate::Estimator::new(settings).map_err(anyhow::Error::msg)?;
             initialising = false;
-            rejoined_at = Some(k);
             next_k = k;
         }
-        // The commands of steps next_k - 1 ..= k - 1 (`None`: the session was stopped).
-        let need = |step: u64,
-                    cmds: &mut BTreeMap<u64, Control<f64>>,
-                    again: &mut dyn FnMut() -> anyhow::Result<()>|
-         -> anyhow::Result<Option<Option<Control<f64>>>> {
-            let deadline = Instant::now() + timeout;
-            let mut sent = Instant::now();
-            loop {
-                while let Some(c) = commands.try_recv()? {
-                    cmds.insert(
-                        c.step,
-                        Control {
-                            throttle: c.throttle,
-                            alpha: c.alpha_rad,
-                        },
-                    );
-                }
-                if let Some(u) = cmds.get(&step) {
-                    return Ok(Some(Some(*u)));
-                }
-                if args.realtime || rejoined_at == Some(step + 1) {
-                    // The newest command at or before `step`, else the newest at all (also for
-                    // the first frame after rejoining: older commands were not received).
-                    let u = cmds.range(..=step).next_back().or(cmds.iter().next_back());
-                    return Ok(Some(u.map(|(_, u)| *u)));
-                }
-                if Instant::now() >= deadline {
-                    bail!(
-                        "estimator: no Command for step {step} on tracker/command within {} s",
-                        args.step_timeout_s
-                    );
-                }
-                match commands.recv_timeout(Duration::from_millis(20))? {
-                    Some(c) => {
-                        cmds.insert(
-                            c.step,
-                            Control {
-                                throttle: c.throttle,
-                                alpha: c.alpha_rad,
-                            },
-                        );
-                    }
-                    // Nothing for a while: has the session been stopped (a tracker gone)?
-                    None if stopped(control.try_recv()?) => return Ok(None),
-                    // Lockstep: the command may have been lost, or the estimate it answers;
-                    // the estimate sent again makes the tracker send its command again.
-                    None if sent.elapsed() >= RESEND_AFTER => {
-                        again()?;
-                        sent = Instant::now();
-                    }
-                    None => {}
-                }
-            }
-        };
-        // What `need` sends while it waits: the last answer again (lockstep retransmission).
-        let mut again = || -> anyhow::Result<()> {
-            factors.put_again()?;
-            if estimates.put_again()? {
-                resent += 1;
-            }
-            Ok(())
-        };
-        // Missing frames: coast through them.
-        for missing in next_k..k {
-            let u = if missing == 0 {
-                None
-            } else {
-                match need(missing - 1, &mut cmds, &mut again)? {
-                    Some(u) => u,
-                    None => break 'run,
-                }
-            };
-            est.update(&vehicle, None, u.as_ref());
+        // The command held over [t_{k−1}, t_k] is the one the frame's overloads were
+        // measured under, as the frame reports it (actuator feedback). Frames that never
+        // arrived are coasted through with the last one known.
+        let u = (k > 0).then(|| applied_command(&frame));
+        for _ in next_k..k {
+            est.update(&vehicle, None, last_u.as_ref().or(u.as_ref()));
             coasted += 1;
         }
-        let u = if k == 0 {
-            None
-        } else {
-            match need(k - 1, &mut cmds, &mut again)? {
-                Some(u) => u,
-                None => break 'run,
-            }
-        };
-        // Keep the newest command even when older than k − 1 (realtime holds it).
-        let newest = cmds.keys().next_back().copied();
-        cmds.retain(|&s, _| s + 1 >= k || Some(s) == newest);
+        last_u = u;
         let y = measurement(&frame);
         if let Some(out) = est.update(&vehicle, Some(&y), u.as_ref()) {
             let (f, e) = messages(k, frame.header.sim_time_s, &out);
@@ -439,7 +370,7 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         header: Header::new(SENDER, 0.0),
         node: SENDER.into(),
         state: NodeState::Finished,
-        dropped_messages: sensors.dropped() + commands.dropped() + control.dropped(),
+        dropped_messages: sensors.dropped() + control.dropped(),
         last_error: if coasted > 0 {
             format!(
                 "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"

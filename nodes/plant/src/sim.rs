@@ -21,6 +21,8 @@ pub struct SensorFrame {
     pub range_m: f64,
     pub overload_x: f64,
     pub overload_y: f64,
+    /// The command held over [t_{k−1}, t_k], under which the overloads were measured.
+    pub command: Control<f64>,
 }
 
 /// The true state at step k, for recording and scoring only.
@@ -143,6 +145,7 @@ impl Plant {
             range_m: x.s,
             overload_x: nx,
             overload_y: ny,
+            command: self.command,
         };
         let n = self.cfg.noise;
         if n != Default::default() {

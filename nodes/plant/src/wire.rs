@@ -15,6 +15,8 @@ pub fn sensors_msg(f: &SensorFrame) -> Sensors {
         range_m: f.range_m,
         overload_x: f.overload_x,
         overload_y: f.overload_y,
+        throttle: f.command.throttle,
+        alpha_rad: f.command.alpha,
     }
 }
 
