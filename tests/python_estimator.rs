@@ -429,9 +429,9 @@ fn python_estimator_flies_the_nominal_session_like_the_rust_one() {
     }
 }
 
-/// Lockstep retransmission (README, "Lockstep retransmission"): an estimator that gets the
-/// frame it has just answered once more, or that waits for the command it needs, sends its
-/// last `Estimate` again, byte for byte (the same sequence number). The test plays plant
+/// Lockstep retransmission (msgs/PROTOCOL.md): an estimator that gets the frame it has just
+/// answered once more sends its last `Estimate` again, byte for byte (the same sequence
+/// number); it needs no `Command`, the frame carries the command held. The test plays plant
 /// and tracker over a real router, against the Rust node and against the Python node.
 #[test]
 fn estimators_send_their_last_answer_again_in_lockstep() {
@@ -444,10 +444,7 @@ fn estimators_send_their_last_answer_again_in_lockstep() {
 
 fn check_resend(name: &str, program: &Path, args: &[&str]) {
     use ascent_msgs::keys::Topic;
-    use ascent_msgs::{
-        Command as CommandMsg, Estimate, Header, Sensors, SessionAction, SessionControl,
-        TrackerStatus,
-    };
+    use ascent_msgs::{Estimate, Header, Sensors, SessionAction, SessionControl};
     use std::time::Duration;
     let dir = scratch_dir(&format!("estimator_resend_{name}"));
     let (_router, endpoint) = common::start_router();
@@ -457,7 +454,6 @@ fn check_resend(name: &str, program: &Path, args: &[&str]) {
         .subscriber::<Estimate>(Topic::EstimatorEstimate)
         .unwrap();
     let mut sensors = bus.publisher::<Sensors>(Topic::PlantSensors).unwrap();
-    let mut commands = bus.publisher::<CommandMsg>(Topic::TrackerCommand).unwrap();
     let mut control = bus
         .publisher::<SessionControl>(Topic::SessionControl)
         .unwrap();
@@ -515,36 +511,12 @@ fn check_resend(name: &str, program: &Path, args: &[&str]) {
     let again = recv("Estimate(0) again after Sensors(0) again");
     assert!(same(&again), "{name}: {again:?} is not {e0:?}");
 
-    // Frame 1 without Command(0), which it needs: Estimate(0) again every RESEND_AFTER.
+    // Frame 1: the command held over [t_0, t_1] is in the frame, so nothing is awaited
+    // (no Command is ever published here): Estimate(1), the next sequence number.
     plant.apply(2.0, 5f64.to_radians());
     plant.advance().unwrap();
     sensors
         .put(ascent_plant::wire::sensors_msg(&plant.sensors()))
-        .unwrap();
-    let until = Instant::now() + Duration::from_millis(600);
-    let mut copies = 0;
-    while let Some(e) = estimates
-        .recv_timeout(until.saturating_duration_since(Instant::now()))
-        .unwrap()
-    {
-        assert!(same(&e), "{name}: without Command(0), got {e:?}");
-        copies += 1;
-    }
-    assert!(
-        copies >= 3,
-        "{name}: {copies} copies of Estimate(0) in 600 ms while waiting for Command(0)\n{}",
-        log()
-    );
-
-    // Command(0) arrives: Estimate(1), the next sequence number.
-    commands
-        .put(CommandMsg {
-            header: Header::new("tracker", 0.0),
-            step: 0,
-            throttle: 2.0,
-            alpha_rad: 5f64.to_radians(),
-            status: TrackerStatus::Tracking,
-        })
         .unwrap();
     let e1 = loop {
         let e = recv("Estimate(1)");
@@ -557,6 +529,14 @@ fn check_resend(name: &str, program: &Path, args: &[&str]) {
         (1, e0.header.sequence + 1),
         "{name}: {e1:?}"
     );
+    // Sensors(1) again (the tracker's command may have been lost): Estimate(1) again.
+    sensors.put_again().unwrap();
+    let again = recv("Estimate(1) again after Sensors(1) again");
+    assert_eq!(
+        (again.step, again.header.sequence),
+        (e1.step, e1.header.sequence),
+        "{name}: {again:?}"
+    );
     control
         .put(SessionControl {
             header: Header::new("launcher", 0.02),
@@ -565,5 +545,4 @@ fn check_resend(name: &str, program: &Path, args: &[&str]) {
             },
         })
         .unwrap();
-    println!("{name}: {copies} copies of Estimate(0) while waiting for Command(0)");
 }

@@ -94,7 +94,7 @@ fn bad_samples_are_counted_and_dropped_and_good_ones_still_arrive() {
     nan.velocity_mps = f64::NAN;
     put(encode(&nan), &right); // invalid content
     let mut v2 = common::sensors();
-    v2.header.schema_version = 2;
+    v2.header.schema_version = ascent_msgs::SCHEMA_VERSION + 1;
     let mut forged = common::sensors();
     forged.header.sender = "intruder".into();
     put(encode(&v2), &right); // wrong version
@@ -126,12 +126,12 @@ fn subscriber_reports_each_kind_of_bad_sample() {
     let mut nan = common::sensors();
     nan.velocity_mps = f64::NAN;
     let mut v2 = common::sensors();
-    v2.header.schema_version = 2;
+    v2.header.schema_version = ascent_msgs::SCHEMA_VERSION + 1;
     let mut forged = common::sensors();
     forged.header.sender = "intruder".into();
     type Case<'a> = (Vec<u8>, &'a str, fn(&MsgError) -> bool);
     let cases: Vec<Case> = vec![
-        (vec![1, 0, 3], &right, |e| {
+        (vec![ascent_msgs::SCHEMA_VERSION as u8, 0, 3], &right, |e| {
             matches!(e, MsgError::Truncated { .. })
         }),
         (
@@ -139,9 +139,11 @@ fn subscriber_reports_each_kind_of_bad_sample() {
             &right,
             |e| matches!(e, MsgError::NonFinite { field, .. } if field == "velocity_mps"),
         ),
-        (encode(&v2), &right, |e| {
-            matches!(e, MsgError::WrongVersion { found: 2, .. })
-        }),
+        (
+            encode(&v2),
+            &right,
+            |e| matches!(e, MsgError::WrongVersion { found, .. } if *found == ascent_msgs::SCHEMA_VERSION + 1),
+        ),
         (encode(&common::sensors()), "text/plain", |e| {
             matches!(e, MsgError::WrongEncoding { .. })
         }),

@@ -45,12 +45,13 @@ fn wrong_schema_version_is_refused_as_wrong_version() {
         });
         assert_eq!(m.validate(), expected.clone().map(|_: M| ()));
         assert_eq!(decode::<M>(&encode(&m)), expected);
-        // Only the version bytes are looked at: a v2 layout of any length is refused as such.
+        // Only the version bytes are looked at: a next-version layout of any length is
+        // refused as such.
         assert_eq!(
-            decode::<M>(&[2, 0]),
+            decode::<M>(&(SCHEMA_VERSION + 1).to_le_bytes()),
             Err(MsgError::WrongVersion {
                 type_name: M::TYPE_NAME,
-                found: 2,
+                found: SCHEMA_VERSION + 1,
                 expected: SCHEMA_VERSION,
             })
         );
