@@ -138,6 +138,65 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
         "regeneration: {} iterations, {} QPs, {:.0} ms, final mass {:.1} kg",
         s1.iterations, s1.qp_solves, s1.solve_time_ms, s1.final_mass_kg
     );
+
+    // At t = 10 s an estimator that calls K_D = −7.4 identified (the realtime pairing fault
+    // this project once had): a typed refusal that names the factor, and no reference.
+    let t = 10.0;
+    factors
+        .put(ModelFactors {
+            header: Header::new("estimator", t),
+            k_thrust: 0.58,
+            k_drag: -7.4,
+            k_lift: 1.13,
+            observations: 1000,
+            converged: true,
+        })
+        .unwrap();
+    commands
+        .put(Command {
+            header: Header::new("tracker", t - 0.01),
+            step: 999,
+            throttle: at(&r1, &r1.throttle, t),
+            alpha_rad: at(&r1, &r1.alpha_rad, t),
+            status: TrackerStatus::Tracking,
+        })
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    estimates
+        .put(Estimate {
+            header: Header::new("estimator", t),
+            step: 1000,
+            altitude_m: at(&r1, &r1.altitude_m, t),
+            velocity_mps: at(&r1, &r1.velocity_mps, t),
+            path_angle_rad: at(&r1, &r1.path_angle_rad, t),
+            range_m: at(&r1, &r1.range_m, t),
+            mass_kg: at(&r1, &r1.mass_kg, t),
+            disturbance_v_mps2: 0.0,
+            disturbance_theta_mps2: 0.0,
+            status: EstimatorStatus::Ok,
+        })
+        .unwrap();
+    let s2 = statuses
+        .recv_timeout(Duration::from_secs(60))
+        .unwrap()
+        .expect("a status for the refused regeneration");
+    assert_eq!(
+        (s2.request_id, s2.outcome),
+        (2, PlanOutcome::Refused),
+        "{s2:?}"
+    );
+    assert!(
+        s2.message.contains("K_D = -7.4") && s2.message.contains("plausible"),
+        "{}",
+        s2.message
+    );
+    assert!(
+        references
+            .recv_timeout(Duration::from_millis(500))
+            .unwrap()
+            .is_none(),
+        "a refused regeneration publishes no reference"
+    );
     control
         .put(SessionControl {
             header: Header::new("launcher", t),

@@ -128,6 +128,13 @@ fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> 
             format!("{status:?}").to_lowercase(),
             Some((**stats).clone()),
         ),
+        Regeneration::Kept(PlanError::Problem(why)) => (
+            "refused".to_string(),
+            Some(ascent_planner::sqp::SolveStats::not_run(
+                ascent_planner::sqp::SolveStatus::Diverged,
+                format!("refused: {why}"),
+            )),
+        ),
         Regeneration::Kept(e) => (format!("error: {e}"), None),
         Regeneration::Skipped(why) => (format!("skipped: {why}"), None),
     };
@@ -171,7 +178,18 @@ fn measurement(p: &mut Plant) -> Measurement {
 pub fn run(
     vehicle: Arc<Vehicle>,
     cfg: &LoopConfig,
+    on_step: impl FnMut(&StepRow),
+) -> anyhow::Result<LoopResult> {
+    run_observed(vehicle, cfg, on_step, |_, _, _, _| {})
+}
+
+/// [`run`], calling `on_request(planner, request, state, factors)` before each
+/// regeneration (`ascent bench plan` records them to solve again).
+pub fn run_observed(
+    vehicle: Arc<Vehicle>,
+    cfg: &LoopConfig,
     mut on_step: impl FnMut(&StepRow),
+    mut on_request: impl FnMut(&RecedingPlanner, u64, InitialState, ScaleFactors),
 ) -> anyhow::Result<LoopResult> {
     let veh = &*vehicle;
     let dt = cfg.plant.step_s;
@@ -259,7 +277,9 @@ pub fn run(
                 if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
                     eprintln!("regen {request}: {state:?} factors {:?}", est.factors);
                 }
-                let out = planner.regenerate(state, est.factors);
+                let factors = planner.planning_factors(est.factors, est.factors_converged);
+                on_request(&planner, request, state, factors);
+                let out = planner.regenerate(state, factors);
                 let plan = matches!(out, Regeneration::Updated(_))
                     .then(|| planner.current())
                     .flatten();

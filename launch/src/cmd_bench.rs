@@ -1,7 +1,8 @@
-//! `ascent bench plan`: the planner's speed and reliability — the cold (off-board) solve,
-//! then warm regenerations from mid-flight states perturbed from the nominal solution,
-//! printed as medians and percentiles. A benchmark, not a test: figures depend on the
-//! machine, which is named in the output.
+//! `ascent bench plan`: the planner's tail on regenerations recorded from real flights
+//! (`bench_tail.rs`); with `--sweeps` also the cold (off-board) solve and warm regenerations
+//! from mid-flight states perturbed from the nominal solution. `bench session` and
+//! `bench campaign`: whole sessions and campaign throughput. Benchmarks, not tests: figures
+//! depend on the machine, which is named in the output.
 
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
@@ -28,6 +29,22 @@ pub struct BenchArgs {
     /// Sessions per mode for `bench session`.
     #[arg(long, default_value_t = 3)]
     pub runs: usize,
+    /// `bench plan`: launch files (or directories of them) whose regenerations are recorded
+    /// and solved again.
+    #[arg(long, default_values_os_t = vec![std::path::PathBuf::from("launch/paper")])]
+    pub flights: Vec<std::path::PathBuf>,
+    /// `bench plan`: the campaign whose first `--campaign-flights` cases are recorded too.
+    #[arg(long, default_value = "launch/campaigns/table4.toml")]
+    pub tail_campaign: std::path::PathBuf,
+    #[arg(long, default_value_t = 12)]
+    pub campaign_flights: usize,
+    /// `bench plan`: the recorded regenerations (JSON lines): read if it exists, else
+    /// recorded from the flights and written there.
+    #[arg(long, default_value = "runs/bench/regenerations.jsonl")]
+    pub cases_file: std::path::PathBuf,
+    /// `bench plan`: also the synthetic sweeps (perturbed states around the nominal plan).
+    #[arg(long)]
+    pub sweeps: bool,
     /// Number of warm regenerations per sweep.
     #[arg(long, default_value_t = 50)]
     pub cases: usize,
@@ -35,7 +52,7 @@ pub struct BenchArgs {
     pub seed: u64,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
@@ -67,6 +84,16 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     if args.what == "campaign" {
         return crate::campaign::bench::run(&args.campaign, args.campaign_cases, 2).map(|_| ());
+    }
+    crate::bench_tail::run(&crate::bench_tail::TailOptions {
+        flights: &args.flights,
+        campaign: &args.tail_campaign,
+        campaign_flights: args.campaign_flights,
+        cases_file: &args.cases_file,
+        deadline_s: 1.0,
+    })?;
+    if !args.sweeps {
+        return Ok(());
     }
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let settings = PlannerSettings::default();

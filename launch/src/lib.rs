@@ -2,6 +2,7 @@
 //! embedded router), and the checks a user runs on a vehicle. The binary (`main.rs`) is a
 //! thin command-line front end; every node also runs from it as `ascent node <name>`.
 
+pub mod bench_tail;
 pub mod campaign;
 pub mod closed_loop;
 pub mod cmd_bench;

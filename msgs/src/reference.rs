@@ -233,7 +233,7 @@ crate::message!(Reference, "ascent.Reference", |m, c| {
 /// How a regeneration ended (the typed status of the solve).
 ///
 /// Wire tag (u32) in declaration order: Converged = 0, IterationLimit = 1,
-/// Infeasible = 2, Diverged = 3, TimeBudget = 4, Skipped = 5.
+/// Infeasible = 2, Diverged = 3, TimeBudget = 4, Skipped = 5, Refused = 6.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
 pub enum PlanOutcome {
     /// Solved to tolerance; a [`Reference`] with `id == request_id` was published.
@@ -244,10 +244,15 @@ pub enum PlanOutcome {
     Infeasible,
     /// The iterates diverged or left the model's domain.
     Diverged,
-    /// The time budget ran out.
+    /// The regeneration's budget ran out (its reference would not be in force before the
+    /// next one is due); the previous reference stands.
     TimeBudget,
     /// No solve was attempted (regeneration off, or no estimate yet).
     Skipped,
+    /// The request was refused before any solve: implausible factors, a state outside the
+    /// vehicle's tables or the planner's envelope (the reason is in `message`); the
+    /// previous reference stands.
+    Refused,
 }
 
 /// Statistics of one regeneration, on `planner/status`; published for every

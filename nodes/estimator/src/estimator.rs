@@ -80,6 +80,9 @@ pub struct Estimator {
     pending: Option<Measurement>,
     last_valid: Option<Measurement>,
     missed: u64,
+    /// RLS has settled after its batch initialisation.
+    settled: bool,
+    /// The factors in use are identified: settled, and the RLS estimate plausible.
     converged: bool,
     guarded: bool,
 }
@@ -98,6 +101,7 @@ impl Estimator {
             pending: None,
             last_valid: None,
             missed: 0,
+            settled: false,
             converged: false,
             guarded: false,
         })
@@ -183,7 +187,7 @@ impl Estimator {
         if !self.rls.is_initialised() {
             return;
         }
-        if !self.converged {
+        if !self.settled {
             let after_init = self
                 .rls
                 .frames()
@@ -191,10 +195,13 @@ impl Estimator {
             if after_init < self.settings.settle_frames {
                 return;
             }
-            self.converged = true;
+            self.settled = true;
         }
+        // An estimate outside the plausible range is a failed identification: the observer
+        // keeps the factors it has, and they are published as not identified.
         let f = self.rls.factors();
-        if let Some(eso) = self.eso.as_mut() {
+        self.converged = f.implausible().is_none();
+        if let (true, Some(eso)) = (self.converged, self.eso.as_mut()) {
             eso.set_factors(veh, f);
         }
     }

@@ -62,6 +62,21 @@ impl ScaleFactors {
         drag: 1.0,
         lift: 1.0,
     };
+
+    /// The range a physically meaningful factor lies in: five times the standard model's
+    /// force at most, a fifth at least. The paper's dispersions (Table 4) span 0.49-1.69
+    /// and the envelope campaigns ±50 % biases; a factor outside it is a failed
+    /// identification, not a vehicle, and is neither published as identified nor planned
+    /// with.
+    pub const PLAUSIBLE: (f64, f64) = (0.2, 5.0);
+
+    /// The first factor (name, value) outside [`ScaleFactors::PLAUSIBLE`] or not finite.
+    pub fn implausible(&self) -> Option<(&'static str, f64)> {
+        let (lo, hi) = Self::PLAUSIBLE;
+        [("K_T", self.thrust), ("K_D", self.drag), ("K_L", self.lift)]
+            .into_iter()
+            .find(|&(_, v)| !(lo..=hi).contains(&v))
+    }
 }
 
 impl Default for ScaleFactors {

@@ -351,9 +351,9 @@ pub enum Regeneration {
 }
 
 pub struct RecedingPlanner {
-    vehicle: Arc<Vehicle>,
+    pub(crate) vehicle: Arc<Vehicle>,
     pub settings: PlannerSettings,
-    current: Option<Plan>,
+    pub(crate) current: Option<Plan>,
     /// The progress of a regeneration its deadline cut short: the last continuation step
     /// (converged, or feasible to `carry_violation`) — a warm start for the next
     /// regeneration, never flown.
@@ -380,6 +380,16 @@ impl RecedingPlanner {
 
     pub fn current(&self) -> Option<&Plan> {
         self.current.as_ref()
+    }
+
+    /// The factors a regeneration plans with: the estimator's when it has identified them
+    /// (`ModelFactors::converged`), else those of the plan in force (nominal before any).
+    pub fn planning_factors(&self, published: ScaleFactors, identified: bool) -> ScaleFactors {
+        match (identified, self.current.as_ref()) {
+            (true, _) => published,
+            (false, Some(p)) => p.factors,
+            (false, None) => ScaleFactors::NOMINAL,
+        }
     }
 
     /// The work a late regeneration carried over (see [`Budget`]).
@@ -512,6 +522,14 @@ impl RecedingPlanner {
         let Some(prev) = self.current.as_ref() else {
             return Regeneration::Kept(PlanError::NoPlan);
         };
+        // The request itself first: implausible factors, a non-finite state or one outside
+        // the envelope are refused before any work (the plan in force stays).
+        let mut target = prev.transcription.ocp.clone();
+        target.initial = clamp_command(&target.limits, state);
+        target.factors = factors;
+        if let Err(e) = target.validate() {
+            return Regeneration::Kept(PlanError::Problem(e));
+        }
         let t_prevf = prev.tf_s();
         if t_prevf - state.t0_s < self.settings.min_remaining_s {
             return Regeneration::Skipped(format!(

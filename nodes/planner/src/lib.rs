@@ -14,6 +14,7 @@ pub mod node;
 pub mod problem;
 pub mod qp;
 pub mod refine;
+pub mod replay;
 pub mod schedule;
 pub mod solution;
 pub mod sparse;

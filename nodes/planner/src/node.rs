@@ -173,20 +173,24 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
     let (mut last_step, mut resent): (Option<u64>, u64) = (None, 0);
     let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
     // Factors by time and commands by step, so a regeneration uses exactly those of its
-    // step whatever order the samples arrive in (lockstep determinism).
-    let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
+    // step whatever order the samples arrive in (lockstep determinism); with the factors,
+    // whether the estimator has identified them.
+    let mut factors_at: BTreeMap<u64, (ScaleFactors, bool)> = BTreeMap::new();
     let mut commands_at: BTreeMap<u64, Command> = BTreeMap::new();
-    let drain = |factors_at: &mut BTreeMap<u64, ScaleFactors>,
+    let drain = |factors_at: &mut BTreeMap<u64, (ScaleFactors, bool)>,
                  commands_at: &mut BTreeMap<u64, Command>|
      -> anyhow::Result<()> {
         while let Some(f) = factors_sub.try_recv()? {
             factors_at.insert(
                 f.header.sim_time_s.to_bits(),
-                ScaleFactors {
-                    thrust: f.k_thrust,
-                    drag: f.k_drag,
-                    lift: f.k_lift,
-                },
+                (
+                    ScaleFactors {
+                        thrust: f.k_thrust,
+                        drag: f.k_drag,
+                        lift: f.k_lift,
+                    },
+                    f.converged,
+                ),
             );
         }
         while let Some(c) = commands.try_recv()? {
@@ -270,7 +274,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             if args.realtime {
                 f = f
                     .or(factors_at.values().next_back().copied())
-                    .or(Some(ScaleFactors::NOMINAL));
+                    .or(Some((ScaleFactors::NOMINAL, false)));
                 c = c.or(Some(commands_at.values().next_back().cloned()));
             }
             if let (Some(f), Some(c)) = (f, c) {
@@ -305,6 +309,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             throttle: command.as_ref().map(|c| c.throttle),
             alpha_rad: command.as_ref().map(|c| c.alpha_rad),
         };
+        let factors = planner.planning_factors(factors.0, factors.1);
         match planner.regenerate(state, factors) {
             Regeneration::Updated(stats) => {
                 let plan = planner.current().expect("updated");
@@ -323,6 +328,16 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                     plan.trajectory.final_mass_kg(),
                     plan.tf_s(),
                 ))?;
+            }
+            Regeneration::Kept(crate::horizon::PlanError::Problem(why)) => {
+                tracing::warn!(t, %why, "regeneration refused; the previous reference stands");
+                let refused = crate::sqp::SolveStats::not_run(
+                    crate::sqp::SolveStatus::Diverged,
+                    format!("refused: {why}"),
+                );
+                let mut st = status_msg(request, t, &refused, f64::NAN, f64::NAN);
+                st.outcome = ascent_msgs::PlanOutcome::Refused;
+                statuses.put(st)?;
             }
             Regeneration::Kept(err) => {
                 tracing::warn!(t, %err, "regeneration failed; the previous reference stands");

@@ -96,7 +96,7 @@ impl PlanLimits {
 }
 
 /// Where the plan starts: time, point-mass state and (optionally fixed) current command.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InitialState {
     pub t0_s: f64,
     pub h_m: f64,
@@ -157,7 +157,7 @@ pub enum ProblemError {
         min: f64,
         max: f64,
     },
-    #[error("scale factor {what} = {value} must be positive")]
+    #[error("scale factor {what} = {value} is outside the plausible range [{}, {}]", ScaleFactors::PLAUSIBLE.0, ScaleFactors::PLAUSIBLE.1)]
     BadFactor { what: &'static str, value: f64 },
     #[error("{what} = {value} must be positive")]
     BadWeight { what: &'static str, value: f64 },
@@ -241,14 +241,8 @@ impl Ocp {
         if let Some(v) = i.alpha_rad {
             finite("initial angle of attack", v)?;
         }
-        for (what, value) in [
-            ("K_T", self.factors.thrust),
-            ("K_D", self.factors.drag),
-            ("K_L", self.factors.lift),
-        ] {
-            if value <= 0.0 {
-                return Err(ProblemError::BadFactor { what, value });
-            }
+        if let Some((what, value)) = self.factors.implausible() {
+            return Err(ProblemError::BadFactor { what, value });
         }
         let within = |what: &'static str, value: f64, min: f64, max: f64| {
             if value >= min && value <= max {

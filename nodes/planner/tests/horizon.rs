@@ -129,6 +129,32 @@ fn a_bad_request_keeps_the_previous_plan_and_the_terminal_phase_is_skipped() {
         Regeneration::Kept(PlanError::Problem(_))
     ));
     assert_eq!(p.current().unwrap().t0_s(), 0.0, "the previous plan stands");
+    // Factors no vehicle has (the realtime RLS fault's K_D = −7.4, a K_T of 0.1): refused
+    // before any solve, naming the factor.
+    for (k, name) in [
+        (
+            ScaleFactors {
+                drag: -7.4,
+                ..ScaleFactors::NOMINAL
+            },
+            "K_D",
+        ),
+        (
+            ScaleFactors {
+                thrust: 0.1,
+                ..ScaleFactors::NOMINAL
+            },
+            "K_T",
+        ),
+    ] {
+        match p.regenerate(state_on(&p, 10.0, 0.0, 0.0), k) {
+            Regeneration::Kept(PlanError::Problem(e)) => {
+                assert!(e.to_string().contains(name), "{e}")
+            }
+            other => panic!("{k:?}: {other:?}"),
+        }
+    }
+    assert_eq!(p.current().unwrap().t0_s(), 0.0, "the previous plan stands");
     let late = state_on(&p, tf - 5.0, 0.0, 0.0);
     assert!(matches!(
         p.regenerate(late, ScaleFactors::NOMINAL),
@@ -410,4 +436,76 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
     );
     assert_ne!(it_gap, it_stat, "the gap test did not act");
     assert!((m_gap - m_stat).abs() < 0.13, "{m_gap} vs {m_stat} kg");
+}
+
+/// The designed answer at the budget: the Table 3 factor jump at t = 1 s needs about 1600
+/// QP interior-point iterations; with 550 per regeneration (T_r = 5 s would buy 2250 on
+/// the reference machine) each one ends `TimeBudget` with the plan in force kept and the
+/// continuation's progress carried, and a later one converges from it to the optimum the
+/// unbounded regeneration reaches.
+#[test]
+fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_work() {
+    use ascent_planner::horizon::Budget;
+    use ascent_planner::sqp::SolveStatus;
+    let at1 = InitialState {
+        t0_s: 1.0,
+        h_m: 5.072614898866179,
+        s_m: 120.23351487102987,
+        v_mps: 158.87055652667755,
+        theta_rad: 0.08110876159800237,
+        m_kg: 127729.56572699467,
+        throttle: Some(1.9),
+        alpha_rad: Some(0.14087499654480867),
+    };
+    let planner = |budget: Budget| {
+        let settings = PlannerSettings {
+            margins: TABLE3_MARGINS,
+            budget,
+            ..PlannerSettings::default()
+        };
+        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+        p.cold_start(ScaleFactors::NOMINAL).unwrap();
+        p
+    };
+    let mut free = planner(Budget::default());
+    assert!(matches!(
+        free.regenerate(at1, TABLE3),
+        Regeneration::Updated(_)
+    ));
+    let optimum = free.current().unwrap().trajectory.final_mass_kg();
+
+    let mut p = planner(Budget {
+        wall_s: None,
+        ip_iterations: Some(550),
+    });
+    let mut late = 0;
+    let stats = loop {
+        match p.regenerate(at1, TABLE3) {
+            Regeneration::Updated(s) => break s,
+            Regeneration::Kept(PlanError::NotConverged { status, stats, .. }) => {
+                assert_eq!(status, SolveStatus::TimeBudget, "{}", stats.message);
+                assert!(stats.ip_iterations <= 550 + 100, "{}", stats.ip_iterations);
+                assert_eq!(p.current().unwrap().t0_s(), 0.0, "the plan in force stays");
+                assert!(
+                    p.carried().is_some(),
+                    "its progress is carried: {}",
+                    stats.message
+                );
+                late += 1;
+                assert!(late < 8, "no regeneration finished the work");
+            }
+            other => panic!("{other:?}"),
+        }
+    };
+    let m = p.current().unwrap().trajectory.final_mass_kg();
+    println!(
+        "{late} late regenerations, then converged: {m:.1} kg (unbounded {optimum:.1} kg), {}",
+        stats.message
+    );
+    assert!(
+        late >= 1,
+        "550 iterations were enough: the test no longer tests the budget"
+    );
+    assert!(p.carried().is_none());
+    assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
 }

@@ -1,0 +1,94 @@
+//! Regenerations recorded from real flights and solved again: the plan in force when the
+//! request came (enough to rebuild its transcription), the request's state and factors,
+//! and the planner settings of the flight. `ascent bench plan` collects them from the
+//! paper's cases and from campaign cases, then replays them without a budget to measure
+//! the distribution of solve times that a deadline has to cover.
+
+use crate::horizon::{Plan, PlanError, PlannerSettings, RecedingPlanner};
+use crate::mesh::Mesh;
+use crate::problem::{InitialState, Ocp};
+use crate::solution::Trajectory;
+use crate::sqp::{SolveStats, SolveStatus};
+use crate::transcription::Transcription;
+use ascent_model::ScaleFactors;
+use serde::{Deserialize, Serialize};
+
+/// A plan in force, as data: the problem it solved (on top of the mission and the
+/// settings' margins) and its solution on its mesh.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanSnapshot {
+    pub initial: InitialState,
+    pub factors: ScaleFactors,
+    pub terminal_penalty: Option<f64>,
+    pub path_angle_penalty: Option<f64>,
+    pub mesh_fractions: Vec<f64>,
+    pub mesh_degrees: Vec<usize>,
+    pub w: Vec<f64>,
+    pub lambda: Vec<f64>,
+    pub mu: Vec<f64>,
+}
+
+/// One regeneration request as it was made in a flight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegenerationCase {
+    /// The flight it came from (launch file or campaign case) and its request number.
+    pub flight: String,
+    pub request: u64,
+    pub settings: PlannerSettings,
+    pub plan: PlanSnapshot,
+    pub state: InitialState,
+    pub factors: ScaleFactors,
+}
+
+impl RecedingPlanner {
+    /// The plan in force as data (`None` before the off-board solve).
+    pub fn snapshot(&self) -> Option<PlanSnapshot> {
+        let p = self.current.as_ref()?;
+        let ocp = &p.transcription.ocp;
+        Some(PlanSnapshot {
+            initial: ocp.initial,
+            factors: p.factors,
+            terminal_penalty: ocp.terminal_penalty,
+            path_angle_penalty: ocp.path_angle_penalty,
+            mesh_fractions: p.mesh().fractions().to_vec(),
+            mesh_degrees: p.mesh().degrees().to_vec(),
+            w: p.w.clone(),
+            lambda: p.lambda.clone(),
+            mu: p.mu.clone(),
+        })
+    }
+
+    /// Make `s` the plan in force (its problem rebuilt from the mission and the margins).
+    pub fn restore(&mut self, s: &PlanSnapshot) -> Result<(), PlanError> {
+        let mut ocp = Ocp::from_mission(self.vehicle.clone(), s.factors, &self.settings.margins)?;
+        ocp.initial = s.initial;
+        ocp.terminal_penalty = s.terminal_penalty;
+        ocp.path_angle_penalty = s.path_angle_penalty;
+        let tr = Transcription::new(
+            ocp,
+            Mesh::new(s.mesh_fractions.clone(), s.mesh_degrees.clone())?,
+        );
+        if s.w.len() != tr.n_var {
+            return Err(PlanError::NotConverged {
+                status: SolveStatus::Diverged,
+                message: format!(
+                    "snapshot has {} variables, its mesh {}",
+                    s.w.len(),
+                    tr.n_var
+                ),
+                stats: Box::new(SolveStats::not_run(SolveStatus::Diverged, "bad snapshot")),
+            });
+        }
+        let trajectory = Trajectory::from_vector(&tr, &s.w);
+        self.current = Some(Plan {
+            transcription: tr,
+            w: s.w.clone(),
+            lambda: s.lambda.clone(),
+            mu: s.mu.clone(),
+            trajectory,
+            factors: s.factors,
+            stats: SolveStats::not_run(SolveStatus::Converged, "restored"),
+        });
+        Ok(())
+    }
+}
