@@ -786,7 +786,17 @@ impl RecedingPlanner {
         l1_terminal: bool,
     ) -> Result<Plan, PlanError> {
         let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false, l1_terminal)?;
-        let r = self.solve_within(&mut tr, &w0, Some((&lambda0, &mu0)), &self.settings.warm);
+        // A share of the budget only: a warm solve that needs more is stuck, and the
+        // continuation then needs the rest.
+        let b = self.settings.budget;
+        let warm = SqpSettings {
+            max_ip_iterations: b
+                .ip_iterations
+                .map(|m| (m as f64 * WARM_BUDGET_SHARE) as usize),
+            time_budget_s: b.wall_s.map(|w| w * WARM_BUDGET_SHARE),
+            ..self.settings.warm
+        };
+        let r = self.solve_within(&mut tr, &w0, Some((&lambda0, &mu0)), &warm);
         Plan::from_solve(tr, r, factors)
     }
 
@@ -1069,6 +1079,12 @@ fn factor_change(from: ScaleFactors, to: ScaleFactors) -> f64 {
         .max(rel(to.drag, from.drag))
         .max(rel(to.lift, from.lift))
 }
+
+/// The share of a regeneration's budget its plain warm solve may spend. Converging warm
+/// solves take 3-6 iterations (about 100 QP interior-point iterations, 4 % of the 2250 a
+/// T_r of 5 s buys); under Table 5 (+,−,+) at t = 10 s and 15 s one ran 53 iterations into
+/// the whole budget, and the continuation that would have found the plan never started.
+const WARM_BUDGET_SHARE: f64 = 0.3;
 
 /// Most re-solves of one regeneration's hp refinement ([`PlannerSettings::refine_tolerance`]).
 const REFINE_PASSES: usize = 3;
