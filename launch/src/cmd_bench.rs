@@ -36,7 +36,7 @@ pub struct BenchArgs {
     /// `bench plan`: the campaign whose first `--campaign-flights` cases are recorded too.
     #[arg(long, default_value = "launch/campaigns/table4.toml")]
     pub tail_campaign: std::path::PathBuf,
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = 20)]
     pub campaign_flights: usize,
     /// `bench plan`: the recorded regenerations (JSON lines): read if it exists, else
     /// recorded from the flights and written there.
