@@ -78,10 +78,16 @@ fn realtime_session_with_dropped_sensors_and_late_references_completes() {
         .map(|l| field(l, "applied_s") - field(l, "received_s"))
         .collect();
     println!("reference lags: {lags:.3?}");
-    let regenerations = s["regenerations"].as_array().unwrap().len();
+    // Every regenerated reference is delayed (those that spent their budget have none).
+    let references = s["regenerations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["request"].as_u64() > Some(0) && r["status"] == "converged")
+        .count();
     assert!(
-        lags.len() + 2 >= regenerations && lags.len() > 10,
-        "{} of {regenerations}",
+        lags.len() == references && lags.len() > 10,
+        "{} delayed of {references} references",
         lags.len()
     );
     assert!(

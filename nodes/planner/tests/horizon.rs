@@ -439,13 +439,14 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
 }
 
 /// The designed answer at the budget: the Table 3 factor jump at t = 1 s needs about 1600
-/// QP interior-point iterations; with 550 per regeneration (T_r = 5 s would buy 2250 on
-/// the reference machine) each one ends `TimeBudget` with the plan in force kept and the
+/// QP interior-point iterations; with 1100 per regeneration (T_r = 5 s buys 2250 on the
+/// reference machine) each one ends `TimeBudget` with the plan in force kept and the
 /// continuation's progress carried, and a later one converges from it to the optimum the
 /// unbounded regeneration reaches.
 #[test]
 fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_work() {
     use ascent_planner::horizon::Budget;
+    const BUDGET: usize = 1100;
     use ascent_planner::sqp::SolveStatus;
     let at1 = InitialState {
         t0_s: 1.0,
@@ -476,7 +477,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
 
     let mut p = planner(Budget {
         wall_s: None,
-        ip_iterations: Some(550),
+        ip_iterations: Some(BUDGET),
     });
     let mut late = 0;
     let stats = loop {
@@ -484,7 +485,11 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
             Regeneration::Updated(s) => break s,
             Regeneration::Kept(PlanError::NotConverged { status, stats, .. }) => {
                 assert_eq!(status, SolveStatus::TimeBudget, "{}", stats.message);
-                assert!(stats.ip_iterations <= 550 + 100, "{}", stats.ip_iterations);
+                assert!(
+                    stats.ip_iterations <= BUDGET + 100,
+                    "{}",
+                    stats.ip_iterations
+                );
                 assert_eq!(p.current().unwrap().t0_s(), 0.0, "the plan in force stays");
                 assert!(
                     p.carried().is_some(),
@@ -504,7 +509,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     );
     assert!(
         late >= 1,
-        "550 iterations were enough: the test no longer tests the budget"
+        "{BUDGET} iterations were enough: the test no longer tests the budget"
     );
     assert!(p.carried().is_none());
     assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
