@@ -78,42 +78,16 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     assert_eq!(r0.valid_from_s, 0.0);
 
     // The state at t = 5 s on the reference, a few metres off, as an estimator would report it.
-    let t = 5.0;
-    factors
-        .put(ModelFactors {
-            header: Header::new("estimator", t),
-            k_thrust: 1.0,
-            k_drag: 1.0,
-            k_lift: 1.0,
-            observations: 500,
-            converged: true,
-        })
-        .unwrap();
-    // The command in force over the last step (499 → 500), as the tracker published it.
-    commands
-        .put(Command {
-            header: Header::new("tracker", t - 0.01),
-            step: 499,
-            throttle: at(&r0, &r0.throttle, t),
-            alpha_rad: at(&r0, &r0.alpha_rad, t),
-            status: TrackerStatus::Tracking,
-        })
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(100));
-    estimates
-        .put(Estimate {
-            header: Header::new("estimator", t),
-            step: 500,
-            altitude_m: at(&r0, &r0.altitude_m, t) + 3.0,
-            velocity_mps: at(&r0, &r0.velocity_mps, t) - 0.5,
-            path_angle_rad: at(&r0, &r0.path_angle_rad, t),
-            range_m: at(&r0, &r0.range_m, t),
-            mass_kg: at(&r0, &r0.mass_kg, t),
-            disturbance_v_mps2: 0.0,
-            disturbance_theta_mps2: 0.0,
-            status: EstimatorStatus::Ok,
-        })
-        .unwrap();
+    let nominal = (1.0, 1.0, 1.0);
+    report_step(
+        &mut factors,
+        &mut commands,
+        &mut estimates,
+        &r0,
+        500,
+        nominal,
+        (3.0, -0.5),
+    );
     let s1 = statuses
         .recv_timeout(Duration::from_secs(60))
         .unwrap()
@@ -142,40 +116,15 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
     // At t = 10 s an estimator that calls K_D = −7.4 identified (the realtime pairing fault
     // this project once had): a typed refusal that names the factor, and no reference.
     let t = 10.0;
-    factors
-        .put(ModelFactors {
-            header: Header::new("estimator", t),
-            k_thrust: 0.58,
-            k_drag: -7.4,
-            k_lift: 1.13,
-            observations: 1000,
-            converged: true,
-        })
-        .unwrap();
-    commands
-        .put(Command {
-            header: Header::new("tracker", t - 0.01),
-            step: 999,
-            throttle: at(&r1, &r1.throttle, t),
-            alpha_rad: at(&r1, &r1.alpha_rad, t),
-            status: TrackerStatus::Tracking,
-        })
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(100));
-    estimates
-        .put(Estimate {
-            header: Header::new("estimator", t),
-            step: 1000,
-            altitude_m: at(&r1, &r1.altitude_m, t),
-            velocity_mps: at(&r1, &r1.velocity_mps, t),
-            path_angle_rad: at(&r1, &r1.path_angle_rad, t),
-            range_m: at(&r1, &r1.range_m, t),
-            mass_kg: at(&r1, &r1.mass_kg, t),
-            disturbance_v_mps2: 0.0,
-            disturbance_theta_mps2: 0.0,
-            status: EstimatorStatus::Ok,
-        })
-        .unwrap();
+    report_step(
+        &mut factors,
+        &mut commands,
+        &mut estimates,
+        &r1,
+        1000,
+        (0.58, -7.4, 1.13),
+        (0.0, 0.0),
+    );
     let s2 = statuses
         .recv_timeout(Duration::from_secs(60))
         .unwrap()
@@ -203,6 +152,55 @@ fn planner_process_publishes_the_offboard_reference_then_a_regeneration() {
             action: SessionAction::Stop {
                 reason: "done".into(),
             },
+        })
+        .unwrap();
+}
+
+/// What estimator and tracker publish for step `k` (t = k / 100 s): the factors (marked
+/// identified), the command in force over the last step, and the state on `r` offset by
+/// (dh, dv), as the planner's inputs of a due regeneration.
+fn report_step(
+    factors: &mut ascent_msgs::bus::TypedPublisher<ModelFactors>,
+    commands: &mut ascent_msgs::bus::TypedPublisher<Command>,
+    estimates: &mut ascent_msgs::bus::TypedPublisher<Estimate>,
+    r: &Reference,
+    k: u64,
+    (k_thrust, k_drag, k_lift): (f64, f64, f64),
+    (dh, dv): (f64, f64),
+) {
+    let t = k as f64 / 100.0;
+    factors
+        .put(ModelFactors {
+            header: Header::new("estimator", t),
+            k_thrust,
+            k_drag,
+            k_lift,
+            observations: k,
+            converged: true,
+        })
+        .unwrap();
+    commands
+        .put(Command {
+            header: Header::new("tracker", t - 0.01),
+            step: k - 1,
+            throttle: at(r, &r.throttle, t),
+            alpha_rad: at(r, &r.alpha_rad, t),
+            status: TrackerStatus::Tracking,
+        })
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    estimates
+        .put(Estimate {
+            header: Header::new("estimator", t),
+            step: k,
+            altitude_m: at(r, &r.altitude_m, t) + dh,
+            velocity_mps: at(r, &r.velocity_mps, t) + dv,
+            path_angle_rad: at(r, &r.path_angle_rad, t),
+            range_m: at(r, &r.range_m, t),
+            mass_kg: at(r, &r.mass_kg, t),
+            disturbance_v_mps2: 0.0,
+            disturbance_theta_mps2: 0.0,
+            status: EstimatorStatus::Ok,
         })
         .unwrap();
 }

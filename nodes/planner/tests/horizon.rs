@@ -16,6 +16,18 @@ const TABLE3: ScaleFactors = ScaleFactors {
     drag: 0.91,
     lift: 0.91,
 };
+/// The state the estimator gave at t = 1 s in the Table 3 closed loop, when the factors had
+/// just been identified (the first regeneration, from the nominal off-board plan).
+const TABLE3_AT_1S: InitialState = InitialState {
+    t0_s: 1.0,
+    h_m: 5.072614898866179,
+    s_m: 120.23351487102987,
+    v_mps: 158.87055652667755,
+    theta_rad: 0.08110876159800237,
+    m_kg: 127729.56572699467,
+    throttle: Some(1.9),
+    alpha_rad: Some(0.14087499654480867),
+};
 const TABLE3_MARGINS: PlanningMargins = PlanningMargins {
     throttle_max: Some(1.9),
     rate_fraction: 0.8,
@@ -400,16 +412,7 @@ fn a_climb_that_cannot_stop_at_the_path_angle_bound_gets_the_plan_that_overshoot
 #[test]
 fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
     let table3 = TABLE3;
-    let at1 = InitialState {
-        t0_s: 1.0,
-        h_m: 5.072614898866179,
-        s_m: 120.23351487102987,
-        v_mps: 158.87055652667755,
-        theta_rad: 0.08110876159800237,
-        m_kg: 127729.56572699467,
-        throttle: Some(1.9),
-        alpha_rad: Some(0.14087499654480867),
-    };
+    let at1 = TABLE3_AT_1S;
     let regenerate = |gap: f64| {
         let mut settings = PlannerSettings {
             margins: TABLE3_MARGINS,
@@ -448,16 +451,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     use ascent_planner::horizon::Budget;
     const BUDGET: usize = 1100;
     use ascent_planner::sqp::SolveStatus;
-    let at1 = InitialState {
-        t0_s: 1.0,
-        h_m: 5.072614898866179,
-        s_m: 120.23351487102987,
-        v_mps: 158.87055652667755,
-        theta_rad: 0.08110876159800237,
-        m_kg: 127729.56572699467,
-        throttle: Some(1.9),
-        alpha_rad: Some(0.14087499654480867),
-    };
+    let at1 = TABLE3_AT_1S;
     let planner = |budget: Budget| {
         let settings = PlannerSettings {
             margins: TABLE3_MARGINS,
