@@ -230,22 +230,16 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
         solved.len(),
         r.len() - solved.len()
     );
-    println!(
-        "  wall time ms: median {:.0}, p90 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}",
-        p(&ms, 0.5),
-        p(&ms, 0.9),
-        p(&ms, 0.99),
-        p(&ms, 0.999),
-        ms.last().copied().unwrap_or(f64::NAN)
-    );
-    println!(
-        "  QP interior-point iterations: median {:.0}, p90 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}",
-        p(&ip, 0.5),
-        p(&ip, 0.9),
-        p(&ip, 0.99),
-        p(&ip, 0.999),
-        ip.last().copied().unwrap_or(f64::NAN)
-    );
+    for (what, v) in [("wall time ms", &ms), ("QP interior-point iterations", &ip)] {
+        println!(
+            "  {what}: median {:.0}, p90 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}",
+            p(v, 0.5),
+            p(v, 0.9),
+            p(v, 0.99),
+            p(v, 0.999),
+            v.last().copied().unwrap_or(f64::NAN)
+        );
+    }
     println!(
         "  on time (converged within d = {deadline_s} s): {on_time} of {} ({:.2} %)",
         solved.len(),

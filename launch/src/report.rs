@@ -121,7 +121,7 @@ impl Summary {
             regeneration_solve_ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
             regeneration_solve_ms_max: ms.last().copied().unwrap_or(f64::NAN),
             failed_regenerations: regens.iter().filter(|r| r.status != "converged").count(),
-            late_regenerations: regens.iter().filter(|r| r.status == "timebudget").count(),
+            late_regenerations: 0,
             least_miss_regenerations: regens
                 .iter()
                 .filter(|r| {
@@ -142,22 +142,23 @@ impl Summary {
         }
     }
 
-    /// Set the schedule, and count the converged regenerations received after their
-    /// deadline t_r + d (one control step of slack: references are taken in at steps).
+    /// Set the schedule, and count the late regenerations: those that spent their budget,
+    /// and the converged ones received or in force after t_r + d (one control step of
+    /// slack: references are taken in at steps).
     pub fn set_schedule(&mut self, schedule: Option<ScheduleSummary>) {
-        if let Some(s) = &schedule {
-            let slack = 0.0105;
-            self.late_regenerations += self
-                .regenerations
+        let slack = 0.0105;
+        self.late_regenerations = schedule.map_or(0, |s| {
+            self.regenerations
                 .iter()
                 .filter(|r| {
-                    r.request > 0
-                        && r.status == "converged"
-                        && (r.received_at_s > r.t_s + s.delay_s + slack
-                            || r.in_force_from_s > r.t_s + s.delay_s + slack)
+                    r.status == "timebudget"
+                        || (r.request > 0
+                            && r.status == "converged"
+                            && (r.received_at_s > r.t_s + s.delay_s + slack
+                                || r.in_force_from_s > r.t_s + s.delay_s + slack))
                 })
-                .count();
-        }
+                .count()
+        });
         self.schedule = schedule;
     }
 

@@ -56,10 +56,11 @@ pub struct EstimatorArgs {
     pub vehicle: Option<PathBuf>,
     #[arg(long, default_value_t = 60.0)]
     pub start_timeout_s: f64,
-    /// How long to wait for the next sensor frame, and for a step's command [s].
+    /// How long to wait for the next sensor frame [s].
     #[arg(long, default_value_t = 30.0)]
     pub step_timeout_s: f64,
-    /// Realtime mode: never wait for a step's command; use the newest one received.
+    /// Realtime mode: no lockstep retransmission (a frame seen again is not answered again,
+    /// and a frame dropped by fault injection is lost in every copy).
     #[arg(long)]
     pub realtime: bool,
     /// Join a session already flying (a restart): do not wait for `Start`, initialise from

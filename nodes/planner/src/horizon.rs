@@ -131,10 +131,6 @@ impl Budget {
             ip_iterations: Some((seconds.max(0.0) * REFERENCE_IP_ITERATIONS_PER_S) as usize),
         }
     }
-
-    pub fn is_set(&self) -> bool {
-        self.wall_s.is_some() || self.ip_iterations.is_some()
-    }
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -833,12 +829,8 @@ impl RecedingPlanner {
             return false;
         };
         let drop = self.settings.branch_mass_drop;
-        let rel = |a: f64, b: f64| ((a - b) / b).abs();
-        let k = prev.factors;
-        let dk = rel(factors.thrust, k.thrust)
-            .max(rel(factors.drag, k.drag))
-            .max(rel(factors.lift, k.lift));
-        if drop <= 0.0 || dk > self.settings.branch_factor_change {
+        if drop <= 0.0 || factor_change(prev.factors, factors) > self.settings.branch_factor_change
+        {
             return false;
         }
         let offset = state.m_kg - self.predicted_state(state).m_kg;

@@ -313,13 +313,10 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         match planner.regenerate(state, factors) {
             Regeneration::Updated(stats) => {
                 let plan = planner.current().expect("updated");
-                // Realtime: in force when it arrives, from t_r + d at the earliest. Lockstep:
-                // when realtime would have it (a deadline-faithful budget).
-                let from = if args.realtime {
-                    t + args.delay_s
-                } else {
-                    crate::horizon::in_force_from(&planner.settings, t, args.delay_s, &stats)
-                };
+                // From t_r + d at the earliest (realtime: when it arrives); under a work
+                // budget (lockstep), when realtime would have it.
+                let from =
+                    crate::horizon::in_force_from(&planner.settings, t, args.delay_s, &stats);
                 references.put(reference_msg(plan, request, t, from))?;
                 statuses.put(status_msg(
                     request,
