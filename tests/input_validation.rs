@@ -110,6 +110,13 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             6,
         ),
         (
+            // A realtime deadline d / speed the bus alone would use up.
+            "deadline_below_bus_latency",
+            format!("{BASE}mode = \"realtime\"\nspeed = 25.0\n[guidance]\ndelay_s = 1.0\n"),
+            vec!["guidance.delay_s".into(), "bus alone".into()],
+            7,
+        ),
+        (
             "early_regeneration_after_period",
             format!("{BASE}[guidance]\nperiod_s = 5.0\nfirst_s = 7.0\n"),
             vec!["guidance.first_s".into()],
