@@ -10,6 +10,9 @@
 //!    distribution of solve times and of QP interior-point iterations (the machine- and
 //!    load-independent measure of the work), with the share that would be in force by
 //!    the deadline d.
+//! 3. Built with `--features ipopt`: each request also solved by Ipopt from the same warm
+//!    start (7)-(9) on the shifted mesh (P_k itself, without the planner's refinement or
+//!    terminal-phase forms), printed beside the planner with the ratio of the two.
 
 use crate::closed_loop;
 use crate::launchfile::Launch;
@@ -39,6 +42,19 @@ pub struct Replayed {
     pub ip_iterations: usize,
     pub iterations: usize,
     pub outcome: String,
+    /// The planner's final mass [kg], where it converged.
+    pub final_mass_kg: Option<f64>,
+    /// The same request solved by Ipopt (`--features ipopt`).
+    pub ipopt: Option<IpoptReplayed>,
+}
+
+/// One request solved by Ipopt.
+#[derive(Debug, Clone)]
+pub struct IpoptReplayed {
+    pub ms: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    pub final_mass_kg: f64,
 }
 
 pub fn run(o: &TailOptions) -> anyhow::Result<Vec<Replayed>> {
@@ -184,6 +200,7 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
         };
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
         planner.restore(&c.plan)?;
+        let ipopt = ipopt_replay(&planner, c);
         let t = std::time::Instant::now();
         let r = planner.regenerate(c.state, c.factors);
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -207,11 +224,53 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
             ms,
             ip_iterations: stats.as_ref().map_or(0, |s| s.ip_iterations),
             iterations: stats.as_ref().map_or(0, |s| s.iterations),
+            final_mass_kg: matches!(r, Regeneration::Updated(_))
+                .then(|| planner.current().map(|p| p.trajectory.final_mass_kg()))
+                .flatten(),
             outcome,
+            ipopt,
         });
     }
     Ok(out)
 }
+
+/// `c` solved by Ipopt from the planner's warm start, with warm-start settings.
+#[cfg(feature = "ipopt")]
+fn ipopt_replay(planner: &RecedingPlanner, c: &RegenerationCase) -> Option<IpoptReplayed> {
+    use ascent_planner::ipopt::{solve, IpoptSettings};
+    if planner.current()?.tf_s() - c.state.t0_s < c.settings.min_remaining_s {
+        return None; // the terminal phase: the planner does not regenerate there either
+    }
+    let wp = planner.warm_problem(c.state, c.factors).ok()?;
+    let mut tr = wp.transcription;
+    let settings = IpoptSettings {
+        max_seconds: Some(IPOPT_MAX_SECONDS),
+        ..IpoptSettings::warm()
+    };
+    let multipliers = Some((&wp.lambda0[..], &wp.mu0[..]));
+    match solve(&mut tr, &wp.w0, multipliers, &settings) {
+        Ok(r) => Some(IpoptReplayed {
+            ms: r.seconds * 1e3,
+            iterations: r.iterations,
+            converged: r.status.converged(),
+            final_mass_kg: ascent_planner::solution::Trajectory::from_vector(&tr, &r.w)
+                .final_mass_kg(),
+        }),
+        Err(e) => {
+            tracing::warn!(flight = %c.flight, request = c.request, "{e}");
+            None
+        }
+    }
+}
+
+#[cfg(not(feature = "ipopt"))]
+fn ipopt_replay(_: &RecedingPlanner, _: &RegenerationCase) -> Option<IpoptReplayed> {
+    None
+}
+
+/// Ipopt's wall-time limit per request in the benchmark.
+#[cfg(feature = "ipopt")]
+const IPOPT_MAX_SECONDS: f64 = 120.0;
 
 fn print_distribution(r: &[Replayed], deadline_s: f64) {
     let solved: Vec<&Replayed> = r.iter().filter(|x| x.outcome != "skipped").collect();
@@ -240,11 +299,20 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
             v.last().copied().unwrap_or(f64::NAN)
         );
     }
+    // The same share by work, which does not depend on the machine's load: the QP
+    // iterations the reference machine does in d.
+    let work_d = (deadline_s * ascent_planner::horizon::REFERENCE_IP_ITERATIONS_PER_S) as usize;
+    let on_time_work = solved
+        .iter()
+        .filter(|x| x.outcome == "converged" && x.ip_iterations <= work_d)
+        .count();
     println!(
-        "  on time (converged within d = {deadline_s} s): {on_time} of {} ({:.2} %)",
+        "  on time (converged within d = {deadline_s} s): {on_time} of {} ({:.2} %); by work (≤ {work_d} QP iterations): {on_time_work} ({:.2} %)",
         solved.len(),
-        100.0 * on_time as f64 / solved.len().max(1) as f64
+        100.0 * on_time as f64 / solved.len().max(1) as f64,
+        100.0 * on_time_work as f64 / solved.len().max(1) as f64
     );
+    print_ipopt(&solved, deadline_s);
     let mut worst: Vec<&&Replayed> = solved.iter().collect();
     worst.sort_by(|a, b| b.ms.total_cmp(&a.ms));
     for w in worst.iter().take(5) {
@@ -253,4 +321,66 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
             w.ms, w.iterations, w.ip_iterations, w.outcome, w.flight, w.request, w.t_s
         );
     }
+}
+
+/// Ipopt's distribution over the same requests, beside the planner's (`--features ipopt`).
+fn print_ipopt(solved: &[&Replayed], deadline_s: f64) {
+    let ip: Vec<(&Replayed, &IpoptReplayed)> = solved
+        .iter()
+        .filter_map(|r| r.ipopt.as_ref().map(|i| (*r, i)))
+        .collect();
+    if ip.is_empty() {
+        return;
+    }
+    let p = |v: &[f64], q: f64| super::cmd_bench::percentile(v, q);
+    let mut ms: Vec<f64> = ip.iter().map(|(_, i)| i.ms).collect();
+    ms.sort_by(f64::total_cmp);
+    let mut planner_ms: Vec<f64> = ip.iter().map(|(r, _)| r.ms).collect();
+    planner_ms.sort_by(f64::total_cmp);
+    let planner_ms = &planner_ms[..];
+    let mut it: Vec<f64> = ip.iter().map(|(_, i)| i.iterations as f64).collect();
+    it.sort_by(f64::total_cmp);
+    let converged = ip.iter().filter(|(_, i)| i.converged).count();
+    let on_time = ip
+        .iter()
+        .filter(|(_, i)| i.converged && i.ms <= deadline_s * 1e3)
+        .count();
+    println!(
+        "Ipopt on the same {} requests (warm start, barrier 1e-4): {converged} converged, {on_time} ({:.2} %) within d",
+        ip.len(),
+        100.0 * on_time as f64 / ip.len() as f64
+    );
+    println!(
+        "  {:<22}{:>10}{:>10}{:>10}{:>10}{:>10}",
+        "", "median", "p90", "p99", "p99.9", "max"
+    );
+    let row = |what: &str, v: &[f64]| {
+        print!("  {what:<22}");
+        for q in [0.5, 0.9, 0.99, 0.999, 1.0] {
+            print!("{:>10.0}", p(v, q));
+        }
+        println!();
+    };
+    row("Ipopt wall time ms", &ms);
+    row("Ipopt iterations", &it);
+    row("planner wall time ms", planner_ms);
+    print!("  {:<22}", "ratio planner / Ipopt");
+    for q in [0.5, 0.9, 0.99, 0.999, 1.0] {
+        print!("{:>10.2}", p(planner_ms, q) / p(&ms, q));
+    }
+    println!();
+    let both: Vec<f64> = ip
+        .iter()
+        .filter_map(|(r, i)| {
+            let m = r.final_mass_kg?;
+            i.converged
+                .then(|| ((m - i.final_mass_kg) / i.final_mass_kg).abs())
+        })
+        .collect();
+    let agree = both.iter().filter(|g| **g <= 5e-4).count();
+    println!(
+        "  both converged: {}; final mass within 0.05 %: {agree}; largest gap {:.4} %",
+        both.len(),
+        100.0 * both.iter().cloned().fold(0.0, f64::max)
+    );
 }

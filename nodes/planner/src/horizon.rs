@@ -263,6 +263,23 @@ impl Default for PlannerSettings {
     }
 }
 
+/// P_k on the shifted mesh with its warm start (7)-(9): decision vector and constraint
+/// multipliers (equality, inequality).
+#[derive(Debug, Clone)]
+pub struct WarmProblem {
+    pub transcription: Transcription,
+    pub w0: Vec<f64>,
+    pub lambda0: Vec<f64>,
+    pub mu0: Vec<f64>,
+}
+
+/// The stage of a regeneration that carried work stopped in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    Jump,
+    Continuation,
+}
+
 /// One solved plan.
 #[derive(Debug, Clone)]
 pub struct Plan {
@@ -350,12 +367,13 @@ pub struct RecedingPlanner {
     pub(crate) vehicle: Arc<Vehicle>,
     pub settings: PlannerSettings,
     pub(crate) current: Option<Plan>,
-    /// The progress of a regeneration its deadline cut short: the last continuation step
-    /// (converged, or feasible to `carry_violation`) — a warm start for the next
-    /// regeneration, never flown.
-    carried: Option<Plan>,
-    /// Set by the continuation while it runs; taken into `carried` at the end.
-    carry: std::cell::RefCell<Option<Plan>>,
+    /// The progress of a regeneration its deadline cut short — the jump solve's iterate, or
+    /// the last continuation step (converged, or feasible to `carry_violation`) — and the
+    /// stage it stopped in: a warm start for the next regeneration, never flown.
+    carried: Option<(Plan, Stage)>,
+    /// Set by the jump solve or the continuation while it runs; taken into `carried` at
+    /// the end.
+    carry: std::cell::RefCell<Option<(Plan, Stage)>>,
     /// The running regeneration's start and the QP work it has spent.
     started: std::cell::Cell<Option<std::time::Instant>>,
     spent_ip: std::cell::Cell<usize>,
@@ -390,12 +408,12 @@ impl RecedingPlanner {
 
     /// The work a late regeneration carried over (see [`Budget`]).
     pub fn carried(&self) -> Option<&Plan> {
-        self.carried.as_ref()
+        self.carried.as_ref().map(|(p, _)| p)
     }
 
     /// The plan a regeneration starts from: the carried work, else the plan in force.
     fn source(&self) -> Option<&Plan> {
-        self.carried.as_ref().or(self.current.as_ref())
+        self.carried().or(self.current.as_ref())
     }
 
     /// Whether the running regeneration's deadline has passed.
@@ -464,7 +482,7 @@ impl RecedingPlanner {
 
     /// Regenerate from `state` (its t0 is t_k) with the current scale factors, within
     /// `settings.budget`. A regeneration that misses its deadline keeps the plan in
-    /// force and says so (`TimeBudget`); the continuation's progress is carried into the
+    /// force and says so (`TimeBudget`); its progress (jump solve or continuation) is carried into the
     /// next regeneration, which starts from it.
     pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
         self.started.set(Some(std::time::Instant::now()));
@@ -490,7 +508,7 @@ impl RecedingPlanner {
                     "budget spent ({}); the plan in force stays{}: {}",
                     self.budget_words(),
                     if self.carried.is_some() {
-                        ", the continuation's progress is carried into the next regeneration"
+                        ", its progress is carried into the next regeneration"
                     } else {
                         ""
                     },
@@ -559,17 +577,23 @@ impl RecedingPlanner {
         let jump = self
             .source()
             .map_or(0.0, |p| factor_change(p.factors, factors));
+        let resume_jump = matches!(self.carried, Some((_, Stage::Jump)));
         let direct = continuation
-            && self.settings.continuation.direct_factor_change > 0.0
-            && jump > self.settings.continuation.direct_factor_change;
+            && (resume_jump
+                || self.settings.continuation.direct_factor_change > 0.0
+                    && jump > self.settings.continuation.direct_factor_change);
         let warm = if direct {
-            Err(PlanError::not_converged(SolveStats::not_run(
-                SolveStatus::IterationLimit,
-                format!(
-                    "a factor moved by {:.0} % from the plan's: the continuation starts at once",
-                    100.0 * jump
-                ),
-            )))
+            self.jump_solve(state, factors).map_err(|e| match e {
+                PlanError::NotConverged { mut stats, .. } => {
+                    stats.message = format!(
+                        "a factor moved by {:.0} % from the plan's; the stretched solve: {}",
+                        100.0 * jump,
+                        stats.message
+                    );
+                    PlanError::not_converged(*stats)
+                }
+                other => other,
+            })
         } else {
             self.warm_solve(state, factors)
         };
@@ -796,6 +820,44 @@ impl RecedingPlanner {
         Plan::from_solve(tr, r, factors)
     }
 
+    /// P_k after a factor jump, solved at once: the plan in force on a fresh uniform mesh,
+    /// stretched to the horizon [`crate::jump::energy_rate_horizon`] predicts, with the
+    /// continuation's SQP settings (made for starts far from the optimum).
+    fn jump_solve(&self, state: InitialState, factors: ScaleFactors) -> Result<Plan, PlanError> {
+        let prev = self.source().ok_or(PlanError::NoPlan)?;
+        let (mut tr, mut w0, _, _) = self.warm_start(state, factors, true, false)?;
+        let horizon = crate::jump::energy_rate_horizon(
+            &self.vehicle,
+            &prev.trajectory,
+            state.t0_s,
+            prev.factors,
+            factors,
+        );
+        if let Some(h) = horizon {
+            let l = &tr.ocp.limits;
+            w0[tr.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
+        }
+        let r = self.solve_within(&mut tr, &w0, None, &self.settings.continuation.sqp);
+        let cut_short = r.stats.status == SolveStatus::TimeBudget
+            && r.stats.iterations > 0
+            && r.w.iter().all(|v| v.is_finite());
+        if cut_short {
+            // The next regeneration resumes this solve from its iterate.
+            let plan = Plan {
+                trajectory: Trajectory::from_vector(&tr, &r.w),
+                transcription: tr,
+                w: r.w,
+                lambda: r.lambda,
+                mu: r.mu,
+                factors,
+                stats: r.stats.clone(),
+            };
+            self.carry.replace(Some((plan, Stage::Jump)));
+            return Err(PlanError::not_converged(r.stats));
+        }
+        Plan::from_solve(tr, r, factors)
+    }
+
     /// Whether `plan`'s planned miss is smaller than the vehicle's deviation at `state`
     /// from the plan in force, both in the L1 penalty's units (1 km, a(h_f), 10°). The
     /// deviation is what keeping that plan (the paper's rule) starts from; a least-miss
@@ -852,9 +914,14 @@ impl RecedingPlanner {
         &self,
         state: InitialState,
         factors: ScaleFactors,
-    ) -> Result<(Transcription, Vec<f64>), PlanError> {
-        let (tr, w0, _, _) = self.warm_start(state, factors, false, false)?;
-        Ok((tr, w0))
+    ) -> Result<WarmProblem, PlanError> {
+        let (transcription, w0, lambda0, mu0) = self.warm_start(state, factors, false, false)?;
+        Ok(WarmProblem {
+            transcription,
+            w0,
+            lambda0,
+            mu0,
+        })
     }
 
     /// The transcription of P_k on the shifted mesh with its warm start (7)-(9): decision
@@ -1015,7 +1082,7 @@ impl RecedingPlanner {
             // is the next regeneration's start.
             let trajectory = Trajectory::from_vector(&tr, &w);
             let factors = tr.ocp.factors;
-            self.carry.replace(Some(Plan {
+            let plan = Plan {
                 transcription: tr,
                 w: w.clone(),
                 lambda: lambda.clone(),
@@ -1023,7 +1090,8 @@ impl RecedingPlanner {
                 trajectory,
                 factors,
                 stats: last.clone(),
-            }));
+            };
+            self.carry.replace(Some((plan, Stage::Continuation)));
         }
         last.iterations = total.iterations;
         last.qp_solves = total.qp_solves;

@@ -7,6 +7,9 @@
 
 pub mod guess;
 pub mod horizon;
+#[cfg(feature = "ipopt")]
+pub mod ipopt;
+pub mod jump;
 pub mod lgr;
 pub mod mesh;
 #[cfg(feature = "node")]

@@ -1,0 +1,173 @@
+//! Options for the hard regeneration of Table 3 at t = 1 s (factors nominal → (0.665, 0.91,
+//! 0.91), t_f 126 → 284 s), each timed: the receding planner's regeneration, Ipopt from
+//! the same warm start (with `--features ipopt`), and single SQP solves from the plan in
+//! force stretched to the predicted and to fixed horizons, on the shifted or a fresh mesh,
+//! with the continuation's and the cold solve's settings.
+//! `cargo run --release -p ascent-planner [--features ipopt] --example jump [-- ladder]`
+use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
+use ascent_planner::problem::{InitialState, PlanningMargins};
+use ascent_planner::sqp::{self, SqpSettings};
+use ascent_planner::transcription::{Transcription, TIME_UNIT};
+use std::sync::Arc;
+
+fn main() {
+    let settings = PlannerSettings {
+        margins: PlanningMargins {
+            throttle_max: Some(1.9),
+            rate_fraction: 0.8,
+        },
+        ..Default::default()
+    };
+    let at1 = InitialState {
+        t0_s: 1.0,
+        h_m: 5.278462911909208,
+        s_m: 120.66438277292625,
+        v_mps: 159.7504005273395,
+        theta_rad: 0.08414234028846763,
+        m_kg: 127727.4639302001,
+        throttle: Some(1.9),
+        alpha_rad: Some(0.14644951502835885),
+    };
+    let k = ScaleFactors {
+        thrust: 0.665,
+        drag: 0.91,
+        lift: 0.91,
+    };
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let fresh = || {
+        let mut p = RecedingPlanner::new(vehicle.clone(), settings.clone());
+        p.cold_start(ScaleFactors::NOMINAL).unwrap();
+        p
+    };
+    let mut p = fresh();
+    let r = p.regenerate(at1, k);
+    match &r {
+        Regeneration::Updated(s) => println!(
+            "ladder: {} it {} qp {} ip {:.0} ms m_f {:.1} t_f {:.1}",
+            s.iterations,
+            s.qp_solves,
+            s.ip_iterations,
+            s.times.total_s * 1e3,
+            p.current().unwrap().trajectory.final_mass_kg(),
+            p.current().unwrap().tf_s()
+        ),
+        other => println!("ladder: {other:?}"),
+    }
+    #[cfg(feature = "ipopt")]
+    {
+        use ascent_planner::ipopt::{solve, IpoptSettings};
+        let p = fresh();
+        let wp = p.warm_problem(at1, k).unwrap();
+        for (name, s, mult) in [
+            ("default", IpoptSettings::default(), false),
+            (
+                "mu 1e-4",
+                IpoptSettings {
+                    mu_init: 1e-4,
+                    ..Default::default()
+                },
+                false,
+            ),
+            ("warm", IpoptSettings::warm(), true),
+        ] {
+            let mut tr = wp.transcription.clone();
+            let m = mult.then_some((&wp.lambda0[..], &wp.mu0[..]));
+            let r = solve(&mut tr, &wp.w0, m, &s).unwrap();
+            println!(
+                "ipopt {name}: {} it {} {:.0} ms m_f {:.1} t_f {:.1}",
+                r.status.name(),
+                r.iterations,
+                r.seconds * 1e3,
+                r.w[tr.x(tr.n_nodes - 1, 4)] * tr.state_units()[4],
+                at1.t0_s + r.w[tr.t()] * TIME_UNIT
+            );
+        }
+    }
+    if std::env::args().nth(1).as_deref() == Some("ladder") {
+        return;
+    }
+    let p = fresh();
+    let cold = SqpSettings::default();
+    let variants: Vec<(&str, SqpSettings)> = vec![
+        (
+            "cont",
+            SqpSettings {
+                max_iterations: 200,
+                ..settings.continuation.sqp
+            },
+        ),
+        (
+            "cold",
+            SqpSettings {
+                max_iterations: 200,
+                ..cold
+            },
+        ),
+    ];
+    let predicted = energy_horizon(&vehicle, p.current().unwrap(), at1, k);
+    println!("energy-rate prediction: t_f {:.1}", at1.t0_s + predicted);
+    for horizon in [at1.t0_s + predicted, 126.0, 200.0, 284.0, 320.0] {
+        for remesh in [false, true] {
+            let wp = p.warm_problem(at1, k).unwrap();
+            let (tr0, mut w0) = (wp.transcription, wp.w0);
+            let t = tr0.t();
+            w0[t] = (horizon - at1.t0_s) / TIME_UNIT;
+            let (tr0, w0) = if remesh {
+                let fresh = Transcription::new(
+                    tr0.ocp.clone(),
+                    ascent_planner::mesh::Mesh::uniform(16, 6).unwrap(),
+                );
+                let w = ascent_planner::refine::transfer(&tr0, &w0, &fresh);
+                (fresh, w)
+            } else {
+                (tr0, w0)
+            };
+            for (name, s) in &variants {
+                let mut tr = tr0.clone();
+                let r = sqp::solve(&mut tr, &w0, None, s);
+                println!(
+                    "stretch {horizon:.0} remesh {remesh} {name}: {:?} it {} qp {} ip {} {:.0} ms m_f {:.1} t_f {:.1}",
+                    r.stats.status, r.stats.iterations, r.stats.qp_solves, r.stats.ip_iterations,
+                    r.stats.times.total_s * 1e3,
+                    r.w[tr.x(tr.n_nodes - 1, 4)] * tr.state_units()[4],
+                    at1.t0_s + r.w[tr.t()] * TIME_UNIT
+                );
+            }
+        }
+    }
+}
+
+/// Horizon for which the new model's specific-energy rate, along the old plan's path,
+/// gives the same energy gain as the old plan gave over its horizon.
+fn energy_horizon(
+    veh: &Vehicle,
+    plan: &ascent_planner::horizon::Plan,
+    at: InitialState,
+    k: ScaleFactors,
+) -> f64 {
+    use ascent_model::dynamics::{forces, Control};
+    use ascent_model::params::ModelParams;
+    let tr = &plan.trajectory;
+    let old = ModelParams::reference(plan.factors);
+    let new = ModelParams::reference(k);
+    let (mut e_old, mut e_new) = (0.0, 0.0);
+    for j in 1..tr.t_s.len() {
+        if tr.t_s[j] < at.t0_s {
+            continue;
+        }
+        let dt = tr.t_s[j] - tr.t_s[j - 1];
+        let u = Control {
+            throttle: tr.throttle[j],
+            alpha: tr.alpha_rad[j],
+        };
+        let rate = |p: &ModelParams| {
+            let f = forces(veh, p, tr.h_m[j], tr.v_mps[j], &u);
+            (f.thrust * u.alpha.cos() - f.drag) * tr.v_mps[j] / tr.m_kg[j]
+        };
+        e_old += rate(&old) * dt;
+        e_new += rate(&new) * dt;
+    }
+    println!("energy gain old {e_old:.0} new {e_new:.0} J/kg");
+    (plan.tf_s() - at.t0_s) * e_old / e_new
+}
