@@ -117,6 +117,19 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             7,
         ),
         (
+            // A solve budget past the next regeneration's due time.
+            "budget_beyond_period",
+            format!("{BASE}[guidance]\nperiod_s = 5.0\nbudget_s = 6.0\n"),
+            vec!["guidance.budget_s".into(), "period_s".into()],
+            6,
+        ),
+        (
+            "budget_below_bus_latency",
+            format!("{BASE}mode = \"realtime\"\nspeed = 2.0\n[guidance]\nbudget_s = 0.08\n"),
+            vec!["guidance.budget_s".into(), "bus alone".into()],
+            7,
+        ),
+        (
             "early_regeneration_after_period",
             format!("{BASE}[guidance]\nperiod_s = 5.0\nfirst_s = 7.0\n"),
             vec!["guidance.first_s".into()],

@@ -219,13 +219,27 @@ pub struct GuidanceSection {
     /// Early first regeneration [s] (see `ascent_planner::schedule::Schedule`).
     pub first_s: Option<f64>,
     /// Deadline-faithful regenerations (`ascent_planner::horizon::Budget`): each one ends
-    /// by the next one's due time T_r (in realtime T_r / speed of wall time less
-    /// [`BUS_ALLOWANCE_S`]; in lockstep and in-process the work T_r buys on the reference
+    /// within `budget_s` (in realtime budget_s / speed of wall time less
+    /// [`BUS_ALLOWANCE_S`]; in lockstep and in-process the work it buys on the reference
     /// machine), and a lockstep plan comes into force when its work would have delivered
     /// it in realtime, after t_r + d if it needs longer (then it is counted late).
     /// `false`: no budget beyond the iteration limits, every plan in force at t_r + d.
     #[serde(default = "yes")]
     pub deadline: bool,
+    /// The solve budget of one regeneration [s]; default `delay_s`, so that every plan is
+    /// in force by its deadline t_r + d. Up to `period_s`: a plan may then be late but is
+    /// still flown.
+    pub budget_s: Option<f64>,
+}
+
+impl GuidanceSection {
+    /// The solve budget of one regeneration [s] and the key it comes from.
+    pub fn budget(&self) -> (f64, &'static str) {
+        match self.budget_s {
+            Some(b) => (b, "budget_s"),
+            None => (self.delay_s, "delay_s"),
+        }
+    }
 }
 
 /// The wall time a reference needs on the bus, kept out of a realtime deadline: the
@@ -250,6 +264,7 @@ impl Default for GuidanceSection {
             delay_s: one_f(),
             first_s: None,
             deadline: true,
+            budget_s: None,
         }
     }
 }
@@ -628,17 +643,28 @@ impl Launch {
                     .to_string();
                 return Err(invalid("guidance", &key, m));
             }
-            let wall_d = if spec.session.mode == Mode::Realtime {
-                g.delay_s / spec.session.speed
+            let (budget, budget_key) = g.budget();
+            let wall = if spec.session.mode == Mode::Realtime {
+                budget / spec.session.speed
             } else {
-                g.delay_s
+                budget
             };
-            if g.deadline && wall_d <= BUS_ALLOWANCE_S {
+            if g.deadline && !(wall > BUS_ALLOWANCE_S) {
                 return Err(invalid(
                     "guidance",
-                    "delay_s",
+                    budget_key,
                     format!(
-                        "a deadline of {wall_d} s of wall time (delay_s / speed) leaves no time to solve: the bus alone needs {BUS_ALLOWANCE_S} s"
+                        "a budget of {wall} s of wall time ({budget_key} / speed) leaves no time to solve: the bus alone needs {BUS_ALLOWANCE_S} s"
+                    ),
+                ));
+            }
+            if budget > g.period_s {
+                return Err(invalid(
+                    "guidance",
+                    budget_key,
+                    format!(
+                        "must not exceed period_s ({} s), by which the next regeneration is due; found {budget}",
+                        g.period_s
                     ),
                 ));
             }
@@ -706,14 +732,14 @@ impl Launch {
         let p = &self.spec.planner;
         let g = &self.spec.guidance;
         let d = ascent_planner::horizon::PlannerSettings::default();
-        // The next regeneration is due T_r after this one.
+        let (b, _) = g.budget();
         let budget = match self.spec.session.mode {
             _ if !g.deadline => Budget::default(),
             Mode::Realtime => Budget {
-                wall_s: Some(g.period_s / self.spec.session.speed - BUS_ALLOWANCE_S),
+                wall_s: Some(b / self.spec.session.speed - BUS_ALLOWANCE_S),
                 ip_iterations: None,
             },
-            Mode::Lockstep | Mode::Inprocess => Budget::work_for(g.period_s),
+            Mode::Lockstep | Mode::Inprocess => Budget::work_for(b),
         };
         ascent_planner::horizon::PlannerSettings {
             mesh_intervals: p.mesh_intervals,
