@@ -32,3 +32,35 @@ pub enum ModelError {
     #[error("{file}: {message}")]
     Parse { file: PathBuf, message: String },
 }
+
+/// A setting out of range, in any node's settings: the key as spelt in the TOML table the
+/// settings come from, and why. Callers that know the file find the line from the key.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{key}` {message}")]
+pub struct SettingError {
+    /// Relative to the settings' own table, e.g. `bias.density` of the plant's.
+    pub key: &'static str,
+    /// What is wrong, without the key (e.g. "must be positive, found -1").
+    pub message: String,
+}
+
+impl SettingError {
+    pub fn new(key: &'static str, message: impl Into<String>) -> Self {
+        SettingError {
+            key,
+            message: message.into(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_setting_error_names_its_key() {
+        let e = SettingError::new("step_s", "must be positive, found -1");
+        assert_eq!(e.key, "step_s");
+        assert_eq!(e.to_string(), "`step_s` must be positive, found -1");
+    }
+}

@@ -24,7 +24,7 @@ pub mod vehicle;
 
 pub use atmosphere::Atmosphere;
 pub use dynamics::{Control, ExtState, ForceBreakdown, State};
-pub use error::ModelError;
+pub use error::{ModelError, SettingError};
 pub use params::{Bias, ModelParams, ScaleFactors};
 pub use scaling::Scaling;
 pub use vehicle::{Limits, Mission, Vehicle};
