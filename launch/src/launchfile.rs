@@ -454,17 +454,13 @@ impl Launch {
             initial_alpha_deg: 0.0,
             initial_offset: spec.plant.initial_offset,
         };
-        plant.validate().map_err(|m| {
-            let key = m
-                .split_whitespace()
-                .next()
-                .unwrap_or("plant")
-                .trim_start_matches("plant.");
-            let (section, k) = match key.split_once('.') {
-                Some((a, b)) => (format!("plant.{a}"), b.to_string()),
-                None => ("plant".to_string(), key.to_string()),
+        plant.validate().map_err(|e| {
+            // `bias.density`: in `[plant.bias]`, or inline on the `bias` line of `[plant]`.
+            let (section, k) = match e.key.split_once('.') {
+                Some((a, b)) => (format!("plant.{a}"), b),
+                None => ("plant".to_string(), e.key),
             };
-            let line = toml_key_line(text, &section, &k).max(toml_key_line(
+            let line = toml_key_line(text, &section, k).max(toml_key_line(
                 text,
                 "plant",
                 section.trim_start_matches("plant."),
@@ -473,7 +469,7 @@ impl Launch {
                 file: file.to_path_buf(),
                 line,
                 key: format!("{section}.{k}"),
-                message: m,
+                message: e.message,
             })
         })?;
         if let Some(script) = &spec.script {

@@ -1,6 +1,6 @@
 //! Plant settings: one flat struct with documented defaults, validated once.
 
-use ascent_model::Bias;
+use ascent_model::{Bias, SettingError};
 use serde::{Deserialize, Serialize};
 
 /// Standard deviations of the sensor noise (0 = noiseless).
@@ -65,33 +65,37 @@ impl Default for PlantConfig {
 }
 
 impl PlantConfig {
-    /// Checks every field; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let pos = |name: &str, v: f64| {
+    /// Checks every field; the error carries the field's key (relative to `[plant]`).
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let pos = |key: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("plant.{name} must be a positive number, found {v}"))
+                Err(SettingError::new(
+                    key,
+                    format!("must be a positive number, found {v}"),
+                ))
             }
         };
         pos("step_s", self.step_s)?;
         pos("duration_s", self.duration_s)?;
         if self.substeps == 0 {
-            return Err("plant.substeps must be at least 1".into());
+            return Err(SettingError::new("substeps", "must be at least 1"));
         }
-        for (name, v) in [
+        for (key, v) in [
             ("bias.density", self.bias.density),
             ("bias.lift", self.bias.lift),
             ("bias.drag", self.bias.drag),
             ("bias.isp", self.bias.isp),
         ] {
             if !(v.is_finite() && v > -1.0) {
-                return Err(format!(
-                    "plant.{name} must be a finite relative bias above -1, found {v}"
+                return Err(SettingError::new(
+                    key,
+                    format!("must be a finite relative bias above -1, found {v}"),
                 ));
             }
         }
-        for (name, v) in [
+        for (key, v) in [
             ("noise.altitude_m", self.noise.altitude_m),
             ("noise.velocity_mps", self.noise.velocity_mps),
             ("noise.mass_kg", self.noise.mass_kg),
@@ -99,12 +103,13 @@ impl PlantConfig {
             ("noise.overload_g", self.noise.overload_g),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!(
-                    "plant.{name} must be a standard deviation >= 0, found {v}"
+                return Err(SettingError::new(
+                    key,
+                    format!("must be a standard deviation >= 0, found {v}"),
                 ));
             }
         }
-        for (name, v) in [
+        for (key, v) in [
             ("initial_offset.altitude_m", self.initial_offset.altitude_m),
             (
                 "initial_offset.velocity_mps",
@@ -115,14 +120,36 @@ impl PlantConfig {
                 self.initial_offset.path_angle_deg,
             ),
             ("initial_offset.mass_kg", self.initial_offset.mass_kg),
+            ("initial_throttle", self.initial_throttle),
+            ("initial_alpha_deg", self.initial_alpha_deg),
         ] {
             if !v.is_finite() {
-                return Err(format!("plant.{name} must be finite, found {v}"));
+                return Err(SettingError::new(key, format!("must be finite, found {v}")));
             }
         }
-        if !self.initial_throttle.is_finite() || !self.initial_alpha_deg.is_finite() {
-            return Err("plant.initial_throttle / initial_alpha_deg must be finite".into());
-        }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_error_carries_the_key() {
+        assert_eq!(PlantConfig::default().validate(), Ok(()));
+        let mut c = PlantConfig::default();
+        c.bias.density = -1.5;
+        assert_eq!(c.validate().unwrap_err().key, "bias.density");
+        let c = PlantConfig {
+            substeps: 0,
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().key, "substeps");
+        let c = PlantConfig {
+            initial_alpha_deg: f64::NAN,
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().key, "initial_alpha_deg");
     }
 }

@@ -39,7 +39,8 @@ pub struct TruthFrame {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlantError {
     #[error("invalid plant configuration: {0}")]
-    Config(String),
+    // Not a `source`: chained reports would print it twice.
+    Config(ascent_model::SettingError),
     #[error("initial state is not finite or not physical: {0:?}")]
     InitialState(State<f64>),
     /// The flight left the model's domain; the plant stops with this reason.

@@ -166,7 +166,7 @@ fn leaving_the_envelope_ends_the_flight_with_a_reason() {
         ..Default::default()
     };
     assert!(
-        matches!(Plant::new(veh.clone(), bad), Err(PlantError::Config(m)) if m.contains("step_s"))
+        matches!(Plant::new(veh.clone(), bad), Err(PlantError::Config(e)) if e.key == "step_s")
     );
     let bad = PlantConfig {
         noise: SensorNoise {
@@ -176,7 +176,7 @@ fn leaving_the_envelope_ends_the_flight_with_a_reason() {
         ..Default::default()
     };
     assert!(
-        matches!(Plant::new(veh, bad), Err(PlantError::Config(m)) if m.contains("noise.velocity_mps"))
+        matches!(Plant::new(veh, bad), Err(PlantError::Config(e)) if e.key == "noise.velocity_mps")
     );
 }
 
@@ -210,6 +210,6 @@ fn the_initial_offset_moves_the_true_initial_state_and_must_be_finite() {
         ..Default::default()
     };
     assert!(
-        matches!(Plant::new(veh, bad), Err(PlantError::Config(m)) if m.contains("initial_offset.mass_kg"))
+        matches!(Plant::new(veh, bad), Err(PlantError::Config(e)) if e.key == "initial_offset.mass_kg")
     );
 }
