@@ -69,7 +69,7 @@ fn main() {
             best = best.min(t.elapsed().as_secs_f64() * 1e3);
             ok = match s {
                 Ok(s) => format!("{:?}", s.status),
-                Err(e) => e,
+                Err(e) => e.to_string(),
             };
         }
         println!(

@@ -18,8 +18,22 @@
 use crate::sparse::PatternMatrix;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    DefaultSettingsBuilder, DefaultSettingsBuilderError, DefaultSolver, IPSolver, SolverError,
+    SolverStatus, SupportedConeT,
 };
+
+/// Why a QP gave no solution. The causes are in the messages, not `source`s, so chained
+/// reports print them once.
+#[derive(Debug, thiserror::Error)]
+pub enum QpError {
+    #[error("QP settings: {0}")]
+    Settings(DefaultSettingsBuilderError),
+    #[error("QP setup: {0}")]
+    Setup(SolverError),
+    /// Clarabel ran and ended with this status (neither solved nor almost solved).
+    #[error("QP not solved: {0:?}")]
+    NotSolved(SolverStatus),
+}
 
 /// Settings of the QP solver (Clarabel) that the SQP uses.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -251,7 +265,7 @@ impl QpWorkspace {
     }
 
     /// Solve the loaded QP (building the Clarabel solver on first use).
-    pub fn solve(&mut self) -> Result<QpSolution, String> {
+    pub fn solve(&mut self) -> Result<QpSolution, QpError> {
         if self.solver.is_none() {
             let settings = DefaultSettingsBuilder::default()
                 .verbose(false)
@@ -261,7 +275,7 @@ impl QpWorkspace {
                 .iterative_refinement_abstol(self.settings.refinement_abstol)
                 .iterative_refinement_max_iter(self.settings.refinement_max_iter)
                 .build()
-                .map_err(|e| format!("QP settings: {e}"))?;
+                .map_err(QpError::Settings)?;
             let s = DefaultSolver::new(
                 &self.p,
                 &self.q,
@@ -270,7 +284,7 @@ impl QpWorkspace {
                 &self.cones,
                 settings,
             )
-            .map_err(|e| format!("QP setup: {e}"))?;
+            .map_err(QpError::Setup)?;
             self.solver = Some(s);
         }
         let s = self.solver.as_mut().expect("built above");
@@ -279,7 +293,7 @@ impl QpWorkspace {
         self.last_ip_iterations = sol.iterations;
         let status = sol.status;
         if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-            return Err(format!("QP not solved: {status:?}"));
+            return Err(QpError::NotSolved(status));
         }
         let r_in = self.m_eq + self.fixed.len();
         let r_lo = r_in + self.m_in;
@@ -306,5 +320,17 @@ fn push_pattern(out: &mut Vec<(usize, usize)>, m: &PatternMatrix, row_offset: us
         for k in m.csc.colptr[c]..m.csc.colptr[c + 1] {
             out.push((row_offset + m.csc.rowval[k], c));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_qp_not_solved_carries_the_clarabel_status() {
+        let e = QpError::NotSolved(SolverStatus::MaxIterations);
+        assert!(matches!(e, QpError::NotSolved(SolverStatus::MaxIterations)));
+        assert_eq!(e.to_string(), "QP not solved: MaxIterations");
     }
 }

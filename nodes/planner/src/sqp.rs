@@ -11,7 +11,7 @@
 //! Termination requires feasibility (max scaled violation ≤ tol) and stationarity of the
 //! Lagrangian projected on the bounds, not a small step.
 
-use crate::qp::{QpSettings, QpWorkspace};
+use crate::qp::{QpError, QpSettings, QpWorkspace};
 use crate::transcription::{Convexify, Evaluation, Transcription};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -415,7 +415,8 @@ pub fn solve(
             }
         }
         let t = Instant::now();
-        let mut sol = Err(String::new());
+        // Unsolved until a QP is tried.
+        let mut sol = Err(QpError::NotSolved(clarabel::solver::SolverStatus::Unsolved));
         if settings.plain_qp_first {
             let wp = qp_plain.as_mut().expect("built with the derivatives");
             wp.set_rhs(&ev.c_eq, &ev.c_ineq, &lo, &hi);
@@ -449,7 +450,7 @@ pub fn solve(
                 stats.rejected_steps += 1;
                 if radius < settings.trust_radius_min {
                     stats.status = SolveStatus::Diverged;
-                    stats.message = e;
+                    stats.message = e.to_string();
                     break;
                 }
                 continue;
