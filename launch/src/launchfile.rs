@@ -501,16 +501,10 @@ impl Launch {
                 }
             }
         }
-        spec.planner.sqp.validate().map_err(|m| {
-            invalid(
-                "planner.sqp",
-                m.trim_start_matches("sqp.")
-                    .split_whitespace()
-                    .next()
-                    .unwrap_or(""),
-                m.clone(),
-            )
-        })?;
+        spec.planner
+            .sqp
+            .validate()
+            .map_err(|e| invalid("planner.sqp", e.key, e.message))?;
         if !(1..=40).contains(&spec.planner.mesh_degree) {
             return Err(invalid(
                 "planner",
@@ -610,19 +604,14 @@ impl Launch {
         }
         let g = &spec.guidance;
         if spec.script.is_none() && g.regeneration {
-            if let Err(m) = (ascent_planner::schedule::Schedule {
+            if let Err(e) = (ascent_planner::schedule::Schedule {
                 period_s: g.period_s,
                 delay_s: g.delay_s,
                 first_s: g.first_s,
             })
             .validate()
             {
-                let key = m
-                    .split_whitespace()
-                    .next()
-                    .unwrap_or("period_s")
-                    .to_string();
-                return Err(invalid("guidance", &key, m));
+                return Err(invalid("guidance", e.key, e.message));
             }
             let wall_d = if spec.session.mode == Mode::Realtime {
                 g.delay_s / spec.session.speed

@@ -4,6 +4,7 @@
 //! Regeneration n is planned from the first control step at or after its nominal time
 //! (an optional early first one, then every T_r) and takes effect d later.
 
+use ascent_model::SettingError;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -22,16 +23,26 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    pub fn validate(&self) -> Result<(), String> {
+    /// The error carries the field's key (as in a launch file's `[guidance]`).
+    pub fn validate(&self) -> Result<(), SettingError> {
         if !(self.period_s.is_finite() && self.period_s > 0.0) {
-            return Err(format!("period_s must be > 0, found {}", self.period_s));
+            return Err(SettingError::new(
+                "period_s",
+                format!("must be > 0, found {}", self.period_s),
+            ));
         }
         if !(self.delay_s.is_finite() && self.delay_s >= 0.0) {
-            return Err(format!("delay_s must be >= 0, found {}", self.delay_s));
+            return Err(SettingError::new(
+                "delay_s",
+                format!("must be >= 0, found {}", self.delay_s),
+            ));
         }
         if let Some(f) = self.first_s {
             if !(f.is_finite() && f > 0.0 && f < self.period_s) {
-                return Err(format!("first_s must be in (0, period_s), found {f}"));
+                return Err(SettingError::new(
+                    "first_s",
+                    format!("must be in (0, period_s), found {f}"),
+                ));
             }
         }
         Ok(())
@@ -112,5 +123,25 @@ mod tests {
         }
         .validate()
         .is_err());
+    }
+
+    #[test]
+    fn the_error_carries_the_key() {
+        let s = Schedule {
+            period_s: 5.0,
+            delay_s: 1.0,
+            first_s: None,
+        };
+        assert_eq!(s.validate(), Ok(()));
+        let key = |s: Schedule| s.validate().unwrap_err().key;
+        assert_eq!(key(Schedule { period_s: 0.0, ..s }), "period_s");
+        assert_eq!(key(Schedule { delay_s: -1.0, ..s }), "delay_s");
+        assert_eq!(
+            key(Schedule {
+                first_s: Some(6.0),
+                ..s
+            }),
+            "first_s"
+        );
     }
 }

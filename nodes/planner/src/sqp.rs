@@ -13,6 +13,7 @@
 
 use crate::qp::{QpError, QpSettings, QpWorkspace};
 use crate::transcription::{Convexify, Evaluation, Transcription};
+use ascent_model::SettingError;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -94,12 +95,16 @@ impl Default for SqpSettings {
 }
 
 impl SqpSettings {
-    pub fn validate(&self) -> Result<(), String> {
-        let pos = |n: &str, v: f64| {
+    /// The error carries the field's key (as in a launch file's `[planner.sqp]`).
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let pos = |key: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("sqp.{n} must be positive, found {v}"))
+                Err(SettingError::new(
+                    key,
+                    format!("must be positive, found {v}"),
+                ))
             }
         };
         pos("feasibility_tol", self.feasibility_tol)?;
@@ -109,20 +114,19 @@ impl SqpSettings {
         pos("trust_radius_min", self.trust_radius_min)?;
         pos("penalty", self.penalty)?;
         pos("eigen_floor", self.eigen_floor)?;
-        if !(self.rate_proximal.is_finite() && self.rate_proximal >= 0.0) {
-            return Err(format!(
-                "sqp.rate_proximal must be non-negative, found {}",
-                self.rate_proximal
-            ));
-        }
-        if !(self.objective_gap_tol.is_finite() && self.objective_gap_tol >= 0.0) {
-            return Err(format!(
-                "sqp.objective_gap_tol must be non-negative, found {}",
-                self.objective_gap_tol
-            ));
+        for (key, v) in [
+            ("rate_proximal", self.rate_proximal),
+            ("objective_gap_tol", self.objective_gap_tol),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SettingError::new(
+                    key,
+                    format!("must be non-negative, found {v}"),
+                ));
+            }
         }
         if self.max_iterations == 0 {
-            return Err("sqp.max_iterations must be at least 1".into());
+            return Err(SettingError::new("max_iterations", "must be at least 1"));
         }
         if let Some(t) = self.time_budget_s {
             pos("time_budget_s", t)?;
@@ -872,5 +876,30 @@ fn sym_upper_mul_add(h: &crate::sparse::PatternMatrix, d: &[f64], y: &mut [f64])
                 y[c] += v * d[r];
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_settings_error_carries_the_key() {
+        assert_eq!(SqpSettings::default().validate(), Ok(()));
+        let bad = SqpSettings {
+            penalty: -1.0,
+            ..Default::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().key, "penalty");
+        let bad = SqpSettings {
+            objective_gap_tol: f64::NAN,
+            ..Default::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().key, "objective_gap_tol");
+        let bad = SqpSettings {
+            time_budget_s: Some(0.0),
+            ..Default::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().key, "time_budget_s");
     }
 }
