@@ -194,12 +194,11 @@ pub fn run_observed(
     let veh = &*vehicle;
     let dt = cfg.plant.step_s;
     let mut plant = Plant::new(vehicle.clone(), cfg.plant.clone())?;
-    let mut estimator = Estimator::new(cfg.estimator).map_err(anyhow::Error::msg)?;
+    let mut estimator = Estimator::new(cfg.estimator)?;
     let mut tracker = Tracker::new(TrackerSettings {
         step_s: dt,
         ..cfg.tracker
-    })
-    .map_err(anyhow::Error::msg)?;
+    })?;
     let mut planner = RecedingPlanner::new(vehicle.clone(), cfg.planner);
     let mut regenerations = Vec::new();
     {

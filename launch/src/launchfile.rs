@@ -638,13 +638,11 @@ impl Launch {
                 ));
             }
         }
-        if let Err(m) = spec.tracker.settings().validate() {
-            let key = m.split(['.', ' ', ':']).nth(1).unwrap_or("").to_string();
-            return Err(invalid("tracker", &key, m));
+        if let Err(e) = spec.tracker.settings().validate() {
+            return Err(invalid("tracker", e.key, e.message));
         }
-        if let Err(m) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
-            let key = m.split(['.', ' ', ':']).nth(1).unwrap_or("").to_string();
-            return Err(invalid("estimator", &key, m));
+        if let Err(e) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
+            return Err(invalid("estimator", e.key, e.message));
         }
         let vehicle_path = spec
             .vehicle

@@ -12,9 +12,12 @@
 //! learned, without correction terms — and RLS skips the step; the output says `Coasting` with
 //! the number of consecutive frames missed. A non-finite frame counts as missing.
 
-use crate::{Eso, EsoEstimate, EsoSettings, EsoStatus, Measurement, Rls, RlsSettings, RlsStatus};
+use crate::{
+    Eso, EsoError, EsoEstimate, EsoSettings, EsoStatus, Measurement, Rls, RlsError, RlsSettings,
+    RlsStatus,
+};
 use ascent_model::dynamics::Control;
-use ascent_model::{ScaleFactors, Vehicle};
+use ascent_model::{ScaleFactors, SettingError, Vehicle};
 
 /// Settings of the estimator node (validated by [`Estimator::new`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,11 +91,21 @@ pub struct Estimator {
 }
 
 impl Estimator {
-    pub fn new(settings: EstimatorSettings) -> Result<Self, String> {
-        settings.eso.validate().map_err(|e| e.to_string())?;
-        let rls = Rls::new(settings.rls).map_err(|e| e.to_string())?;
+    /// The error carries the field's key (as in a launch file's `[estimator]`).
+    pub fn new(settings: EstimatorSettings) -> Result<Self, SettingError> {
+        settings.eso.validate().map_err(|e| match e {
+            EsoError::Settings { field, reason } => SettingError::new(field, reason),
+            // `EsoSettings::validate` gives only `Settings`.
+            e @ EsoError::InitialEstimate(_) => SettingError::new("eso", e.to_string()),
+        })?;
+        let rls = Rls::new(settings.rls).map_err(|e| match e {
+            RlsError::Settings { field, reason } => SettingError::new(field, reason),
+        })?;
         if !settings.initial_path_angle_rad.is_finite() {
-            return Err("estimator.initial_path_angle_rad must be finite".into());
+            return Err(SettingError::new(
+                "initial_path_angle_rad",
+                format!("must be finite, found {}", settings.initial_path_angle_rad),
+            ));
         }
         Ok(Estimator {
             settings,
@@ -204,5 +217,26 @@ impl Estimator {
         if let (true, Some(eso)) = (self.converged, self.eso.as_mut()) {
             eso.set_factors(veh, f);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_settings_error_carries_the_key() {
+        assert!(Estimator::new(EstimatorSettings::default()).is_ok());
+        let mut s = EstimatorSettings::default();
+        s.eso.omega_v = 1.5;
+        assert_eq!(Estimator::new(s).unwrap_err().key, "omega_v");
+        let mut s = EstimatorSettings::default();
+        s.rls.forgetting = 0.0;
+        assert_eq!(Estimator::new(s).unwrap_err().key, "forgetting");
+        let s = EstimatorSettings {
+            initial_path_angle_rad: f64::NAN,
+            ..Default::default()
+        };
+        assert_eq!(Estimator::new(s).unwrap_err().key, "initial_path_angle_rad");
     }
 }

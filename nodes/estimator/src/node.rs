@@ -243,7 +243,7 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         "--rejoin-window-s must be >= 0, found {}",
         args.rejoin_window_s
     );
-    let mut est = crate::Estimator::new(cfg.settings()).map_err(anyhow::Error::msg)?;
+    let mut est = crate::Estimator::new(cfg.settings())?;
     let node = NodeName::new(SENDER)?;
     let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
     let mut estimates = bus.publisher(Topic::EstimatorEstimate)?;
@@ -341,7 +341,7 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
             );
             let mut settings = cfg.settings();
             settings.initial_path_angle_rad = theta;
-            est = crate::Estimator::new(settings).map_err(anyhow::Error::msg)?;
+            est = crate::Estimator::new(settings)?;
             initialising = false;
             next_k = k;
         }

@@ -389,7 +389,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     };
-    let mut tracker = Tracker::new(cfg.settings()).map_err(anyhow::Error::msg)?;
+    let mut tracker = Tracker::new(cfg.settings())?;
     let node = NodeName::new(SENDER)?;
     let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
     let mut commands = bus.publisher(Topic::TrackerCommand)?;

@@ -20,11 +20,11 @@
 //! valid command, clamped — never a panic.
 
 use crate::inversion::{invert, InversionSettings, InversionStatus};
-use crate::law::{desired_accelerations, LawSettings, ReferencePoint};
+use crate::law::{desired_accelerations, LawError, LawSettings, ReferencePoint};
 use crate::reference::{ReferenceSample, ReferenceTrajectory, Validity};
 use ascent_estimator::EsoEstimate;
 use ascent_model::dynamics::{derivatives, Control, State};
-use ascent_model::{ModelParams, ScaleFactors, Vehicle};
+use ascent_model::{ModelParams, ScaleFactors, SettingError, Vehicle};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerSettings {
@@ -56,19 +56,27 @@ impl Default for TrackerSettings {
 }
 
 impl TrackerSettings {
-    pub fn validate(&self) -> Result<(), String> {
-        self.law.validate().map_err(|e| e.to_string())?;
+    /// The error carries the field's key (as in a launch file's `[tracker]`).
+    pub fn validate(&self) -> Result<(), SettingError> {
+        self.law.validate().map_err(|e| match e {
+            LawError::Settings { field, reason } => SettingError::new(field, reason),
+            // `LawSettings::validate` gives only `Settings`.
+            LawError::NonFinite(m) => SettingError::new("law", m),
+        })?;
         if !(self.step_s.is_finite() && self.step_s > 0.0) {
-            return Err(format!("tracker.step_s must be > 0, found {}", self.step_s));
+            return Err(SettingError::new(
+                "step_s",
+                format!("must be > 0, found {}", self.step_s),
+            ));
         }
         if !(self.accel_filter_s.is_finite() && self.accel_filter_s >= 0.0) {
-            return Err(format!(
-                "tracker.accel_filter_s must be >= 0, found {}",
-                self.accel_filter_s
+            return Err(SettingError::new(
+                "accel_filter_s",
+                format!("must be >= 0, found {}", self.accel_filter_s),
             ));
         }
         if !(self.initial_command.throttle.is_finite() && self.initial_command.alpha.is_finite()) {
-            return Err("tracker.initial_command must be finite".into());
+            return Err(SettingError::new("initial_command", "must be finite"));
         }
         Ok(())
     }
@@ -124,7 +132,7 @@ pub struct Tracker {
 }
 
 impl Tracker {
-    pub fn new(settings: TrackerSettings) -> Result<Self, String> {
+    pub fn new(settings: TrackerSettings) -> Result<Self, SettingError> {
         settings.validate()?;
         Ok(Tracker {
             settings,
@@ -292,5 +300,28 @@ impl Tracker {
             desired: [a_v, a_theta],
             residual: inv.residual,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_settings_error_carries_the_key() {
+        assert!(Tracker::new(TrackerSettings::default()).is_ok());
+        let mut s = TrackerSettings::default();
+        s.law.kappa_v1 = -0.1;
+        assert_eq!(Tracker::new(s).unwrap_err().key, "kappa_v1");
+        let s = TrackerSettings {
+            accel_filter_s: -1.0,
+            ..Default::default()
+        };
+        assert_eq!(s.validate().unwrap_err().key, "accel_filter_s");
+        let s = TrackerSettings {
+            step_s: 0.0,
+            ..Default::default()
+        };
+        assert_eq!(s.validate().unwrap_err().key, "step_s");
     }
 }
