@@ -81,7 +81,7 @@ pub fn draw_case(c: &Campaign, id: u64) -> anyhow::Result<Case> {
     let seed = spec.campaign.seed;
     let mut drawn = BTreeMap::new();
     for (p, (section, key, d)) in spec.dispersions().into_iter().enumerate() {
-        let r = resolve(section, key, &d).map_err(anyhow::Error::msg)?;
+        let r = resolve(section, key, &d)?;
         // The parameter's index in the full list, so adding one parameter changes no other.
         let index = PARAMS
             .iter()

@@ -40,6 +40,7 @@
 
 use crate::config_file::{self, ConfigError};
 use crate::launchfile::{Launch, LaunchError};
+use ascent_model::SettingError;
 use ascent_plant::SensorNoise;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -292,7 +293,7 @@ impl Campaign {
         }
         // Every dispersion resolves (bounds ordered, sigma > 0, biases above -1, factors > 0).
         for (section, key, d) in spec.dispersions() {
-            let r = resolve(section, key, &d).map_err(|m| invalid(section, key, m))?;
+            let r = resolve(section, key, &d).map_err(|e| invalid(section, key, e.to_string()))?;
             let (lo, hi) = r.bounds();
             if section == "bias" && lo <= -1.0 {
                 return Err(invalid(
@@ -354,7 +355,7 @@ impl Campaign {
         ] {
             let Some(d) = d else { continue };
             let (lo, _) = resolve("initial", key, &d)
-                .map_err(|msg| invalid("initial", key, msg))?
+                .map_err(|e| invalid("initial", key, e.to_string()))?
                 .bounds();
             let strict = key != "altitude_m";
             if lo < floor || (strict && lo == floor) {
@@ -427,15 +428,19 @@ impl Resolved {
     }
 }
 
-/// The bounds a dispersion draws within: its own, or for biases Table 4's.
-pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, String> {
+/// The bounds a dispersion draws within: its own, or for biases Table 4's. The error's key
+/// is the dispersion's own field (`min`, `sigma`, ...; `dist` for a missing pair).
+pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, SettingError> {
     let table4 = (section == "bias")
         .then(|| TABLE4.iter().find(|(k, _)| *k == key).map(|(_, b)| *b))
         .flatten();
-    let bound = |v: Option<f64>, sign: f64, what: &str| -> Result<f64, String> {
+    let bound = |v: Option<f64>, sign: f64, what: &'static str| -> Result<f64, SettingError> {
         match (v, table4) {
             (Some(v), _) if v.is_finite() => Ok(v),
-            (Some(v), _) => Err(format!("`{what}` must be finite, found {v}")),
+            (Some(v), _) => Err(SettingError::new(
+                what,
+                format!("must be finite, found {v}"),
+            )),
             (None, Some(b)) => Ok(sign * b),
             (None, None) => Ok(sign * f64::INFINITY),
         }
@@ -444,7 +449,10 @@ pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, String> {
         Dist::Uniform { min, max } => {
             let (min, max) = (bound(min, -1.0, "min")?, bound(max, 1.0, "max")?);
             if !(min.is_finite() && max.is_finite()) {
-                return Err("a uniform dispersion needs `min` and `max`".into());
+                return Err(SettingError::new(
+                    "dist",
+                    "= \"uniform\" needs `min` and `max`",
+                ));
             }
             Resolved::Uniform { min, max }
         }
@@ -455,14 +463,23 @@ pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, String> {
             max,
         } => {
             if !mean.is_finite() {
-                return Err(format!("`mean` must be finite, found {mean}"));
+                return Err(SettingError::new(
+                    "mean",
+                    format!("must be finite, found {mean}"),
+                ));
             }
             if !(sigma.is_finite() && sigma > 0.0) {
-                return Err(format!("`sigma` must be a positive number, found {sigma}"));
+                return Err(SettingError::new(
+                    "sigma",
+                    format!("must be a positive number, found {sigma}"),
+                ));
             }
             let (min, max) = (bound(min, -1.0, "min")?, bound(max, 1.0, "max")?);
             if !(mean >= min && mean <= max) {
-                return Err(format!("`mean` {mean} lies outside [{min}, {max}]"));
+                return Err(SettingError::new(
+                    "mean",
+                    format!("{mean} lies outside [{min}, {max}]"),
+                ));
             }
             Resolved::Normal {
                 mean,
@@ -473,14 +490,20 @@ pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, String> {
         }
         Dist::Fixed { value } => {
             if !value.is_finite() {
-                return Err(format!("`value` must be finite, found {value}"));
+                return Err(SettingError::new(
+                    "value",
+                    format!("must be finite, found {value}"),
+                ));
             }
             Resolved::Fixed(value)
         }
     };
     let (lo, hi) = r.bounds();
     if lo > hi {
-        return Err(format!("`min` {lo} is above `max` {hi}"));
+        return Err(SettingError::new(
+            "min",
+            format!("{lo} is above `max` {hi}"),
+        ));
     }
     Ok(r)
 }
@@ -524,6 +547,41 @@ mod tests {
             }
         );
         assert_eq!(c.spec.campaign.mode, CampaignMode::Inprocess);
+    }
+
+    #[test]
+    fn a_resolve_error_carries_the_dispersions_field() {
+        let normal = |mean: f64, sigma: f64| Dist::Normal {
+            mean,
+            sigma,
+            min: None,
+            max: None,
+        };
+        let key = |d: Dist| resolve("initial", "altitude_m", &d).unwrap_err().key;
+        assert_eq!(key(normal(0.0, -1.0)), "sigma");
+        assert_eq!(key(normal(f64::NAN, 1.0)), "mean");
+        assert_eq!(
+            key(Dist::Uniform {
+                min: Some(1.0),
+                max: None
+            }),
+            "dist"
+        );
+        assert_eq!(
+            key(Dist::Uniform {
+                min: Some(1.0),
+                max: Some(0.0)
+            }),
+            "min"
+        );
+        assert_eq!(
+            key(Dist::Fixed {
+                value: f64::INFINITY
+            }),
+            "value"
+        );
+        let e = resolve("initial", "altitude_m", &normal(0.0, 0.0)).unwrap_err();
+        assert_eq!(e.to_string(), "`sigma` must be a positive number, found 0");
     }
 
     fn error(text: &str) -> String {
