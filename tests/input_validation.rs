@@ -147,6 +147,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "negative_sqp_penalty",
+            format!("{BASE}[planner.sqp]\npenalty = -1.0\n"),
+            vec!["planner.sqp.penalty".into(), "must be positive".into()],
+            5,
+        ),
+        (
             "negative_gain",
             format!("{BASE}[tracker]\nkappa_v1 = -0.1\n"),
             vec!["tracker.kappa_v1".into()],
