@@ -469,17 +469,13 @@ impl Launch {
             initial_alpha_deg: 0.0,
             initial_offset: spec.plant.initial_offset,
         };
-        plant.validate().map_err(|m| {
-            let key = m
-                .split_whitespace()
-                .next()
-                .unwrap_or("plant")
-                .trim_start_matches("plant.");
-            let (section, k) = match key.split_once('.') {
-                Some((a, b)) => (format!("plant.{a}"), b.to_string()),
-                None => ("plant".to_string(), key.to_string()),
+        plant.validate().map_err(|e| {
+            // `bias.density`: in `[plant.bias]`, or inline on the `bias` line of `[plant]`.
+            let (section, k) = match e.key.split_once('.') {
+                Some((a, b)) => (format!("plant.{a}"), b),
+                None => ("plant".to_string(), e.key),
             };
-            let line = toml_key_line(text, &section, &k).max(toml_key_line(
+            let line = toml_key_line(text, &section, k).max(toml_key_line(
                 text,
                 "plant",
                 section.trim_start_matches("plant."),
@@ -488,7 +484,7 @@ impl Launch {
                 file: file.to_path_buf(),
                 line,
                 key: format!("{section}.{k}"),
-                message: m,
+                message: e.message,
             })
         })?;
         if let Some(script) = &spec.script {
@@ -520,16 +516,10 @@ impl Launch {
                 }
             }
         }
-        spec.planner.sqp.validate().map_err(|m| {
-            invalid(
-                "planner.sqp",
-                m.trim_start_matches("sqp.")
-                    .split_whitespace()
-                    .next()
-                    .unwrap_or(""),
-                m.clone(),
-            )
-        })?;
+        spec.planner
+            .sqp
+            .validate()
+            .map_err(|e| invalid("planner.sqp", e.key, e.message))?;
         if !(1..=40).contains(&spec.planner.mesh_degree) {
             return Err(invalid(
                 "planner",
@@ -629,19 +619,14 @@ impl Launch {
         }
         let g = &spec.guidance;
         if spec.script.is_none() && g.regeneration {
-            if let Err(m) = (ascent_planner::schedule::Schedule {
+            if let Err(e) = (ascent_planner::schedule::Schedule {
                 period_s: g.period_s,
                 delay_s: g.delay_s,
                 first_s: g.first_s,
             })
             .validate()
             {
-                let key = m
-                    .split_whitespace()
-                    .next()
-                    .unwrap_or("period_s")
-                    .to_string();
-                return Err(invalid("guidance", &key, m));
+                return Err(invalid("guidance", e.key, e.message));
             }
             let (budget, budget_key) = g.budget();
             let wall = if spec.session.mode == Mode::Realtime {
@@ -679,13 +664,11 @@ impl Launch {
                 ));
             }
         }
-        if let Err(m) = spec.tracker.settings().validate() {
-            let key = m.split(['.', ' ', ':']).nth(1).unwrap_or("").to_string();
-            return Err(invalid("tracker", &key, m));
+        if let Err(e) = spec.tracker.settings().validate() {
+            return Err(invalid("tracker", e.key, e.message));
         }
-        if let Err(m) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
-            let key = m.split(['.', ' ', ':']).nth(1).unwrap_or("").to_string();
-            return Err(invalid("estimator", &key, m));
+        if let Err(e) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
+            return Err(invalid("estimator", e.key, e.message));
         }
         let vehicle_path = spec
             .vehicle
