@@ -19,6 +19,13 @@
 //! # the true initial state's offset from the mission's (campaigns' initial-state dispersion)
 //! initial_offset = { altitude_m = 5.0, velocity_mps = -1.0, path_angle_deg = 0.1, mass_kg = 0.0 }
 //!
+//! [guidance]
+//! period_s = 5.0           # T_r: a regeneration every T_r
+//! delay_s = 1.0            # d: each plan is flown from t_r + d
+//! first_s = 1.0            # optional early first regeneration (after the RLS identifies)
+//! deadline = true          # each regeneration within budget_s (work in lockstep)
+//! budget_s = 1.0           # default delay_s; up to period_s (a late plan is still flown)
+//!
 //! [script]                 # open-loop command profile: [t_s, throttle, alpha_deg], linear in t
 //! points = [[0.0, 2.0, 6.0], [30.0, 1.0, 3.0]]
 //!
