@@ -5,35 +5,19 @@
 //! with the continuation's and the cold solve's settings.
 //! `cargo run --release -p ascent-planner [--features ipopt] --example jump [-- ladder]`
 use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::cases::{TABLE3_AT_1S, TABLE3_FACTORS, TABLE3_MARGINS};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
-use ascent_planner::problem::{InitialState, PlanningMargins};
+use ascent_planner::problem::InitialState;
 use ascent_planner::sqp::{self, SqpSettings};
 use ascent_planner::transcription::{Transcription, TIME_UNIT};
 use std::sync::Arc;
 
 fn main() {
     let settings = PlannerSettings {
-        margins: PlanningMargins {
-            throttle_max: Some(1.9),
-            rate_fraction: 0.8,
-        },
+        margins: TABLE3_MARGINS,
         ..Default::default()
     };
-    let at1 = InitialState {
-        t0_s: 1.0,
-        h_m: 5.278462911909208,
-        s_m: 120.66438277292625,
-        v_mps: 159.7504005273395,
-        theta_rad: 0.08414234028846763,
-        m_kg: 127727.4639302001,
-        throttle: Some(1.9),
-        alpha_rad: Some(0.14644951502835885),
-    };
-    let k = ScaleFactors {
-        thrust: 0.665,
-        drag: 0.91,
-        lift: 0.91,
-    };
+    let (at1, k) = (TABLE3_AT_1S, TABLE3_FACTORS);
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let fresh = || {
         let mut p = RecedingPlanner::new(vehicle.clone(), settings.clone());

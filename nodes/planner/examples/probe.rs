@@ -4,7 +4,7 @@
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::guess::ColdGuess;
 use ascent_planner::mesh::Mesh;
-use ascent_planner::problem::{InitialState, Ocp, PlanningMargins};
+use ascent_planner::problem::{Ocp, PlanningMargins};
 use ascent_planner::sqp::{solve, SqpSettings};
 use ascent_planner::transcription::Transcription;
 use std::sync::Arc;
@@ -30,26 +30,8 @@ fn main() {
     let mut ocp = Ocp::from_mission(veh.clone(), k, &margins).unwrap();
     let state: String = env("STATE", "1".to_string());
     ocp.initial = match state.as_str() {
-        "1" => InitialState {
-            t0_s: 1.0,
-            h_m: 5.278462911909208,
-            s_m: 120.66438277292625,
-            v_mps: 159.7504005273395,
-            theta_rad: 0.08414234028846763,
-            m_kg: 127727.4639302001,
-            throttle: Some(1.9),
-            alpha_rad: Some(0.14644951502835885),
-        },
-        "5" => InitialState {
-            t0_s: 5.0,
-            h_m: 350.2689917855411,
-            s_m: 1083.3428714026904,
-            v_mps: 326.4222789614794,
-            theta_rad: 0.6016950951880315,
-            m_kg: 127005.63052156597,
-            throttle: Some(1.9),
-            alpha_rad: Some(0.12140177268059492),
-        },
+        "1" => ascent_planner::cases::TABLE3_AT_1S,
+        "5" => ascent_planner::cases::TABLE3_AT_5S,
         _ => ocp.initial,
     };
     let mesh: String = env("MESH", "16x6".to_string());

@@ -3,44 +3,18 @@
 //! RLS identified (the Table 3 bias), warm from the off-board plan made with the nominal
 //! model. `cargo run --release -p ascent-planner --example regen_table3`
 use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::cases::{TABLE3_AT_1S, TABLE3_AT_5S, TABLE3_FACTORS, TABLE3_MARGINS};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
-use ascent_planner::problem::{InitialState, PlanningMargins};
+use ascent_planner::problem::InitialState;
 use std::sync::Arc;
 fn main() {
     let settings = PlannerSettings {
-        margins: PlanningMargins {
-            throttle_max: Some(1.9),
-            rate_fraction: 0.8,
-        },
+        margins: TABLE3_MARGINS,
         ..Default::default()
     };
     let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
     p.cold_start(ScaleFactors::NOMINAL).unwrap();
-    let at5 = InitialState {
-        t0_s: 5.0,
-        h_m: 350.2689917855411,
-        s_m: 1083.3428714026904,
-        v_mps: 326.4222789614794,
-        theta_rad: 0.6016950951880315,
-        m_kg: 127005.63052156597,
-        throttle: Some(1.9),
-        alpha_rad: Some(0.12140177268059492),
-    };
-    let at1 = InitialState {
-        t0_s: 1.0,
-        h_m: 5.278462911909208,
-        s_m: 120.66438277292625,
-        v_mps: 159.7504005273395,
-        theta_rad: 0.08414234028846763,
-        m_kg: 127727.4639302001,
-        throttle: Some(1.9),
-        alpha_rad: Some(0.14644951502835885),
-    };
-    let k = ScaleFactors {
-        thrust: 0.665,
-        drag: 0.91,
-        lift: 0.91,
-    };
+    let (at1, at5, k) = (TABLE3_AT_1S, TABLE3_AT_5S, TABLE3_FACTORS);
     let arg = std::env::args().nth(1);
     let st = match arg.as_deref() {
         Some("1") => at1,

@@ -5,6 +5,7 @@
 //! weights, barycentric interpolation, differentiation matrix); [`mesh`] holds the hp mesh
 //! over the normalised horizon and its recursive initialisation (7)–(9) between cycles.
 
+pub mod cases;
 pub mod guess;
 pub mod horizon;
 #[cfg(feature = "ipopt")]
