@@ -273,23 +273,21 @@ pub fn run_observed(
                     &est,
                     u_prev.unwrap_or(tracker.settings().initial_command),
                 );
-                if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
-                    eprintln!("regen {request}: {state:?} factors {:?}", est.factors);
-                }
+                tracing::debug!("regen {request}: {state:?} factors {:?}", est.factors);
                 let factors = planner.planning_factors(est.factors, est.factors_converged);
                 on_request(&planner, request, state, factors);
                 let out = planner.regenerate(state, factors);
                 let plan = matches!(out, Regeneration::Updated(_))
                     .then(|| planner.current())
                     .flatten();
-                if let (Some(p), Some(_)) = (plan, std::env::var_os("ASCENT_TRACE_REGEN")) {
+                if let (Some(p), true) = (plan, tracing::enabled!(tracing::Level::DEBUG)) {
                     // The new plan's re-integration error, interval by interval.
                     let e = interval_errors(&p.transcription, &p.trajectory, 40);
                     let worst = e.iter().cloned().fold(0.0, f64::max);
                     let k = e.iter().position(|&x| x == worst).unwrap_or(0);
                     let (mesh, ts) = (&p.transcription.mesh, &p.trajectory.t_s);
                     let (a, n) = (mesh.offset(k), mesh.degrees()[k]);
-                    eprintln!(
+                    tracing::debug!(
                         "plan {request}: worst interval error {worst:.1e} in #{k} [{:.1}, {:.1}] s, N = {n}; θ − θ_max up to {:+.3}°; {}",
                         ts[a], ts[a + n],
                         p.transcription.path_angle_excess(&p.w).to_degrees(),

@@ -20,7 +20,7 @@ fn main() {
     let (at1, k) = (TABLE3_AT_1S, TABLE3_FACTORS);
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let fresh = || {
-        let mut p = RecedingPlanner::new(vehicle.clone(), settings.clone());
+        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
         p.cold_start(ScaleFactors::NOMINAL).unwrap();
         p
     };

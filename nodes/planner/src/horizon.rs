@@ -552,10 +552,10 @@ impl RecedingPlanner {
                 self.settings.min_remaining_s
             ));
         }
-        if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
+        if tracing::enabled!(tracing::Level::DEBUG) {
             // The vehicle's offset from the plan in force at t_k.
             let q = self.predicted_state(state);
-            eprintln!(
+            tracing::debug!(
                 "offset at {:.1} s: h {:+.2} m, v {:+.3} m/s, θ {:+.4}°, m {:+.1} kg",
                 state.t0_s,
                 state.h_m - q.h_m,
@@ -609,8 +609,8 @@ impl RecedingPlanner {
             }
             other => other,
         };
-        if let (Err(e), Some(_)) = (&warm, std::env::var_os("ASCENT_TRACE_REGEN")) {
-            eprintln!("warm solve at {:.1} s: {e}", state.t0_s);
+        if let Err(e) = &warm {
+            tracing::debug!("warm solve at {:.1} s: {e}", state.t0_s);
         }
         let result = match warm {
             Err(PlanError::NotConverged { stats, .. }) if off_branch.is_some() => {
@@ -707,16 +707,14 @@ impl RecedingPlanner {
                 &tr,
             );
             let r = self.solve_within(&mut tr, &w0, Some((&l0, &m0)), &self.settings.warm);
-            if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
-                eprintln!(
-                    "refinement at {:.1} s: worst interval error {worst:.1e}, {} → {} nodes, re-solve {:?} in {} iterations",
-                    plan.t0_s(),
-                    plan.transcription.n_nodes,
-                    tr.n_nodes,
-                    r.stats.status,
-                    r.stats.iterations
-                );
-            }
+            tracing::debug!(
+                "refinement at {:.1} s: worst interval error {worst:.1e}, {} → {} nodes, re-solve {:?} in {} iterations",
+                plan.t0_s(),
+                plan.transcription.n_nodes,
+                tr.n_nodes,
+                r.stats.status,
+                r.stats.iterations
+            );
             add_work(&mut stats, &r.stats);
             if r.stats.status != SolveStatus::Converged {
                 break;
@@ -983,9 +981,7 @@ impl RecedingPlanner {
             clamp_command(&limits, from_state),
             clamp_command(&limits, state),
         );
-        if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
-            eprintln!("continuation from {from_state:?}\n          to {state:?}");
-        }
+        tracing::debug!("continuation from {from_state:?}\n          to {state:?}");
         let (tr0, mut w, mut lambda, mut mu) =
             self.warm_start(from_state, from_factors, remesh, false)?;
         // `total` adds the failed warm solve for the record; the cap counts the
@@ -1013,17 +1009,15 @@ impl RecedingPlanner {
             let r = self.solve_within(&mut tr, &w0, Some((&lambda, &mu)), &sqp);
             steps += 1;
             iterations += r.stats.iterations;
-            if std::env::var_os("ASCENT_TRACE_REGEN").is_some() {
-                eprintln!(
-                    "continuation a {a_try:.4}: {:?} {} it, t_f {:.1} s, violation {:.1e}, stationarity {:.1e}: {}",
-                    r.stats.status,
-                    r.stats.iterations,
-                    tr.ocp.initial.t0_s + r.w[tr.t()] * TIME_UNIT,
-                    r.stats.max_violation,
-                    r.stats.stationarity,
-                    r.stats.message
-                );
-            }
+            tracing::debug!(
+                "continuation a {a_try:.4}: {:?} {} it, t_f {:.1} s, violation {:.1e}, stationarity {:.1e}: {}",
+                r.stats.status,
+                r.stats.iterations,
+                tr.ocp.initial.t0_s + r.w[tr.t()] * TIME_UNIT,
+                r.stats.max_violation,
+                r.stats.stationarity,
+                r.stats.message
+            );
             add_work(&mut total, &r.stats);
             let converged = r.stats.status == SolveStatus::Converged;
             let carried = converged

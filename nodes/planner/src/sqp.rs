@@ -296,7 +296,7 @@ pub fn solve(
         .fold(0.0f64, |m, v| m.max(v.abs()));
     let mut rho = settings.penalty.max(1.5 * lam0_max);
     if trace() {
-        eprintln!("sqp start: rho {rho:.2} (initial multipliers up to {lam0_max:.2e})");
+        tracing::trace!("sqp start: rho {rho:.2} (initial multipliers up to {lam0_max:.2e})");
     }
     let mut radius = settings.trust_radius;
     let mut need_derivatives = true;
@@ -375,9 +375,12 @@ pub fn solve(
             sigma = info.sigma;
             g_aug = augmented_gradient(tr, &g, sigma, &ev.c_eq);
             if trace() {
-                eprintln!(
+                tracing::trace!(
                     "sqp hessian: sigma {:.1e} tau {:.1e} fallback {} modified blocks {}",
-                    info.sigma, info.tau, info.fallback, info.modified_blocks
+                    info.sigma,
+                    info.tau,
+                    info.fallback,
+                    info.modified_blocks
                 );
             }
             times.derivatives_s += t.elapsed().as_secs_f64();
@@ -448,7 +451,7 @@ pub fn solve(
             Ok(s) => s,
             Err(e) => {
                 if trace() {
-                    eprintln!("sqp {iter:>3}: {e} (radius {radius:.2e}, rho {rho:.2})");
+                    tracing::trace!("sqp {iter:>3}: {e} (radius {radius:.2e}, rho {rho:.2})");
                 }
                 radius *= 0.25;
                 stats.rejected_steps += 1;
@@ -483,7 +486,7 @@ pub fn solve(
             } else {
                 format!("x{} at {}", k % 7, k / 7)
             };
-            eprintln!(
+            tracing::trace!(
                 "sqp step: largest component {what}: {:+.3e}; dT {:+.3e}",
                 d[k],
                 d[tr.t()]
@@ -539,13 +542,13 @@ pub fn solve(
             rho = (10.0 * rho).min(RHO_MAX);
             steering += 1;
             if trace() {
-                eprintln!("sqp {iter:>3}: steering, rho -> {rho:.1e} (linearised violation {viol_lin:.2e} of {viol0:.2e})");
+                tracing::trace!("sqp {iter:>3}: steering, rho -> {rho:.1e} (linearised violation {viol_lin:.2e} of {viol0:.2e})");
             }
             continue;
         }
         let pred = -(gd + 0.5 * dhd) + rho * (viol0 - viol_lin);
         if trace() {
-            eprintln!(
+            tracing::trace!(
                 "sqp qp: {:?} elastic {elastic} gd {gd:.3e} dHd {dhd:.3e} viol0 {viol0:.3e} viol_lin {viol_lin:.3e} lam_max {lam_max:.2e} obj {:.4e} model {:.4e} res {:?} ip {}",
                 sol.status, sol.objective, gd + 0.5 * dhd + rho * viol_lin, sol.residuals, ws.last_ip_iterations
             );
@@ -679,7 +682,7 @@ pub fn solve(
             }
         }
         if trace() {
-            eprintln!(
+            tracing::trace!(
                 "sqp {iter:>3}: f {:+.8} viol {:.2e} stat {:.2e} rho {rho:.2} radius {radius:.2e} |d| {d_norm:.2e} pred {pred:.2e} ratio {ratio:+.3} {}",
                 ev.objective,
                 max_violation(&ev),
@@ -737,7 +740,7 @@ pub fn solve(
             } else {
                 format!("defect of state {} at node {}", k % 7, k / 7)
             };
-            eprintln!(
+            tracing::trace!(
                 "sqp end: largest equality violation {:.2e} ({what}), largest q violation {:.2e} at node {j}; T {:.3}",
                 ev.c_eq[k].abs(),
                 ev.c_ineq[j],
@@ -798,9 +801,9 @@ fn step_to(w: &[f64], d: &[f64], lb: &[f64], ub: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// Whether the per-iteration trace is on (`ASCENT_LOG=ascent_planner::sqp=trace`).
 fn trace() -> bool {
-    static TRACE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *TRACE.get_or_init(|| std::env::var_os("ASCENT_SQP_TRACE").is_some())
+    tracing::enabled!(tracing::Level::TRACE)
 }
 
 /// ∞-norm of the Lagrangian gradient ∇f + J_Eᵀλ + J_Iᵀμ − ν_lo + ν_hi with the bound
