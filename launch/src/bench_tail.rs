@@ -200,7 +200,6 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
         };
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
         planner.restore(&c.plan)?;
-        let ipopt = ipopt_replay(&planner, c);
         let t = std::time::Instant::now();
         let r = planner.regenerate(c.state, c.factors);
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -216,6 +215,10 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
             ),
             Regeneration::Kept(e) => (format!("kept: {e}"), None),
             Regeneration::Skipped(_) => ("skipped".to_string(), None),
+        };
+        let ipopt = match r {
+            Regeneration::Skipped(_) => None,
+            _ => ipopt_replay(&vehicle, c)?,
         };
         out.push(Replayed {
             flight: c.flight.clone(),
@@ -234,21 +237,26 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
     Ok(out)
 }
 
-/// `c` solved by Ipopt from the planner's warm start, with warm-start settings.
+/// `c` solved by Ipopt from the planner's warm start (of the plan in force when it was
+/// made), with warm-start settings; `None` where the problem cannot be set up.
 #[cfg(feature = "ipopt")]
-fn ipopt_replay(planner: &RecedingPlanner, c: &RegenerationCase) -> Option<IpoptReplayed> {
+fn ipopt_replay(
+    vehicle: &Arc<Vehicle>,
+    c: &RegenerationCase,
+) -> anyhow::Result<Option<IpoptReplayed>> {
     use ascent_planner::ipopt::{solve, IpoptSettings};
-    if planner.current()?.tf_s() - c.state.t0_s < c.settings.min_remaining_s {
-        return None; // the terminal phase: the planner does not regenerate there either
-    }
-    let wp = planner.warm_problem(c.state, c.factors).ok()?;
+    let mut planner = RecedingPlanner::new(vehicle.clone(), c.settings);
+    planner.restore(&c.plan)?;
+    let Ok(wp) = planner.warm_problem(c.state, c.factors) else {
+        return Ok(None);
+    };
     let mut tr = wp.transcription;
     let settings = IpoptSettings {
         max_seconds: Some(IPOPT_MAX_SECONDS),
         ..IpoptSettings::warm()
     };
     let multipliers = Some((&wp.lambda0[..], &wp.mu0[..]));
-    match solve(&mut tr, &wp.w0, multipliers, &settings) {
+    Ok(match solve(&mut tr, &wp.w0, multipliers, &settings) {
         Ok(r) => Some(IpoptReplayed {
             ms: r.seconds * 1e3,
             iterations: r.iterations,
@@ -260,12 +268,12 @@ fn ipopt_replay(planner: &RecedingPlanner, c: &RegenerationCase) -> Option<Ipopt
             tracing::warn!(flight = %c.flight, request = c.request, "{e}");
             None
         }
-    }
+    })
 }
 
 #[cfg(not(feature = "ipopt"))]
-fn ipopt_replay(_: &RecedingPlanner, _: &RegenerationCase) -> Option<IpoptReplayed> {
-    None
+fn ipopt_replay(_: &Arc<Vehicle>, _: &RegenerationCase) -> anyhow::Result<Option<IpoptReplayed>> {
+    Ok(None)
 }
 
 /// Ipopt's wall-time limit per request in the benchmark.

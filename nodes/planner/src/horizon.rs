@@ -303,16 +303,25 @@ impl Plan {
         if r.stats.status != SolveStatus::Converged {
             return Err(PlanError::not_converged(r.stats));
         }
-        let trajectory = Trajectory::from_vector(&transcription, &r.w);
-        Ok(Plan {
+        Ok(Plan::iterate(transcription, r, factors))
+    }
+
+    /// Any solve's iterate as a plan: a converged one, or work carried into the next
+    /// regeneration (never flown).
+    fn iterate(
+        transcription: Transcription,
+        r: crate::sqp::SqpResult,
+        factors: ScaleFactors,
+    ) -> Self {
+        Plan {
+            trajectory: Trajectory::from_vector(&transcription, &r.w),
             transcription,
             w: r.w,
             lambda: r.lambda,
             mu: r.mu,
-            trajectory,
             factors,
             stats: r.stats,
-        })
+        }
     }
 
     pub fn t0_s(&self) -> f64 {
@@ -482,8 +491,8 @@ impl RecedingPlanner {
 
     /// Regenerate from `state` (its t0 is t_k) with the current scale factors, within
     /// `settings.budget`. A regeneration that misses its deadline keeps the plan in
-    /// force and says so (`TimeBudget`); its progress (jump solve or continuation) is carried into the
-    /// next regeneration, which starts from it.
+    /// force and says so (`TimeBudget`); its progress (jump solve or continuation) is
+    /// carried into the next regeneration, which starts from it.
     pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
         self.started.set(Some(std::time::Instant::now()));
         self.spent_ip.set(0);
@@ -841,17 +850,10 @@ impl RecedingPlanner {
             && r.w.iter().all(|v| v.is_finite());
         if cut_short {
             // The next regeneration resumes this solve from its iterate.
-            let plan = Plan {
-                trajectory: Trajectory::from_vector(&tr, &r.w),
-                transcription: tr,
-                w: r.w,
-                lambda: r.lambda,
-                mu: r.mu,
-                factors,
-                stats: r.stats.clone(),
-            };
-            self.carry.replace(Some((plan, Stage::Jump)));
-            return Err(PlanError::not_converged(r.stats));
+            let stats = r.stats.clone();
+            self.carry
+                .replace(Some((Plan::iterate(tr, r, factors), Stage::Jump)));
+            return Err(PlanError::not_converged(stats));
         }
         Plan::from_solve(tr, r, factors)
     }
