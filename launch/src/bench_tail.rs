@@ -46,6 +46,20 @@ pub struct Replayed {
     pub final_mass_kg: Option<f64>,
     /// The same request solved by Ipopt (`--features ipopt`).
     pub ipopt: Option<IpoptReplayed>,
+    /// The same request as a flight makes it, with the work budget d buys.
+    pub budgeted: Option<BudgetedReplayed>,
+}
+
+/// One request solved within the work budget of the deadline d.
+#[derive(Debug, Clone)]
+pub struct BudgetedReplayed {
+    /// Its plan was in force by the deadline (converged, or acceptable at the budget).
+    pub in_force: bool,
+    /// Accepted at the budget (`SolveStatus::Acceptable`).
+    pub acceptable: bool,
+    pub ip_iterations: usize,
+    /// Final mass of the plan [kg] where one came.
+    pub final_mass_kg: Option<f64>,
 }
 
 /// One request solved by Ipopt.
@@ -76,7 +90,7 @@ pub fn run(o: &TailOptions) -> anyhow::Result<Vec<Replayed>> {
         );
         cases
     };
-    let replayed = replay(&cases)?;
+    let replayed = replay(&cases, o.deadline_s)?;
     print_distribution(&replayed, o.deadline_s);
     Ok(replayed)
 }
@@ -189,8 +203,9 @@ fn read_cases(path: &Path) -> anyhow::Result<Vec<RegenerationCase>> {
         .collect()
 }
 
-/// Each case solved again from its plan in force, without a budget.
-pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
+/// Each case solved again from its plan in force, without a budget and with the work
+/// budget that `deadline_s` buys on the reference machine.
+pub fn replay(cases: &[RegenerationCase], deadline_s: f64) -> anyhow::Result<Vec<Replayed>> {
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let mut out = Vec::with_capacity(cases.len());
     for c in cases {
@@ -216,9 +231,12 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
             Regeneration::Kept(e) => (format!("kept: {e}"), None),
             Regeneration::Skipped(_) => ("skipped".to_string(), None),
         };
-        let ipopt = match r {
-            Regeneration::Skipped(_) => None,
-            _ => ipopt_replay(&vehicle, c)?,
+        let (ipopt, budgeted) = match r {
+            Regeneration::Skipped(_) => (None, None),
+            _ => (
+                ipopt_replay(&vehicle, c)?,
+                Some(budgeted_replay(&vehicle, c, deadline_s)?),
+            ),
         };
         out.push(Replayed {
             flight: c.flight.clone(),
@@ -232,9 +250,48 @@ pub fn replay(cases: &[RegenerationCase]) -> anyhow::Result<Vec<Replayed>> {
                 .flatten(),
             outcome,
             ipopt,
+            budgeted,
         });
     }
     Ok(out)
+}
+
+/// `c` regenerated as a flight with the deadline `deadline_s` would: within its work
+/// budget, where a feasible, nearly stationary iterate at the budget is the plan.
+fn budgeted_replay(
+    vehicle: &Arc<Vehicle>,
+    c: &RegenerationCase,
+    deadline_s: f64,
+) -> anyhow::Result<BudgetedReplayed> {
+    let settings = ascent_planner::horizon::PlannerSettings {
+        budget: Budget::work_for(deadline_s),
+        ..c.settings
+    };
+    let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
+    planner.restore(&c.plan)?;
+    let r = planner.regenerate(c.state, c.factors);
+    Ok(match r {
+        Regeneration::Updated(s) => BudgetedReplayed {
+            in_force: true,
+            acceptable: s.status == ascent_planner::sqp::SolveStatus::Acceptable,
+            ip_iterations: s.ip_iterations,
+            final_mass_kg: planner.current().map(|p| p.trajectory.final_mass_kg()),
+        },
+        Regeneration::Kept(ascent_planner::horizon::PlanError::NotConverged { stats, .. }) => {
+            BudgetedReplayed {
+                in_force: false,
+                acceptable: false,
+                ip_iterations: stats.ip_iterations,
+                final_mass_kg: None,
+            }
+        }
+        _ => BudgetedReplayed {
+            in_force: false,
+            acceptable: false,
+            ip_iterations: 0,
+            final_mass_kg: None,
+        },
+    })
 }
 
 /// `c` solved by Ipopt from the planner's warm start (of the plan in force when it was
@@ -320,6 +377,7 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
         100.0 * on_time as f64 / solved.len().max(1) as f64,
         100.0 * on_time_work as f64 / solved.len().max(1) as f64
     );
+    print_budgeted(&solved, work_d);
     print_ipopt(&solved, deadline_s);
     let mut worst: Vec<&&Replayed> = solved.iter().collect();
     worst.sort_by(|a, b| b.ms.total_cmp(&a.ms));
@@ -329,6 +387,29 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
             w.ms, w.iterations, w.ip_iterations, w.outcome, w.flight, w.request, w.t_s
         );
     }
+}
+
+/// The requests as flights make them, within the work budget of d: the share whose plan
+/// is in force by the deadline, those accepted at the budget, and how far the accepted
+/// plans' final masses are from the unbounded optimum.
+fn print_budgeted(solved: &[&Replayed], work_d: usize) {
+    let b: Vec<(&Replayed, &BudgetedReplayed)> = solved
+        .iter()
+        .filter_map(|x| x.budgeted.as_ref().map(|b| (*x, b)))
+        .collect();
+    let in_force = b.iter().filter(|(_, b)| b.in_force).count();
+    let accepted: Vec<f64> = b
+        .iter()
+        .filter(|(_, b)| b.acceptable)
+        .filter_map(|(x, b)| Some((b.final_mass_kg? - x.final_mass_kg?).abs()))
+        .collect();
+    let n_acc = b.iter().filter(|(_, b)| b.acceptable).count();
+    println!(
+        "  with the budget of d ({work_d} QP iterations), as in a flight: in force by the deadline {in_force} of {} ({:.2} %); {n_acc} of them acceptable at the budget, final mass within {:.2} kg of the unbounded optimum",
+        b.len(),
+        100.0 * in_force as f64 / b.len().max(1) as f64,
+        accepted.iter().cloned().fold(0.0, f64::max)
+    );
 }
 
 /// Ipopt's distribution over the same requests, beside the planner's (`--features ipopt`).

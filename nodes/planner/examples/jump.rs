@@ -13,6 +13,10 @@ use ascent_planner::transcription::{Transcription, TIME_UNIT};
 use std::sync::Arc;
 
 fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
+        .with_writer(std::io::stderr)
+        .init();
     let settings = PlannerSettings {
         margins: TABLE3_MARGINS,
         ..Default::default()
@@ -69,6 +73,10 @@ fn main() {
         }
     }
     if std::env::args().nth(1).as_deref() == Some("ladder") {
+        return;
+    }
+    if std::env::args().nth(1).as_deref() == Some("coarse") {
+        coarse_then_fine(&fresh(), &vehicle, &settings);
         return;
     }
     let p = fresh();
@@ -154,4 +162,58 @@ fn energy_horizon(
     }
     println!("energy gain old {e_old:.0} new {e_new:.0} J/kg");
     (plan.tf_s() - at.t0_s) * e_old / e_new
+}
+
+/// Mesh sequencing: the jump solved on coarse uniform meshes in turn, each solution moved
+/// with its multipliers onto the next mesh, the last one 16 × 6.
+fn coarse_then_fine(p: &RecedingPlanner, vehicle: &Vehicle, settings: &PlannerSettings) {
+    use ascent_planner::mesh::Mesh;
+    use ascent_planner::refine::{transfer, transfer_multipliers};
+    let (at1, k) = (TABLE3_AT_1S, TABLE3_FACTORS);
+    let s = SqpSettings {
+        max_iterations: 200,
+        ..settings.continuation.sqp
+    };
+    let predicted = energy_horizon(vehicle, p.current().unwrap(), at1, k);
+    for chain in mesh_list() {
+        let wp = p.warm_problem(at1, k).unwrap();
+        let (mut tr, mut w) = (wp.transcription, wp.w0);
+        w[tr.t()] = predicted / TIME_UNIT;
+        let mut mult: Option<(Vec<f64>, Vec<f64>)> = None;
+        let mut line = String::new();
+        let mut total = 0.0;
+        for &(m, n) in chain.iter().chain(std::iter::once(&(16, 6))) {
+            let mut next = Transcription::new(tr.ocp.clone(), Mesh::uniform(m, n).unwrap());
+            let wn = transfer(&tr, &w, &next);
+            let mn = mult
+                .as_ref()
+                .map(|(l, mu)| transfer_multipliers(&tr, l, mu, &next));
+            let r = sqp::solve(&mut next, &wn, mn.as_ref().map(|(l, m)| (&l[..], &m[..])), &s);
+            total += r.stats.times.total_s;
+            line += &format!(
+                "{m}x{n}: {:?} it {} ip {} {:.0} ms t_f {:.1} m_f {:.1} | ",
+                r.stats.status,
+                r.stats.iterations,
+                r.stats.ip_iterations,
+                r.stats.times.total_s * 1e3,
+                at1.t0_s + r.w[next.t()] * TIME_UNIT,
+                r.w[next.x(next.n_nodes - 1, 4)] * next.state_units()[4],
+            );
+            mult = Some((r.lambda.clone(), r.mu.clone()));
+            w = r.w;
+            tr = next;
+        }
+        println!("{line}total {:.0} ms", total * 1e3);
+    }
+}
+
+fn mesh_list() -> Vec<Vec<(usize, usize)>> {
+    let parse = |p: &str| {
+        let (a, b) = p.split_once('x').unwrap();
+        (a.parse().unwrap(), b.parse().unwrap())
+    };
+    let spec = std::env::var("MESHES").unwrap_or_else(|_| "4x6,8x6,4x6>8x6,4x4>8x6".into());
+    spec.split(',')
+        .map(|c| c.split('>').filter(|p| !p.is_empty()).map(parse).collect())
+        .collect()
 }

@@ -300,7 +300,7 @@ impl Plan {
         r: crate::sqp::SqpResult,
         factors: ScaleFactors,
     ) -> Result<Self, PlanError> {
-        if r.stats.status != SolveStatus::Converged {
+        if !r.stats.status.is_plan() {
             return Err(PlanError::not_converged(r.stats));
         }
         Ok(Plan::iterate(transcription, r, factors))
@@ -725,7 +725,7 @@ impl RecedingPlanner {
                 r.stats.iterations
             );
             add_work(&mut stats, &r.stats);
-            if r.stats.status != SolveStatus::Converged {
+            if !r.stats.status.is_plan() {
                 break;
             }
             let factors = plan.factors;
@@ -824,7 +824,27 @@ impl RecedingPlanner {
             ..self.settings.warm
         };
         let r = self.solve_within(&mut tr, &w0, Some((&lambda0, &mu0)), &warm);
+        let r = if self.on_its_way(&r) {
+            // Nearly feasible at its share: it goes on with the rest of the budget.
+            let mut rest = self.solve_within(&mut tr, &r.w, Some((&r.lambda, &r.mu)), &self.settings.warm);
+            let mut total = r.stats;
+            add_work(&mut total, &rest.stats);
+            set_work(&mut rest.stats, &total);
+            rest
+        } else {
+            r
+        };
         Plan::from_solve(tr, r, factors)
+    }
+
+    /// Whether a solve cut short by its share of the budget is close enough to a plan to
+    /// go on with the rest: nearly feasible (`carry_violation`), and budget left.
+    fn on_its_way(&self, r: &crate::sqp::SqpResult) -> bool {
+        r.stats.status == SolveStatus::TimeBudget
+            && r.stats.iterations > 0
+            && r.stats.max_violation <= self.settings.continuation.carry_violation
+            && r.w.iter().all(|v| v.is_finite())
+            && !self.out_of_time()
     }
 
     /// P_k after a factor jump, solved at once: the plan in force on a fresh uniform mesh,
@@ -1025,11 +1045,12 @@ impl RecedingPlanner {
             let carried = converged
                 || (matches!(
                     r.stats.status,
-                    SolveStatus::IterationLimit | SolveStatus::TimeBudget
+                    SolveStatus::IterationLimit | SolveStatus::TimeBudget | SolveStatus::Acceptable
                 ) && r.stats.iterations > 0
                     && r.stats.max_violation <= cs.carry_violation
                     && r.w.iter().all(|v| v.is_finite()));
-            if converged && a_try >= 1.0 {
+            // At a = 1 the step's problem is P_k itself: an acceptable iterate is its plan.
+            if r.stats.status.is_plan() && a_try >= 1.0 {
                 let mut stats = r.stats.clone();
                 set_work(&mut stats, &total);
                 stats.message = format!(

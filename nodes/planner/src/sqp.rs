@@ -65,6 +65,10 @@ pub struct SqpSettings {
     /// within ten times `stationarity_tol` has converged. f is −m_f/m0, so 1e-6 is 0.13 kg
     /// of the default vehicle's final mass. 0: off.
     pub objective_gap_tol: f64,
+    /// Stationarity (relative, as `stationarity_tol`) that makes a feasible iterate
+    /// acceptable when the budget runs out: the solve then ends `Acceptable` instead of
+    /// `TimeBudget`. Feasibility is never relaxed. 0: off.
+    pub acceptable_stationarity_tol: f64,
     /// The QP solver's own settings.
     pub qp: QpSettings,
 }
@@ -89,6 +93,10 @@ impl Default for SqpSettings {
             nonmonotone_memory: 5,
             rate_proximal: 1e-2,
             objective_gap_tol: 1e-6,
+            // 10 × stationarity_tol. Measured on the 1055 recorded in-flight regenerations
+            // (`examples/tail_work.rs`): the 16 accepted below 1e-4 are within 0.1 kg of
+            // their unbounded optimum; one at 1.0e-3 was 340 kg short.
+            acceptable_stationarity_tol: 1e-4,
             qp: QpSettings::default(),
         }
     }
@@ -117,6 +125,7 @@ impl SqpSettings {
         for (key, v) in [
             ("rate_proximal", self.rate_proximal),
             ("objective_gap_tol", self.objective_gap_tol),
+            ("acceptable_stationarity_tol", self.acceptable_stationarity_tol),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SettingError::new(
@@ -148,7 +157,19 @@ pub enum SolveStatus {
     /// A non-finite value, a QP the solver could not solve, or the trust region collapsing
     /// at a feasible but non-stationary point.
     Diverged,
+    /// The budget ran out before the iterate met the tolerances (nor the acceptable ones).
     TimeBudget,
+    /// The budget ran out at an iterate feasible to `feasibility_tol` and stationary to
+    /// `acceptable_stationarity_tol`: a plan that meets every constraint, a little short
+    /// of the optimum (Ipopt's "solved to acceptable level").
+    Acceptable,
+}
+
+impl SolveStatus {
+    /// Whether the solve's iterate is a plan: converged, or acceptable at its deadline.
+    pub fn is_plan(self) -> bool {
+        matches!(self, SolveStatus::Converged | SolveStatus::Acceptable)
+    }
 }
 
 /// Wall time per phase [s].
@@ -321,20 +342,12 @@ pub fn solve(
 
     for iter in 0..settings.max_iterations {
         stats.iterations = iter + 1;
-        if let Some(b) = budget {
-            if start.elapsed() > b {
-                stats.status = SolveStatus::TimeBudget;
-                stats.message = format!("time budget of {:.3} s exhausted", b.as_secs_f64());
-                break;
-            }
-        }
-        if let Some(m) = settings.max_ip_iterations {
-            if stats.ip_iterations >= m {
-                stats.status = SolveStatus::TimeBudget;
-                stats.message =
-                    format!("work budget of {m} QP interior-point iterations exhausted");
-                break;
-            }
+        let spent = budget_spent(settings, budget, start, stats.ip_iterations);
+        if let (Some(message), false) = (&spent, need_derivatives) {
+            // The iterate is the one last tested below (rejected steps leave it).
+            stats.status = at_deadline(settings, &stats, mult.scale());
+            stats.message = deadline_message(&stats, message.clone());
+            break;
         }
         if need_derivatives {
             let t = Instant::now();
@@ -351,6 +364,12 @@ pub fn solve(
             {
                 times.derivatives_s += t.elapsed().as_secs_f64();
                 stats.status = SolveStatus::Converged;
+                break;
+            }
+            if let Some(message) = spent {
+                times.derivatives_s += t.elapsed().as_secs_f64();
+                stats.status = at_deadline(settings, &stats, scale);
+                stats.message = deadline_message(&stats, message);
                 break;
             }
             active = (0..n)
@@ -769,6 +788,45 @@ pub fn solve(
         nu_lo,
         nu_hi,
         stats,
+    }
+}
+
+/// Why the solve's budget is spent, if it is: wall time or QP interior-point iterations.
+fn budget_spent(
+    settings: &SqpSettings,
+    wall: Option<Duration>,
+    start: Instant,
+    ip_iterations: usize,
+) -> Option<String> {
+    if let Some(b) = wall.filter(|b| start.elapsed() > *b) {
+        return Some(format!("time budget of {:.3} s exhausted", b.as_secs_f64()));
+    }
+    settings
+        .max_ip_iterations
+        .filter(|&m| ip_iterations >= m)
+        .map(|m| format!("work budget of {m} QP interior-point iterations exhausted"))
+}
+
+/// The status of a solve stopped by its budget at an iterate with `stats`' violation and
+/// stationarity (`scale` as in the convergence test).
+fn at_deadline(settings: &SqpSettings, stats: &SolveStats, scale: f64) -> SolveStatus {
+    let acceptable = settings.acceptable_stationarity_tol > 0.0
+        && stats.max_violation <= settings.feasibility_tol
+        && stats.stationarity <= settings.acceptable_stationarity_tol * scale;
+    if acceptable {
+        SolveStatus::Acceptable
+    } else {
+        SolveStatus::TimeBudget
+    }
+}
+
+fn deadline_message(stats: &SolveStats, spent: String) -> String {
+    match stats.status {
+        SolveStatus::Acceptable => format!(
+            "{spent} at an acceptable iterate (violation {:.1e}, stationarity {:.1e})",
+            stats.max_violation, stats.stationarity
+        ),
+        _ => spent,
     }
 }
 

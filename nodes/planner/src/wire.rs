@@ -8,7 +8,8 @@ pub const SENDER: &str = "planner";
 
 pub fn outcome(status: SolveStatus) -> PlanOutcome {
     match status {
-        SolveStatus::Converged => PlanOutcome::Converged,
+        // An acceptable plan is published like a converged one (its message says so).
+        SolveStatus::Converged | SolveStatus::Acceptable => PlanOutcome::Converged,
         SolveStatus::IterationLimit => PlanOutcome::IterationLimit,
         SolveStatus::Infeasible => PlanOutcome::Infeasible,
         SolveStatus::Diverged => PlanOutcome::Diverged,

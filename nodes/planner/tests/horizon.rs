@@ -514,3 +514,64 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     assert!(p.carried().is_none());
     assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
 }
+
+/// The answer at the deadline when the solve is nearly done: a regeneration recorded from
+/// the Table 3 closed loop at t = 15 s (`tests/data`, from `ascent bench plan`'s cases)
+/// converges unbounded in about 560 QP interior-point iterations. Its warm solve is nearly
+/// feasible when its share of a 450-iteration budget is spent, so it goes on; at the budget
+/// its iterate is feasible and within the acceptable stationarity, and it is the plan
+/// (`Acceptable`), at the unbounded optimum's final mass. With the acceptable test off the
+/// same budget keeps the plan in force.
+#[test]
+fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
+    use ascent_planner::horizon::Budget;
+    use ascent_planner::replay::RegenerationCase;
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: usize = 450;
+    let case: RegenerationCase =
+        serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let regenerate = |budget: Option<usize>, acceptable: f64| {
+        let mut settings = case.settings;
+        settings.budget = Budget {
+            wall_s: None,
+            ip_iterations: budget,
+        };
+        settings.warm.acceptable_stationarity_tol = acceptable;
+        settings.continuation.sqp.acceptable_stationarity_tol = acceptable;
+        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
+        p.restore(&case.plan).unwrap();
+        let r = p.regenerate(case.state, case.factors);
+        (r, p.current().unwrap().trajectory.final_mass_kg())
+    };
+    let (free, optimum) = regenerate(None, 1e-4);
+    let Regeneration::Updated(free) = free else {
+        panic!("{free:?}")
+    };
+    assert_eq!(free.status, SolveStatus::Converged);
+    assert!(
+        free.ip_iterations > BUDGET,
+        "{} iterations: the budget no longer cuts this solve",
+        free.ip_iterations
+    );
+    let (r, m) = regenerate(Some(BUDGET), 1e-4);
+    let Regeneration::Updated(s) = r else {
+        panic!("{r:?}")
+    };
+    println!("{}: {m:.2} kg (unbounded {optimum:.2} kg)", s.message);
+    assert_eq!(s.status, SolveStatus::Acceptable, "{}", s.message);
+    assert!(s.max_violation <= case.settings.warm.feasibility_tol);
+    assert!(s.ip_iterations <= BUDGET + 50, "{}", s.ip_iterations);
+    assert!((m - optimum).abs() < 0.5, "{m} vs {optimum} kg");
+    let (r, _) = regenerate(Some(BUDGET), 0.0);
+    assert!(
+        matches!(
+            r,
+            Regeneration::Kept(PlanError::NotConverged {
+                status: SolveStatus::TimeBudget,
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+}

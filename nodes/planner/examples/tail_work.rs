@@ -1,0 +1,110 @@
+//! The work of recorded regenerations under a work budget: each request of a
+//! `ascent bench plan` cases file (JSON lines) replayed with at most `budget` QP
+//! interior-point iterations, printing the share in force by the deadline and the requests
+//! that were not. Load-independent, so usable while the machine is busy.
+//! `cargo run --release -p ascent-planner --example tail_work -- <cases.jsonl> [budget] [stride]`
+use ascent_model::Vehicle;
+use ascent_planner::horizon::{Budget, PlanError, RecedingPlanner, Regeneration};
+use ascent_planner::replay::RegenerationCase;
+use std::io::BufRead;
+use std::sync::Arc;
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
+        .with_ansi(false)
+        .with_writer(std::io::stderr)
+        .init();
+    let args: Vec<String> = std::env::args().collect();
+    let path = args.get(1).map_or("runs/bench/regenerations.jsonl", |s| s.as_str());
+    let budget: usize = args.get(2).map_or(450, |s| s.parse().expect("budget"));
+    let stride: usize = args.get(3).map_or(1, |s| s.parse().expect("stride"));
+    // ONLY=24,27: just these requests (line numbers from 0).
+    let only: Option<Vec<usize>> = std::env::var("ONLY")
+        .ok()
+        .map(|s| s.split(',').map(|x| x.parse().expect("ONLY")).collect());
+    let file = std::io::BufReader::new(std::fs::File::open(path).expect("cases file"));
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let (mut ips, mut late, mut total_ms) = (Vec::new(), Vec::new(), 0.0);
+    let mut accepted: Vec<String> = Vec::new();
+    for (i, line) in file.lines().enumerate() {
+        if i % stride != 0 || only.as_ref().is_some_and(|o| !o.contains(&i)) {
+            continue;
+        }
+        let c: RegenerationCase = serde_json::from_str(&line.expect("line")).expect("case");
+        let settings = ascent_planner::horizon::PlannerSettings {
+            budget: Budget {
+                wall_s: None,
+                ip_iterations: (budget > 0).then_some(budget),
+            },
+            ..c.settings
+        };
+        let mut settings = settings;
+        if let Ok(v) = std::env::var("ACCEPT") {
+            let v: f64 = v.parse().expect("accept");
+            settings.warm.acceptable_stationarity_tol = v;
+            settings.continuation.sqp.acceptable_stationarity_tol = v;
+        }
+        let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
+        planner.restore(&c.plan).expect("restore");
+        let t = std::time::Instant::now();
+        let r = planner.regenerate(c.state, c.factors);
+        total_ms += t.elapsed().as_secs_f64() * 1e3;
+        let (ok, ip, what) = match &r {
+            Regeneration::Updated(s) => {
+                if only.is_some() {
+                    println!("{i}: {s:?}");
+                }
+                (true, s.ip_iterations, "converged".to_string())
+            }
+            Regeneration::Kept(PlanError::NotConverged { status, stats, .. }) => {
+                (false, stats.ip_iterations, format!("{status:?}"))
+            }
+            Regeneration::Kept(e) => (false, 0, format!("kept: {e}")),
+            Regeneration::Skipped(_) => continue,
+        };
+        if let Regeneration::Updated(s) = &r {
+            if s.status == ascent_planner::sqp::SolveStatus::Acceptable {
+                let m_acc = planner.current().unwrap().trajectory.final_mass_kg();
+                let mut full = RecedingPlanner::new(vehicle.clone(), c.settings);
+                full.restore(&c.plan).expect("restore");
+                let r = full.regenerate(c.state, c.factors);
+                let m_full = matches!(r, Regeneration::Updated(_))
+                    .then(|| full.current().unwrap().trajectory.final_mass_kg());
+                accepted.push(format!(
+                    "{i:5} {} #{} t {:.1} ip {ip}: acceptable m_f {m_acc:.1} kg, unbounded {} ({})",
+                    c.flight,
+                    c.request,
+                    c.state.t0_s,
+                    m_full.map_or("-".into(), |m| format!("{m:.1} kg, Δ {:+.2} kg = {:+.4} %", m_acc - m, 100.0 * (m_acc - m) / m)),
+                    s.message
+                ));
+            }
+        }
+        ips.push(ip);
+        if !ok {
+            late.push(format!("{i:5} {} #{} t {:.1} ip {ip} {what}", c.flight, c.request, c.state.t0_s));
+        }
+    }
+    ips.sort_unstable();
+    let q = |p: f64| ips[((ips.len() - 1) as f64 * p).round() as usize];
+    println!(
+        "{} requests, budget {budget}: {} not in force ({:.2} % on time); IP p50 {} p90 {} p99 {} max {}; sum {} ; {:.0} ms",
+        ips.len(),
+        late.len(),
+        100.0 * (1.0 - late.len() as f64 / ips.len() as f64),
+        q(0.5),
+        q(0.9),
+        q(0.99),
+        ips[ips.len() - 1],
+        ips.iter().sum::<usize>(),
+        total_ms
+    );
+    for l in &late {
+        println!("  {l}");
+    }
+    println!("{} accepted at the deadline:", accepted.len());
+    for l in &accepted {
+        println!("  {l}");
+    }
+}
