@@ -82,6 +82,12 @@ pub fn run_in_process(
         run_dir,
     );
     summary.verdict = Some(crate::verdict::of_run(launch, &result));
+    summary.error_budget = crate::error_budget::error_budget(
+        &launch.vehicle,
+        &result.rows,
+        result.final_time_s,
+        result.terminal_error,
+    );
     summary.set_schedule(launch.schedule().map(Into::into));
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)

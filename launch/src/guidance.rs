@@ -646,6 +646,12 @@ pub fn run_over_bus(
     summary.faults = faults;
     summary.pacing = pacing.map(|p| p.report());
     summary.verdict = Some(crate::verdict::of_run(launch, &result));
+    summary.error_budget = crate::error_budget::error_budget(
+        veh,
+        &result.rows,
+        result.final_time_s,
+        result.terminal_error,
+    );
     summary.set_schedule(launch.schedule().map(Into::into));
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)

@@ -12,6 +12,7 @@ pub mod cmd_report;
 pub mod cmd_run;
 pub mod cmd_vehicle;
 pub mod config_file;
+pub mod error_budget;
 pub mod faults;
 pub mod figures;
 pub mod guidance;

@@ -61,6 +61,8 @@ pub struct Summary {
     pub verdict: Option<crate::verdict::Verdict>,
     /// The regeneration schedule (T_r, d), if the flight regenerated.
     pub schedule: Option<ScheduleSummary>,
+    /// The terminal error by source ([`crate::error_budget`]).
+    pub error_budget: Option<crate::error_budget::ErrorBudget>,
 }
 
 /// The summary's `schedule`.
@@ -139,6 +141,7 @@ impl Summary {
             pacing: None,
             verdict: None,
             schedule: None,
+            error_budget: None,
         }
     }
 
@@ -202,6 +205,12 @@ impl Summary {
             "  wall time            {:.2} s ({:.1}x real time)",
             self.wall_time_s, self.real_time_factor
         );
+        if let Some(b) = &self.error_budget {
+            for (k, line) in b.lines().iter().enumerate() {
+                let head = if k == 0 { "error budget" } else { "" };
+                println!("  {head:<20} {line}");
+            }
+        }
         if let Some(v) = &self.verdict {
             println!("  verdict              {}", v.describe());
         }
