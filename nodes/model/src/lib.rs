@@ -6,6 +6,11 @@
 //! equations of motion (1) and the modified reference model (16) ([`dynamics`]), and the
 //! nondimensionalisation of section II.A ([`scaling`]).
 //!
+//! It also holds what both the planner and the tracker need to read a reference without
+//! the tracker linking the solver: the LGR tables of one interval ([`lgr`]), the hp mesh
+//! with its piecewise interpolation and shift (7)–(9) ([`mesh`]), and the regeneration
+//! [`schedule`].
+//!
 //! The plant, the observer, the tracker and the planner all call [`dynamics`]; they differ
 //! only in the [`ModelParams`] they pass: the plant applies the true biases of Tables 3/4,
 //! the guidance nodes apply the estimated scale factors K_T, K_D, K_L of (16).
@@ -15,8 +20,11 @@
 pub mod atmosphere;
 pub mod dynamics;
 pub mod error;
+pub mod lgr;
+pub mod mesh;
 pub mod params;
 pub mod scaling;
+pub mod schedule;
 pub mod spline;
 pub mod tables;
 pub mod us76;

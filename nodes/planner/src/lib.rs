@@ -4,6 +4,8 @@
 //! [`lgr`] holds the numerics of one mesh interval on τ ∈ [−1, 1] (points, quadrature
 //! weights, barycentric interpolation, differentiation matrix); [`mesh`] holds the hp mesh
 //! over the normalised horizon and its recursive initialisation (7)–(9) between cycles.
+//! Both live in `ascent-model`, with the regeneration [`schedule`], so that the tracker reads
+//! references without linking the solver; they are re-exported here under their old paths.
 
 pub mod cases;
 pub mod guess;
@@ -11,15 +13,12 @@ pub mod horizon;
 #[cfg(feature = "ipopt")]
 pub mod ipopt;
 pub mod jump;
-pub mod lgr;
-pub mod mesh;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod problem;
 pub mod qp;
 pub mod refine;
 pub mod replay;
-pub mod schedule;
 pub mod solution;
 pub mod sparse;
 pub mod sqp;
@@ -27,3 +26,6 @@ pub mod sweep;
 pub mod transcription;
 #[cfg(feature = "node")]
 pub mod wire;
+
+// Moved to ascent-model (the tracker needs them without the solver); the old paths stay.
+pub use ascent_model::{lgr, mesh, schedule};

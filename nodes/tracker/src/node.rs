@@ -33,6 +33,7 @@
 use crate::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState};
 use anyhow::{bail, Context};
 use ascent_estimator::EsoEstimate;
+use ascent_model::schedule::Schedule;
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_msgs::bus::{
     wait_for_start, AliveEvent, AliveWatch, Bus, BusConfig, StartOutcome, TypedSubscriber,
@@ -42,7 +43,6 @@ use ascent_msgs::{
     Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, PlanOutcome,
     PlannerStatus, Reference, Sensors, SessionAction, SessionControl, TrackerStatus,
 };
-use ascent_planner::schedule::Schedule;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;

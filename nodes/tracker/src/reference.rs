@@ -4,7 +4,7 @@
 //! derivative is that polynomial's derivative, dτ/dt = 2 / (Δs_k (t_f − t_0)).
 
 use ascent_model::ScaleFactors;
-use ascent_planner::mesh::{Mesh, MeshError};
+use ascent_model::mesh::{Mesh, MeshError};
 
 /// Why a reference cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

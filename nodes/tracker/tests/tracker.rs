@@ -8,7 +8,7 @@ use ascent_tracker::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState
 /// A straight, level 60 s reference at 1 km and 300 m/s on one interval.
 fn reference(id: u64, valid_from: f64) -> ReferenceTrajectory {
     let n = 4;
-    let mesh = ascent_planner::mesh::Mesh::new(vec![1.0], vec![n]).unwrap();
+    let mesh = ascent_model::mesh::Mesh::new(vec![1.0], vec![n]).unwrap();
     let t: Vec<f64> = mesh.node_positions().iter().map(|s| s * 60.0).collect();
     let c = |v: f64| vec![v; n + 1];
     ReferenceTrajectory::new(

@@ -1,7 +1,7 @@
 //! The hp mesh: construction, node layout, piecewise interpolation and the shift (7)–(9).
 
-use ascent_planner::lgr::LgrInterval;
-use ascent_planner::mesh::{FirstInterval, Mesh, MeshError, ShiftedMesh, SLIVER_FRACTION};
+use ascent_model::lgr::LgrInterval;
+use ascent_model::mesh::{FirstInterval, Mesh, MeshError, ShiftedMesh, SLIVER_FRACTION};
 
 /// A non-uniform mesh: M = 5, I = (0.1, 0.25, 0.3, 0.2, 0.15), N = (4, 6, 3, 8, 5).
 fn sample_mesh() -> Mesh {

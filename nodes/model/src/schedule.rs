@@ -4,7 +4,7 @@
 //! Regeneration n is planned from the first control step at or after its nominal time
 //! (an optional early first one, then every T_r) and takes effect d later.
 
-use ascent_model::SettingError;
+use crate::SettingError;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -2,7 +2,7 @@
 //!
 //! Run with `--nocapture` to see the measured worst errors per n.
 
-use ascent_planner::lgr::{legendre, LgrError, LgrInterval, MAX_POINTS};
+use ascent_model::lgr::{legendre, LgrError, LgrInterval, MAX_POINTS};
 
 /// Every n the tests sweep (the brief asks for 1..=25; the tables go to 40).
 const NS: std::ops::RangeInclusive<usize> = 1..=25;
