@@ -160,9 +160,41 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
-            "negative_sqp_penalty",
-            format!("{BASE}[planner.sqp]\npenalty = -1.0\n"),
-            vec!["planner.sqp.penalty".into(), "must be positive".into()],
+            "negative_cold_penalty",
+            format!("{BASE}[planner.cold]\npenalty = -1.0\n"),
+            vec!["planner.cold.penalty".into(), "must be positive".into()],
+            5,
+        ),
+        (
+            // Nested two deep and written as an inline table: the line of `sqp = {...}`.
+            "negative_continuation_sqp_penalty",
+            format!("{BASE}[planner.continuation]\nsqp = {{ penalty = -1.0 }}\n"),
+            vec!["planner.continuation.sqp.penalty".into(), "must be positive".into()],
+            5,
+        ),
+        (
+            "unknown_nested_sqp_key",
+            format!("{BASE}[planner.continuation.sqp]\npenaltyy = 4.0\n"),
+            vec!["penaltyy".into(), "nonmonotone_memory".into()],
+            5,
+        ),
+        (
+            // The cold solve's SQP is `cold` (`[planner] sqp` of older launch files).
+            "planner_sqp_is_cold",
+            format!("{BASE}[planner.sqp]\npenalty = 4.0\n"),
+            vec!["sqp".into(), "`cold`".into()],
+            4,
+        ),
+        (
+            "planner_budget_is_guidance",
+            format!("{BASE}[planner.budget]\nwall_s = 1.0\n"),
+            vec!["planner.budget".into(), "[guidance]".into()],
+            4,
+        ),
+        (
+            "continuation_step_above_one",
+            format!("{BASE}[planner.continuation]\nfirst_step = 1.5\n"),
+            vec!["planner.continuation.first_step".into(), "(0, 1]".into()],
             5,
         ),
         (
@@ -338,4 +370,47 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
         table.push(format!("{case:<34} {err}"));
     }
     println!("{}", table.join("\n"));
+}
+
+/// `[planner]` is the planner's own settings: a nested setting of the launch file reaches the
+/// planner node's configuration (the TOML the launcher writes for `ascent node planner`),
+/// and the keys the file leaves out, also inside a nested table, keep the planner's defaults.
+#[test]
+fn nested_planner_settings_reach_the_planner() {
+    use ascent_launch::launchfile::Launch;
+    use ascent_planner::horizon::PlannerSettings;
+    let text = format!(
+        "{BASE}[planner]\nrefine_tolerance = 1e-3\n[planner.warm]\nmax_iterations = 7\n\
+         [planner.continuation]\nfirst_step = 0.125\nsqp = {{ max_iterations = 99 }}\n"
+    );
+    let launch = Launch::parse(Path::new("nested.toml"), &text).expect("valid launch file");
+    // What `ascent run` writes as planner.toml and the planner node reads back.
+    let written = toml::to_string(&launch.planner_settings()).unwrap();
+    let node: PlannerSettings = toml::from_str(&written).unwrap();
+    let d = PlannerSettings::default();
+    assert_eq!(node.refine_tolerance, 1e-3);
+    assert_eq!(node.warm.max_iterations, 7);
+    assert_eq!(node.continuation.first_step, 0.125);
+    assert_eq!(node.continuation.sqp.max_iterations, 99);
+    // The rest of each nested table is the planner's default, not its type's.
+    assert_eq!(
+        ascent_planner::sqp::SqpSettings {
+            max_iterations: 7,
+            ..d.warm
+        },
+        node.warm
+    );
+    assert_eq!(node.continuation.sqp.penalty, d.continuation.sqp.penalty);
+    assert_eq!(node.cold, d.cold);
+    // The budget is `[guidance]`'s: d = 1 s of work in lockstep.
+    assert_eq!(node.budget, ascent_planner::horizon::Budget::work_for(1.0));
+    assert_eq!(
+        PlannerSettings {
+            budget: d.budget,
+            ..Launch::parse(Path::new("plain.toml"), BASE)
+                .unwrap()
+                .planner_settings()
+        },
+        d
+    );
 }

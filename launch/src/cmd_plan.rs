@@ -70,12 +70,12 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
                 tolerance: tol,
                 ..Default::default()
             };
-            let (tr, w, stats, passes) = solve_refined(ocp, mesh, &w0, &cfg.sqp, &settings)?;
+            let (tr, w, stats, passes) = solve_refined(ocp, mesh, &w0, &cfg.cold, &settings)?;
             (tr, Solved { w, stats }, passes)
         }
         None => {
             let mut tr = Transcription::new(ocp, mesh);
-            let r = solve(&mut tr, &w0, None, &cfg.sqp);
+            let r = solve(&mut tr, &w0, None, &cfg.cold);
             (
                 tr,
                 Solved {

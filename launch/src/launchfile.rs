@@ -1,61 +1,12 @@
 //! Launch files: TOML, validated once, with errors that name the file, line and key.
 //!
-//! ```toml
-//! [session]
-//! name = "table3"          # key prefix: ascent/<name>/...
-//! mode = "lockstep"        # lockstep (default) | realtime (with speed) | inprocess
-//! duration_s = 130.0
-//! step_s = 0.01
-//! seed = 1
-//! step_timeout_s = 10.0    # how long the plant waits for each command
-//!
-//! [vehicle]
-//! path = "my_vehicle/"     # optional; the default vehicle if absent (relative to this file)
-//!
-//! [plant]                  # ascent_plant::PlantConfig, less step/duration/seed
-//! substeps = 1
-//! bias = { density = -0.30, lift = 0.30, drag = 0.30, isp = -0.05 }
-//! noise = { altitude_m = 1.0, velocity_mps = 0.1 }
-//! # the true initial state's offset from the mission's (campaigns' initial-state dispersion)
-//! initial_offset = { altitude_m = 5.0, velocity_mps = -1.0, path_angle_deg = 0.1, mass_kg = 0.0 }
-//!
-//! [guidance]
-//! period_s = 5.0           # T_r: a regeneration every T_r
-//! delay_s = 1.0            # d: each plan is flown from t_r + d
-//! first_s = 1.0            # optional early first regeneration (after the RLS identifies)
-//! deadline = true          # each regeneration within budget_s (work in lockstep)
-//! budget_s = 1.0           # default delay_s; up to period_s (a late plan is still flown)
-//!
-//! [script]                 # open-loop command profile: [t_s, throttle, alpha_deg], linear in t
-//! points = [[0.0, 2.0, 6.0], [30.0, 1.0, 3.0]]
-//!
-//! [bus]
-//! access_control = false   # user/password auth + ACL on the embedded router
-//! tls = false              # the embedded router listens on tls/127.0.0.1:PORT (certificates
-//!                          # made at session start into <run>/tls/)
-//!
-//! [nodes.planner]          # how a node runs; built in if absent
-//! restart = "on-failure"   # "never" (default) | "on-failure": respawn a node that dies
-//! max_restarts = 2         # (planner and estimator only), at most this many times
-//!
-//! [success]                # the verdict's bounds (these are the defaults); a flight that
-//! altitude_m = 10.0        # misses one makes `ascent run` exit with code 3
-//! velocity_mps = 1.0
-//! path_angle_deg = 0.1
-//! max_path_angle_deg = 120.0   # past it the vehicle looped
-//!
-//! [faults]                 # fault injection (see `FaultsSection`)
-//! kill = [{ node = "planner", at_s = 20.0, down_s = 2.0 }]   # SIGKILL once the plant's
-//!                          # time passes at_s; restarted (if its restart policy says so)
-//!                          # down_s later (default: at once). Lockstep: at defined steps
-//! drop_sensors = 0.1       # share of Sensors frames the estimator loses (lockstep: once)
-//! delay_references_s = 0.5 # realtime: the tracker applies each reference this much later
-//! seed = 7                 # of the drops (default: the session seed)
-//! ```
+//! Every section and key, with an example, is in `docs/launch-file.md`. `[planner]` is the
+//! planner's own `PlannerSettings`, read over its defaults; `[guidance]` sets its budget.
 
 use crate::config_file::{self, ConfigError};
 use ascent_model::vehicle::toml_key_line;
 use ascent_model::{Bias, Vehicle};
+use ascent_planner::horizon::{Budget, PlannerSettings};
 use ascent_plant::{InitialOffset, PlantConfig, SensorNoise};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -81,8 +32,10 @@ pub struct LaunchFile {
     #[serde(default)]
     pub plant: PlantSection,
     pub script: Option<ScriptSection>,
+    /// The planner's own settings (`[planner]`, all with defaults), except `budget`, which
+    /// `[guidance]` sets.
     #[serde(default)]
-    pub planner: PlannerSection,
+    pub planner: PlannerSettings,
     /// Closed-loop guidance (used when there is no `[script]`).
     #[serde(default)]
     pub guidance: GuidanceSection,
@@ -276,57 +229,6 @@ impl Default for GuidanceSection {
     }
 }
 
-/// The planner's settings (`[planner]`), all with defaults.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlannerSection {
-    #[serde(default = "default_intervals")]
-    pub mesh_intervals: usize,
-    #[serde(default = "default_degree")]
-    pub mesh_degree: usize,
-    #[serde(default)]
-    pub margins: ascent_planner::problem::PlanningMargins,
-    #[serde(default)]
-    pub sqp: ascent_planner::sqp::SqpSettings,
-    #[serde(default)]
-    pub guess: ascent_planner::guess::ColdGuess,
-    /// `keep_degree` (the default) or `paper_count` (the paper's step 3).
-    #[serde(default = "default_first_interval")]
-    pub shift_first_interval: ascent_planner::mesh::FirstInterval,
-    /// Weight of the soft path-angle bound in regenerations (per rad and node); 0: hard.
-    #[serde(default = "default_path_angle_penalty")]
-    pub path_angle_penalty: f64,
-}
-
-fn default_path_angle_penalty() -> f64 {
-    ascent_planner::horizon::PlannerSettings::default().path_angle_penalty
-}
-
-fn default_first_interval() -> ascent_planner::mesh::FirstInterval {
-    ascent_planner::horizon::PlannerSettings::default().shift_first_interval
-}
-
-fn default_intervals() -> usize {
-    16
-}
-fn default_degree() -> usize {
-    6
-}
-
-impl Default for PlannerSection {
-    fn default() -> Self {
-        PlannerSection {
-            mesh_intervals: default_intervals(),
-            mesh_degree: default_degree(),
-            margins: Default::default(),
-            sqp: Default::default(),
-            guess: Default::default(),
-            shift_first_interval: default_first_interval(),
-            path_angle_penalty: default_path_angle_penalty(),
-        }
-    }
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
@@ -434,7 +336,10 @@ impl Launch {
     }
 
     pub fn parse(file: &Path, text: &str) -> Result<Self, LaunchError> {
-        let spec: LaunchFile = config_file::parse(file, text)?;
+        // The typed parse refuses unknown keys and wrong types with their lines; `[planner]`
+        // is then read again over the planner's defaults (`planner_over_defaults`).
+        let mut spec: LaunchFile = config_file::parse(file, text)?;
+        spec.planner = planner_over_defaults(file, text)?;
         let invalid = |section: &str, key: &str, message: String| -> LaunchError {
             config_file::invalid(file, text, section, key, message).into()
         };
@@ -476,24 +381,9 @@ impl Launch {
             initial_alpha_deg: 0.0,
             initial_offset: spec.plant.initial_offset,
         };
-        plant.validate().map_err(|e| {
-            // `bias.density`: in `[plant.bias]`, or inline on the `bias` line of `[plant]`.
-            let (section, k) = match e.key.split_once('.') {
-                Some((a, b)) => (format!("plant.{a}"), b),
-                None => ("plant".to_string(), e.key),
-            };
-            let line = toml_key_line(text, &section, k).max(toml_key_line(
-                text,
-                "plant",
-                section.trim_start_matches("plant."),
-            ));
-            LaunchError::Config(ConfigError::Invalid {
-                file: file.to_path_buf(),
-                line,
-                key: format!("{section}.{k}"),
-                message: e.message,
-            })
-        })?;
+        plant
+            .validate()
+            .map_err(|e| setting_invalid(file, text, "plant", e))?;
         if let Some(script) = &spec.script {
             if script.points.is_empty() {
                 return Err(invalid(
@@ -523,32 +413,16 @@ impl Launch {
                 }
             }
         }
+        if planner_sets_budget(text) {
+            return Err(invalid(
+                "planner",
+                "budget",
+                "is set by [guidance] deadline and budget_s (wall time in realtime, work in lockstep and in-process)".into(),
+            ));
+        }
         spec.planner
-            .sqp
             .validate()
-            .map_err(|e| invalid("planner.sqp", e.key, e.message))?;
-        if !(1..=40).contains(&spec.planner.mesh_degree) {
-            return Err(invalid(
-                "planner",
-                "mesh_degree",
-                format!("must be within 1..=40, found {}", spec.planner.mesh_degree),
-            ));
-        }
-        let w = spec.planner.path_angle_penalty;
-        if !(w.is_finite() && w >= 0.0) {
-            return Err(invalid(
-                "planner",
-                "path_angle_penalty",
-                format!("must be a weight ≥ 0 (0: the hard bound), found {w}"),
-            ));
-        }
-        if spec.planner.mesh_intervals == 0 {
-            return Err(invalid(
-                "planner",
-                "mesh_intervals",
-                "must be at least 1".into(),
-            ));
-        }
+            .map_err(|e| setting_invalid(file, text, "planner", e))?;
         for (name, n) in &spec.nodes {
             if !["plant", "estimator", "tracker", "planner"].contains(&name.as_str()) {
                 return Err(invalid(
@@ -633,7 +507,7 @@ impl Launch {
             })
             .validate()
             {
-                return Err(invalid("guidance", e.key, e.message));
+                return Err(setting_invalid(file, text, "guidance", e));
             }
             let (budget, budget_key) = g.budget();
             let wall = if spec.session.mode == Mode::Realtime {
@@ -672,10 +546,10 @@ impl Launch {
             }
         }
         if let Err(e) = spec.tracker.settings().validate() {
-            return Err(invalid("tracker", e.key, e.message));
+            return Err(setting_invalid(file, text, "tracker", e));
         }
         if let Err(e) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
-            return Err(invalid("estimator", e.key, e.message));
+            return Err(setting_invalid(file, text, "estimator", e));
         }
         let vehicle_path = spec
             .vehicle
@@ -714,14 +588,11 @@ impl Launch {
         }
     }
 
-    /// The planner's settings. The deadline of a regeneration ([`GuidanceSection::deadline`])
-    /// is wall time in realtime sessions and work in lockstep and in-process ones, whose
-    /// results must not depend on the machine.
-    pub fn planner_settings(&self) -> ascent_planner::horizon::PlannerSettings {
-        use ascent_planner::horizon::Budget;
-        let p = &self.spec.planner;
+    /// The planner's settings: `[planner]` with the budget of `[guidance]`. The deadline of
+    /// a regeneration ([`GuidanceSection::deadline`]) is wall time in realtime sessions and
+    /// work in lockstep and in-process ones, whose results must not depend on the machine.
+    pub fn planner_settings(&self) -> PlannerSettings {
         let g = &self.spec.guidance;
-        let d = ascent_planner::horizon::PlannerSettings::default();
         let (b, _) = g.budget();
         let budget = match self.spec.session.mode {
             _ if !g.deadline => Budget::default(),
@@ -731,17 +602,9 @@ impl Launch {
             },
             Mode::Lockstep | Mode::Inprocess => Budget::work_for(b),
         };
-        ascent_planner::horizon::PlannerSettings {
-            mesh_intervals: p.mesh_intervals,
-            mesh_degree: p.mesh_degree,
-            margins: p.margins,
-            cold: p.sqp,
-            warm: d.warm,
+        PlannerSettings {
             budget,
-            guess: p.guess,
-            shift_first_interval: p.shift_first_interval,
-            path_angle_penalty: p.path_angle_penalty,
-            ..d
+            ..self.spec.planner
         }
     }
 
@@ -781,6 +644,89 @@ impl Launch {
             points: s.points.clone(),
         })
     }
+}
+
+/// The error for a setting of `[section]` that its settings' `validate` refused, at the
+/// setting's line. A nested key (`cold.penalty`, `bias.density`) may be written in its own
+/// table (`[planner.cold]`), as a dotted key or in an inline table (`cold = { ... }`).
+fn setting_invalid(
+    file: &Path,
+    text: &str,
+    section: &str,
+    e: ascent_model::SettingError,
+) -> LaunchError {
+    let parts: Vec<&str> = e.key.split('.').collect();
+    // Deepest table first: `penalty` in `[planner.cold]`, then `cold.penalty` in `[planner]`.
+    let spelt = (0..parts.len()).rev().map(|i| {
+        let table = std::iter::once(section)
+            .chain(parts[..i].iter().copied())
+            .collect::<Vec<_>>()
+            .join(".");
+        (table, parts[i..].join("."))
+    });
+    // Then the line that opens an inline table holding it: `cold = { ... }` in `[planner]`.
+    let inline = (1..parts.len()).rev().map(|i| {
+        let table = std::iter::once(section)
+            .chain(parts[..i - 1].iter().copied())
+            .collect::<Vec<_>>()
+            .join(".");
+        (table, parts[i - 1].to_string())
+    });
+    let line = spelt
+        .chain(inline)
+        .map(|(table, key)| toml_key_line(text, &table, &key))
+        .find(|&l| l > 0)
+        .unwrap_or_else(|| config_file::line_of(text, section, parts[0]));
+    LaunchError::Config(ConfigError::Invalid {
+        file: file.to_path_buf(),
+        line,
+        key: format!("{section}.{}", e.key),
+        message: e.message,
+    })
+}
+
+/// `[planner]` as the planner's settings with every key the file leaves out at its value in
+/// `PlannerSettings::default()`, inside nested tables too. Serde's `default` takes a nested
+/// table's missing keys from its own type's default instead, so a `[planner.warm]` with one
+/// key would quietly reset the other warm settings to those of the cold solve.
+fn planner_over_defaults(file: &Path, text: &str) -> Result<PlannerSettings, ConfigError> {
+    let failed = |message: String| ConfigError::Parse {
+        file: file.to_path_buf(),
+        message,
+    };
+    let mut settings = toml::Value::try_from(PlannerSettings::default())
+        .map_err(|e| failed(format!("[planner] defaults: {e}")))?;
+    let table: toml::Table = toml::from_str(text).map_err(|e| failed(e.to_string()))?;
+    if let (toml::Value::Table(base), Some(toml::Value::Table(given))) =
+        (&mut settings, table.get("planner"))
+    {
+        merge(base, given);
+    }
+    settings
+        .try_into()
+        .map_err(|e| failed(format!("[planner]: {e}")))
+}
+
+/// `over` laid onto `base`, table by table: a key `over` gives replaces `base`'s, except that
+/// two tables are merged.
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(key.clone(), value.clone());
+            }
+        }
+    }
+}
+
+/// Whether the launch file sets `[planner] budget`, which `[guidance]` owns: taking it
+/// silently would leave a budget the session then replaces.
+fn planner_sets_budget(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|t| t.get("planner")?.as_table()?.get("budget").cloned())
+        .is_some()
 }
 
 /// `[faults]`: node names, times within the flight, shares and delays; message faults only in

@@ -1,6 +1,7 @@
 //! Errors of the model crate: every one names the file and, where it has one, the line,
 //! column or key at fault.
 
+use std::borrow::Cow;
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
@@ -38,8 +39,9 @@ pub enum ModelError {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("`{key}` {message}")]
 pub struct SettingError {
-    /// Relative to the settings' own table, e.g. `bias.density` of the plant's.
-    pub key: &'static str,
+    /// Relative to the settings' own table, e.g. `bias.density` of the plant's (owned only
+    /// when a nesting table's name was put in front, [`SettingError::within`]).
+    pub key: Cow<'static, str>,
     /// What is wrong, without the key (e.g. "must be positive, found -1").
     pub message: String,
 }
@@ -47,8 +49,16 @@ pub struct SettingError {
 impl SettingError {
     pub fn new(key: &'static str, message: impl Into<String>) -> Self {
         SettingError {
-            key,
+            key: Cow::Borrowed(key),
             message: message.into(),
+        }
+    }
+
+    /// The same error for settings nested under `table` (`penalty` → `cold.penalty`).
+    pub fn within(self, table: &str) -> Self {
+        SettingError {
+            key: Cow::Owned(format!("{table}.{}", self.key)),
+            message: self.message,
         }
     }
 }
@@ -62,5 +72,7 @@ mod tests {
         let e = SettingError::new("step_s", "must be positive, found -1");
         assert_eq!(e.key, "step_s");
         assert_eq!(e.to_string(), "`step_s` must be positive, found -1");
+        let nested = e.within("eso").within("estimator");
+        assert_eq!(nested.key, "estimator.eso.step_s");
     }
 }

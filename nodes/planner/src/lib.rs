@@ -19,6 +19,7 @@ pub mod problem;
 pub mod qp;
 pub mod refine;
 pub mod replay;
+pub mod settings;
 pub mod solution;
 pub mod sparse;
 pub mod sqp;

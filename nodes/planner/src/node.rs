@@ -77,13 +77,8 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         None => PlannerSettings::default(),
     };
     settings
-        .cold
         .validate()
-        .map_err(|e| anyhow::anyhow!("planner settings, cold: {e}"))?;
-    settings
-        .warm
-        .validate()
-        .map_err(|e| anyhow::anyhow!("planner settings, warm: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("planner settings: {e}"))?;
     anyhow::ensure!(
         args.period_s >= 0.0 && args.period_s.is_finite(),
         "--period-s must be >= 0"
