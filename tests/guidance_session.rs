@@ -66,6 +66,17 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         let regens = s["regenerations"].as_array().unwrap();
         assert!(regens.len() > 20, "{} regenerations", regens.len());
     }
+    // A normal end is silent: the estimator and the planner exit on the launcher's Stop,
+    // which the tracker does not take for their loss. The node logs are plain text.
+    for d in ["embedded", "external"] {
+        let log = |node: &str| std::fs::read_to_string(dir.join(d).join(format!("{node}.log")));
+        let tracker_log = log("tracker").expect("tracker.log");
+        assert!(!tracker_log.contains("WARN"), "{d}/tracker.log:\n{tracker_log}");
+        for node in ["plant", "estimator", "tracker", "planner"] {
+            let text = log(node).expect("node log");
+            assert!(!text.contains('\u{1b}'), "{d}/{node}.log has colour codes");
+        }
+    }
     let csv = |d: &str| std::fs::read(dir.join(d).join("run.csv")).unwrap();
     assert!(csv("embedded").len() > 100_000);
     assert!(

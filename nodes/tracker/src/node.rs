@@ -58,7 +58,9 @@ const PLANNER_LOSS_PACE_S: f64 = 10.0;
 
 /// How long the tracker waits without any message before it looks for the launcher's `Stop`.
 const QUIET: Duration = Duration::from_millis(20);
-/// How long a vanished estimator is taken for the end of the session first.
+/// How long a vanished node is taken for the end of the session first: at the normal end
+/// the estimator and the planner exit on the launcher's `Stop`, and their tokens can vanish
+/// before the tracker reads it.
 const STOP_GRACE: Duration = Duration::from_millis(250);
 
 #[derive(clap::Args, Debug, Clone)]
@@ -259,7 +261,7 @@ impl Inbox {
         tracker: &mut Tracker,
         (n, t): (u64, f64),
         timeout: Duration,
-        control: &TypedSubscriber<SessionControl>,
+        stop: &mut StopWatch,
         peers: &mut Peers,
     ) -> anyhow::Result<Gate> {
         let deadline = Instant::now() + timeout;
@@ -270,15 +272,13 @@ impl Inbox {
                 Some(o) => return Ok(Gate::Resolved(*o)),
                 None => {}
             }
-            if let Some(SessionControl {
-                action: SessionAction::Stop { .. },
-                ..
-            }) = control.try_recv()?
-            {
+            if stop.now()? {
                 return Ok(Gate::Stopped);
             }
             peers.poll(t)?;
             if peers.planner_since.is_none() {
+                // Regenerations are still due: not the end of the session.
+                peers.report(Lost::Planner);
                 tracing::warn!(
                     request = n,
                     t,
@@ -310,7 +310,52 @@ struct Peers {
     estimator_lost_at: Option<f64>,
     /// When (simulated time, wall time) the planner's token vanished, while it is gone.
     planner_lost: Option<(f64, Instant)>,
+    /// Tokens seen vanishing and not yet reported (node, simulated and wall time): a loss is
+    /// a warning only if the launcher's `Stop` has not come STOP_GRACE later.
+    unreported: Vec<(Lost, f64, Instant)>,
     step: i64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Lost {
+    Planner,
+    Estimator,
+}
+
+/// The launcher's `Stop` on `session/control`, remembered once read: the loss checks look
+/// for it too, and the run's loop must still see it.
+struct StopWatch<'a> {
+    control: &'a TypedSubscriber<SessionControl>,
+    seen: bool,
+}
+
+impl StopWatch<'_> {
+    fn is_stop(c: Option<SessionControl>) -> bool {
+        matches!(
+            c,
+            Some(SessionControl {
+                action: SessionAction::Stop { .. },
+                ..
+            })
+        )
+    }
+
+    /// Has the Stop come (by now)?
+    fn now(&mut self) -> anyhow::Result<bool> {
+        if !self.seen {
+            self.seen = Self::is_stop(self.control.try_recv()?);
+        }
+        Ok(self.seen)
+    }
+
+    /// Does the Stop come within STOP_GRACE (waiting for it)?
+    fn within_grace(&mut self) -> anyhow::Result<bool> {
+        let until = Instant::now() + STOP_GRACE;
+        while !self.seen && Instant::now() < until {
+            self.seen = Self::is_stop(self.control.recv_timeout(Duration::from_millis(5))?);
+        }
+        Ok(self.seen)
+    }
 }
 
 impl Peers {
@@ -320,6 +365,8 @@ impl Peers {
             match ev {
                 AliveEvent::Alive(n) if n.as_str() == "planner" => {
                     if self.planner_since.is_none() {
+                        // Back before its loss was reported: the loss was real all the same.
+                        self.report(Lost::Planner);
                         tracing::info!(
                             t,
                             "the planner joined: its regenerations are awaited again"
@@ -329,30 +376,73 @@ impl Peers {
                     }
                 }
                 AliveEvent::Gone(n) if n.as_str() == "planner" => {
-                    tracing::warn!(
-                        t,
-                        "the planner is gone: flying on with the reference in force"
-                    );
+                    if self.planner_since.is_some() {
+                        self.unreported.push((Lost::Planner, t, Instant::now()));
+                    }
                     self.planner_since = None;
                     self.planner_lost.get_or_insert((t, Instant::now()));
                 }
                 AliveEvent::Alive(n)
-                    if n.as_str() == "estimator" && self.estimator_lost_at.is_some() =>
+                    if n.as_str() == "estimator"
+                        && (self.estimator_lost_at.is_some()
+                            || self.is_unreported(Lost::Estimator)) =>
                 {
+                    self.report(Lost::Estimator);
                     tracing::warn!(t, "the estimator is back: its estimates are awaited again");
                     self.estimator_lost_at = None;
                 }
                 AliveEvent::Gone(n) if n.as_str() == "estimator" => {
-                    tracing::warn!(
-                        t,
-                        "the estimator is gone: holding the last command without estimates"
-                    );
+                    if !self.is_unreported(Lost::Estimator) {
+                        self.unreported.push((Lost::Estimator, t, Instant::now()));
+                    }
                     self.estimator_lost_at.get_or_insert(t);
                 }
                 _ => {}
             }
         }
         Ok(())
+    }
+
+    /// Report the losses seen STOP_GRACE ago or more, unless the launcher's `Stop` has come
+    /// (the normal end of the session: the nodes exit on it). Never waits.
+    fn settle_losses(&mut self, stop: &mut StopWatch) -> anyhow::Result<()> {
+        if self.unreported.is_empty() || stop.now()? {
+            return Ok(());
+        }
+        for who in [Lost::Planner, Lost::Estimator] {
+            if self
+                .unreported
+                .iter()
+                .any(|l| l.0 == who && l.2.elapsed() >= STOP_GRACE)
+            {
+                self.report(who);
+            }
+        }
+        Ok(())
+    }
+
+    /// The warning for `who`'s loss, if it is not yet reported.
+    fn report(&mut self, who: Lost) {
+        let Some(i) = self.unreported.iter().position(|l| l.0 == who) else {
+            return;
+        };
+        let (_, t, _) = self.unreported.remove(i);
+        match who {
+            Lost::Planner => {
+                tracing::warn!(
+                    t,
+                    "the planner is gone: flying on with the reference in force"
+                )
+            }
+            Lost::Estimator => tracing::warn!(
+                t,
+                "the estimator is gone: holding the last command without estimates"
+            ),
+        }
+    }
+
+    fn is_unreported(&self, who: Lost) -> bool {
+        self.unreported.iter().any(|l| l.0 == who)
     }
 
     /// Will the planner answer a regeneration due at this step?
@@ -413,6 +503,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         planner_since: Some(-1),
         estimator_lost_at: None,
         planner_lost: None,
+        unreported: Vec::new(),
         step: 0,
     };
     let _alive = bus.declare_alive(&node)?;
@@ -425,23 +516,18 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
     }
     let timeout = Duration::from_secs_f64(args.step_timeout_s);
     let gate = !args.no_gate;
+    let mut stop = StopWatch {
+        control: &control,
+        seen: false,
+    };
     // Request 0 (the off-board reference) gates step 0.
     if gate {
         if let Gate::Stopped =
-            inbox.resolve(&mut tracker, (0, 0.0), timeout, &control, &mut peers)?
+            inbox.resolve(&mut tracker, (0, 0.0), timeout, &mut stop, &mut peers)?
         {
             return Ok(());
         }
     }
-    let stopped = |c: Option<SessionControl>| {
-        matches!(
-            c,
-            Some(SessionControl {
-                action: SessionAction::Stop { .. },
-                ..
-            })
-        )
-    };
     let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
     let mut next_due = schedule.map(|s| s.next_after(None));
     let mut pending: Vec<(u64, f64)> = Vec::new();
@@ -478,7 +564,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                             resent += 1;
                         }
                     }
-                    None if heard.elapsed() >= QUIET && stopped(control.try_recv()?) => break 'run,
+                    None if heard.elapsed() >= QUIET && stop.now()? => break 'run,
                     None => {}
                 }
                 if gate {
@@ -502,6 +588,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
             };
         peers.step = k as i64;
         peers.poll(t)?;
+        peers.settle_losses(&mut stop)?;
         // 2. Its estimate: waited for while the estimator is there, briefly while it is gone.
         let mut est = ests.remove(&k);
         if est.is_none() {
@@ -530,7 +617,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                         }
                     }
                     Some(_) => {}
-                    None if heard.elapsed() >= QUIET && stopped(control.try_recv()?) => break 'run,
+                    None if heard.elapsed() >= QUIET && stop.now()? => break 'run,
                     None => {}
                 }
                 peers.poll(t)?;
@@ -539,12 +626,10 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                     // Stop is read here: a Stop within a moment ends the run instead of a
                     // held command (the nominal record once differed in the tracker's last
                     // status by this race).
-                    let until = Instant::now() + STOP_GRACE;
-                    while Instant::now() < until {
-                        if stopped(control.recv_timeout(Duration::from_millis(5))?) {
-                            break 'run;
-                        }
+                    if stop.within_grace()? {
+                        break 'run;
                     }
+                    peers.report(Lost::Estimator);
                     break;
                 }
             }
@@ -557,7 +642,11 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         }
         if est.is_some() {
             if let Some(lost) = peers.estimator_lost_at.take() {
-                tracing::warn!(t, lost_s = lost, held, "estimates again: tracking resumes");
+                // Only after a reported loss: the estimate of the step can still come from an
+                // estimator that is exiting at the end of the session.
+                if !peers.is_unreported(Lost::Estimator) {
+                    tracing::warn!(t, lost_s = lost, held, "estimates again: tracking resumes");
+                }
             }
         }
         // An estimator that is (re)initialising publishes estimates without values to fly on:
@@ -598,6 +687,8 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                 } else if est.is_some() && peers.planner_answers() {
                     pending.push((n, t));
                 } else {
+                    // A regeneration is due, so a planner that left did not leave at the end.
+                    peers.report(Lost::Planner);
                     tracing::warn!(
                         request = n,
                         t,
@@ -615,6 +706,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         if gate {
             let d = args.delay_s;
             if peers.planner_since.is_none() && !pending.is_empty() {
+                peers.report(Lost::Planner);
                 tracing::warn!(?pending, "the planner is gone: regenerations released");
                 pending.clear();
             }
@@ -622,7 +714,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                 if t + 1e-9 < tr + d {
                     break;
                 }
-                match inbox.resolve(&mut tracker, (n, t), timeout, &control, &mut peers)? {
+                match inbox.resolve(&mut tracker, (n, t), timeout, &mut stop, &mut peers)? {
                     Gate::Stopped => break 'run,
                     Gate::Resolved(PlanOutcome::Skipped) => {
                         next_due = None;
@@ -670,6 +762,9 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         next_k = k + 1;
         frames.retain(|&s, _| s >= next_k);
         ests.retain(|&s, _| s >= next_k);
+    }
+    for (who, t, _) in &peers.unreported {
+        tracing::debug!(?who, t, "left at the end of the session");
     }
     if held > 0 {
         tracing::warn!(held, "steps flown on a held command (no estimate)");
