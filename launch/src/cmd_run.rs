@@ -82,7 +82,7 @@ pub fn run_in_process(
         run_dir,
     );
     summary.verdict = Some(crate::verdict::of_run(launch, &result));
-    summary.set_schedule(launch.schedule().map(Into::into));
+    summary.set_schedule(launch.schedule_summary());
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

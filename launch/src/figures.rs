@@ -77,7 +77,8 @@ pub fn write_panels(
 }
 
 /// Figure 6: the solve time of each regeneration on a log axis (one slow solve does not
-/// flatten the others), with horizontal marks (name, ms) such as the deadline d and T_r.
+/// flatten the others), with horizontal marks (name, ms) such as the deadline d, the solve
+/// budget and T_r.
 pub fn write_solve_times(
     path: &Path,
     points: &[(f64, f64)],
@@ -106,12 +107,24 @@ pub fn write_solve_times(
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
-        .build_cartesian_2d((x0 - 1.0)..(x1 + 1.0), ((y0 / 2.0)..(y1 * 2.0)).log_scale())
+        // A decade and more above the highest point or mark holds the legend, so that it
+        // never hides a solve.
+        .build_cartesian_2d(
+            (x0 - 1.0)..(x1 + 1.0),
+            ((y0 / 2.0)..(y1 * 25.0)).log_scale(),
+        )
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     chart
         .configure_mesh()
         .x_desc("t_r [s]")
         .y_desc("solve time [ms] (log)")
+        .y_label_formatter(&|v| {
+            if *v >= 1.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v}")
+            }
+        })
         .draw()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     chart
@@ -132,6 +145,7 @@ pub fn write_solve_times(
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()

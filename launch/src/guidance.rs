@@ -646,7 +646,7 @@ pub fn run_over_bus(
     summary.faults = faults;
     summary.pacing = pacing.map(|p| p.report());
     summary.verdict = Some(crate::verdict::of_run(launch, &result));
-    summary.set_schedule(launch.schedule().map(Into::into));
+    summary.set_schedule(launch.schedule_summary());
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

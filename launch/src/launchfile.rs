@@ -619,6 +619,16 @@ impl Launch {
             })
     }
 
+    /// The schedule as the summary and Figure 6 show it, with the solve budget.
+    pub fn schedule_summary(&self) -> Option<crate::report::ScheduleSummary> {
+        let g = &self.spec.guidance;
+        self.schedule().map(|s| crate::report::ScheduleSummary {
+            period_s: s.period_s,
+            delay_s: s.delay_s,
+            budget_s: g.deadline.then(|| g.budget().0),
+        })
+    }
+
     /// The in-process closed loop of this launch file.
     pub fn loop_config(&self) -> crate::closed_loop::LoopConfig {
         let estimator = self.spec.estimator.settings();

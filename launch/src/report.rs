@@ -68,15 +68,9 @@ pub struct Summary {
 pub struct ScheduleSummary {
     pub period_s: f64,
     pub delay_s: f64,
-}
-
-impl From<ascent_planner::schedule::Schedule> for ScheduleSummary {
-    fn from(s: ascent_planner::schedule::Schedule) -> Self {
-        ScheduleSummary {
-            period_s: s.period_s,
-            delay_s: s.delay_s,
-        }
-    }
+    /// The solve budget of one regeneration (`[guidance] budget_s`, default d); `None` when
+    /// `[guidance] deadline = false`.
+    pub budget_s: Option<f64>,
 }
 
 impl Summary {
@@ -333,14 +327,7 @@ pub fn figures(
         .filter(|r| r.request > 0 && r.solve_ms > 0.0)
         .map(|r| (r.t_s, r.solve_ms))
         .collect();
-    let mut marks = Vec::new();
-    if let Some(s) = schedule {
-        marks.push((
-            format!("d = {} s (the deadline at 1x)", s.delay_s),
-            s.delay_s * 1e3,
-        ));
-        marks.push((format!("T_r = {} s", s.period_s), s.period_s * 1e3));
-    }
+    let marks = schedule.map(solve_time_marks).unwrap_or_default();
     crate::figures::write_solve_times(&dir.join("fig6_planner_time.svg"), &cpu, &marks)?;
     write_panels(
         &dir.join("fig7_estimation.svg"),
@@ -376,9 +363,53 @@ pub fn figures(
     Ok(())
 }
 
+/// Figure 6's horizontal marks (label, ms): the deadline d, the solve budget where it is
+/// not d, and T_r. At 1x: a realtime session at `speed` has 1/speed of these in wall time.
+fn solve_time_marks(s: &ScheduleSummary) -> Vec<(String, f64)> {
+    let mut marks = Vec::new();
+    match s.budget_s {
+        Some(b) if b == s.delay_s => marks.push((
+            format!("deadline d = solve budget = {} s", s.delay_s),
+            s.delay_s * 1e3,
+        )),
+        budget => {
+            marks.push((format!("deadline d = {} s", s.delay_s), s.delay_s * 1e3));
+            if let Some(b) = budget {
+                marks.push((format!("solve budget_s = {b} s"), b * 1e3));
+            }
+        }
+    }
+    marks.push((format!("T_r = {} s", s.period_s), s.period_s * 1e3));
+    marks
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn figure_6_marks_the_deadline_the_budget_and_the_period() {
+        let s = ScheduleSummary {
+            period_s: 5.0,
+            delay_s: 1.0,
+            budget_s: Some(1.0),
+        };
+        let ms = |s: ScheduleSummary| -> Vec<f64> {
+            solve_time_marks(&s).into_iter().map(|m| m.1).collect()
+        };
+        assert_eq!(ms(s), [1e3, 5e3]);
+        let b = ScheduleSummary {
+            budget_s: Some(4.0),
+            ..s
+        };
+        assert_eq!(ms(b), [1e3, 4e3, 5e3]);
+        assert!(solve_time_marks(&b)[1].0.contains("budget_s = 4 s"));
+        let off = ScheduleSummary {
+            budget_s: None,
+            ..s
+        };
+        assert_eq!(ms(off), [1e3, 5e3]);
+    }
     use crate::closed_loop::{LoopResult, RegenRecord, TerminalError};
 
     fn regen(request: u64, status: &str, message: &str) -> RegenRecord {
