@@ -88,7 +88,7 @@ pub fn run_in_process(
         result.final_time_s,
         result.terminal_error,
     );
-    summary.set_schedule(launch.schedule().map(Into::into));
+    summary.set_schedule(launch.schedule_summary());
     write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
     Ok(summary)
 }

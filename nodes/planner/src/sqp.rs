@@ -103,7 +103,7 @@ impl Default for SqpSettings {
 }
 
 impl SqpSettings {
-    /// The error carries the field's key (as in a launch file's `[planner.sqp]`).
+    /// The error carries the field's key (as in a launch file's `[planner.cold]`).
     pub fn validate(&self) -> Result<(), SettingError> {
         let pos = |key: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
