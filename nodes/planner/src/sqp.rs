@@ -340,9 +340,14 @@ pub fn solve(
     let mut lo = vec![0.0; n];
     let mut hi = vec![0.0; n];
 
+    // The work and time of the last iteration: the next one is not started unless as much
+    // again is left, so that the solve ends by its budget rather than one QP past it.
+    let mut mark = (0usize, Instant::now());
     for iter in 0..settings.max_iterations {
         stats.iterations = iter + 1;
-        let spent = budget_spent(settings, budget, start, stats.ip_iterations);
+        let step = (stats.ip_iterations - mark.0, mark.1.elapsed());
+        mark = (stats.ip_iterations, Instant::now());
+        let spent = budget_spent(settings, budget, start, stats.ip_iterations, step);
         if let (Some(message), false) = (&spent, need_derivatives) {
             // The iterate is the one last tested below (rejected steps leave it).
             stats.status = at_deadline(settings, &stats, mult.scale());
@@ -791,19 +796,22 @@ pub fn solve(
     }
 }
 
-/// Why the solve's budget is spent, if it is: wall time or QP interior-point iterations.
+/// Why the solve's budget is spent, if it is: wall time or QP interior-point iterations,
+/// where another iteration like the last (`step`: its QP iterations and time) would
+/// overrun it.
 fn budget_spent(
     settings: &SqpSettings,
     wall: Option<Duration>,
     start: Instant,
     ip_iterations: usize,
+    step: (usize, Duration),
 ) -> Option<String> {
-    if let Some(b) = wall.filter(|b| start.elapsed() > *b) {
+    if let Some(b) = wall.filter(|b| start.elapsed() + step.1 > *b) {
         return Some(format!("time budget of {:.3} s exhausted", b.as_secs_f64()));
     }
     settings
         .max_ip_iterations
-        .filter(|&m| ip_iterations >= m)
+        .filter(|&m| ip_iterations >= m || ip_iterations + step.0 > m)
         .map(|m| format!("work budget of {m} QP interior-point iterations exhausted"))
 }
 
