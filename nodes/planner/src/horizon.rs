@@ -368,8 +368,19 @@ pub enum Regeneration {
     Updated(SolveStats),
     /// The solve failed or overran; the previous plan stands.
     Kept(PlanError),
-    /// Not attempted (terminal phase).
-    Skipped(String),
+    /// Not attempted, for this reason.
+    Skipped(Skip),
+}
+
+/// Why a regeneration was not attempted.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Skip {
+    /// Too close to t_f (`min_remaining_s`): the last reference flies the vehicle to the end.
+    #[error("terminal phase: t_f - t = {remaining_s:.1} s < {min_remaining_s:.1} s")]
+    TerminalPhase {
+        remaining_s: f64,
+        min_remaining_s: f64,
+    },
 }
 
 pub struct RecedingPlanner {
@@ -555,11 +566,10 @@ impl RecedingPlanner {
         }
         let t_prevf = prev.tf_s();
         if t_prevf - state.t0_s < self.settings.min_remaining_s {
-            return Regeneration::Skipped(format!(
-                "terminal phase: t_f - t = {:.1} s < {:.1} s",
-                t_prevf - state.t0_s,
-                self.settings.min_remaining_s
-            ));
+            return Regeneration::Skipped(Skip::TerminalPhase {
+                remaining_s: t_prevf - state.t0_s,
+                min_remaining_s: self.settings.min_remaining_s,
+            });
         }
         if tracing::enabled!(tracing::Level::DEBUG) {
             // The vehicle's offset from the plan in force at t_k.

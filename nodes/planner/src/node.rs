@@ -345,7 +345,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             Regeneration::Skipped(reason) => {
                 let skipped = crate::sqp::SolveStats::not_run(
                     crate::sqp::SolveStatus::Converged,
-                    reason.clone(),
+                    reason.to_string(),
                 );
                 let mut st = status_msg(request, t, &skipped, f64::NAN, f64::NAN);
                 st.outcome = ascent_msgs::PlanOutcome::Skipped;

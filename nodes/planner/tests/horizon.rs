@@ -168,10 +168,16 @@ fn a_bad_request_keeps_the_previous_plan_and_the_terminal_phase_is_skipped() {
     }
     assert_eq!(p.current().unwrap().t0_s(), 0.0, "the previous plan stands");
     let late = state_on(&p, tf - 5.0, 0.0, 0.0);
+    let r = p.regenerate(late, ScaleFactors::NOMINAL);
+    let Regeneration::Skipped(why) = r else {
+        panic!("{r:?}")
+    };
     assert!(matches!(
-        p.regenerate(late, ScaleFactors::NOMINAL),
-        Regeneration::Skipped(_)
+        why,
+        ascent_planner::horizon::Skip::TerminalPhase { remaining_s, min_remaining_s }
+            if (remaining_s - 5.0).abs() < 1e-6 && min_remaining_s == 10.0
     ));
+    assert_eq!(why.to_string(), "terminal phase: t_f - t = 5.0 s < 10.0 s");
 }
 
 #[test]
