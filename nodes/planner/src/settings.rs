@@ -11,7 +11,7 @@ use crate::qp::QpSettings;
 use crate::sqp::SqpSettings;
 use ascent_model::SettingError;
 
-fn positive(key: &'static str, v: f64) -> Result<(), SettingError> {
+pub(crate) fn positive(key: &'static str, v: f64) -> Result<(), SettingError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {

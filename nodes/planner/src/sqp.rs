@@ -105,16 +105,7 @@ impl Default for SqpSettings {
 impl SqpSettings {
     /// The error carries the field's key (as in a launch file's `[planner.cold]`).
     pub fn validate(&self) -> Result<(), SettingError> {
-        let pos = |key: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(SettingError::new(
-                    key,
-                    format!("must be positive, found {v}"),
-                ))
-            }
-        };
+        let pos = crate::settings::positive;
         pos("feasibility_tol", self.feasibility_tol)?;
         pos("stationarity_tol", self.stationarity_tol)?;
         pos("trust_radius", self.trust_radius)?;
