@@ -1,0 +1,142 @@
+//! The budget of one regeneration, the time its plan comes into force, and the bookkeeping
+//! of the work its solves spend.
+
+use super::{PlannerSettings, RecedingPlanner};
+use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
+use crate::transcription::Transcription;
+use serde::{Deserialize, Serialize};
+
+/// The budget of one regeneration: every solve of it (warm solve, continuation steps,
+/// refinement) draws on it, and when it is spent the regeneration ends `TimeBudget` with
+/// the plan in force kept (the paper's rule) and its progress carried into the next one
+/// ([`RecedingPlanner::carried`]). Sessions set it to the regeneration period T_r, by
+/// which the next one is due: realtime ones as wall time, lockstep and in-process ones as
+/// the work T_r buys on the reference machine ([`Budget::work_for`]), which keeps them
+/// deterministic. A plan that needs more than the delay d is late but still flown; a
+/// lockstep session puts it in force when realtime would have it ([`in_force_from`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Budget {
+    /// Wall time from the start of the regeneration [s].
+    pub wall_s: Option<f64>,
+    /// Clarabel interior-point iterations of all the regeneration's QPs.
+    pub ip_iterations: Option<usize>,
+}
+
+/// QP interior-point iterations per second of a whole regeneration on the reference
+/// machine (2-core Xeon VM): 550 in 1.07-1.22 s in the Table 3 closed loop's late
+/// regenerations (97-99 nodes, the QPs about 90 % of the time), rounded down, so that a
+/// lockstep session is if anything later than realtime on that machine.
+pub const REFERENCE_IP_ITERATIONS_PER_S: f64 = 450.0;
+
+/// When a regeneration planned from `t_r` with `delay_s` comes into force: t_r + d, or in a
+/// session with a work budget (lockstep, in-process) later if its work would take longer
+/// than d on the reference machine — the time realtime would have it.
+pub fn in_force_from(settings: &PlannerSettings, t_r: f64, delay_s: f64, work: &SolveStats) -> f64 {
+    let latency = match settings.budget.ip_iterations {
+        Some(_) => work.ip_iterations as f64 / REFERENCE_IP_ITERATIONS_PER_S,
+        None => 0.0,
+    };
+    t_r + delay_s.max(latency)
+}
+
+impl Budget {
+    /// The work `seconds` buy on the reference machine.
+    pub fn work_for(seconds: f64) -> Budget {
+        Budget {
+            wall_s: None,
+            ip_iterations: Some((seconds.max(0.0) * REFERENCE_IP_ITERATIONS_PER_S) as usize),
+        }
+    }
+}
+
+impl RecedingPlanner {
+    /// Whether the running regeneration's deadline has passed.
+    pub(super) fn out_of_time(&self) -> bool {
+        let d = self.settings.budget;
+        let wall = match (d.wall_s, self.started.get()) {
+            (Some(w), Some(t0)) => t0.elapsed().as_secs_f64() >= w,
+            _ => false,
+        };
+        wall || d.ip_iterations.is_some_and(|m| self.spent_ip.get() >= m)
+    }
+
+    /// One SQP solve within what is left of the regeneration's deadline (a solve that
+    /// cannot start ends `TimeBudget` at once, with the start point as its iterate).
+    pub(super) fn solve_within(
+        &self,
+        tr: &mut Transcription,
+        w0: &[f64],
+        multipliers: Option<(&[f64], &[f64])>,
+        base: &SqpSettings,
+    ) -> crate::sqp::SqpResult {
+        let d = self.settings.budget;
+        let mut s = *base;
+        if let (Some(w), Some(t0)) = (d.wall_s, self.started.get()) {
+            let left = w - t0.elapsed().as_secs_f64();
+            s.time_budget_s = Some(s.time_budget_s.map_or(left, |b| b.min(left)).max(0.0));
+        }
+        if let Some(m) = d.ip_iterations {
+            let left = m.saturating_sub(self.spent_ip.get());
+            s.max_ip_iterations = Some(s.max_ip_iterations.map_or(left, |b| b.min(left)));
+        }
+        let r = if self.out_of_time() {
+            let mut stats = SolveStats::not_run(SolveStatus::TimeBudget, "deadline passed");
+            stats.penalty = s.penalty;
+            let n = tr.n_var;
+            crate::sqp::SqpResult {
+                w: w0.to_vec(),
+                lambda: multipliers
+                    .map(|m| m.0.to_vec())
+                    .unwrap_or(vec![0.0; tr.n_eq]),
+                mu: multipliers
+                    .map(|m| m.1.to_vec())
+                    .unwrap_or(vec![0.0; tr.n_ineq]),
+                nu_lo: vec![0.0; n],
+                nu_hi: vec![0.0; n],
+                stats,
+            }
+        } else {
+            solve(tr, w0, multipliers, &s)
+        };
+        self.spent_ip
+            .set(self.spent_ip.get() + r.stats.ip_iterations);
+        r
+    }
+
+    pub(super) fn budget_words(&self) -> String {
+        let d = self.settings.budget;
+        match (d.wall_s, d.ip_iterations) {
+            (Some(w), Some(m)) => {
+                format!("{w:.3} s of wall time or {m} QP interior-point iterations")
+            }
+            (Some(w), None) => format!("{w:.3} s of wall time"),
+            (None, Some(m)) => format!("{m} QP interior-point iterations"),
+            (None, None) => "none".into(),
+        }
+    }
+}
+
+/// `stats` with the work counters of `work` (the sum over several solves).
+pub(super) fn set_work(stats: &mut SolveStats, work: &SolveStats) {
+    stats.iterations = work.iterations;
+    stats.qp_solves = work.qp_solves;
+    stats.ip_iterations = work.ip_iterations;
+    stats.second_order_corrections = work.second_order_corrections;
+    stats.rejected_steps = work.rejected_steps;
+    stats.hessian_fallbacks = work.hessian_fallbacks;
+    stats.times = work.times;
+}
+
+pub(super) fn add_work(total: &mut SolveStats, s: &SolveStats) {
+    total.iterations += s.iterations;
+    total.qp_solves += s.qp_solves;
+    total.ip_iterations += s.ip_iterations;
+    total.second_order_corrections += s.second_order_corrections;
+    total.rejected_steps += s.rejected_steps;
+    total.hessian_fallbacks += s.hessian_fallbacks;
+    total.times.evaluate_s += s.times.evaluate_s;
+    total.times.derivatives_s += s.times.derivatives_s;
+    total.times.qp_s += s.times.qp_s;
+    total.times.total_s += s.times.total_s;
+}

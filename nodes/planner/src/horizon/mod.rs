@@ -1,0 +1,370 @@
+//! The receding-horizon planner of section III.A (Fig. 2): keeps the newest solution,
+//! regenerates P_k(x_k, t_k) warm-started by the recursive initialisation (7)-(9) — the
+//! previous mesh shifted to t_k and the previous solution interpolated onto it, the current
+//! state as its first node — and keeps the previous reference when a solve fails or runs
+//! out of its time budget (the paper's rule).
+//!
+//! Recovery: when the factors jump (the off-board plan was made with the nominal model and
+//! RLS identifies a large bias), the optimum can move far — under the Table 3 bias t_f grows
+//! from 132 s to about 285 s — and a warm solve from the old plan stalls in the flat valley
+//! between the two (the trust region stays small and the augmented Hessian is indefinite on
+//! the way). A failed warm solve is then retried as a continuation from the old plan's
+//! factors and predicted state to the new ones ([`ContinuationSettings`]), each step warm
+//! from the last; if that fails too, the same once more with the shifted solution moved
+//! onto a fresh uniform mesh over the remaining horizon (this rescued the regenerations
+//! whose QPs Clarabel could not solve on the shifted mesh). The cost is bounded by
+//! iteration counts only, so that lockstep sessions stay deterministic.
+//!
+//! Terminal-phase rule: close to t_f the horizon collapses and the problem loses its
+//! freedom; under a bias the tracker can leave errors that the short horizon cannot absorb
+//! within the rate limits, and (5) can no longer be met exactly (this SQP and Ipopt both
+//! find such late problems infeasible: `examples/ipopt_compare.rs state …`). Once
+//! t_f − t_k < `terminal_phase_s`, a failed warm solve is retried with the terminal
+//! conditions as exact L1 penalties (`Ocp::terminal_penalty`), which yields the plan that
+//! misses the target least (its planned miss is in the status message). If that miss is
+//! within the `terminal_accept_*` figures the plan is taken at once; otherwise the hard
+//! problem's continuation runs first (the L1 form has local optima that trade a velocity
+//! miss for a shorter flight, where the continuation can still find the hard optimum) and
+//! the least-miss plan is taken only if it fails too — never a stale reference when a plan
+//! exists. No regeneration is attempted once t_f − t_k < `min_remaining_s`; the last
+//! reference then flies the vehicle to the end.
+
+mod budget;
+mod continuation;
+mod plan;
+mod refinement;
+mod settings;
+mod terminal;
+mod warm;
+
+pub use budget::{in_force_from, Budget, REFERENCE_IP_ITERATIONS_PER_S};
+pub use plan::{Plan, PlanError, Regeneration, Skip};
+pub use settings::{ContinuationSettings, PlannerSettings};
+pub use terminal::{planned_miss, LEAST_MISS_MESSAGE};
+pub use warm::{warm_multipliers, warm_vector, WarmProblem};
+
+use crate::mesh::Mesh;
+use crate::problem::{InitialState, Ocp};
+use crate::sqp::{solve, SolveStatus};
+use crate::transcription::Transcription;
+use ascent_model::{ScaleFactors, Vehicle};
+use std::sync::Arc;
+
+/// The stage of a regeneration that carried work stopped in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    Jump,
+    Continuation,
+}
+
+pub struct RecedingPlanner {
+    pub(crate) vehicle: Arc<Vehicle>,
+    pub settings: PlannerSettings,
+    pub(crate) current: Option<Plan>,
+    /// The progress of a regeneration its deadline cut short — the jump solve's iterate, or
+    /// the last continuation step (converged, or feasible to `carry_violation`) — and the
+    /// stage it stopped in: a warm start for the next regeneration, never flown.
+    carried: Option<(Plan, Stage)>,
+    /// Set by the jump solve or the continuation while it runs; taken into `carried` at
+    /// the end.
+    carry: std::cell::RefCell<Option<(Plan, Stage)>>,
+    /// The running regeneration's start and the QP work it has spent.
+    started: std::cell::Cell<Option<std::time::Instant>>,
+    spent_ip: std::cell::Cell<usize>,
+}
+
+impl RecedingPlanner {
+    pub fn new(vehicle: Arc<Vehicle>, settings: PlannerSettings) -> Self {
+        RecedingPlanner {
+            vehicle,
+            settings,
+            current: None,
+            carried: None,
+            carry: std::cell::RefCell::new(None),
+            started: std::cell::Cell::new(None),
+            spent_ip: std::cell::Cell::new(0),
+        }
+    }
+
+    pub fn current(&self) -> Option<&Plan> {
+        self.current.as_ref()
+    }
+
+    /// The factors a regeneration plans with: the estimator's when it has identified them
+    /// (`ModelFactors::converged`), else those of the plan in force (nominal before any).
+    pub fn planning_factors(&self, published: ScaleFactors, identified: bool) -> ScaleFactors {
+        match (identified, self.current.as_ref()) {
+            (true, _) => published,
+            (false, Some(p)) => p.factors,
+            (false, None) => ScaleFactors::NOMINAL,
+        }
+    }
+
+    /// The work a late regeneration carried over (see [`Budget`]).
+    pub fn carried(&self) -> Option<&Plan> {
+        self.carried.as_ref().map(|(p, _)| p)
+    }
+
+    /// The plan a regeneration starts from: the carried work, else the plan in force.
+    fn source(&self) -> Option<&Plan> {
+        self.carried().or(self.current.as_ref())
+    }
+
+    /// The off-board solve from the mission's initial state (Table 1).
+    pub fn cold_start(&mut self, factors: ScaleFactors) -> Result<&Plan, PlanError> {
+        let ocp = Ocp::from_mission(self.vehicle.clone(), factors, &self.settings.margins)?;
+        let mesh = Mesh::uniform(self.settings.mesh_intervals, self.settings.mesh_degree)?;
+        let mut tr = Transcription::new(ocp, mesh);
+        let w0 = self.settings.guess.vector(&tr);
+        let r = solve(&mut tr, &w0, None, &self.settings.cold);
+        self.current = Some(Plan::from_solve(tr, r, factors)?);
+        Ok(self.current.as_ref().expect("just set"))
+    }
+
+    /// Regenerate from `state` (its t0 is t_k) with the current scale factors, within
+    /// `settings.budget`. A regeneration that misses its deadline keeps the plan in
+    /// force and says so (`TimeBudget`); its progress (jump solve or continuation) is
+    /// carried into the next regeneration, which starts from it.
+    pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
+        self.started.set(Some(std::time::Instant::now()));
+        self.spent_ip.set(0);
+        self.carry.replace(None);
+        let r = self.regenerate_inner(state, factors);
+        let late = self.out_of_time();
+        let carry = self.carry.replace(None);
+        match &r {
+            Regeneration::Updated(_) | Regeneration::Skipped(_) => self.carried = None,
+            Regeneration::Kept(_) if late => {
+                if carry.is_some() {
+                    self.carried = carry;
+                }
+            }
+            Regeneration::Kept(_) => self.carried = None,
+        }
+        self.started.set(None);
+        match r {
+            Regeneration::Kept(PlanError::NotConverged { mut stats, .. }) if late => {
+                stats.status = SolveStatus::TimeBudget;
+                stats.message = format!(
+                    "budget spent ({}); the plan in force stays{}: {}",
+                    self.budget_words(),
+                    if self.carried.is_some() {
+                        ", its progress is carried into the next regeneration"
+                    } else {
+                        ""
+                    },
+                    stats.message
+                );
+                Regeneration::Kept(PlanError::not_converged(*stats))
+            }
+            r => r,
+        }
+    }
+
+    fn regenerate_inner(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
+        let Some(prev) = self.current.as_ref() else {
+            return Regeneration::Kept(PlanError::NoPlan);
+        };
+        // The request itself first: implausible factors, a non-finite state or one outside
+        // the envelope are refused before any work (the plan in force stays).
+        let mut target = prev.transcription.ocp.clone();
+        target.initial = clamp_command(&target.limits, state);
+        target.factors = factors;
+        if let Err(e) = target.validate() {
+            return Regeneration::Kept(PlanError::Problem(e));
+        }
+        let t_prevf = prev.tf_s();
+        if t_prevf - state.t0_s < self.settings.min_remaining_s {
+            return Regeneration::Skipped(Skip::TerminalPhase {
+                remaining_s: t_prevf - state.t0_s,
+                min_remaining_s: self.settings.min_remaining_s,
+            });
+        }
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            // The vehicle's offset from the plan in force at t_k.
+            let q = self.predicted_state(state);
+            tracing::debug!(
+                "offset at {:.1} s: h {:+.2} m, v {:+.3} m/s, θ {:+.4}°, m {:+.1} kg",
+                state.t0_s,
+                state.h_m - q.h_m,
+                state.v_mps - q.v_mps,
+                (state.theta_rad - q.theta_rad).to_degrees(),
+                state.m_kg - q.m_kg
+            );
+        }
+        let continuation = self.settings.continuation.enabled;
+        let cap = self.settings.continuation.max_total_iterations;
+        let terminal = self.settings.terminal_penalty > 0.0
+            && t_prevf - state.t0_s < self.settings.terminal_phase_s;
+        // The terminal phase's least-miss plan, kept while the hard problem is retried.
+        let mut least_miss: Option<Plan> = None;
+        // A warm plan that left the branch of the plan in force: kept while the
+        // continuation looks for the branch's optimum.
+        let mut off_branch: Option<Plan> = None;
+        // A factor jump: the plain warm solve would fail (see `direct_factor_change`).
+        let jump = self
+            .source()
+            .map_or(0.0, |p| factor_change(p.factors, factors));
+        let resume_jump = matches!(self.carried, Some((_, Stage::Jump)));
+        let direct = continuation
+            && (resume_jump
+                || self.settings.continuation.direct_factor_change > 0.0
+                    && jump > self.settings.continuation.direct_factor_change);
+        let warm = if direct {
+            self.jump_solve(state, factors).map_err(|e| match e {
+                PlanError::NotConverged { mut stats, .. } => {
+                    stats.message = format!(
+                        "a factor moved by {:.0} % from the plan's; the stretched solve: {}",
+                        100.0 * jump,
+                        stats.message
+                    );
+                    PlanError::not_converged(*stats)
+                }
+                other => other,
+            })
+        } else {
+            self.warm_solve(state, factors)
+        };
+        let warm = match warm {
+            Ok(p) if continuation && self.left_the_branch(&p, state, factors) => {
+                let mut stats = p.stats.clone();
+                stats.message = format!(
+                    "the warm solve left the branch of the plan in force (final mass {:.0} kg)",
+                    p.trajectory.final_mass_kg()
+                );
+                off_branch = Some(p);
+                Err(PlanError::not_converged(stats))
+            }
+            other => other,
+        };
+        if let Err(e) = &warm {
+            tracing::debug!("warm solve at {:.1} s: {e}", state.t0_s);
+        }
+        let result = match warm {
+            Err(PlanError::NotConverged { stats, .. }) if off_branch.is_some() => {
+                self.continuations(state, factors, *stats, cap)
+            }
+            Err(PlanError::NotConverged { stats, .. }) if terminal || continuation => {
+                if terminal {
+                    match self.warm_solve_form(state, factors, true) {
+                        Ok(p) if self.miss_acceptable(&p) || !continuation => {
+                            return self.accept(p);
+                        }
+                        Ok(p) => least_miss = Some(p),
+                        Err(_) => {}
+                    }
+                }
+                if !continuation {
+                    return Regeneration::Kept(PlanError::not_converged(*stats));
+                }
+                self.continuations(state, factors, *stats, cap)
+            }
+            other => other,
+        };
+        let result = match (result, off_branch) {
+            (Err(_), Some(mut p)) => {
+                p.stats.message = format!(
+                    "{}; the continuation failed, so it is taken",
+                    p.stats.message
+                );
+                Ok(p)
+            }
+            (r, _) => r,
+        };
+        let result = match (result, least_miss) {
+            (Err(_), Some(p)) if self.miss_below_deviation(&p, state) => Ok(p),
+            (Err(PlanError::NotConverged { mut stats, .. }), Some(p)) => {
+                let [dh, dv, dth] = planned_miss(&p);
+                stats.message = format!(
+                    "{}; least-miss plan refused: its planned miss (Δh {dh:+.1} m, Δv {dv:+.2} m/s, Δθ {dth:+.3} deg) exceeds the deviation from the plan in force",
+                    stats.message
+                );
+                Err(PlanError::not_converged(*stats))
+            }
+            (r, _) => r,
+        };
+        match result {
+            Ok(plan) => {
+                let plan = self.refined(plan);
+                self.accept(plan)
+            }
+            Err(e) => Regeneration::Kept(e),
+        }
+    }
+
+    /// Make `plan` the current one (a terminal-phase plan says its planned miss).
+    fn accept(&mut self, mut plan: Plan) -> Regeneration {
+        if plan.transcription.ocp.terminal_penalty.is_some() {
+            let [dh, dv, dth] = planned_miss(&plan);
+            plan.stats.message = format!(
+                "{LEAST_MISS_MESSAGE}: planned miss Δh {dh:+.3} m, Δv {dv:+.3} m/s, Δθ {dth:+.4} deg; {}",
+                plan.stats.message
+            );
+        }
+        // The soft path-angle bound: say when the plan needs it (a feasible problem's optimum
+        // keeps the bound; a vehicle that cannot keep it gets the plan that overshoots least).
+        let excess = plan.transcription.path_angle_excess(&plan.w);
+        if plan.transcription.ocp.path_angle_penalty.is_some() && excess > PATH_ANGLE_REPORT_RAD {
+            plan.stats.message = format!(
+                "path-angle bound exceeded by {:.3} deg (soft bound); {}",
+                excess.to_degrees(),
+                plan.stats.message
+            );
+        }
+        let stats = plan.stats.clone();
+        self.current = Some(plan);
+        Regeneration::Updated(stats)
+    }
+
+    /// The current plan's state and command at `state.t0_s` (interpolated), with the
+    /// command fixed where `state` fixes it.
+    fn predicted_state(&self, state: InitialState) -> InitialState {
+        match self.current.as_ref() {
+            Some(p) => predicted_state(p, state),
+            None => state,
+        }
+    }
+}
+
+/// `p`'s state and command at `state.t0_s` (interpolated), with the command fixed where
+/// `state` fixes it.
+fn predicted_state(p: &Plan, state: InitialState) -> InitialState {
+    let s = ((state.t0_s - p.t0_s()) / (p.tf_s() - p.t0_s())).clamp(0.0, 1.0);
+    let x = &p.trajectory;
+    let at = |v: &[f64]| p.mesh().interpolate(v, s);
+    InitialState {
+        t0_s: state.t0_s,
+        h_m: at(&x.h_m),
+        s_m: at(&x.s_m),
+        v_mps: at(&x.v_mps),
+        theta_rad: at(&x.theta_rad),
+        m_kg: at(&x.m_kg),
+        throttle: state.throttle.map(|_| at(&x.throttle)),
+        alpha_rad: state.alpha_rad.map(|_| at(&x.alpha_rad)),
+    }
+}
+
+/// The largest relative change of any scale factor from `from` to `to`.
+fn factor_change(from: ScaleFactors, to: ScaleFactors) -> f64 {
+    let rel = |a: f64, b: f64| ((a - b) / b).abs();
+    rel(to.thrust, from.thrust)
+        .max(rel(to.drag, from.drag))
+        .max(rel(to.lift, from.lift))
+}
+
+/// An overshoot of the soft path-angle bound below this [rad] is the solver's tolerance.
+const PATH_ANGLE_REPORT_RAD: f64 = 1e-5;
+
+/// The command in force may lie outside the plan's margins (the tracker may use the full
+/// Table 2 throttle): the plan starts from it clamped into its own limits.
+fn clamp_command(l: &crate::problem::PlanLimits, state: InitialState) -> InitialState {
+    InitialState {
+        throttle: state
+            .throttle
+            .map(|p| p.clamp(l.throttle_min, l.throttle_max)),
+        alpha_rad: state
+            .alpha_rad
+            .map(|a| a.clamp(l.alpha_min_rad, l.alpha_max_rad)),
+        ..state
+    }
+}

@@ -1,0 +1,254 @@
+//! The warm start (7)-(9) on the shifted mesh, the warm solve from it, and the jump solve
+//! that follows a factor jump at once.
+
+use super::budget::{add_work, set_work};
+use super::{clamp_command, Plan, PlanError, RecedingPlanner, Stage};
+use crate::mesh::Mesh;
+use crate::problem::InitialState;
+use crate::sqp::{SolveStatus, SqpSettings};
+use crate::transcription::{Transcription, TIME_UNIT};
+use ascent_model::ScaleFactors;
+
+/// P_k on the shifted mesh with its warm start (7)-(9): decision vector and constraint
+/// multipliers (equality, inequality).
+#[derive(Debug, Clone)]
+pub struct WarmProblem {
+    pub transcription: Transcription,
+    pub w0: Vec<f64>,
+    pub lambda0: Vec<f64>,
+    pub mu0: Vec<f64>,
+}
+
+impl RecedingPlanner {
+    /// Solve P_k warm from the current plan without replacing it.
+    pub fn warm_solve(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Result<Plan, PlanError> {
+        self.warm_solve_form(state, factors, false)
+    }
+
+    /// [`RecedingPlanner::warm_solve`] of the hard problem, or with `l1_terminal` of its
+    /// terminal-phase form (`Ocp::terminal_penalty`).
+    pub fn warm_solve_form(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+        l1_terminal: bool,
+    ) -> Result<Plan, PlanError> {
+        let (mut tr, w0, lambda0, mu0) = self.warm_start(state, factors, false, l1_terminal)?;
+        // A share of the budget only: a warm solve that needs more is stuck, and the
+        // continuation then needs the rest.
+        let b = self.settings.budget;
+        let warm = SqpSettings {
+            max_ip_iterations: b
+                .ip_iterations
+                .map(|m| (m as f64 * WARM_BUDGET_SHARE) as usize),
+            time_budget_s: b.wall_s.map(|w| w * WARM_BUDGET_SHARE),
+            ..self.settings.warm
+        };
+        let r = self.solve_within(&mut tr, &w0, Some((&lambda0, &mu0)), &warm);
+        let r = if self.on_its_way(&r) {
+            // Nearly feasible at its share: it goes on with the rest of the budget.
+            let mut rest =
+                self.solve_within(&mut tr, &r.w, Some((&r.lambda, &r.mu)), &self.settings.warm);
+            let mut total = r.stats;
+            add_work(&mut total, &rest.stats);
+            set_work(&mut rest.stats, &total);
+            rest
+        } else {
+            r
+        };
+        Plan::from_solve(tr, r, factors)
+    }
+
+    /// Whether a solve cut short by its share of the budget is close enough to a plan to
+    /// go on with the rest: nearly feasible (`carry_violation`), and budget left.
+    fn on_its_way(&self, r: &crate::sqp::SqpResult) -> bool {
+        r.stats.status == SolveStatus::TimeBudget
+            && r.stats.iterations > 0
+            && r.stats.max_violation <= self.settings.continuation.carry_violation
+            && r.w.iter().all(|v| v.is_finite())
+            && !self.out_of_time()
+    }
+
+    /// P_k after a factor jump, solved at once: the plan in force on a fresh uniform mesh,
+    /// stretched to the horizon [`crate::jump::energy_rate_horizon`] predicts, with the
+    /// continuation's SQP settings (made for starts far from the optimum).
+    pub(super) fn jump_solve(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Result<Plan, PlanError> {
+        let prev = self.source().ok_or(PlanError::NoPlan)?;
+        let (mut tr, mut w0, _, _) = self.warm_start(state, factors, true, false)?;
+        let horizon = crate::jump::energy_rate_horizon(
+            &self.vehicle,
+            &prev.trajectory,
+            state.t0_s,
+            prev.factors,
+            factors,
+        );
+        if let Some(h) = horizon {
+            let l = &tr.ocp.limits;
+            w0[tr.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
+        }
+        let r = self.solve_within(&mut tr, &w0, None, &self.settings.continuation.sqp);
+        let cut_short = r.stats.status == SolveStatus::TimeBudget
+            && r.stats.iterations > 0
+            && r.w.iter().all(|v| v.is_finite());
+        if cut_short {
+            // The next regeneration resumes this solve from its iterate.
+            let stats = r.stats.clone();
+            self.carry
+                .replace(Some((Plan::iterate(tr, r, factors), Stage::Jump)));
+            return Err(PlanError::not_converged(stats));
+        }
+        Plan::from_solve(tr, r, factors)
+    }
+
+    /// The problem a warm regeneration from `state` with `factors` solves — P_k on the
+    /// shifted mesh — and its warm start (7)-(9), for solving it with another solver.
+    pub fn warm_problem(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Result<WarmProblem, PlanError> {
+        let (transcription, w0, lambda0, mu0) = self.warm_start(state, factors, false, false)?;
+        Ok(WarmProblem {
+            transcription,
+            w0,
+            lambda0,
+            mu0,
+        })
+    }
+
+    /// The transcription of P_k on the shifted mesh with its warm start (7)-(9): decision
+    /// vector and multipliers. With `remesh`, the shifted solution is moved on to a uniform
+    /// mesh of the off-board size over the remaining horizon (multipliers from zero): late
+    /// in the flight (8) has dropped most intervals and the first one may be a fragment.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn warm_start(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+        remesh: bool,
+        l1_terminal: bool,
+    ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
+        let prev = self.source().ok_or(PlanError::NoPlan)?;
+        let shifted = prev.mesh().shift_with(
+            prev.t0_s(),
+            prev.tf_s(),
+            state.t0_s,
+            self.settings.shift_first_interval,
+        )?;
+        let mut ocp = prev.transcription.ocp.clone();
+        ocp.initial = clamp_command(&ocp.limits, state);
+        ocp.factors = factors;
+        ocp.terminal_penalty = l1_terminal.then_some(self.settings.terminal_penalty);
+        ocp.path_angle_penalty =
+            (self.settings.path_angle_penalty > 0.0).then_some(self.settings.path_angle_penalty);
+        ocp.validate()?;
+        let tr = Transcription::new(ocp, shifted.mesh.clone());
+        let w0 = warm_vector(prev, &shifted, &tr);
+        if remesh {
+            let mesh = Mesh::uniform(self.settings.mesh_intervals, self.settings.mesh_degree)?;
+            let fresh = Transcription::new(tr.ocp.clone(), mesh);
+            let w = crate::refine::transfer(&tr, &w0, &fresh);
+            let (lambda0, mu0) = (vec![0.0; fresh.n_eq], vec![0.0; fresh.n_ineq]);
+            return Ok((fresh, w, lambda0, mu0));
+        }
+        let (lambda0, mu0) = warm_multipliers(prev, &shifted, &tr);
+        Ok((tr, w0, lambda0, mu0))
+    }
+}
+
+/// The share of a regeneration's budget its plain warm solve may spend. Converging warm
+/// solves take 3-6 iterations (about 100 QP interior-point iterations, 4 % of the 2250 a
+/// T_r of 5 s buys); under Table 5 (+,−,+) at t = 10 s and 15 s one ran 53 iterations into
+/// the whole budget, and the continuation that would have found the plan never started.
+const WARM_BUDGET_SHARE: f64 = 0.3;
+
+/// The recursive initialisation: the previous solution's node values interpolated onto
+/// the shifted mesh (its polynomials evaluated at the new nodes' old positions), the
+/// horizon t_f,k−1 − t_k, and the current state at the first node.
+pub fn warm_vector(
+    prev: &Plan,
+    shifted: &crate::mesh::ShiftedMesh,
+    tr: &Transcription,
+) -> Vec<f64> {
+    let old = &prev.transcription;
+    let old_mesh = &old.mesh;
+    let mut w = vec![0.0; tr.n_var];
+    for r in 0..7 {
+        let vals: Vec<f64> = (0..old.n_nodes).map(|j| prev.w[old.x(j, r)]).collect();
+        let new = shifted.resample(old_mesh, &vals);
+        for (j, v) in new.iter().enumerate() {
+            w[tr.x(j, r)] = *v;
+        }
+    }
+    for c in 0..2 {
+        let mut vals: Vec<f64> = (0..old.n_coll).map(|i| prev.w[old.u(i, c)]).collect();
+        vals.push(*vals.last().unwrap_or(&0.0));
+        let new = shifted.resample(old_mesh, &vals);
+        for i in 0..tr.n_coll {
+            w[tr.u(i, c)] = new[i];
+        }
+    }
+    let u = tr.state_units();
+    let s = &tr.ocp.initial;
+    let first = [
+        Some(s.h_m / u[0]),
+        Some(s.s_m / u[1]),
+        Some(s.v_mps / u[2]),
+        Some(s.theta_rad),
+        Some(s.m_kg / u[4]),
+        s.throttle,
+        s.alpha_rad,
+    ];
+    for (r, v) in first.iter().enumerate() {
+        if let Some(v) = v {
+            w[tr.x(0, r)] = *v;
+        }
+    }
+    w[tr.t()] = (shifted.t_final - shifted.t_start) / TIME_UNIT;
+    w
+}
+
+/// Multipliers for the warm start. An interval the shift keeps whole has the same absolute
+/// length, degree and defect functions (Δs_k T̃ is unchanged), so its defect multipliers
+/// carry over; the partial first interval starts from zero; the terminal rows carry over.
+pub fn warm_multipliers(
+    prev: &Plan,
+    shifted: &crate::mesh::ShiftedMesh,
+    tr: &Transcription,
+) -> (Vec<f64>, Vec<f64>) {
+    let old = &prev.transcription;
+    let mut lambda = vec![0.0; tr.n_eq];
+    let mut mu = vec![0.0; tr.n_ineq];
+    if prev.lambda.len() != old.n_eq {
+        return (lambda, mu);
+    }
+    let first_whole = if shifted.merged_sliver { 0 } else { 1 };
+    for k in first_whole..tr.mesh.interval_count() {
+        let src = shifted.source_intervals[k];
+        let n = tr.mesh.degrees()[k];
+        if old.mesh.degrees()[src] != n {
+            continue;
+        }
+        let (o_new, o_old) = (tr.mesh.offset(k), old.mesh.offset(src));
+        for j in 0..n {
+            for r in 0..7 {
+                lambda[7 * (o_new + j) + r] = prev.lambda[7 * (o_old + j) + r];
+            }
+            if prev.mu.len() == old.n_ineq {
+                mu[o_new + j] = prev.mu[o_old + j];
+            }
+        }
+    }
+    for r in 0..3 {
+        lambda[7 * tr.n_coll + r] = prev.lambda[7 * old.n_coll + r];
+    }
+    (lambda, mu)
+}
