@@ -31,7 +31,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-const NODES: [&str; 4] = ["plant", "estimator", "tracker", "planner"];
+use crate::role::NodeRole;
 
 /// How long the lockstep planning gate may wait for one regeneration [s] (beyond the launch
 /// file's `step_timeout_s`).
@@ -84,7 +84,7 @@ pub fn run_over_bus(
         use rand::Rng;
         let mut rng = rand::rng();
         let mut dict = String::new();
-        for node in NODES {
+        for node in NodeRole::names() {
             let password: String = (0..24)
                 .map(|_| rng.sample(rand::distr::Alphanumeric) as char)
                 .collect();
@@ -106,13 +106,13 @@ pub fn run_over_bus(
         }
         router_cfg = router_cfg.accept_credentials_file(path).zenoh_override(
             "access_control",
-            ascent_msgs::acl::access_control_json5(&session, &NODES),
+            ascent_msgs::acl::access_control_json5(&session, &NodeRole::names()),
         );
     }
     // TLS: a fresh CA and router certificate; the nodes get the CA in their environment.
     if spec.bus.tls {
         let files = crate::tls::generate(&run_dir.join("tls"), &name)?;
-        for node in NODES {
+        for node in NodeRole::names() {
             node_env.entry(node).or_default().push((
                 ascent_msgs::bus::ENV_TLS_ROOT_CA.to_string(),
                 files.ca_certificate.display().to_string(),
@@ -125,7 +125,7 @@ pub fn run_over_bus(
     // Built-in nodes only: a node given as a command or external stays a client of the
     // router, which brokers between it and the peers.
     if connect.is_none() && !secure && !spec.bus.tls {
-        let builtin: Vec<&str> = NODES
+        let builtin: Vec<&str> = NodeRole::names()
             .into_iter()
             .filter(|n| {
                 spec.nodes
@@ -197,7 +197,8 @@ pub fn run_over_bus(
         None => v.extend(["--period-s".into(), "0".into()]),
     };
     let mut procs: Vec<Supervised> = Vec::new();
-    for node in NODES {
+    for role in NodeRole::ALL {
+        let node = role.as_str();
         let mut args: Vec<String> = vec![
             "node".into(),
             node.into(),
@@ -206,22 +207,22 @@ pub fn run_over_bus(
             "--connect".into(),
             endpoint.clone(),
         ];
-        match node {
+        match role {
             // The plant waits for each command, and the planning gate may hold the loop for a
             // whole solve: a recovery regeneration (the continuation) has taken 90 s here.
-            "plant" => args.extend([
+            NodeRole::Plant => args.extend([
                 "--config".into(),
                 plant_toml.clone(),
                 "--step-timeout-s".into(),
                 (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string(),
             ]),
-            "estimator" => args.extend([
+            NodeRole::Estimator => args.extend([
                 "--config".into(),
                 estimator_toml.clone(),
                 "--step-timeout-s".into(),
                 (spec.session.step_timeout_s + GATE_ALLOWANCE_S + 20.0).to_string(),
             ]),
-            "tracker" => {
+            NodeRole::Tracker => {
                 args.extend([
                     "--config".into(),
                     tracker_toml.clone(),
@@ -230,7 +231,7 @@ pub fn run_over_bus(
                 ]);
                 sched_args(&mut args);
             }
-            _ => {
+            NodeRole::Planner => {
                 args.extend(["--config".into(), planner_toml.clone()]);
                 sched_args(&mut args);
             }
@@ -243,7 +244,7 @@ pub fn run_over_bus(
             spec.session.seed,
             node,
         ));
-        if node == "plant" {
+        if role == NodeRole::Plant {
             args.extend([
                 "--tracker-loss-hold-s".into(),
                 spec.plant.tracker_loss_hold_s.to_string(),
@@ -253,10 +254,10 @@ pub fn run_over_bus(
             }
         }
         if let Some(speed) = realtime {
-            match node {
-                "plant" => args.extend(["--realtime-speed".into(), speed.to_string()]),
-                "tracker" => args.push("--no-gate".into()),
-                _ => args.push("--realtime".into()),
+            match role {
+                NodeRole::Plant => args.extend(["--realtime-speed".into(), speed.to_string()]),
+                NodeRole::Tracker => args.push("--no-gate".into()),
+                NodeRole::Estimator | NodeRole::Planner => args.push("--realtime".into()),
             }
         }
         let log = run_dir.join(format!("{node}.log"));
@@ -325,10 +326,11 @@ pub fn run_over_bus(
         60
     };
     let deadline = Instant::now() + Duration::from_secs(startup);
-    while alive.len() < NODES.len() {
+    let nodes = NodeRole::names();
+    while alive.len() < nodes.len() {
         supervise(&mut procs, &mut faults, 0.0)?;
         if let Some(AliveEvent::Alive(n)) = watch.recv_timeout(Duration::from_millis(20))? {
-            if let Some(x) = NODES
+            if let Some(x) = nodes
                 .iter()
                 .find(|x| NodeName::new(**x).ok().as_ref() == Some(&n))
             {
@@ -338,7 +340,7 @@ pub fn run_over_bus(
             }
         }
         if Instant::now() > deadline {
-            let missing: Vec<_> = NODES.iter().filter(|n| !alive.contains(n)).collect();
+            let missing: Vec<_> = nodes.iter().filter(|n| !alive.contains(n)).collect();
             bail!("nodes {missing:?} did not show their liveliness tokens within {startup} s");
         }
     }

@@ -4,6 +4,7 @@
 //! planner's own `PlannerSettings`, read over its defaults; `[guidance]` sets its budget.
 
 use crate::config_file::{self, ConfigError};
+use crate::role::{NodeRole, UnknownRole};
 use ascent_model::vehicle::toml_key_line;
 use ascent_model::{Bias, Vehicle};
 use ascent_planner::horizon::{Budget, PlannerSettings};
@@ -424,15 +425,9 @@ impl Launch {
             .validate()
             .map_err(|e| setting_invalid(file, text, "planner", e))?;
         for (name, n) in &spec.nodes {
-            if !["plant", "estimator", "tracker", "planner"].contains(&name.as_str()) {
-                return Err(invalid(
-                    &format!("nodes.{name}"),
-                    "command",
-                    format!(
-                        "unknown node `{name}`: the nodes are plant, estimator, tracker, planner"
-                    ),
-                ));
-            }
+            let role: NodeRole = name
+                .parse()
+                .map_err(|e: UnknownRole| invalid(&format!("nodes.{name}"), "command", e.to_string()))?;
             let section = format!("nodes.{name}");
             match (&n.command, n.external) {
                 (Some(c), false) if !c.is_empty() => {}
@@ -454,14 +449,14 @@ impl Launch {
                 ));
             }
             if n.restart_policy() == RestartPolicy::OnFailure {
-                let why = match name.as_str() {
+                let why = match role {
                     _ if n.external => Some("an external node is not started by the launcher"),
                     _ if n.command.is_some() => {
                         Some("a `command` node does not implement `--rejoin`")
                     }
-                    "plant" => Some("the plant owns simulated time and the truth"),
-                    "tracker" => Some("a restarted tracker would have no reference to fly"),
-                    _ => None,
+                    NodeRole::Plant => Some("the plant owns simulated time and the truth"),
+                    NodeRole::Tracker => Some("a restarted tracker would have no reference to fly"),
+                    NodeRole::Estimator | NodeRole::Planner => None,
                 };
                 if let Some(why) = why {
                     return Err(invalid(
@@ -746,19 +741,12 @@ fn validate_faults(
     invalid: &dyn Fn(&str, &str, String) -> LaunchError,
 ) -> Result<(), LaunchError> {
     let f = &spec.faults;
-    const NODES: [&str; 4] = ["plant", "estimator", "tracker", "planner"];
     for k in &f.kill {
-        if !NODES.contains(&k.node.as_str()) {
-            return Err(invalid(
-                "faults",
-                "kill",
-                format!(
-                    "unknown node `{}`: the nodes are plant, estimator, tracker, planner",
-                    k.node
-                ),
-            ));
-        }
-        if k.node == "plant" {
+        let role: NodeRole = k
+            .node
+            .parse()
+            .map_err(|e: UnknownRole| invalid("faults", "kill", e.to_string()))?;
+        if role == NodeRole::Plant {
             return Err(invalid(
                 "faults",
                 "kill",

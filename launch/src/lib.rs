@@ -20,6 +20,7 @@ pub mod launchfile;
 pub mod pacing;
 pub mod record;
 pub mod report;
+pub mod role;
 pub mod router;
 pub mod session;
 pub mod supervisor;
