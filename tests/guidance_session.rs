@@ -71,7 +71,10 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
     for d in ["embedded", "external"] {
         let log = |node: &str| std::fs::read_to_string(dir.join(d).join(format!("{node}.log")));
         let tracker_log = log("tracker").expect("tracker.log");
-        assert!(!tracker_log.contains("WARN"), "{d}/tracker.log:\n{tracker_log}");
+        assert!(
+            !tracker_log.contains("WARN"),
+            "{d}/tracker.log:\n{tracker_log}"
+        );
         for node in ["plant", "estimator", "tracker", "planner"] {
             let text = log(node).expect("node log");
             assert!(!text.contains('\u{1b}'), "{d}/{node}.log has colour codes");

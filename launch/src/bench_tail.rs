@@ -57,7 +57,6 @@ pub struct BudgetedReplayed {
     pub in_force: bool,
     /// Accepted at the budget (`SolveStatus::Acceptable`).
     pub acceptable: bool,
-    pub ip_iterations: usize,
     /// Final mass of the plan [kg] where one came.
     pub final_mass_kg: Option<f64>,
 }
@@ -269,28 +268,16 @@ fn budgeted_replay(
     };
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
     planner.restore(&c.plan)?;
-    let r = planner.regenerate(c.state, c.factors);
-    Ok(match r {
-        Regeneration::Updated(s) => BudgetedReplayed {
-            in_force: true,
-            acceptable: s.status == ascent_planner::sqp::SolveStatus::Acceptable,
-            ip_iterations: s.ip_iterations,
-            final_mass_kg: planner.current().map(|p| p.trajectory.final_mass_kg()),
-        },
-        Regeneration::Kept(ascent_planner::horizon::PlanError::NotConverged { stats, .. }) => {
-            BudgetedReplayed {
-                in_force: false,
-                acceptable: false,
-                ip_iterations: stats.ip_iterations,
-                final_mass_kg: None,
-            }
-        }
-        _ => BudgetedReplayed {
-            in_force: false,
-            acceptable: false,
-            ip_iterations: 0,
-            final_mass_kg: None,
-        },
+    let status = match planner.regenerate(c.state, c.factors) {
+        Regeneration::Updated(s) => Some(s.status),
+        _ => None,
+    };
+    Ok(BudgetedReplayed {
+        in_force: status.is_some(),
+        acceptable: status == Some(ascent_planner::sqp::SolveStatus::Acceptable),
+        final_mass_kg: status
+            .and(planner.current())
+            .map(|p| p.trajectory.final_mass_kg()),
     })
 }
 

@@ -70,12 +70,7 @@ pub fn error_budget(
         at_end(|r| r.v_mps),
         at_end(|r| r.theta_deg),
     );
-    let planned_miss = terminal_error(
-        veh,
-        reference.0,
-        reference.1,
-        reference.2.to_radians(),
-    );
+    let planned_miss = terminal_error(veh, reference.0, reference.1, reference.2.to_radians());
     let first = rows.iter().find(|r| r.ref_id == last.ref_id)?;
     let tracking_at_last_plan = deviation(first);
     let end = TerminalError {
@@ -84,7 +79,10 @@ pub fn error_budget(
         path_angle_deg: truth.2 - reference.2,
     };
     let tracker_after = minus(end, tracking_at_last_plan);
-    let rest = minus(minus(minus(terminal, planned_miss), tracking_at_last_plan), tracker_after);
+    let rest = minus(
+        minus(minus(terminal, planned_miss), tracking_at_last_plan),
+        tracker_after,
+    );
     Some(ErrorBudget {
         planned_miss,
         last_plan_from_s: first.t_s,
@@ -121,7 +119,9 @@ fn minus(a: TerminalError, b: TerminalError) -> TerminalError {
 /// the two steps around the crossing).
 fn at_mach_f(veh: &Vehicle, rows: &[StepRow]) -> Option<(f64, TerminalError)> {
     let target = veh.mission.mach_f;
-    let k = rows.windows(2).position(|w| w[0].mach < target && w[1].mach >= target)?;
+    let k = rows
+        .windows(2)
+        .position(|w| w[0].mach < target && w[1].mach >= target)?;
     let (a, b) = (&rows[k], &rows[k + 1]);
     let f = (target - a.mach) / (b.mach - a.mach);
     let lerp = |x: f64, y: f64| x + f * (y - x);
@@ -146,15 +146,24 @@ impl ErrorBudget {
             )
         };
         let mut out = vec![
-            format!("planned miss of the last plan      {}", f(&self.planned_miss)),
+            format!(
+                "planned miss of the last plan      {}",
+                f(&self.planned_miss)
+            ),
             format!(
                 "tracking error at t = {:>6.1} s     {}",
                 self.last_plan_from_s,
                 f(&self.tracking_at_last_plan)
             ),
-            format!("added by the tracker after        {}", f(&self.tracker_after)),
+            format!(
+                "added by the tracker after        {}",
+                f(&self.tracker_after)
+            ),
             format!("rest                              {}", f(&self.rest)),
-            format!("(estimator error at the end       {})", f(&self.estimator_at_end)),
+            format!(
+                "(estimator error at the end       {})",
+                f(&self.estimator_at_end)
+            ),
         ];
         if let Some((t, e)) = &self.at_mach_f {
             out.push(format!("(ended at Mach_f, t = {t:>6.1} s    {})", f(e)));
@@ -229,7 +238,10 @@ mod tests {
     #[test]
     fn no_budget_without_a_reference_at_the_end() {
         let veh = Vehicle::default_vehicle();
-        let rows = vec![row(0.0, 0.0, f64::NAN, 0.2, -1), row(0.01, 0.0, f64::NAN, 0.2, -1)];
+        let rows = vec![
+            row(0.0, 0.0, f64::NAN, 0.2, -1),
+            row(0.01, 0.0, f64::NAN, 0.2, -1),
+        ];
         let e = terminal_error(&veh, 0.0, 0.0, 0.0);
         assert!(error_budget(&veh, &rows, 0.01, e).is_none());
     }

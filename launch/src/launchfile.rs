@@ -425,9 +425,9 @@ impl Launch {
             .validate()
             .map_err(|e| setting_invalid(file, text, "planner", e))?;
         for (name, n) in &spec.nodes {
-            let role: NodeRole = name
-                .parse()
-                .map_err(|e: UnknownRole| invalid(&format!("nodes.{name}"), "command", e.to_string()))?;
+            let role: NodeRole = name.parse().map_err(|e: UnknownRole| {
+                invalid(&format!("nodes.{name}"), "command", e.to_string())
+            })?;
             let section = format!("nodes.{name}");
             match (&n.command, n.external) {
                 (Some(c), false) if !c.is_empty() => {}

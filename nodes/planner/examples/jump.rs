@@ -97,7 +97,7 @@ fn main() {
             },
         ),
     ];
-    let predicted = energy_horizon(&vehicle, p.current().unwrap(), at1, k);
+    let predicted = energy_rate_horizon(&vehicle, p.current().unwrap(), at1, k);
     println!("energy-rate prediction: t_f {:.1}", at1.t0_s + predicted);
     for horizon in [at1.t0_s + predicted, 126.0, 200.0, 284.0, 320.0] {
         for remesh in [false, true] {
@@ -130,40 +130,6 @@ fn main() {
     }
 }
 
-/// Horizon for which the new model's specific-energy rate, along the old plan's path,
-/// gives the same energy gain as the old plan gave over its horizon.
-fn energy_horizon(
-    veh: &Vehicle,
-    plan: &ascent_planner::horizon::Plan,
-    at: InitialState,
-    k: ScaleFactors,
-) -> f64 {
-    use ascent_model::dynamics::{forces, Control};
-    use ascent_model::params::ModelParams;
-    let tr = &plan.trajectory;
-    let old = ModelParams::reference(plan.factors);
-    let new = ModelParams::reference(k);
-    let (mut e_old, mut e_new) = (0.0, 0.0);
-    for j in 1..tr.t_s.len() {
-        if tr.t_s[j] < at.t0_s {
-            continue;
-        }
-        let dt = tr.t_s[j] - tr.t_s[j - 1];
-        let u = Control {
-            throttle: tr.throttle[j],
-            alpha: tr.alpha_rad[j],
-        };
-        let rate = |p: &ModelParams| {
-            let f = forces(veh, p, tr.h_m[j], tr.v_mps[j], &u);
-            (f.thrust * u.alpha.cos() - f.drag) * tr.v_mps[j] / tr.m_kg[j]
-        };
-        e_old += rate(&old) * dt;
-        e_new += rate(&new) * dt;
-    }
-    println!("energy gain old {e_old:.0} new {e_new:.0} J/kg");
-    (plan.tf_s() - at.t0_s) * e_old / e_new
-}
-
 /// Mesh sequencing: the jump solved on coarse uniform meshes in turn, each solution moved
 /// with its multipliers onto the next mesh, the last one 16 × 6.
 fn coarse_then_fine(p: &RecedingPlanner, vehicle: &Vehicle, settings: &PlannerSettings) {
@@ -174,7 +140,7 @@ fn coarse_then_fine(p: &RecedingPlanner, vehicle: &Vehicle, settings: &PlannerSe
         max_iterations: 200,
         ..settings.continuation.sqp
     };
-    let predicted = energy_horizon(vehicle, p.current().unwrap(), at1, k);
+    let predicted = energy_rate_horizon(vehicle, p.current().unwrap(), at1, k);
     for chain in mesh_list() {
         let wp = p.warm_problem(at1, k).unwrap();
         let (mut tr, mut w) = (wp.transcription, wp.w0);
@@ -188,7 +154,12 @@ fn coarse_then_fine(p: &RecedingPlanner, vehicle: &Vehicle, settings: &PlannerSe
             let mn = mult
                 .as_ref()
                 .map(|(l, mu)| transfer_multipliers(&tr, l, mu, &next));
-            let r = sqp::solve(&mut next, &wn, mn.as_ref().map(|(l, m)| (&l[..], &m[..])), &s);
+            let r = sqp::solve(
+                &mut next,
+                &wn,
+                mn.as_ref().map(|(l, m)| (&l[..], &m[..])),
+                &s,
+            );
             total += r.stats.times.total_s;
             line += &format!(
                 "{m}x{n}: {:?} it {} ip {} {:.0} ms t_f {:.1} m_f {:.1} | ",
@@ -205,6 +176,17 @@ fn coarse_then_fine(p: &RecedingPlanner, vehicle: &Vehicle, settings: &PlannerSe
         }
         println!("{line}total {:.0} ms", total * 1e3);
     }
+}
+
+/// The planner's own prediction of the horizon after the jump (`jump::energy_rate_horizon`).
+fn energy_rate_horizon(
+    vehicle: &Vehicle,
+    plan: &ascent_planner::horizon::Plan,
+    at: InitialState,
+    k: ScaleFactors,
+) -> f64 {
+    ascent_planner::jump::energy_rate_horizon(vehicle, &plan.trajectory, at.t0_s, plan.factors, k)
+        .expect("the biased model gains energy along the nominal plan")
 }
 
 fn mesh_list() -> Vec<Vec<(usize, usize)>> {

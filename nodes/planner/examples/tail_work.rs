@@ -16,7 +16,9 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     let args: Vec<String> = std::env::args().collect();
-    let path = args.get(1).map_or("runs/bench/regenerations.jsonl", |s| s.as_str());
+    let path = args
+        .get(1)
+        .map_or("runs/bench/regenerations.jsonl", |s| s.as_str());
     let budget: usize = args.get(2).map_or(450, |s| s.parse().expect("budget"));
     let stride: usize = args.get(3).map_or(1, |s| s.parse().expect("stride"));
     // ONLY=24,27: just these requests (line numbers from 0).
@@ -76,14 +78,21 @@ fn main() {
                     c.flight,
                     c.request,
                     c.state.t0_s,
-                    m_full.map_or("-".into(), |m| format!("{m:.1} kg, Δ {:+.2} kg = {:+.4} %", m_acc - m, 100.0 * (m_acc - m) / m)),
+                    m_full.map_or("-".into(), |m| format!(
+                        "{m:.1} kg, Δ {:+.2} kg = {:+.4} %",
+                        m_acc - m,
+                        100.0 * (m_acc - m) / m
+                    )),
                     s.message
                 ));
             }
         }
         ips.push(ip);
         if !ok {
-            late.push(format!("{i:5} {} #{} t {:.1} ip {ip} {what}", c.flight, c.request, c.state.t0_s));
+            late.push(format!(
+                "{i:5} {} #{} t {:.1} ip {ip} {what}",
+                c.flight, c.request, c.state.t0_s
+            ));
         }
     }
     ips.sort_unstable();

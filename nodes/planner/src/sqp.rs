@@ -116,7 +116,10 @@ impl SqpSettings {
         for (key, v) in [
             ("rate_proximal", self.rate_proximal),
             ("objective_gap_tol", self.objective_gap_tol),
-            ("acceptable_stationarity_tol", self.acceptable_stationarity_tol),
+            (
+                "acceptable_stationarity_tol",
+                self.acceptable_stationarity_tol,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SettingError::new(
@@ -341,8 +344,7 @@ pub fn solve(
         let spent = budget_spent(settings, budget, start, stats.ip_iterations, step);
         if let (Some(message), false) = (&spent, need_derivatives) {
             // The iterate is the one last tested below (rejected steps leave it).
-            stats.status = at_deadline(settings, &stats, mult.scale());
-            stats.message = deadline_message(&stats, message.clone());
+            stop_at_budget(settings, &mut stats, mult.scale(), message.clone());
             break;
         }
         if need_derivatives {
@@ -364,8 +366,7 @@ pub fn solve(
             }
             if let Some(message) = spent {
                 times.derivatives_s += t.elapsed().as_secs_f64();
-                stats.status = at_deadline(settings, &stats, scale);
-                stats.message = deadline_message(&stats, message);
+                stop_at_budget(settings, &mut stats, scale, message);
                 break;
             }
             active = (0..n)
@@ -802,31 +803,28 @@ fn budget_spent(
     }
     settings
         .max_ip_iterations
-        .filter(|&m| ip_iterations >= m || ip_iterations + step.0 > m)
+        .filter(|&m| ip_iterations + step.0.max(1) > m)
         .map(|m| format!("work budget of {m} QP interior-point iterations exhausted"))
 }
 
-/// The status of a solve stopped by its budget at an iterate with `stats`' violation and
-/// stationarity (`scale` as in the convergence test).
-fn at_deadline(settings: &SqpSettings, stats: &SolveStats, scale: f64) -> SolveStatus {
+/// End a solve stopped by its budget (`spent` says which) at an iterate with `stats`'
+/// violation and stationarity (`scale` as in the convergence test): `Acceptable` if it is
+/// feasible and within the acceptable stationarity, else `TimeBudget`.
+fn stop_at_budget(settings: &SqpSettings, stats: &mut SolveStats, scale: f64, spent: String) {
     let acceptable = settings.acceptable_stationarity_tol > 0.0
         && stats.max_violation <= settings.feasibility_tol
         && stats.stationarity <= settings.acceptable_stationarity_tol * scale;
-    if acceptable {
-        SolveStatus::Acceptable
+    (stats.status, stats.message) = if acceptable {
+        (
+            SolveStatus::Acceptable,
+            format!(
+                "{spent} at an acceptable iterate (violation {:.1e}, stationarity {:.1e})",
+                stats.max_violation, stats.stationarity
+            ),
+        )
     } else {
-        SolveStatus::TimeBudget
-    }
-}
-
-fn deadline_message(stats: &SolveStats, spent: String) -> String {
-    match stats.status {
-        SolveStatus::Acceptable => format!(
-            "{spent} at an acceptable iterate (violation {:.1e}, stationarity {:.1e})",
-            stats.max_violation, stats.stationarity
-        ),
-        _ => spent,
-    }
+        (SolveStatus::TimeBudget, spent)
+    };
 }
 
 /// Most steering raises of ρ per linearisation, and the largest ρ they reach.

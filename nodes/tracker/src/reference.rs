@@ -3,8 +3,8 @@
 //! N_k + 1 support nodes (its LGR points and the next interval's first node), and its time
 //! derivative is that polynomial's derivative, dτ/dt = 2 / (Δs_k (t_f − t_0)).
 
-use ascent_model::ScaleFactors;
 use ascent_model::mesh::{Mesh, MeshError};
+use ascent_model::ScaleFactors;
 
 /// Why a reference cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
