@@ -96,26 +96,26 @@ fn main() -> anyhow::Result<()> {
     let failed = r
         .regenerations
         .iter()
-        .filter(|g| g.status != "converged")
+        .filter(|g| !g.status.published())
         .count();
     println!(
         "  regenerations {} (not converged {failed})",
         r.regenerations.len()
     );
-    for g in r.regenerations.iter().filter(|g| g.status != "converged") {
+    for g in r.regenerations.iter().filter(|g| !g.status.published()) {
         println!("    {:?}", g);
     }
     // Solve figures of the converged regenerations (request 0 is the off-board solve).
     let mut ms: Vec<f64> = r
         .regenerations
         .iter()
-        .filter(|g| g.request > 0 && g.status == "converged")
+        .filter(|g| g.request > 0 && g.status.published())
         .map(|g| g.solve_ms)
         .collect();
     let mut its: Vec<usize> = r
         .regenerations
         .iter()
-        .filter(|g| g.request > 0 && g.status == "converged")
+        .filter(|g| g.request > 0 && g.status.published())
         .map(|g| g.iterations)
         .collect();
     ms.sort_by(f64::total_cmp);

@@ -1,4 +1,4 @@
-"""The ascent wire format (schema version 2), written from msgs/WIRE.md.
+"""The ascent wire format (schema version 3), written from msgs/WIRE.md.
 
 The messages the estimator node reads (Sensors, Command, SessionControl) and writes
 (Estimate, ModelFactors, NodeStatus), plus the header, as bincode-2 "legacy" bytes:
@@ -15,7 +15,7 @@ import struct
 import sys
 from dataclasses import dataclass, field
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 ENCODING_PREFIX = "application/octet-stream"
 

@@ -89,9 +89,10 @@ fn valid_traffic(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
             }
             let mut data = m.data.into_owned();
             if t.ends_with("planner/status") {
-                // The wall-clock solve time differs between runs.
+                // The wall-clock solve times differ between runs.
                 let mut s = ascent_msgs::codec::decode::<PlannerStatus>(&data).unwrap();
                 s.solve_time_ms = 0.0;
+                s.attempts.iter_mut().for_each(|a| a.solve_time_ms = 0.0);
                 data = encode(&s);
             }
             if t.contains("/status/") {

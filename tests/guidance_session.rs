@@ -91,7 +91,7 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         "lockstep and in-process differ"
     );
     // The MCAP records: the same messages in the same order, byte for byte, except the
-    // planner's wall-clock solve time.
+    // planner's wall-clock solve times (of the regeneration and of each of its solves).
     let ra = record(&dir.join("embedded"));
     let rb = record(&dir.join("external"));
     assert!(ra.len() > 50_000, "{} messages", ra.len());
@@ -102,8 +102,10 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         if a.0.ends_with("planner/status") {
             let mut x = ascent_msgs::codec::decode::<ascent_msgs::PlannerStatus>(&a.2).unwrap();
             let mut y = ascent_msgs::codec::decode::<ascent_msgs::PlannerStatus>(&b.2).unwrap();
-            x.solve_time_ms = 0.0;
-            y.solve_time_ms = 0.0;
+            for s in [&mut x, &mut y] {
+                s.solve_time_ms = 0.0;
+                s.attempts.iter_mut().for_each(|a| a.solve_time_ms = 0.0);
+            }
             assert_eq!(x, y, "message {i}");
         } else {
             assert!(

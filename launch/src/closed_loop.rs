@@ -16,7 +16,7 @@
 use ascent_estimator::{Estimator, EstimatorOutput, EstimatorSettings, Measurement};
 use ascent_model::dynamics::Control;
 use ascent_model::{ScaleFactors, Vehicle};
-use ascent_planner::horizon::{Plan, PlannerSettings, RecedingPlanner, Regeneration};
+use ascent_planner::horizon::{Attempt, Plan, PlannerSettings, RecedingPlanner, Regeneration};
 use ascent_planner::problem::InitialState;
 use ascent_planner::solution::interval_errors;
 use ascent_plant::{Plant, PlantConfig, TruthFrame};
@@ -67,6 +67,78 @@ pub struct StepRow {
     pub alpha_rate_limited: bool,
 }
 
+/// How a regeneration ended, as a run folder records it (`regenerations.json`'s `status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RegenStatus {
+    /// A new reference: the solve converged.
+    Converged,
+    /// A new reference: the iterate met every constraint and the acceptable stationarity
+    /// when the budget ran out.
+    Acceptable,
+    IterationLimit,
+    Infeasible,
+    Diverged,
+    /// The budget ran out; the plan in force stays.
+    TimeBudget,
+    /// Refused before any solve (the reason is in the message).
+    Refused,
+    /// Not attempted (the reason is in the message).
+    Skipped,
+    /// The planner could not pose the problem (the error is in the message).
+    Error,
+}
+
+impl std::fmt::Display for RegenStatus {
+    /// The name `regenerations.json` uses.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RegenStatus::Converged => "converged",
+            RegenStatus::Acceptable => "acceptable",
+            RegenStatus::IterationLimit => "iterationlimit",
+            RegenStatus::Infeasible => "infeasible",
+            RegenStatus::Diverged => "diverged",
+            RegenStatus::TimeBudget => "timebudget",
+            RegenStatus::Refused => "refused",
+            RegenStatus::Skipped => "skipped",
+            RegenStatus::Error => "error",
+        })
+    }
+}
+
+impl RegenStatus {
+    /// Whether a new reference came out of it.
+    pub fn published(self) -> bool {
+        matches!(self, RegenStatus::Converged | RegenStatus::Acceptable)
+    }
+
+    pub fn of_solve(s: ascent_planner::sqp::SolveStatus) -> Self {
+        use ascent_planner::sqp::SolveStatus as S;
+        match s {
+            S::Converged => RegenStatus::Converged,
+            S::Acceptable => RegenStatus::Acceptable,
+            S::IterationLimit => RegenStatus::IterationLimit,
+            S::Infeasible => RegenStatus::Infeasible,
+            S::Diverged => RegenStatus::Diverged,
+            S::TimeBudget => RegenStatus::TimeBudget,
+        }
+    }
+
+    pub fn of_outcome(o: ascent_msgs::PlanOutcome) -> Self {
+        use ascent_msgs::PlanOutcome as O;
+        match o {
+            O::Converged => RegenStatus::Converged,
+            O::Acceptable => RegenStatus::Acceptable,
+            O::IterationLimit => RegenStatus::IterationLimit,
+            O::Infeasible => RegenStatus::Infeasible,
+            O::Diverged => RegenStatus::Diverged,
+            O::TimeBudget => RegenStatus::TimeBudget,
+            O::Refused => RegenStatus::Refused,
+            O::Skipped => RegenStatus::Skipped,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct RegenRecord {
     pub request: u64,
@@ -79,13 +151,15 @@ pub struct RegenRecord {
     /// deadline-faithful session whose work would have taken longer
     /// (`ascent_planner::horizon::in_force_from`).
     pub in_force_from_s: f64,
-    pub status: String,
+    pub status: RegenStatus,
     pub solve_ms: f64,
     pub iterations: usize,
     pub qp_solves: usize,
     pub final_time_s: f64,
     pub final_mass_kg: f64,
     pub message: String,
+    /// The solves it ran, in order.
+    pub attempts: Vec<Attempt>,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -120,23 +194,31 @@ pub fn reference_of(plan: &Plan, id: u64, valid_from_s: f64) -> ReferenceTraject
     ascent_tracker::node::reference_from_msg(&msg).expect("a converged plan is a valid reference")
 }
 
-fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> RegenRecord {
+fn regen_record(
+    request: u64,
+    t: f64,
+    r: &Regeneration,
+    plan: Option<&Plan>,
+    attempts: Vec<Attempt>,
+) -> RegenRecord {
     use ascent_planner::horizon::PlanError;
-    let (status, stats) = match r {
-        Regeneration::Updated(s) => ("converged".to_string(), Some(s.clone())),
+    let (status, stats, why) = match r {
+        Regeneration::Updated(s) => (RegenStatus::of_solve(s.status), Some(s.clone()), None),
         Regeneration::Kept(PlanError::NotConverged { stats, status, .. }) => (
-            format!("{status:?}").to_lowercase(),
+            RegenStatus::of_solve(*status),
             Some((**stats).clone()),
+            None,
         ),
         Regeneration::Kept(PlanError::Problem(why)) => (
-            "refused".to_string(),
+            RegenStatus::Refused,
             Some(ascent_planner::sqp::SolveStats::not_run(
                 ascent_planner::sqp::SolveStatus::Diverged,
                 format!("refused: {why}"),
             )),
+            None,
         ),
-        Regeneration::Kept(e) => (format!("error: {e}"), None),
-        Regeneration::Skipped(why) => (format!("skipped: {why}"), None),
+        Regeneration::Kept(e) => (RegenStatus::Error, None, Some(e.to_string())),
+        Regeneration::Skipped(why) => (RegenStatus::Skipped, None, Some(why.to_string())),
     };
     RegenRecord {
         request,
@@ -149,7 +231,8 @@ fn regen_record(request: u64, t: f64, r: &Regeneration, plan: Option<&Plan>) -> 
         qp_solves: stats.as_ref().map_or(0, |s| s.qp_solves),
         final_time_s: plan.map_or(f64::NAN, |p| p.tf_s()),
         final_mass_kg: plan.map_or(f64::NAN, |p| p.trajectory.final_mass_kg()),
-        message: stats.map(|s| s.message).unwrap_or_default(),
+        message: stats.map(|s| s.message).or(why).unwrap_or_default(),
+        attempts,
     }
 }
 
@@ -210,6 +293,7 @@ pub fn run_observed(
             0.0,
             &Regeneration::Updated(plan.stats.clone()),
             Some(plan),
+            Vec::new(),
         );
         regenerations.push(rec);
         tracker.offer(reference_of(plan, 0, 0.0));
@@ -294,7 +378,7 @@ pub fn run_observed(
                         p.stats.message
                     );
                 }
-                let mut record = regen_record(request, t, &out, plan);
+                let mut record = regen_record(request, t, &out, plan, planner.attempts());
                 match &out {
                     Regeneration::Updated(stats) => {
                         let from = ascent_planner::horizon::in_force_from(
@@ -400,5 +484,29 @@ fn row(
         ref_theta_deg: rt,
         tracker: out.state.name().to_string(),
         alpha_rate_limited: limited,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RegenStatus;
+
+    #[test]
+    fn a_regeneration_status_prints_as_the_run_folder_names_it() {
+        use RegenStatus::*;
+        for s in [
+            Converged,
+            Acceptable,
+            IterationLimit,
+            Infeasible,
+            Diverged,
+            TimeBudget,
+            Refused,
+            Skipped,
+            Error,
+        ] {
+            assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{s}\""));
+        }
+        assert!(Acceptable.published() && !TimeBudget.published());
     }
 }

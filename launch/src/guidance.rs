@@ -12,7 +12,7 @@
 //! session goes on and the other nodes' fallbacks act (README, "Faults"). What happened
 //! to the nodes is listed in `summary.json` (`faults`).
 
-use crate::closed_loop::{terminal_error, LoopResult, RegenRecord, StepRow};
+use crate::closed_loop::{terminal_error, LoopResult, RegenRecord, RegenStatus, StepRow};
 use crate::faults::{FaultEvent, KillSchedule};
 use crate::launchfile::Launch;
 use crate::report::{write_run, Summary};
@@ -22,8 +22,8 @@ use anyhow::{bail, Context};
 use ascent_msgs::bus::{AliveEvent, Bus, BusConfig, Mode};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
 use ascent_msgs::{
-    Command, Estimate, Header, ModelFactors, PlanOutcome, PlannerStatus, PlantDone, Reference,
-    SessionAction, SessionControl, Truth,
+    Command, Estimate, Header, ModelFactors, PlannerStatus, PlantDone, Reference, SessionAction,
+    SessionControl, Truth,
 };
 use ascent_tracker::node::reference_from_msg;
 use ascent_tracker::ReferenceTrajectory;
@@ -36,14 +36,6 @@ use crate::role::NodeRole;
 /// How long the lockstep planning gate may wait for one regeneration [s] (beyond the launch
 /// file's `step_timeout_s`).
 const GATE_ALLOWANCE_S: f64 = 600.0;
-
-fn outcome_name(s: &PlannerStatus) -> String {
-    match s.outcome {
-        PlanOutcome::Converged => "converged".into(),
-        PlanOutcome::Skipped => format!("skipped: {}", s.message),
-        o => format!("{o:?}").to_lowercase(),
-    }
-}
 
 pub fn run_over_bus(
     launch: &Launch,
@@ -419,13 +411,18 @@ pub fn run_over_bus(
                 in_force_from_s: f64::NAN,
                 request: s.request_id,
                 t_s: s.planned_from_s,
-                status: outcome_name(&s),
+                status: RegenStatus::of_outcome(s.outcome),
                 solve_ms: s.solve_time_ms,
                 iterations: s.iterations as usize,
                 qp_solves: s.qp_solves as usize,
                 final_time_s: s.final_time_s,
                 final_mass_kg: s.final_mass_kg,
                 message: s.message.clone(),
+                attempts: s
+                    .attempts
+                    .iter()
+                    .map(ascent_planner::wire::attempt_of_msg)
+                    .collect(),
             });
         }
         while let Some(e) = est_sub.try_recv()? {

@@ -7,8 +7,8 @@
 //! payloads are the exact bytes that crossed the bus, undecodable ones included. Messages are
 //! written in a canonical order — simulated time, then key, then sequence number (read from
 //! the common header, WIRE.md) — with log and publish time = simulated time, so two lockstep
-//! runs of one launch file give the same record; only `PlannerStatus.solve_time_ms`, a wall-
-//! clock measurement, differs between runs. The record ends with the flight's last step.
+//! runs of one launch file give the same record; only `PlannerStatus.solve_time_ms` and its
+//! attempts' `solve_time_ms`, wall-clock measurements, differ between runs. The record ends with the flight's last step.
 
 use anyhow::Context;
 use ascent_msgs::bus::Bus;

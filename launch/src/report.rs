@@ -2,7 +2,7 @@
 //! and reference at the control rate) and the analogues of the paper's Figures 3–7 as SVG.
 //! In-process and bus sessions both fill a [`Run`] and write it here.
 
-use crate::closed_loop::{RegenRecord, StepRow, TerminalError};
+use crate::closed_loop::{RegenRecord, RegenStatus, StepRow, TerminalError};
 use crate::figures::{write_panels, Panel};
 use anyhow::Context;
 use serde::Serialize;
@@ -19,7 +19,7 @@ pub struct RegenSummary {
     pub in_force_from_s: f64,
     pub solve_ms: f64,
     pub iterations: usize,
-    pub status: String,
+    pub status: RegenStatus,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -87,7 +87,7 @@ impl Summary {
         let regens: Vec<&RegenRecord> = result
             .regenerations
             .iter()
-            .filter(|r| r.request > 0 && !r.status.starts_with("skipped"))
+            .filter(|r| r.request > 0 && r.status != RegenStatus::Skipped)
             .collect();
         let mut ms: Vec<f64> = regens.iter().map(|r| r.solve_ms).collect();
         ms.sort_by(f64::total_cmp);
@@ -116,12 +116,12 @@ impl Summary {
                 .collect(),
             regeneration_solve_ms_median: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
             regeneration_solve_ms_max: ms.last().copied().unwrap_or(f64::NAN),
-            failed_regenerations: regens.iter().filter(|r| r.status != "converged").count(),
+            failed_regenerations: regens.iter().filter(|r| !r.status.published()).count(),
             late_regenerations: 0,
             least_miss_regenerations: regens
                 .iter()
                 .filter(|r| {
-                    r.status == "converged"
+                    r.status.published()
                         && r.message
                             .starts_with(ascent_planner::horizon::LEAST_MISS_MESSAGE)
                 })
@@ -148,9 +148,9 @@ impl Summary {
             self.regenerations
                 .iter()
                 .filter(|r| {
-                    r.status == "timebudget"
+                    r.status == RegenStatus::TimeBudget
                         || (r.request > 0
-                            && r.status == "converged"
+                            && r.status.published()
                             && (r.received_at_s > r.t_s + s.delay_s + slack
                                 || r.in_force_from_s > r.t_s + s.delay_s + slack))
                 })
@@ -181,7 +181,7 @@ impl Summary {
         let n = self
             .regenerations
             .iter()
-            .filter(|r| r.request > 0 && !r.status.starts_with("skipped"))
+            .filter(|r| r.request > 0 && r.status != RegenStatus::Skipped)
             .count();
         println!(
             "  regenerations        {n} (failed {}, late {}, least-miss {}), solve time median {:.0} ms, max {:.0} ms",
@@ -421,19 +421,20 @@ mod tests {
     }
     use crate::closed_loop::{LoopResult, RegenRecord, TerminalError};
 
-    fn regen(request: u64, status: &str, message: &str) -> RegenRecord {
+    fn regen(request: u64, status: RegenStatus, message: &str) -> RegenRecord {
         RegenRecord {
             request,
             t_s: 5.0 * request as f64,
             received_at_s: 5.0 * request as f64,
             in_force_from_s: f64::NAN,
-            status: status.into(),
+            status,
             solve_ms: 10.0,
             iterations: 3,
             qp_solves: 3,
             final_time_s: 130.0,
             final_mass_kg: 112_000.0,
             message: message.into(),
+            attempts: Vec::new(),
         }
     }
 
@@ -446,11 +447,15 @@ mod tests {
         let result = LoopResult {
             rows: Vec::new(),
             regenerations: vec![
-                regen(0, "converged", ""),
-                regen(1, "converged", ""),
-                regen(2, "converged", &least_miss),
-                regen(3, "infeasible", "trust region collapsed"),
-                regen(4, "skipped: terminal phase: t_f - t = 8.4 s < 10.0 s", ""),
+                regen(0, RegenStatus::Converged, ""),
+                regen(1, RegenStatus::Acceptable, ""),
+                regen(2, RegenStatus::Converged, &least_miss),
+                regen(3, RegenStatus::Infeasible, "trust region collapsed"),
+                regen(
+                    4,
+                    RegenStatus::Skipped,
+                    "terminal phase: t_f - t = 8.4 s < 10.0 s",
+                ),
             ],
             ended: "reached the reference's final time".into(),
             completed: true,

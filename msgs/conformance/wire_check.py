@@ -17,7 +17,7 @@ def ws(x): e=x.encode(); return W('Q',len(e))+e
 def wv(t,xs): return W('Q',len(xs))+b''.join(W(t,x) for x in xs)
 
 def header(r):
-    ver,seq,t=r.u('HQd'); assert ver==2; return (ver,seq,t,r.string())
+    ver,seq,t=r.u('HQd'); assert ver==3; return (ver,seq,t,r.string())
 def wh(h): return W('HQd',*h[:3])+ws(h[3])
 
 fixed={'Sensors':'Q8d','Truth':'Q9d','Estimate':'Q7dI','ModelFactors':'3dQB','Command':'Q2dI'}
@@ -27,7 +27,9 @@ def dec(name,b):
     elif name=='Reference':
         f=r.u('Q6d'); mf=r.vec('d'); md=r.vec('I'); ch=[r.vec('d') for _ in range(10)]
         body=('r',f,mf,md,ch)
-    elif name=='PlannerStatus': body=('p',r.u('QdIII4d'),r.string())
+    elif name=='PlannerStatus':
+        f=r.u('QdIII4d'); n=r.u('Q'); att=[r.u('IIdII3d') for _ in range(n)]
+        body=('p',f,att,r.string())
     elif name=='SessionControl':
         tag=r.u('I'); body=('s',tag,r.string() if tag==1 else None)
     elif name=='NodeStatus': body=('n',r.string(),r.u('IQ'),r.string())
@@ -35,7 +37,9 @@ def dec(name,b):
     elif name=='CampaignCase': body=('cc',r.string(),r.u('QIId'),r.string())
     elif name=='CaseAck': body=('ca',r.string(),r.u('QI'))
     elif name=='CaseResult':
-        body=('cr',r.string(),r.u('QII6dII'),r.vec('d'),r.u('d'),r.string())
+        c=r.string(); f=r.u('QII6dII'); ms=r.vec('d'); wall=r.u('d'); some=r.u('B'); assert some in (0,1)
+        budget=r.u('16d') if some else None
+        body=('cr',c,f,ms,wall,budget,r.string())
     assert r.o==len(b),(name,r.o,len(b))
     return h,body
 def enc(name,h,body):
@@ -44,13 +48,16 @@ def enc(name,h,body):
     if k=='f': out+=W(fixed[name],*body[1])
     elif k=='r':
         out+=W('Q6d',*body[1])+wv('d',body[2])+wv('I',body[3])+b''.join(wv('d',c) for c in body[4])
-    elif k=='p': out+=W('QdIII4d',*body[1])+ws(body[2])
+    elif k=='p': out+=W('QdIII4d',*body[1])+W('Q',len(body[2]))+b''.join(W('IIdII3d',*a) for a in body[2])+ws(body[3])
     elif k=='s': out+=W('I',body[1])+(ws(body[2]) if body[1]==1 else b'')
     elif k=='n': out+=ws(body[1])+W('IQ',*body[2])+ws(body[3])
     elif k=='d': out+=W('Qd',*body[1])+ws(body[2])
     elif k=='cc': out+=ws(body[1])+W('QIId',*body[2])+ws(body[3])
     elif k=='ca': out+=ws(body[1])+W('QI',*body[2])
-    elif k=='cr': out+=ws(body[1])+W('QII6dII',*body[2])+wv('d',body[3])+W('d',body[4])+ws(body[5])
+    elif k=='cr':
+        out+=ws(body[1])+W('QII6dII',*body[2])+wv('d',body[3])+W('d',body[4])
+        out+=(W('B',1)+W('16d',*body[5])) if body[5] is not None else W('B',0)
+        out+=ws(body[6])
     return out
 folder = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), '..', 'golden')
 files = sorted(glob.glob(os.path.join(folder, '*.hex')))

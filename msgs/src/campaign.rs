@@ -93,6 +93,45 @@ pub enum CaseOutcome {
     Failed,
 }
 
+/// A terminal error: h − h_f (m), v − Ma_f·a(h) (m/s), θ − θ_f (deg).
+#[derive(Debug, Clone, Copy, PartialEq, Default, bincode::Encode, bincode::Decode)]
+pub struct TerminalErrors {
+    pub altitude_m: f64,
+    pub velocity_mps: f64,
+    pub path_angle_deg: f64,
+}
+
+/// The terminal error of a flight split by source (t_L: when the last reference came into
+/// force). The first four sum to the case's terminal error.
+#[derive(Debug, Clone, Copy, PartialEq, bincode::Encode, bincode::Decode)]
+pub struct ErrorBudget {
+    /// t_L (s), ≥ 0.
+    pub last_plan_from_s: f64,
+    /// The last reference's own terminal state against the terminal conditions.
+    pub planned_miss: TerminalErrors,
+    /// The truth minus the reference at t_L.
+    pub tracking_at_last_plan: TerminalErrors,
+    /// The change of the truth minus the reference from t_L to the end.
+    pub tracker_after: TerminalErrors,
+    /// The terminal error less the three above (the target speed depends on h).
+    pub rest: TerminalErrors,
+    /// The estimate minus the truth at the end (beside the sum).
+    pub estimator_at_end: TerminalErrors,
+}
+
+impl ErrorBudget {
+    /// Its fields with their names, for validation and reports.
+    pub fn parts(&self) -> [(&'static str, TerminalErrors); 5] {
+        [
+            ("planned_miss", self.planned_miss),
+            ("tracking_at_last_plan", self.tracking_at_last_plan),
+            ("tracker_after", self.tracker_after),
+            ("rest", self.rest),
+            ("estimator_at_end", self.estimator_at_end),
+        ]
+    }
+}
+
 /// The result of one case.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
 pub struct CaseResult {
@@ -120,6 +159,9 @@ pub struct CaseResult {
     pub regeneration_solve_ms: Vec<f64>,
     /// Wall time of the whole case on the worker (s), ≥ 0.
     pub wall_time_s: f64,
+    /// The terminal error by source; `None` when the flight ended without a reference in
+    /// force, or did not fly.
+    pub error_budget: Option<ErrorBudget>,
     /// Why the flight ended, or the error.
     pub message: String,
 }
@@ -151,6 +193,20 @@ crate::message!(CaseResult, "ascent.CaseResult", |m, c| {
     c.finite_elements("regeneration_solve_ms", &m.regeneration_solve_ms)?;
     if let Some(i) = m.regeneration_solve_ms.iter().position(|v| *v < 0.0) {
         return Err(c.invalid(&format!("regeneration_solve_ms[{i}]"), "negative"));
+    }
+    if let Some(b) = &m.error_budget {
+        c.finite("error_budget.last_plan_from_s", b.last_plan_from_s)?;
+        c.at_least("error_budget.last_plan_from_s", b.last_plan_from_s, 0.0)?;
+        for (name, e) in b.parts() {
+            c.all_finite(&[
+                (&format!("error_budget.{name}.altitude_m"), e.altitude_m),
+                (&format!("error_budget.{name}.velocity_mps"), e.velocity_mps),
+                (
+                    &format!("error_budget.{name}.path_angle_deg"),
+                    e.path_angle_deg,
+                ),
+            ])?;
+        }
     }
     if m.failed_regenerations > m.regenerations {
         return Err(c.invalid(

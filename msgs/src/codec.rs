@@ -12,7 +12,7 @@ use crate::header::{Message, SCHEMA_VERSION};
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
 /// Zenoh encoding of every message: this prefix, `;`, then
-/// [`encoding_schema`], e.g. `application/octet-stream;ascent.Sensors/2`.
+/// [`encoding_schema`], e.g. `application/octet-stream;ascent.Sensors/3`.
 pub const ZENOH_ENCODING_PREFIX: &str = "application/octet-stream";
 
 /// The Zenoh encoding schema of `M`: `"<TYPE_NAME>/<SCHEMA_VERSION>"`.
@@ -21,7 +21,7 @@ pub fn encoding_schema<M: Message>() -> String {
 }
 
 /// The full Zenoh encoding string of `M`, e.g.
-/// `"application/octet-stream;ascent.Sensors/2"`.
+/// `"application/octet-stream;ascent.Sensors/3"`.
 pub fn encoding_string<M: Message>() -> String {
     format!("{ZENOH_ENCODING_PREFIX};{}", encoding_schema::<M>())
 }

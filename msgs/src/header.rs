@@ -8,7 +8,7 @@ use crate::error::MsgError;
 /// Bump it on any change to a message's fields, their order or types, or an
 /// enum's variants. It is the first two bytes of every encoded message (see
 /// `WIRE.md`), so a reader can refuse a foreign version before decoding more.
-pub const SCHEMA_VERSION: u16 = 2;
+pub const SCHEMA_VERSION: u16 = 3;
 
 /// Common first field of every message.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]

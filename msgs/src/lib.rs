@@ -73,12 +73,15 @@ mod sensing;
 mod session;
 
 pub use bus::{Bus, BusConfig, BusError, TypedPublisher, TypedSubscriber};
-pub use campaign::{CampaignCase, CaseAck, CaseMode, CaseOutcome, CaseResult, COORDINATOR};
+pub use campaign::{
+    CampaignCase, CaseAck, CaseMode, CaseOutcome, CaseResult, ErrorBudget, TerminalErrors,
+    COORDINATOR,
+};
 pub use command::{Command, TrackerStatus};
 pub use error::MsgError;
 pub use estimation::{Estimate, EstimatorStatus, ModelFactors};
 pub use header::{Header, Message, SCHEMA_VERSION};
 pub use keys::{NodeName, SessionName, Topic};
-pub use reference::{PlanOutcome, PlannerStatus, Reference};
+pub use reference::{PlanOutcome, PlannerStatus, Reference, SolveAttempt, SolveStage};
 pub use sensing::{Sensors, Truth};
 pub use session::{NodeState, NodeStatus, PlantDone, SessionAction, SessionControl};

@@ -233,7 +233,7 @@ crate::message!(Reference, "ascent.Reference", |m, c| {
 /// How a regeneration ended (the typed status of the solve).
 ///
 /// Wire tag (u32) in declaration order: Converged = 0, IterationLimit = 1,
-/// Infeasible = 2, Diverged = 3, TimeBudget = 4, Skipped = 5, Refused = 6.
+/// Infeasible = 2, Diverged = 3, TimeBudget = 4, Skipped = 5, Refused = 6, Acceptable = 7.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
 pub enum PlanOutcome {
     /// Solved to tolerance; a [`Reference`] with `id == request_id` was published.
@@ -253,6 +253,62 @@ pub enum PlanOutcome {
     /// vehicle's tables or the planner's envelope (the reason is in `message`); the
     /// previous reference stands.
     Refused,
+    /// The budget ran out at an iterate that meets every constraint and is stationary to
+    /// the planner's acceptable tolerance (the message gives both); a [`Reference`] with
+    /// `id == request_id` was published, as for `Converged`.
+    Acceptable,
+}
+
+impl PlanOutcome {
+    /// Whether a new [`Reference`] came out of the regeneration.
+    pub fn published_reference(self) -> bool {
+        matches!(self, PlanOutcome::Converged | PlanOutcome::Acceptable)
+    }
+}
+
+/// Which rung of the planner's regeneration ladder a solve was.
+///
+/// Wire tag (u32) in declaration order: Warm = 0, WarmContinued = 1, Jump = 2,
+/// LeastMiss = 3, Continuation = 4, FreshMeshContinuation = 5, Refinement = 6.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+pub enum SolveStage {
+    /// From the plan in force, shifted to the new initial state.
+    Warm,
+    /// The warm solve, nearly feasible at its share of the budget, given the rest.
+    WarmContinued,
+    /// After a factor jump: from the plan in force stretched to the predicted horizon.
+    Jump,
+    /// Near t_f: the terminal conditions as penalties, the plan that misses least.
+    LeastMiss,
+    /// A step of the continuation from the plan in force's problem to the new one, on the
+    /// shifted mesh (`blend` is its parameter).
+    Continuation,
+    /// The same on a fresh uniform mesh.
+    FreshMeshContinuation,
+    /// A re-solve of the accepted plan on a refined mesh.
+    Refinement,
+}
+
+/// One solve of a regeneration, in the order they ran.
+#[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+pub struct SolveAttempt {
+    pub stage: SolveStage,
+    /// How this solve ended (`Converged`, `Acceptable`, `IterationLimit`, `Infeasible`,
+    /// `Diverged` or `TimeBudget`).
+    pub outcome: PlanOutcome,
+    /// The continuation's parameter a ∈ (0, 1] (0: the plan in force's problem, 1: the new
+    /// one); 1 for every other stage.
+    pub blend: f64,
+    /// SQP iterations.
+    pub iterations: u32,
+    /// Interior-point iterations of its QPs: the work, independent of the machine's load.
+    pub qp_iterations: u32,
+    /// Largest constraint violation of its last iterate (scaled), ≥ 0; may be +∞.
+    pub max_defect: f64,
+    /// m(t_f) of its last iterate (kg); 0 if none.
+    pub final_mass_kg: f64,
+    /// Wall-clock time (ms), ≥ 0.
+    pub solve_time_ms: f64,
 }
 
 /// Statistics of one regeneration, on `planner/status`; published for every
@@ -279,6 +335,8 @@ pub struct PlannerStatus {
     pub final_mass_kg: f64,
     /// t_f of the last iterate (s, absolute); 0 if none.
     pub final_time_s: f64,
+    /// The solves of this regeneration, in order (empty if it was refused or skipped).
+    pub attempts: Vec<SolveAttempt>,
     /// Human-readable detail (may be empty).
     pub message: String,
 }
@@ -298,5 +356,34 @@ crate::message!(PlannerStatus, "ascent.PlannerStatus", |m, c| {
             value: m.max_defect,
         });
     }
-    c.at_least("max_defect", m.max_defect, 0.0)
+    c.at_least("max_defect", m.max_defect, 0.0)?;
+    for (i, a) in m.attempts.iter().enumerate() {
+        let field = |f: &str| format!("attempts[{i}].{f}");
+        for (f, v) in [
+            ("blend", a.blend),
+            ("final_mass_kg", a.final_mass_kg),
+            ("solve_time_ms", a.solve_time_ms),
+        ] {
+            c.finite(&field(f), v)?;
+        }
+        if a.max_defect.is_nan() || a.max_defect < 0.0 {
+            return Err(c.invalid(&field("max_defect"), format!("{} is not ≥ 0", a.max_defect)));
+        }
+        if !(a.blend > 0.0 && a.blend <= 1.0) {
+            return Err(c.invalid(&field("blend"), format!("{} is not in (0, 1]", a.blend)));
+        }
+        if a.solve_time_ms < 0.0 {
+            return Err(c.invalid(&field("solve_time_ms"), "negative"));
+        }
+        if matches!(a.outcome, PlanOutcome::Skipped | PlanOutcome::Refused) {
+            return Err(c.invalid(
+                &field("outcome"),
+                format!(
+                    "{:?} is an outcome of a regeneration, not of a solve",
+                    a.outcome
+                ),
+            ));
+        }
+    }
+    Ok(())
 });

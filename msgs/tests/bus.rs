@@ -87,7 +87,7 @@ fn bad_samples_are_counted_and_dropped_and_good_ones_still_arrive() {
             .unwrap()
     };
     let right = encoding_string::<Sensors>();
-    assert_eq!(right, "application/octet-stream;ascent.Sensors/2");
+    assert_eq!(right, "application/octet-stream;ascent.Sensors/3");
 
     put(b"garbage".to_vec(), &right); // undecodable
     let mut nan = common::sensors();

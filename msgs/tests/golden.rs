@@ -85,7 +85,7 @@ fn header_is_the_first_bytes_of_every_message() {
     // schema_version u16, sequence u64, sim_time_s f64, sender (u64 length + UTF-8).
     let m = common::command();
     let bytes = encode(&m);
-    assert_eq!(&bytes[0..2], &2u16.to_le_bytes());
+    assert_eq!(&bytes[0..2], &3u16.to_le_bytes());
     assert_eq!(&bytes[2..10], &43u64.to_le_bytes());
     assert_eq!(&bytes[10..18], &0.42f64.to_le_bytes());
     assert_eq!(&bytes[18..26], &7u64.to_le_bytes());

@@ -5,7 +5,7 @@
 use super::draw::Case;
 use super::file::SuccessSection;
 use anyhow::Context;
-use ascent_msgs::{CaseOutcome, CaseResult};
+use ascent_msgs::{CaseOutcome, CaseResult, ErrorBudget, TerminalErrors};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -38,6 +38,87 @@ pub struct ResultRecord {
     pub regeneration_solve_ms: Vec<f64>,
     pub wall_time_s: f64,
     pub message: String,
+    /// The terminal error by source (`summary.json`'s `error_budget`); absent in results
+    /// written before it was sent, and for cases that did not fly.
+    #[serde(default)]
+    pub error_budget: Option<BudgetRecord>,
+}
+
+/// A terminal error: Δh [m], Δv [m/s], Δθ [deg].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorsRecord {
+    pub altitude_m: f64,
+    pub velocity_mps: f64,
+    pub path_angle_deg: f64,
+}
+
+impl From<TerminalErrors> for ErrorsRecord {
+    fn from(e: TerminalErrors) -> Self {
+        ErrorsRecord {
+            altitude_m: e.altitude_m,
+            velocity_mps: e.velocity_mps,
+            path_angle_deg: e.path_angle_deg,
+        }
+    }
+}
+
+impl ErrorsRecord {
+    fn get(&self, i: usize) -> f64 {
+        [self.altitude_m, self.velocity_mps, self.path_angle_deg][i]
+    }
+}
+
+/// A case's error budget as `results.jsonl` lists it (see `crate::error_budget`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BudgetRecord {
+    pub last_plan_from_s: f64,
+    pub planned_miss: ErrorsRecord,
+    pub tracking_at_last_plan: ErrorsRecord,
+    pub tracker_after: ErrorsRecord,
+    pub rest: ErrorsRecord,
+    pub estimator_at_end: ErrorsRecord,
+}
+
+impl From<ErrorBudget> for BudgetRecord {
+    fn from(b: ErrorBudget) -> Self {
+        BudgetRecord {
+            last_plan_from_s: b.last_plan_from_s,
+            planned_miss: b.planned_miss.into(),
+            tracking_at_last_plan: b.tracking_at_last_plan.into(),
+            tracker_after: b.tracker_after.into(),
+            rest: b.rest.into(),
+            estimator_at_end: b.estimator_at_end.into(),
+        }
+    }
+}
+
+impl BudgetRecord {
+    /// The sources, in the report's order, with their names.
+    fn sources(&self) -> [(&'static str, ErrorsRecord); 5] {
+        [
+            ("planned miss of the last plan", self.planned_miss),
+            (
+                "tracking error when the last plan came into force",
+                self.tracking_at_last_plan,
+            ),
+            ("added by the tracker after it", self.tracker_after),
+            ("rest (the target speed depends on h)", self.rest),
+            (
+                "estimator at the end (beside the sum)",
+                self.estimator_at_end,
+            ),
+        ]
+    }
+}
+
+/// One source of the terminal error over the campaign's completed cases.
+#[derive(Debug, Clone, Serialize)]
+pub struct BudgetLine {
+    pub source: String,
+    /// Of |Δh|, |Δv|, |Δθ| from this source: p50, p90, p95, p99, max.
+    pub abs_quantiles: [[f64; 5]; 3],
+    /// Mean signed Δh, Δv, Δθ from this source (a bias shows here).
+    pub mean: [f64; 3],
 }
 
 pub fn outcome_name(o: CaseOutcome) -> &'static str {
@@ -70,6 +151,7 @@ impl ResultRecord {
             regeneration_solve_ms: r.regeneration_solve_ms.clone(),
             wall_time_s: r.wall_time_s,
             message: r.message.clone(),
+            error_budget: r.error_budget.map(BudgetRecord::from),
         }
     }
 
@@ -144,6 +226,10 @@ pub struct Summary {
     /// Wall time per case [s]: p50, p90, p95, p99, max.
     pub case_wall_s_quantiles: [f64; 5],
     pub worst: Vec<ResultRecord>,
+    /// The terminal error by source over the completed cases that have a budget.
+    pub error_budget: Vec<BudgetLine>,
+    /// How many completed cases have one.
+    pub error_budget_cases: usize,
     pub bus: super::coordinator::BusStats,
     pub cases_per_minute: f64,
 }
@@ -176,6 +262,11 @@ pub fn summarize(
         .iter()
         .flat_map(|r| r.regeneration_solve_ms.iter().copied())
         .collect();
+    let budgets: Vec<&BudgetRecord> = completed
+        .iter()
+        .filter_map(|r| r.error_budget.as_ref())
+        .collect();
+    let error_budget = budget_lines(&budgets);
     let mut outcomes = BTreeMap::new();
     for r in records {
         *outcomes.entry(r.outcome.clone()).or_insert(0) += 1;
@@ -209,9 +300,34 @@ pub fn summarize(
             .sum(),
         case_wall_s_quantiles: q(records.iter().map(|r| r.wall_time_s).collect()),
         worst,
+        error_budget,
+        error_budget_cases: budgets.len(),
         bus,
         cases_per_minute,
     }
+}
+
+/// The quantiles and means of each source of the terminal error.
+fn budget_lines(budgets: &[&BudgetRecord]) -> Vec<BudgetLine> {
+    let Some(first) = budgets.first() else {
+        return Vec::new();
+    };
+    (0..first.sources().len())
+        .map(|k| {
+            let part = |b: &BudgetRecord, i: usize| b.sources()[k].1.get(i);
+            let abs_quantiles = [0, 1, 2].map(|i| {
+                let s = sorted(budgets.iter().map(|b| part(b, i).abs()).collect());
+                QUANTILES.map(|(_, p)| percentile(&s, p))
+            });
+            let mean = [0, 1, 2]
+                .map(|i| budgets.iter().map(|b| part(b, i)).sum::<f64>() / budgets.len() as f64);
+            BudgetLine {
+                source: first.sources()[k].0.to_string(),
+                abs_quantiles,
+                mean,
+            }
+        })
+        .collect()
 }
 
 impl Summary {
@@ -281,6 +397,7 @@ impl Summary {
                 String::new()
             }
         );
+        self.budget_markdown(&mut s);
         let _ = writeln!(s, "\n## Worst cases\n");
         let _ = writeln!(
             s,
@@ -329,6 +446,58 @@ impl Summary {
             run_dir.join("histograms.svg").display()
         );
         s
+    }
+}
+
+impl Summary {
+    /// The error budget's table, and which source of the four that sum to the error is the
+    /// largest at p99 for each error.
+    fn budget_markdown(&self, s: &mut String) {
+        if self.error_budget.is_empty() {
+            return;
+        }
+        let _ = writeln!(
+            s,
+            "\n## Where the terminal error comes from ({} completed cases)\n",
+            self.error_budget_cases
+        );
+        let _ = writeln!(
+            s,
+            "| source | abs Δh p50 / p99 [m] | mean Δh | abs Δv p50 / p99 [m/s] | mean Δv | abs Δθ p50 / p99 [°] | mean Δθ |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+        for l in &self.error_budget {
+            let q = &l.abs_quantiles;
+            let _ = writeln!(
+                s,
+                "| {} | {:.4} / {:.4} | {:+.4} | {:.4} / {:.4} | {:+.4} | {:.5} / {:.5} | {:+.5} |",
+                l.source,
+                q[0][0],
+                q[0][3],
+                l.mean[0],
+                q[1][0],
+                q[1][3],
+                l.mean[1],
+                q[2][0],
+                q[2][3],
+                l.mean[2]
+            );
+        }
+        // The estimator's line is beside the sum, not part of it.
+        let summed = &self.error_budget[..self.error_budget.len().min(4)];
+        let largest = |i: usize| {
+            summed
+                .iter()
+                .max_by(|a, b| a.abs_quantiles[i][3].total_cmp(&b.abs_quantiles[i][3]))
+                .map_or("—", |l| l.source.as_str())
+        };
+        let _ = writeln!(
+            s,
+            "\nLargest source at p99: Δh — {}; Δv — {}; Δθ — {}.",
+            largest(0),
+            largest(1),
+            largest(2)
+        );
     }
 }
 
@@ -456,7 +625,52 @@ mod tests {
             regeneration_solve_ms: vec![100.0 * (id + 1) as f64, 50.0],
             wall_time_s: 3.0,
             message: String::new(),
+            error_budget: None,
         }
+    }
+
+    #[test]
+    fn the_error_budget_is_aggregated_and_its_largest_source_named() {
+        let e = |h: f64| ErrorsRecord {
+            altitude_m: h,
+            velocity_mps: 0.01 * h,
+            path_angle_deg: 0.0,
+        };
+        let records: Vec<ResultRecord> = (0..10)
+            .map(|i| {
+                let t = i as f64;
+                let mut r = rec(i, "completed", [0.02 * t + 0.1, 0.0, 0.0]);
+                r.error_budget = Some(BudgetRecord {
+                    last_plan_from_s: 250.0,
+                    planned_miss: e(0.0),
+                    tracking_at_last_plan: e(0.1),
+                    tracker_after: e(0.02 * t),
+                    rest: e(0.0),
+                    estimator_at_end: e(-0.5),
+                });
+                r
+            })
+            .chain([rec(10, "completed", [1.0, 0.0, 0.0])]) // no budget: not counted
+            .collect();
+        let s = summarize(
+            "c",
+            &records,
+            &SuccessSection::default(),
+            Default::default(),
+            3,
+        );
+        assert_eq!(s.error_budget_cases, 10);
+        let line = |k: usize| &s.error_budget[k];
+        assert_eq!(line(1).abs_quantiles[0][0], 0.1);
+        assert!((line(2).abs_quantiles[0][3] - 0.18).abs() < 1e-12);
+        assert!((line(2).mean[0] - 0.09).abs() < 1e-12);
+        assert_eq!(line(4).mean[0], -0.5);
+        let md = s.markdown(Path::new("."));
+        // The estimator's 0.5 m is beside the sum: the largest summed source is the tracker's.
+        assert!(
+            md.contains("Largest source at p99: Δh — added by the tracker after it"),
+            "{md}"
+        );
     }
 
     #[test]

@@ -16,7 +16,8 @@ use anyhow::Context;
 use ascent_msgs::bus::{Bus, BusConfig};
 use ascent_msgs::keys::{self, NodeName, SessionName, WORKERS_SESSION};
 use ascent_msgs::{
-    CampaignCase, CaseAck, CaseMode, CaseOutcome, CaseResult, Header, TypedPublisher, COORDINATOR,
+    CampaignCase, CaseAck, CaseMode, CaseOutcome, CaseResult, ErrorBudget, Header, TerminalErrors,
+    TypedPublisher, COORDINATOR,
 };
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::{Path, PathBuf};
@@ -214,6 +215,7 @@ fn finish(mut r: Running, late: bool, worker: &NodeName, keep_runs: bool) -> Cas
         failed_regenerations: 0,
         regeneration_solve_ms: Vec::new(),
         wall_time_s,
+        error_budget: None,
         message: String::new(),
     };
     if late && r.child.exited().is_none() {
@@ -282,11 +284,33 @@ fn fill(r: &mut CaseResult, s: &serde_json::Value) {
     r.regenerations = regens.len() as u32;
     r.failed_regenerations = regens
         .iter()
-        .filter(|g| g["status"].as_str() != Some("converged"))
+        .filter(|g| !matches!(g["status"].as_str(), Some("converged" | "acceptable")))
         .count() as u32;
     r.regeneration_solve_ms = regens
         .iter()
         .map(|g| num(&g["solve_ms"]).max(0.0))
         .collect();
+    r.error_budget = error_budget(&s["error_budget"]);
     r.message = s["end_reason"].as_str().unwrap_or("").to_string();
+}
+
+/// `summary.json`'s `error_budget` (see `crate::error_budget::ErrorBudget`), if complete.
+fn error_budget(b: &serde_json::Value) -> Option<ErrorBudget> {
+    let errors = |part: &str| -> Option<TerminalErrors> {
+        let e = &b[part];
+        let f = |k: &str| e[k].as_f64().filter(|x| x.is_finite());
+        Some(TerminalErrors {
+            altitude_m: f("altitude_m")?,
+            velocity_mps: f("velocity_mps")?,
+            path_angle_deg: f("path_angle_deg")?,
+        })
+    };
+    Some(ErrorBudget {
+        last_plan_from_s: b["last_plan_from_s"].as_f64().filter(|t| *t >= 0.0)?,
+        planned_miss: errors("planned_miss")?,
+        tracking_at_last_plan: errors("tracking_at_last_plan")?,
+        tracker_after: errors("tracker_after")?,
+        rest: errors("rest")?,
+        estimator_at_end: errors("estimator_at_end")?,
+    })
 }

@@ -120,6 +120,28 @@ pub fn planner_status() -> PlannerStatus {
         max_defect: 1.5e-7,
         final_mass_kg: 110_000.0,
         final_time_s: 110.0,
+        attempts: vec![
+            SolveAttempt {
+                stage: SolveStage::Warm,
+                outcome: PlanOutcome::IterationLimit,
+                blend: 1.0,
+                iterations: 9,
+                qp_iterations: 140,
+                max_defect: 0.25,
+                final_mass_kg: 109_500.0,
+                solve_time_ms: 300.0,
+            },
+            SolveAttempt {
+                stage: SolveStage::Continuation,
+                outcome: PlanOutcome::TimeBudget,
+                blend: 0.5,
+                iterations: 8,
+                qp_iterations: 210,
+                max_defect: 1.5e-7,
+                final_mass_kg: 110_000.0,
+                solve_time_ms: 512.5,
+            },
+        ],
         message: "budget 800 ms".to_string(),
     }
 }
@@ -190,6 +212,30 @@ pub fn case_result() -> CaseResult {
         failed_regenerations: 1,
         regeneration_solve_ms: vec![250.0, 1.5, 12_000.0],
         wall_time_s: 3.75,
+        error_budget: Some(ErrorBudget {
+            last_plan_from_s: 121.0,
+            planned_miss: TerminalErrors {
+                altitude_m: 0.0,
+                velocity_mps: 0.0,
+                path_angle_deg: 0.0,
+            },
+            tracking_at_last_plan: TerminalErrors {
+                altitude_m: 0.03125,
+                velocity_mps: 0.25,
+                path_angle_deg: -0.015625,
+            },
+            tracker_after: TerminalErrors {
+                altitude_m: -0.15625,
+                velocity_mps: 0.25,
+                path_angle_deg: -0.046875,
+            },
+            rest: TerminalErrors::default(),
+            estimator_at_end: TerminalErrors {
+                altitude_m: 0.5,
+                velocity_mps: -0.125,
+                path_angle_deg: 0.001953125,
+            },
+        }),
         message: "reached the reference's final time 131.25 s".to_string(),
     }
 }

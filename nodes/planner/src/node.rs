@@ -136,8 +136,8 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 0,
                 0.0,
                 &plan.stats,
-                plan.trajectory.final_mass_kg(),
-                plan.tf_s(),
+                (plan.trajectory.final_mass_kg(), plan.tf_s()),
+                &[],
             ))?;
         }
         Some(Err(e)) => {
@@ -317,8 +317,8 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                     request,
                     t,
                     &stats,
-                    plan.trajectory.final_mass_kg(),
-                    plan.tf_s(),
+                    (plan.trajectory.final_mass_kg(), plan.tf_s()),
+                    &planner.attempts(),
                 ))?;
             }
             Regeneration::Kept(crate::horizon::PlanError::Problem(why)) => {
@@ -327,7 +327,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                     crate::sqp::SolveStatus::Diverged,
                     format!("refused: {why}"),
                 );
-                let mut st = status_msg(request, t, &refused, f64::NAN, f64::NAN);
+                let mut st = status_msg(request, t, &refused, (f64::NAN, f64::NAN), &[]);
                 st.outcome = ascent_msgs::PlanOutcome::Refused;
                 statuses.put(st)?;
             }
@@ -340,14 +340,20 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                         err.to_string(),
                     ),
                 };
-                statuses.put(status_msg(request, t, &stats, f64::NAN, f64::NAN))?;
+                statuses.put(status_msg(
+                    request,
+                    t,
+                    &stats,
+                    (f64::NAN, f64::NAN),
+                    &planner.attempts(),
+                ))?;
             }
             Regeneration::Skipped(reason) => {
                 let skipped = crate::sqp::SolveStats::not_run(
                     crate::sqp::SolveStatus::Converged,
                     reason.to_string(),
                 );
-                let mut st = status_msg(request, t, &skipped, f64::NAN, f64::NAN);
+                let mut st = status_msg(request, t, &skipped, (f64::NAN, f64::NAN), &[]);
                 st.outcome = ascent_msgs::PlanOutcome::Skipped;
                 statuses.put(st)?;
                 next_due = None;

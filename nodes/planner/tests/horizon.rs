@@ -581,3 +581,67 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
         "{r:?}"
     );
 }
+
+/// The regeneration's report lists every solve it ran, and together they are its work.
+#[test]
+fn the_report_of_a_regeneration_lists_every_solve_it_ran() {
+    use ascent_planner::horizon::{AttemptStage, Budget};
+    use ascent_planner::replay::RegenerationCase;
+    use ascent_planner::sqp::SolveStatus;
+    let case: RegenerationCase =
+        serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    for budget in [None, Some(450)] {
+        let mut settings = case.settings;
+        settings.budget = Budget {
+            wall_s: None,
+            ip_iterations: budget,
+        };
+        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
+        p.restore(&case.plan).unwrap();
+        let r = p.regenerate(case.state, case.factors);
+        let Regeneration::Updated(s) = r else {
+            panic!("{r:?}")
+        };
+        let attempts = p.attempts();
+        for a in &attempts {
+            println!(
+                "{:?} {:?} a {:.3}: {} it, {} QP it, violation {:.1e}, m_f {:.1} kg",
+                a.stage,
+                a.status,
+                a.blend,
+                a.iterations,
+                a.ip_iterations,
+                a.max_violation,
+                a.final_mass_kg
+            );
+        }
+        assert_eq!(attempts[0].stage, AttemptStage::Warm, "{attempts:?}");
+        let last = attempts
+            .iter()
+            .rev()
+            .find(|a| a.stage != AttemptStage::Refinement)
+            .unwrap();
+        assert!(last.status.is_plan(), "{last:?}");
+        assert_eq!(
+            last.status == SolveStatus::Acceptable,
+            s.status == SolveStatus::Acceptable
+        );
+        let plan_mass = p.current().unwrap().trajectory.final_mass_kg();
+        let final_attempt = attempts.last().unwrap();
+        assert!(
+            (final_attempt.final_mass_kg - plan_mass).abs() < 1e-6,
+            "{final_attempt:?} vs {plan_mass}"
+        );
+        assert_eq!(
+            attempts.iter().map(|a| a.ip_iterations).sum::<usize>(),
+            s.ip_iterations,
+            "{attempts:?}"
+        );
+        assert_eq!(
+            attempts.iter().map(|a| a.iterations).sum::<usize>(),
+            s.iterations,
+            "{attempts:?}"
+        );
+    }
+}

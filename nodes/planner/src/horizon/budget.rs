@@ -1,7 +1,7 @@
 //! The budget of one regeneration, the time its plan comes into force, and the bookkeeping
 //! of the work its solves spend.
 
-use super::{PlannerSettings, RecedingPlanner};
+use super::{Attempt, AttemptStage, PlannerSettings, RecedingPlanner};
 use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
 use crate::transcription::Transcription;
 use serde::{Deserialize, Serialize};
@@ -61,10 +61,13 @@ impl RecedingPlanner {
         wall || d.ip_iterations.is_some_and(|m| self.spent_ip.get() >= m)
     }
 
-    /// One SQP solve within what is left of the regeneration's deadline (a solve that
-    /// cannot start ends `TimeBudget` at once, with the start point as its iterate).
+    /// One SQP solve, the `stage` rung of the ladder (at blend a, 1 outside the
+    /// continuation), within what is left of the regeneration's deadline (a solve that
+    /// cannot start ends `TimeBudget` at once, with the start point as its iterate). It is
+    /// recorded in [`RecedingPlanner::attempts`].
     pub(super) fn solve_within(
         &self,
+        (stage, blend): (AttemptStage, f64),
         tr: &mut Transcription,
         w0: &[f64],
         multipliers: Option<(&[f64], &[f64])>,
@@ -101,6 +104,10 @@ impl RecedingPlanner {
         };
         self.spent_ip
             .set(self.spent_ip.get() + r.stats.ip_iterations);
+        let final_mass_kg = final_mass_kg(tr, &r.w);
+        self.attempts
+            .borrow_mut()
+            .push(Attempt::new(stage, blend, &r.stats, final_mass_kg));
         r
     }
 
@@ -115,6 +122,13 @@ impl RecedingPlanner {
             (None, None) => "none".into(),
         }
     }
+}
+
+/// m(t_f) of the iterate `w` of `tr` [kg].
+fn final_mass_kg(tr: &Transcription, w: &[f64]) -> f64 {
+    const MASS: usize = 4; // the state order h, s, v, θ, m (`Transcription::state_units`)
+    w.get(tr.x(tr.n_nodes - 1, MASS))
+        .map_or(f64::NAN, |m| m * tr.state_units()[MASS])
 }
 
 /// `stats` with the work counters of `work` (the sum over several solves).

@@ -2,7 +2,9 @@
 //! requested ones step by step, on the shifted mesh and then on a fresh one.
 
 use super::budget::{add_work, set_work};
-use super::{clamp_command, predicted_state, Plan, PlanError, RecedingPlanner, Stage};
+use super::{
+    clamp_command, predicted_state, AttemptStage, Plan, PlanError, RecedingPlanner, Stage,
+};
 use crate::problem::InitialState;
 use crate::solution::Trajectory;
 use crate::sqp::{SolveStats, SolveStatus, SqpSettings};
@@ -76,7 +78,12 @@ impl RecedingPlanner {
                 max_iterations: cs.sqp.max_iterations.min(max_iterations - iterations),
                 ..cs.sqp
             };
-            let r = self.solve_within(&mut tr, &w0, Some((&lambda, &mu)), &sqp);
+            let stage = if remesh {
+                AttemptStage::FreshMeshContinuation
+            } else {
+                AttemptStage::Continuation
+            };
+            let r = self.solve_within((stage, a_try), &mut tr, &w0, Some((&lambda, &mu)), &sqp);
             steps += 1;
             iterations += r.stats.iterations;
             tracing::debug!(

@@ -33,12 +33,14 @@ mod budget;
 mod continuation;
 mod plan;
 mod refinement;
+mod report;
 mod settings;
 mod terminal;
 mod warm;
 
 pub use budget::{in_force_from, Budget, REFERENCE_IP_ITERATIONS_PER_S};
 pub use plan::{Plan, PlanError, Regeneration, Skip};
+pub use report::{Attempt, AttemptStage};
 pub use settings::{ContinuationSettings, PlannerSettings};
 pub use terminal::{planned_miss, LEAST_MISS_MESSAGE};
 pub use warm::{warm_multipliers, warm_vector, WarmProblem};
@@ -71,6 +73,8 @@ pub struct RecedingPlanner {
     /// The running regeneration's start and the QP work it has spent.
     started: std::cell::Cell<Option<std::time::Instant>>,
     spent_ip: std::cell::Cell<usize>,
+    /// The solves of the running regeneration, in order; then those of the last one.
+    attempts: std::cell::RefCell<Vec<Attempt>>,
 }
 
 impl RecedingPlanner {
@@ -83,7 +87,14 @@ impl RecedingPlanner {
             carry: std::cell::RefCell::new(None),
             started: std::cell::Cell::new(None),
             spent_ip: std::cell::Cell::new(0),
+            attempts: std::cell::RefCell::new(Vec::new()),
         }
+    }
+
+    /// The solves the last regeneration ran, in order; empty if it was
+    /// refused or skipped before any solve.
+    pub fn attempts(&self) -> Vec<Attempt> {
+        self.attempts.borrow().clone()
     }
 
     pub fn current(&self) -> Option<&Plan> {
@@ -128,6 +139,7 @@ impl RecedingPlanner {
     pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
         self.started.set(Some(std::time::Instant::now()));
         self.spent_ip.set(0);
+        self.attempts.borrow_mut().clear();
         self.carry.replace(None);
         let r = self.regenerate_inner(state, factors);
         let late = self.out_of_time();

@@ -2,7 +2,7 @@
 //! re-integration error is too large.
 
 use super::budget::{add_work, set_work};
-use super::{Plan, RecedingPlanner};
+use super::{AttemptStage, Plan, RecedingPlanner};
 use crate::solution::interval_errors;
 use crate::transcription::Transcription;
 
@@ -49,7 +49,13 @@ impl RecedingPlanner {
                 &plan.mu,
                 &tr,
             );
-            let r = self.solve_within(&mut tr, &w0, Some((&l0, &m0)), &self.settings.warm);
+            let r = self.solve_within(
+                (AttemptStage::Refinement, 1.0),
+                &mut tr,
+                &w0,
+                Some((&l0, &m0)),
+                &self.settings.warm,
+            );
             tracing::debug!(
                 "refinement at {:.1} s: worst interval error {worst:.1e}, {} → {} nodes, re-solve {:?} in {} iterations",
                 plan.t0_s(),

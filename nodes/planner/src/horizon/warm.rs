@@ -2,7 +2,7 @@
 //! that follows a factor jump at once.
 
 use super::budget::{add_work, set_work};
-use super::{clamp_command, Plan, PlanError, RecedingPlanner, Stage};
+use super::{clamp_command, AttemptStage, Plan, PlanError, RecedingPlanner, Stage};
 use crate::mesh::Mesh;
 use crate::problem::InitialState;
 use crate::sqp::{SolveStatus, SqpSettings};
@@ -48,11 +48,21 @@ impl RecedingPlanner {
             time_budget_s: b.wall_s.map(|w| w * WARM_BUDGET_SHARE),
             ..self.settings.warm
         };
-        let r = self.solve_within(&mut tr, &w0, Some((&lambda0, &mu0)), &warm);
+        let stage = if l1_terminal {
+            AttemptStage::LeastMiss
+        } else {
+            AttemptStage::Warm
+        };
+        let r = self.solve_within((stage, 1.0), &mut tr, &w0, Some((&lambda0, &mu0)), &warm);
         let r = if self.on_its_way(&r) {
             // Nearly feasible at its share: it goes on with the rest of the budget.
-            let mut rest =
-                self.solve_within(&mut tr, &r.w, Some((&r.lambda, &r.mu)), &self.settings.warm);
+            let mut rest = self.solve_within(
+                (AttemptStage::WarmContinued, 1.0),
+                &mut tr,
+                &r.w,
+                Some((&r.lambda, &r.mu)),
+                &self.settings.warm,
+            );
             let mut total = r.stats;
             add_work(&mut total, &rest.stats);
             set_work(&mut rest.stats, &total);
@@ -94,7 +104,13 @@ impl RecedingPlanner {
             let l = &tr.ocp.limits;
             w0[tr.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
         }
-        let r = self.solve_within(&mut tr, &w0, None, &self.settings.continuation.sqp);
+        let r = self.solve_within(
+            (AttemptStage::Jump, 1.0),
+            &mut tr,
+            &w0,
+            None,
+            &self.settings.continuation.sqp,
+        );
         let cut_short = r.stats.status == SolveStatus::TimeBudget
             && r.stats.iterations > 0
             && r.w.iter().all(|v| v.is_finite());
