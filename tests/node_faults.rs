@@ -76,7 +76,7 @@ fn planner_killed_mid_flight_restarts_rejoins_and_the_flight_completes() {
     let rejoined = at("alive");
     let after: Vec<&PlannerStatus> = statuses
         .iter()
-        .filter(|s| s.planned_from_s > rejoined && s.outcome == ascent_msgs::PlanOutcome::Converged)
+        .filter(|s| s.planned_from_s > rejoined && s.outcome.published_reference())
         .collect();
     assert!(
         after.len() >= 3,

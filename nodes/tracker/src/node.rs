@@ -268,7 +268,7 @@ impl Inbox {
         loop {
             self.drain(tracker, t)?;
             match self.outcomes.get(&n) {
-                Some(PlanOutcome::Converged) if !self.received.contains_key(&n) => {}
+                Some(o) if o.published_reference() && !self.received.contains_key(&n) => {}
                 Some(o) => return Ok(Gate::Resolved(*o)),
                 None => {}
             }
