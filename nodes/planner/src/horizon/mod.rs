@@ -237,6 +237,14 @@ impl RecedingPlanner {
         } else {
             self.warm_solve(state, factors)
         };
+        if direct && self.carry.borrow().is_some() {
+            // The budget cut the jump solve short: its iterate is carried into the next
+            // regeneration, and the rest of this one's budget is too small for anything else.
+            return match warm {
+                Err(e) => Regeneration::Kept(e),
+                Ok(p) => self.accept(p),
+            };
+        }
         let warm = match warm {
             Ok(p) if continuation && self.left_the_branch(&p, state, factors) => {
                 let mut stats = p.stats.clone();

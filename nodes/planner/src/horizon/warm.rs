@@ -85,14 +85,17 @@ impl RecedingPlanner {
 
     /// P_k after a factor jump, solved at once: the plan in force on a fresh uniform mesh,
     /// stretched to the horizon [`crate::jump::energy_rate_horizon`] predicts, with the
-    /// continuation's SQP settings (made for starts far from the optimum).
+    /// continuation's SQP settings (made for starts far from the optimum). A jump solve
+    /// carried from the last regeneration resumes from its iterate and multipliers, shifted
+    /// to the new state, with its own horizon.
     pub(super) fn jump_solve(
         &self,
         state: InitialState,
         factors: ScaleFactors,
     ) -> Result<Plan, PlanError> {
         let prev = self.source().ok_or(PlanError::NoPlan)?;
-        let (mut tr, mut w0, _, _) = self.warm_start(state, factors, true, false)?;
+        let resume = matches!(self.carried, Some((_, Stage::Jump)));
+        let (mut tr, mut w0, lambda0, mu0) = self.warm_start(state, factors, !resume, false)?;
         let horizon = crate::jump::energy_rate_horizon(
             &self.vehicle,
             &prev.trajectory,
@@ -100,15 +103,16 @@ impl RecedingPlanner {
             prev.factors,
             factors,
         );
-        if let Some(h) = horizon {
+        if let (Some(h), false) = (horizon, resume) {
             let l = &tr.ocp.limits;
             w0[tr.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
         }
+        let multipliers = resume.then_some((&lambda0[..], &mu0[..]));
         let r = self.solve_within(
             (AttemptStage::Jump, 1.0),
             &mut tr,
             &w0,
-            None,
+            multipliers,
             &self.settings.continuation.sqp,
         );
         let cut_short = r.stats.status == SolveStatus::TimeBudget
