@@ -104,6 +104,56 @@ pub struct Transcription {
     a_f: f64,
 }
 
+/// What a variable of the transcription is ([`Transcription::variable`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variable {
+    /// State `state` (h, s, v, θ, m, φ, α) of node `node`.
+    State { node: usize, state: usize },
+    /// Rate `rate` (φ̇, α̇) of collocation node `node`.
+    Rate { node: usize, rate: usize },
+    /// The horizon T̃.
+    Horizon,
+    /// An elastic slack of terminal row `row` (terminal-phase form): p, or n if `negative`.
+    TerminalSlack { row: usize, negative: bool },
+    /// The slack of soft path-angle row r.
+    PathAngleSlack(usize),
+}
+
+impl std::fmt::Display for Variable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Variable::State { node, state } => write!(f, "x{state} at {node}"),
+            Variable::Rate { node, rate } => write!(f, "u{rate} at {node}"),
+            Variable::Horizon => write!(f, "T"),
+            Variable::TerminalSlack { row, negative } => {
+                let side = if negative { "n" } else { "p" };
+                write!(f, "terminal slack {side} of row {row}")
+            }
+            Variable::PathAngleSlack(r) => write!(f, "path-angle slack {r}"),
+        }
+    }
+}
+
+/// What an equality row of the transcription is ([`Transcription::equality_row`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EqualityRow {
+    /// The collocation defect of state `state` at collocation node `node`.
+    Defect { node: usize, state: usize },
+    /// Terminal condition r (0 h, 1 v, 2 θ).
+    Terminal(usize),
+}
+
+impl std::fmt::Display for EqualityRow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            EqualityRow::Defect { node, state } => {
+                write!(f, "defect of state {state} at node {node}")
+            }
+            EqualityRow::Terminal(r) => write!(f, "terminal row {r}"),
+        }
+    }
+}
+
 /// Function values at one iterate.
 #[derive(Debug, Clone)]
 pub struct Evaluation {
@@ -203,6 +253,57 @@ impl Transcription {
     pub fn t(&self) -> usize {
         7 * self.n_nodes + 2 * self.n_coll
     }
+    /// What variable k of w is (the inverse of [`Transcription::x`], [`Transcription::u`],
+    /// [`Transcription::t`] and the slacks' indices).
+    pub fn variable(&self, k: usize) -> Variable {
+        let (u0, t) = (self.u(0, 0), self.t());
+        if k < u0 {
+            Variable::State {
+                node: k / 7,
+                state: k % 7,
+            }
+        } else if k < t {
+            Variable::Rate {
+                node: (k - u0) / 2,
+                rate: (k - u0) % 2,
+            }
+        } else if k == t {
+            Variable::Horizon
+        } else if let Some(r) = (0..3).find(|&r| {
+            self.terminal_slacks(r)
+                .is_some_and(|(p, n)| k == p || k == n)
+        }) {
+            Variable::TerminalSlack {
+                row: r,
+                negative: self.terminal_slacks(r).is_some_and(|(_, n)| k == n),
+            }
+        } else {
+            Variable::PathAngleSlack(k - self.path_slack_base())
+        }
+    }
+    /// Equality row of the defect of state r at collocation node i.
+    #[inline]
+    pub fn defect_row(&self, i: usize, r: usize) -> usize {
+        7 * i + r
+    }
+    /// Equality row of terminal condition r (0 h, 1 v, 2 θ): they follow the defects.
+    #[inline]
+    pub fn terminal_row(&self, r: usize) -> usize {
+        7 * self.n_coll + r
+    }
+    /// What equality row k is (the inverse of [`Transcription::defect_row`] and
+    /// [`Transcription::terminal_row`]).
+    pub fn equality_row(&self, k: usize) -> EqualityRow {
+        let terminal = self.terminal_row(0);
+        if k >= terminal {
+            EqualityRow::Terminal(k - terminal)
+        } else {
+            EqualityRow::Defect {
+                node: k / 7,
+                state: k % 7,
+            }
+        }
+    }
     /// Indices (p, n) of the elastic slacks of terminal row r (0 h, 1 v, 2 θ), in the
     /// terminal-phase form (`Ocp::terminal_penalty`).
     #[inline]
@@ -214,14 +315,18 @@ impl Transcription {
     /// Index of the slack of soft path-angle row r (`Ocp::path_angle_penalty`).
     #[inline]
     pub fn path_angle_slack(&self, r: usize) -> Option<usize> {
-        let base = self.t()
+        (r < self.path_rows.len()).then(|| self.path_slack_base() + r)
+    }
+    /// Index of the first path-angle slack: after T̃ and the terminal slacks.
+    #[inline]
+    fn path_slack_base(&self) -> usize {
+        self.t()
             + 1
             + if self.ocp.terminal_penalty.is_some() {
                 6
             } else {
                 0
-            };
-        (r < self.path_rows.len()).then(|| base + r)
+            }
     }
     /// θ of soft path-angle row r at w [rad].
     fn path_row_theta(&self, r: usize, w: &[f64]) -> f64 {
@@ -397,11 +502,11 @@ impl Transcription {
                 } else {
                     TIME_UNIT * RATE_UNITS[r - 5] * w[self.u(i, r - 5)]
                 };
-                c_eq[7 * i + r] = acc - half * tt * rate;
+                c_eq[self.defect_row(i, r)] = acc - half * tt * rate;
             }
         }
         let last = self.n_nodes - 1;
-        let base = 7 * self.n_coll;
+        let base = self.terminal_row(0);
         let mut penalty = 0.0;
         for (r, miss) in self.terminal_miss(w).into_iter().enumerate() {
             c_eq[base + r] = miss;
@@ -475,7 +580,7 @@ impl Transcription {
                 None => (SVector::zeros(), nalgebra::SMatrix::<f64, 5, 6>::zeros()),
             };
             for r in 0..7 {
-                let row = 7 * i + r;
+                let row = self.defect_row(i, r);
                 for l in 0..=n {
                     out(row, self.x(off + l, r), lgr.diff[jl * (n + 1) + l]);
                 }
@@ -497,7 +602,7 @@ impl Transcription {
             }
         }
         let last = self.n_nodes - 1;
-        let base = 7 * self.n_coll;
+        let base = self.terminal_row(0);
         out(
             base,
             self.x(last, 0),
@@ -721,7 +826,7 @@ impl Transcription {
             if j < self.n_coll {
                 let (k, _) = self.coll_interval[j];
                 let c = -0.5 * self.mesh.fractions()[k];
-                let lam: [f64; 5] = std::array::from_fn(|r| lambda[7 * j + r]);
+                let lam: [f64; 5] = std::array::from_fn(|r| lambda[self.defect_row(j, r)]);
                 let mu_j = mu[j];
                 let y = SVector::<f64, 6>::from(self.y_of(w, j));
                 let (_, grad, hess6) = hessian(
@@ -755,7 +860,7 @@ impl Transcription {
                     block[(8, a)] = cross;
                 }
                 for cc in 0..2 {
-                    let cross = c * TIME_UNIT * RATE_UNITS[cc] * lambda[7 * j + 5 + cc];
+                    let cross = c * TIME_UNIT * RATE_UNITS[cc] * lambda[self.defect_row(j, 5 + cc)];
                     block[(6 + cc, 8)] = cross;
                     block[(8, 6 + cc)] = cross;
                 }

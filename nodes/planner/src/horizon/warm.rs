@@ -248,7 +248,7 @@ pub fn warm_multipliers(
         }
     }
     for r in 0..3 {
-        lambda[7 * tr.n_coll + r] = prev.lambda[7 * old.n_coll + r];
+        lambda[tr.terminal_row(r)] = prev.lambda[old.terminal_row(r)];
     }
     (lambda, mu)
 }
