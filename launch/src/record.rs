@@ -7,8 +7,27 @@
 //! payloads are the exact bytes that crossed the bus, undecodable ones included. Messages are
 //! written in a canonical order — simulated time, then key, then sequence number (read from
 //! the common header, WIRE.md) — with log and publish time = simulated time, so two lockstep
-//! runs of one launch file give the same record; only `PlannerStatus.solve_time_ms`, a wall-
-//! clock measurement, differs between runs. The record ends with the flight's last step.
+//! runs of one launch file give the same record. `ascent record export`
+//! ([`crate::record_export`]) turns a record into JSON channels that viewers decode.
+//!
+//! # Where the record ends
+//!
+//! The record holds the flight up to its last step (the step at which the launcher ended it)
+//! and the session's closing messages: `plant/done` and every `status/<node>`, the nodes'
+//! final `NodeStatus` included. In lockstep the plant flies one step, rarely two, past the
+//! end before the launcher's `Stop` reaches it; those steps (and the other nodes' answers to
+//! them) depend on how fast `Stop` travelled and are left out. What they leave in the
+//! closing messages is the one part of the record that differs between two lockstep runs:
+//!
+//! - `PlannerStatus.solve_time_ms`: a wall-clock measurement;
+//! - `PlantDone.steps`, `PlantDone.final_time_s` and the `header.sim_time_s` of `PlantDone`
+//!   and of the plant's final `NodeStatus`: the steps the plant flew before `Stop` reached
+//!   it. These two closing messages are logged (MCAP log time, and their place in the
+//!   order) at the flight's end rather than at their own stamp, so the order and the log
+//!   times of the record do not depend on it; their publish time is their stamp.
+//!
+//! The other nodes stamp their final `NodeStatus` with time 0 (they keep no simulated time
+//! at exit), so those sort at the start of the record.
 
 use anyhow::Context;
 use ascent_msgs::bus::Bus;
@@ -34,6 +53,17 @@ pub fn header_fields(payload: &[u8]) -> Option<(u64, f64)> {
     let seq = u64::from_le_bytes(payload.get(2..10)?.try_into().ok()?);
     let t = f64::from_le_bytes(payload.get(10..18)?.try_into().ok()?);
     Some((seq, t))
+}
+
+/// A closing message of a session: `ascent/<session>/plant/done` or
+/// `ascent/<session>/status/<node>`.
+fn is_closing(key: &str) -> bool {
+    let mut chunks = key.splitn(3, '/');
+    let (Some(_root), Some(_session), Some(topic)) = (chunks.next(), chunks.next(), chunks.next())
+    else {
+        return false;
+    };
+    topic == "plant/done" || topic.starts_with("status/")
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -66,22 +96,29 @@ impl Recorder {
         })
     }
 
-    /// Stop and write the MCAP file. With `until`, the record ends with the flight: samples
-    /// stamped later (the steps the plant flew before `Stop` reached it, its `PlantDone`)
-    /// are left out, so the record does not depend on how fast `Stop` travelled.
+    /// Stop and write the MCAP file. With `until` (the flight's last step), the record ends
+    /// with the flight and the closing messages (module doc): other samples stamped later
+    /// (the steps the plant flew before `Stop` reached it) are left out, so the record does
+    /// not depend on how fast `Stop` travelled.
     pub fn finish(self, path: &Path, until: Option<f64>) -> anyhow::Result<RecordStats> {
         drop(self._subscriber);
         let mut samples: Vec<Sample> = self
             .rx
             .try_iter()
             .filter(|s| match (until, header_fields(&s.payload)) {
-                (Some(end), Some((_, t))) => t <= end + 1e-9,
+                (Some(end), Some((_, t))) => t <= end + 1e-9 || is_closing(&s.key),
                 _ => true,
             })
             .collect();
+        // The time a sample is logged at: its stamp, or the flight's end for a closing
+        // message stamped after it (module doc).
+        let log_t = |s: &Sample, t: f64| match until {
+            Some(end) if t > end && is_closing(&s.key) => end,
+            _ => t,
+        };
         let key_of = |s: &Sample| {
             let (seq, t) = header_fields(&s.payload).unwrap_or((u64::MAX, f64::INFINITY));
-            (t, s.key.clone(), seq)
+            (log_t(s, t), s.key.clone(), seq)
         };
         samples.sort_by(|a, b| {
             let (ta, ka, sa) = key_of(a);
@@ -127,17 +164,19 @@ impl Recorder {
                 }
             };
             let (seq, t) = header_fields(&s.payload).unwrap_or((0, 0.0));
-            let ns = if t.is_finite() && t >= 0.0 {
-                (t * 1e9).round() as u64
-            } else {
-                0
+            let ns = |t: f64| {
+                if t.is_finite() && t >= 0.0 {
+                    (t * 1e9).round() as u64
+                } else {
+                    0
+                }
             };
             w.write_to_known_channel(
                 &mcap::records::MessageHeader {
                     channel_id: id,
                     sequence: (seq & 0xffff_ffff) as u32,
-                    log_time: ns,
-                    publish_time: ns,
+                    log_time: ns(log_t(s, t)),
+                    publish_time: ns(t),
                 },
                 &s.payload,
             )
