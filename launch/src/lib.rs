@@ -19,6 +19,7 @@ pub mod guidance;
 pub mod launchfile;
 pub mod pacing;
 pub mod record;
+pub mod record_export;
 pub mod report;
 pub mod role;
 pub mod router;

@@ -42,6 +42,9 @@ enum Command {
     Plan(ascent_launch::cmd_plan::PlanArgs),
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
     Vehicle(ascent_launch::cmd_vehicle::VehicleArgs),
+    /// Work on a run's record (`record.mcap`).
+    #[command(subcommand)]
+    Record(Record),
     /// Run one node of a session (the launcher spawns these).
     #[command(subcommand)]
     Node(Node),
@@ -50,6 +53,19 @@ enum Command {
         /// Endpoint(s) to listen on, e.g. tcp/127.0.0.1:7447.
         #[arg(long, required = true)]
         listen: Vec<String>,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum Record {
+    /// Write the record with JSON channels (one JSON Schema per message type), which
+    /// Foxglove and other MCAP viewers decode and plot.
+    Export {
+        /// The record, e.g. runs/table3/record.mcap.
+        record: PathBuf,
+        /// Output file (default: beside the record, record.foxglove.mcap).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
     },
 }
 
@@ -123,6 +139,13 @@ fn main() -> std::process::ExitCode {
         Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
         Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
         Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
+        Command::Record(Record::Export { record, output }) => {
+            let output =
+                output.unwrap_or_else(|| ascent_launch::record_export::default_output(&record));
+            ascent_launch::record_export::export(&record, &output)
+                .map(|s| print!("{s}"))
+                .map_err(anyhow::Error::from)
+        }
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
         Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
         Command::Node(Node::Estimator(args)) => ascent_estimator::node::run(&args),

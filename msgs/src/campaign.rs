@@ -21,6 +21,7 @@ pub const COORDINATOR: &str = "coordinator";
 ///
 /// Wire tag (u32) in declaration order: InProcess = 0, Bus = 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum CaseMode {
     /// The node libraries stepped in one process (fast).
     InProcess,
@@ -30,6 +31,7 @@ pub enum CaseMode {
 
 /// One case of a campaign, for one worker.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct CampaignCase {
     pub header: Header,
     /// The campaign's name (a session name: 1-64 of `[A-Za-z0-9_-]`).
@@ -60,6 +62,7 @@ crate::message!(CampaignCase, "ascent.CampaignCase", |m, c| {
 
 /// A worker received a case (sent once per [`CampaignCase`] received, duplicates included).
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct CaseAck {
     pub header: Header,
     pub campaign: String,
@@ -82,6 +85,7 @@ crate::message!(CaseAck, "ascent.CaseAck", |m, c| {
 /// Wire tag (u32) in declaration order: Completed = 0, Incomplete = 1, TimedOut = 2,
 /// Failed = 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum CaseOutcome {
     /// The flight reached the t_f of the reference in force.
     Completed,
@@ -95,6 +99,7 @@ pub enum CaseOutcome {
 
 /// The result of one case.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct CaseResult {
     /// `sender`: the worker (a node name, also the last chunk of the key).
     pub header: Header,

@@ -7,6 +7,7 @@ use crate::header::Header;
 /// Wire tag (u32) in declaration order: Tracking = 0, NoReference = 1,
 /// StaleReference = 2, Saturated = 3, Fault = 4.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum TrackerStatus {
     /// Tracking a valid reference with the law (22) and compensation (20).
     Tracking,
@@ -27,6 +28,7 @@ pub enum TrackerStatus {
 /// eq. (19) for throttle and angle of attack, clamped to the path
 /// constraints (4). The plant holds it (zero-order) until the next one.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Command {
     pub header: Header,
     /// Control step index k of the Sensors this command answers.

@@ -9,6 +9,7 @@ use crate::header::Header;
 /// Wire tag (u32) in declaration order: Ok = 0, Initialising = 1,
 /// Coasting = 2, Fault = 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum EstimatorStatus {
     /// Observer running on fresh measurements.
     Ok,
@@ -25,6 +26,7 @@ pub enum EstimatorStatus {
 /// Altitude, velocity and path angle are the ESO states z_1, z_2, z_3 of
 /// eq. (17); range and mass are passed through from the measurements.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Estimate {
     pub header: Header,
     /// Control step index k of the measurements this estimate used.
@@ -64,6 +66,7 @@ crate::message!(Estimate, "ascent.Estimate", |m, c| {
 /// eq. (10) with RLS (13)-(15); on `estimator/factors`. All 1 = the standard
 /// model.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct ModelFactors {
     pub header: Header,
     /// Thrust scale factor K_T (dimensionless).

@@ -12,6 +12,7 @@ pub const SCHEMA_VERSION: u16 = 2;
 
 /// Common first field of every message.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Header {
     /// [`SCHEMA_VERSION`] of the sender.
     pub schema_version: u16,

@@ -34,6 +34,7 @@ use crate::header::{Check, Header};
 /// planned_from_s ≤ valid_from_s < valid_until_s and
 /// t_0 ≤ valid_from_s, valid_until_s ≤ t_f.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Reference {
     pub header: Header,
     /// Identifier of this plan, increasing with each regeneration; equal to
@@ -235,6 +236,7 @@ crate::message!(Reference, "ascent.Reference", |m, c| {
 /// Wire tag (u32) in declaration order: Converged = 0, IterationLimit = 1,
 /// Infeasible = 2, Diverged = 3, TimeBudget = 4, Skipped = 5, Refused = 6.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum PlanOutcome {
     /// Solved to tolerance; a [`Reference`] with `id == request_id` was published.
     Converged,
@@ -259,6 +261,7 @@ pub enum PlanOutcome {
 /// request, whether or not a new reference came out of it (if not, the
 /// previous reference stands).
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct PlannerStatus {
     pub header: Header,
     /// Regeneration cycle number; equals the [`Reference::id`] it produced.
@@ -274,6 +277,8 @@ pub struct PlannerStatus {
     pub solve_time_ms: f64,
     /// Largest collocation defect of the last iterate (scaled units), ≥ 0;
     /// the only float allowed to be +∞ (no iterate evaluated).
+    // JSON has no +∞: serde_json writes it as null, which the schema allows here.
+    #[cfg_attr(feature = "json", schemars(with = "Option<f64>"))]
     pub max_defect: f64,
     /// m(t_f) of the last iterate (kg); 0 if none.
     pub final_mass_kg: f64,

@@ -8,6 +8,7 @@ use crate::header::Header;
 /// In lockstep the plant waits for the [`Command`](crate::Command) of the same
 /// `step` before integrating to `step + 1`.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Sensors {
     pub header: Header,
     /// Control step index k (0 at launch); `header.sim_time_s` is t_k.
@@ -50,6 +51,7 @@ crate::message!(Sensors, "ascent.Sensors", |m, c| {
 /// The true state at step `step`, published by the plant on `plant/truth`.
 /// For records and scoring: no guidance node may read it.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Truth {
     pub header: Header,
     /// Control step index k.

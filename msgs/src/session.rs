@@ -13,6 +13,7 @@ use crate::keys::NodeName;
 /// Wire tag (u32) in declaration order: Start = 0, Stop = 1 (followed by its
 /// `reason` string).
 #[derive(Debug, Clone, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum SessionAction {
     /// All nodes are alive: begin (the plant publishes step 0).
     Start,
@@ -22,6 +23,7 @@ pub enum SessionAction {
 
 /// Launcher → nodes, on `session/control`.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct SessionControl {
     pub header: Header,
     pub action: SessionAction,
@@ -34,6 +36,7 @@ crate::message!(SessionControl, "ascent.SessionControl", |_m, _c| { Ok(()) });
 /// Wire tag (u32) in declaration order: Starting = 0, Running = 1,
 /// Finished = 2, Failed = 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum NodeState {
     Starting,
     Running,
@@ -43,6 +46,7 @@ pub enum NodeState {
 
 /// A node's health, on `status/<node>`.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct NodeStatus {
     pub header: Header,
     /// The node's name, as in its key `status/<node>` (`[A-Za-z0-9_-]`, 1-64).
@@ -62,6 +66,7 @@ crate::message!(NodeStatus, "ascent.NodeStatus", |m, c| {
 
 /// The plant's last message of a run, on `plant/done`.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct PlantDone {
     pub header: Header,
     /// Steps integrated.
