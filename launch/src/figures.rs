@@ -1,8 +1,26 @@
-//! Figures as SVG (plotters' SVG backend: no system fonts needed).
+//! Figures as SVG and, beside each, the same drawing as PNG (plotters' SVG and bitmap
+//! backends). The PNG's text is drawn with DejaVu Sans embedded in the executable
+//! (`assets/fonts/`), so a machine without system fonts draws it too.
 
 use anyhow::Context;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
+
+// The same plotters drawing code renders both formats, so no SVG rasteriser (resvg, with its
+// own font database) is needed; ab_glyph reads the embedded font directly.
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Register the embedded font as plotters' "sans-serif" (once per process). Plotters with
+/// `ab_glyph` measures text with it in every backend, so it must precede any drawing.
+pub fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_err() {
+            tracing::error!("figures: the embedded font does not parse; text will be missing");
+        }
+    });
+}
 
 /// One panel: a title, the y label, and named series of (x, y).
 pub struct Panel<'a> {
@@ -11,15 +29,45 @@ pub struct Panel<'a> {
     pub series: Vec<(&'a str, Vec<(f64, f64)>)>,
 }
 
-/// Panels stacked in a grid of `cols` columns, sharing the x label.
+/// Panels stacked in a grid of `cols` columns, sharing the x label; written to `path` (SVG)
+/// and as PNG beside it.
 pub fn write_panels(
     path: &Path,
     x_label: &str,
     panels: &[Panel],
     cols: usize,
 ) -> anyhow::Result<()> {
+    register_font();
     let rows = panels.len().div_ceil(cols);
-    let root = SVGBackend::new(path, (520 * cols as u32, 300 * rows as u32)).into_drawing_area();
+    let size = (520 * cols as u32, 300 * rows as u32);
+    draw_panels(
+        SVGBackend::new(path, size).into_drawing_area(),
+        path,
+        x_label,
+        panels,
+        cols,
+    )?;
+    let png = path.with_extension("png");
+    draw_panels(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+        &png,
+        x_label,
+        panels,
+        cols,
+    )
+}
+
+fn draw_panels<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+    x_label: &str,
+    panels: &[Panel],
+    cols: usize,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let rows = panels.len().div_ceil(cols);
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let areas = root.split_evenly((rows, cols));
     let colors = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
@@ -72,19 +120,45 @@ pub fn write_panels(
         }
     }
     root.present()
+        .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
 
 /// Figure 6: the solve time of each regeneration on a log axis (one slow solve does not
 /// flatten the others), with horizontal marks (name, ms) such as the deadline d, the solve
-/// budget and T_r.
+/// budget and T_r; written to `path` (SVG) and as PNG beside it.
 pub fn write_solve_times(
     path: &Path,
     points: &[(f64, f64)],
     marks: &[(String, f64)],
 ) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (640, 360)).into_drawing_area();
+    register_font();
+    let size = (640, 360);
+    draw_solve_times(
+        SVGBackend::new(path, size).into_drawing_area(),
+        path,
+        points,
+        marks,
+    )?;
+    let png = path.with_extension("png");
+    draw_solve_times(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+        &png,
+        points,
+        marks,
+    )
+}
+
+fn draw_solve_times<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+    points: &[(f64, f64)],
+    marks: &[(String, f64)],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let ys = points.iter().map(|p| p.1).chain(marks.iter().map(|m| m.1));
     let (y0, y1) = ys
@@ -100,6 +174,7 @@ pub fn write_solve_times(
     if !(y0.is_finite() && x0.is_finite()) {
         return root
             .present()
+            .map_err(|e| anyhow::anyhow!("{e}"))
             .with_context(|| format!("cannot write {}", path.display()));
     }
     let mut chart = ChartBuilder::on(&root)
@@ -151,6 +226,7 @@ pub fn write_solve_times(
         .draw()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     root.present()
+        .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
