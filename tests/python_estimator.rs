@@ -15,90 +15,12 @@ mod common;
 
 use ascent_model::dynamics::{forces, Control};
 use ascent_model::{ModelParams, Vehicle};
-use common::{ascent_exe, scratch_dir};
+use common::{ascent_exe, python_venv, scratch_dir};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-fn venv_python(venv: &Path) -> PathBuf {
-    if cfg!(windows) {
-        venv.join("Scripts").join("python.exe")
-    } else {
-        venv.join("bin").join("python")
-    }
-}
-
-/// Run a setup step; panic with its output if it fails.
-fn step(what: &str, cmd: &mut Command) {
-    let out = cmd
-        .output()
-        .unwrap_or_else(|e| panic!("python venv setup: {what}: cannot run {cmd:?}: {e}"));
-    assert!(
-        out.status.success(),
-        "python venv setup: {what} failed ({}):\n{cmd:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-/// The venv's interpreter, creating the venv first if it is missing or incomplete (once
-/// per test process: the tests of this file share it).
-fn python_venv() -> PathBuf {
-    static VENV: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    VENV.get_or_init(make_venv).clone()
-}
-
-/// A venv is complete when its marker file holds the requirements it was built from.
-fn make_venv() -> PathBuf {
-    let requirements = Path::new(ROOT).join("python/requirements.txt");
-    let wanted = std::fs::read_to_string(&requirements).expect("python/requirements.txt");
-    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("python-venv");
-    let marker = venv.join("ascent-requirements.txt");
-    let python = venv_python(&venv);
-    if python.exists() && std::fs::read_to_string(&marker).ok().as_deref() == Some(wanted.as_str())
-    {
-        println!("python venv: reusing {}", venv.display());
-        return python;
-    }
-    let started = Instant::now();
-    let _ = std::fs::remove_dir_all(&venv);
-    let base = std::env::var("ASCENT_PYTHON").unwrap_or_else(|_| "python3".into());
-    step(
-        "creating the venv (CPython >= 3.11 with the venv module is needed)",
-        Command::new(&base).args(["-m", "venv"]).arg(&venv),
-    );
-    step(
-        "pip install -r python/requirements.txt (needs PyPI)",
-        Command::new(&python)
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "--disable-pip-version-check",
-                "--no-input",
-                "-r",
-            ])
-            .arg(&requirements),
-    );
-    step(
-        "importing the installed packages",
-        Command::new(&python).args([
-            "-c",
-            "import importlib.metadata as m, zenoh, numpy, scipy; \
-             assert m.version('eclipse-zenoh') == '1.10.2', m.version('eclipse-zenoh')",
-        ]),
-    );
-    std::fs::write(&marker, &wanted).expect("write the venv marker");
-    println!(
-        "python venv: created {} in {:.1} s",
-        venv.display(),
-        started.elapsed().as_secs_f64()
-    );
-    python
-}
 
 fn run_session(file: &Path, out: &Path) -> (serde_json::Value, f64) {
     let started = Instant::now();

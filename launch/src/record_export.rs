@@ -23,16 +23,17 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// Why an export failed as a whole (a single bad payload does not: it is skipped).
+/// The underlying error is the `source` (the CLI prints the chain after the message).
 #[derive(Debug, Error)]
 pub enum ExportError {
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
     /// The input is not a readable MCAP file: corrupt or truncated. The mcap crate reports no
     /// byte offset; `messages` says how far the read got.
-    #[error("{}: not a readable MCAP record ({bytes} bytes; failed after {messages} messages): {source}", path.display())]
+    #[error("{}: not a readable MCAP record ({bytes} bytes; failed after {messages} messages)", path.display())]
     Corrupt {
         path: PathBuf,
         bytes: usize,
@@ -41,17 +42,17 @@ pub enum ExportError {
     },
     #[error("the output {} is the input record", path.display())]
     OutputIsInput { path: PathBuf },
-    #[error("cannot create {}: {source}", path.display())]
+    #[error("cannot create {}", path.display())]
     Create {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("cannot write {}: {source}", path.display())]
+    #[error("cannot write {}", path.display())]
     Write {
         path: PathBuf,
         source: mcap::McapError,
     },
-    #[error("{type_name}: cannot serialise its JSON schema: {source}")]
+    #[error("{type_name}: cannot serialise its JSON schema")]
     Schema {
         type_name: String,
         source: serde_json::Error,

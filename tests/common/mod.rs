@@ -4,7 +4,7 @@
 
 use ascent_msgs::bus::{AliveEvent, AliveWatch, Bus, BusConfig, Mode};
 use ascent_msgs::keys::SessionName;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -285,4 +285,104 @@ pub fn assert_realtime(s: &serde_json::Value, ok: bool, what: &str) {
         panic!("{what}: FAILED with the machine on pace ({pacing}): a guidance failure");
     }
     panic!("{what}: FAILED, but the machine could not keep pace ({pacing}): the run says nothing about the guidance; rerun it on an unloaded machine");
+}
+
+pub fn venv_python(venv: &Path) -> PathBuf {
+    if cfg!(windows) {
+        venv.join("Scripts").join("python.exe")
+    } else {
+        venv.join("bin").join("python")
+    }
+}
+
+/// Run a setup step; panic with its output if it fails.
+fn step(what: &str, cmd: &mut Command) {
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("python venv setup: {what}: cannot run {cmd:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "python venv setup: {what} failed ({}):\n{cmd:?}\n--- stdout\n{}\n--- stderr\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The Python venv of the tests (`python/requirements.txt` from PyPI, under the target dir):
+/// its interpreter, creating the venv first if it is missing or incomplete (once per test
+/// process: the tests of a binary share it). `ASCENT_PYTHON` overrides the interpreter that
+/// creates it (default `python3`).
+pub fn python_venv() -> PathBuf {
+    static VENV: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    VENV.get_or_init(make_venv).clone()
+}
+
+/// A venv is complete when its marker file holds the requirements it was built from.
+fn make_venv() -> PathBuf {
+    let requirements = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/requirements.txt");
+    let wanted = std::fs::read_to_string(&requirements).expect("python/requirements.txt");
+    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("python-venv");
+    let marker = venv.join("ascent-requirements.txt");
+    let python = venv_python(&venv);
+    if python.exists() && std::fs::read_to_string(&marker).ok().as_deref() == Some(wanted.as_str())
+    {
+        println!("python venv: reusing {}", venv.display());
+        return python;
+    }
+    let started = Instant::now();
+    let _ = std::fs::remove_dir_all(&venv);
+    let base = std::env::var("ASCENT_PYTHON").unwrap_or_else(|_| "python3".into());
+    step(
+        "creating the venv (CPython >= 3.11 with the venv module is needed)",
+        Command::new(&base).args(["-m", "venv"]).arg(&venv),
+    );
+    step(
+        "pip install -r python/requirements.txt (needs PyPI)",
+        Command::new(&python)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--disable-pip-version-check",
+                "--no-input",
+                "-r",
+            ])
+            .arg(&requirements),
+    );
+    step(
+        "importing the installed packages",
+        Command::new(&python).args([
+            "-c",
+            "import importlib.metadata as m, zenoh, numpy, scipy, mcap; \
+             assert m.version('eclipse-zenoh') == '1.10.2', m.version('eclipse-zenoh')",
+        ]),
+    );
+    std::fs::write(&marker, &wanted).expect("write the venv marker");
+    println!(
+        "python venv: created {} in {:.1} s",
+        venv.display(),
+        started.elapsed().as_secs_f64()
+    );
+    python
+}
+
+/// (width, height) of a PNG file, from its header; panics unless it starts with the PNG
+/// signature and an IHDR chunk and holds more than a blank image would (a white figure
+/// compresses to 1-2 kB; one with axes, text and curves to tens of kB).
+pub fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        bytes.len() > 24 && bytes[..8] == *b"\x89PNG\r\n\x1a\n" && bytes[12..16] == *b"IHDR",
+        "{} is not a PNG",
+        path.display()
+    );
+    assert!(
+        bytes.len() > 10_000,
+        "{}: {} bytes, a blank image?",
+        path.display(),
+        bytes.len()
+    );
+    let be = |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    (be(16), be(20))
 }
