@@ -94,6 +94,14 @@ fn valid_traffic(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
                 s.solve_time_ms = 0.0;
                 data = encode(&s);
             }
+            if t.ends_with("plant/done") {
+                // The steps the plant flew before Stop reached it (launch/src/record.rs).
+                let mut d = ascent_msgs::codec::decode::<ascent_msgs::PlantDone>(&data).unwrap();
+                d.steps = 0;
+                d.final_time_s = 0.0;
+                d.header.sim_time_s = 0.0;
+                data = encode(&d);
+            }
             if t.contains("/status/") {
                 // Node statuses carry the dropped-sample counts, which differ by design.
                 return None;

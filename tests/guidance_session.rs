@@ -91,19 +91,38 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         "lockstep and in-process differ"
     );
     // The MCAP records: the same messages in the same order, byte for byte, except the
-    // planner's wall-clock solve time.
+    // fields the record's module doc lists: the planner's wall-clock solve time, and in the
+    // plant's closing messages the steps it flew before Stop reached it.
     let ra = record(&dir.join("embedded"));
     let rb = record(&dir.join("external"));
     assert!(ra.len() > 50_000, "{} messages", ra.len());
     assert_eq!(ra.len(), rb.len());
+    use ascent_msgs::codec::decode;
+    use ascent_msgs::{NodeState, NodeStatus, PlannerStatus, PlantDone};
     for (i, (a, b)) in ra.iter().zip(&rb).enumerate() {
         assert_eq!(a.0, b.0, "message {i}: topic");
         assert_eq!(a.1, b.1, "message {i} on {}: log time", a.0);
         if a.0.ends_with("planner/status") {
-            let mut x = ascent_msgs::codec::decode::<ascent_msgs::PlannerStatus>(&a.2).unwrap();
-            let mut y = ascent_msgs::codec::decode::<ascent_msgs::PlannerStatus>(&b.2).unwrap();
+            let mut x = decode::<PlannerStatus>(&a.2).unwrap();
+            let mut y = decode::<PlannerStatus>(&b.2).unwrap();
             x.solve_time_ms = 0.0;
             y.solve_time_ms = 0.0;
+            assert_eq!(x, y, "message {i}");
+        } else if a.0.ends_with("plant/done") {
+            let mut x = decode::<PlantDone>(&a.2).unwrap();
+            let mut y = decode::<PlantDone>(&b.2).unwrap();
+            assert!(x.steps.abs_diff(y.steps) <= 1, "{x:?}\n{y:?}");
+            for m in [&mut x, &mut y] {
+                m.steps = 0;
+                m.final_time_s = 0.0;
+                m.header.sim_time_s = 0.0;
+            }
+            assert_eq!(x, y, "message {i}");
+        } else if a.0.ends_with("status/plant") {
+            let mut x = decode::<NodeStatus>(&a.2).unwrap();
+            let mut y = decode::<NodeStatus>(&b.2).unwrap();
+            x.header.sim_time_s = 0.0;
+            y.header.sim_time_s = 0.0;
             assert_eq!(x, y, "message {i}");
         } else {
             assert!(
@@ -116,6 +135,30 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
             );
         }
     }
+    // The record is complete: the plant's PlantDone (the Stop's reason) and each node's
+    // final status, logged no later than the flight's end (the Stop's log time).
+    for (d, r) in [("embedded", &ra), ("external", &rb)] {
+        let on = |suffix: &str| -> Vec<&(String, u64, Vec<u8>)> {
+            r.iter().filter(|m| m.0.ends_with(suffix)).collect()
+        };
+        let stop = on("session/control").last().expect("the Stop").1;
+        let done = on("plant/done");
+        assert_eq!(done.len(), 1, "{d}: PlantDone");
+        let pd = decode::<PlantDone>(&done[0].2).unwrap();
+        assert!(
+            pd.reason.starts_with("stopped by the launcher"),
+            "{d}: {pd:?}"
+        );
+        assert_eq!(done[0].1, stop, "{d}: PlantDone is logged at the end");
+        for node in ["plant", "estimator", "tracker", "planner"] {
+            let last = on(&format!("status/{node}"))
+                .last()
+                .map(|m| (m.1, decode::<NodeStatus>(&m.2).unwrap()))
+                .unwrap_or_else(|| panic!("{d}: no status/{node} in the record"));
+            assert_eq!(last.1.state, NodeState::Finished, "{d}: {last:?}");
+            assert!(last.0 <= stop, "{d}: {last:?} after the end");
+        }
+    }
     let topics: std::collections::BTreeSet<&str> = ra.iter().map(|m| m.0.as_str()).collect();
     for t in [
         "plant/sensors",
@@ -126,6 +169,7 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         "planner/reference",
         "planner/status",
         "session/control",
+        "plant/done",
     ] {
         assert!(
             topics.iter().any(|k| k.ends_with(t)),
@@ -140,6 +184,9 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         "fig7_estimation.svg",
     ] {
         assert!(dir.join("embedded").join(fig).exists(), "{fig}");
+        let png = dir.join("embedded").join(fig).with_extension("png");
+        let (w, h) = common::png_size(&png);
+        assert!(w >= 500 && h >= 300, "{}: {w} x {h}", png.display());
     }
 }
 
