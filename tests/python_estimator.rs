@@ -16,7 +16,7 @@ mod common;
 use ascent_model::dynamics::{forces, Control};
 use ascent_model::{ModelParams, Vehicle};
 use common::{ascent_exe, python_venv, scratch_dir};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
