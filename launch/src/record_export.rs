@@ -166,7 +166,14 @@ fn json_type<M: Message + serde::Serialize + schemars::JsonSchema>() -> (&'stati
     (
         M::TYPE_NAME,
         JsonType {
-            schema: || serde_json::to_vec(&schemars::schema_for!(M)),
+            // Self-contained (no `$ref` into `$defs`): a viewer needs to resolve nothing.
+            schema: || {
+                let schema = schemars::generate::SchemaSettings::draft2020_12()
+                    .with(|s| s.inline_subschemas = true)
+                    .into_generator()
+                    .into_root_schema_for::<M>();
+                serde_json::to_vec(&schema)
+            },
             to_json: |bytes| Ok(serde_json::to_vec(&decode::<M>(bytes)?)?),
         },
     )
@@ -431,7 +438,11 @@ mod tests {
     fn every_message_type_has_a_schema_with_its_fields() {
         for (name, t) in json_types() {
             let v: serde_json::Value = serde_json::from_slice(&(t.schema)().unwrap()).unwrap();
-            assert!(v["properties"]["header"].is_object(), "{name}: {v}");
+            assert!(
+                v["properties"]["header"]["properties"]["sim_time_s"].is_object(),
+                "{name}: {v}"
+            );
+            assert!(!v.to_string().contains("$ref"), "{name}: {v}");
         }
     }
 }
