@@ -34,6 +34,7 @@ use crate::header::{Check, Header};
 /// planned_from_s ≤ valid_from_s < valid_until_s and
 /// t_0 ≤ valid_from_s, valid_until_s ≤ t_f.
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct Reference {
     pub header: Header,
     /// Identifier of this plan, increasing with each regeneration; equal to
@@ -235,6 +236,7 @@ crate::message!(Reference, "ascent.Reference", |m, c| {
 /// Wire tag (u32) in declaration order: Converged = 0, IterationLimit = 1,
 /// Infeasible = 2, Diverged = 3, TimeBudget = 4, Skipped = 5, Refused = 6, Acceptable = 7.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub enum PlanOutcome {
     /// Solved to tolerance; a [`Reference`] with `id == request_id` was published.
     Converged,
@@ -270,6 +272,7 @@ impl PlanOutcome {
 ///
 /// Wire tag (u32) in declaration order: Warm = 0, WarmContinued = 1, Jump = 2,
 /// LeastMiss = 3, Continuation = 4, FreshMeshContinuation = 5, Refinement = 6.
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, bincode::Encode, bincode::Decode)]
 pub enum SolveStage {
     /// From the plan in force, shifted to the new initial state.
@@ -290,6 +293,7 @@ pub enum SolveStage {
 }
 
 /// One solve of a regeneration, in the order they ran.
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
 pub struct SolveAttempt {
     pub stage: SolveStage,
@@ -304,6 +308,7 @@ pub struct SolveAttempt {
     /// Interior-point iterations of its QPs: the work, independent of the machine's load.
     pub qp_iterations: u32,
     /// Largest constraint violation of its last iterate (scaled), ≥ 0; may be +∞.
+    #[cfg_attr(feature = "json", schemars(with = "Option<f64>"))]
     pub max_defect: f64,
     /// m(t_f) of its last iterate (kg); 0 if none.
     pub final_mass_kg: f64,
@@ -315,6 +320,7 @@ pub struct SolveAttempt {
 /// request, whether or not a new reference came out of it (if not, the
 /// previous reference stands).
 #[derive(Debug, Clone, PartialEq, bincode::Encode, bincode::Decode)]
+#[cfg_attr(feature = "json", derive(serde::Serialize, schemars::JsonSchema))]
 pub struct PlannerStatus {
     pub header: Header,
     /// Regeneration cycle number; equals the [`Reference::id`] it produced.
@@ -330,6 +336,8 @@ pub struct PlannerStatus {
     pub solve_time_ms: f64,
     /// Largest collocation defect of the last iterate (scaled units), ≥ 0;
     /// the only float allowed to be +∞ (no iterate evaluated).
+    // JSON has no +∞: serde_json writes it as null, which the schema allows here.
+    #[cfg_attr(feature = "json", schemars(with = "Option<f64>"))]
     pub max_defect: f64,
     /// m(t_f) of the last iterate (kg); 0 if none.
     pub final_mass_kg: f64,
