@@ -83,7 +83,7 @@ impl RecedingPlanner {
             let left = m.saturating_sub(self.spent_ip.get());
             s.max_ip_iterations = Some(s.max_ip_iterations.map_or(left, |b| b.min(left)));
         }
-        let r = if self.out_of_time() {
+        let r = if self.out_of_time() || !self.room_for_an_iteration() {
             let mut stats = SolveStats::not_run(SolveStatus::TimeBudget, "deadline passed");
             stats.penalty = s.penalty;
             let n = tr.n_var;
@@ -109,6 +109,26 @@ impl RecedingPlanner {
             .borrow_mut()
             .push(Attempt::new(stage, blend, &r.stats, final_mass_kg));
         r
+    }
+
+    /// Whether what is left of the budget buys one more SQP iteration at the rate of this
+    /// regeneration's last solve (the SQP's own look-ahead, `sqp::budget_spent`, across
+    /// solves): a solve that could not finish its first iteration would only overrun.
+    fn room_for_an_iteration(&self) -> bool {
+        let attempts = self.attempts.borrow();
+        let Some(last) = attempts.last().filter(|a| a.iterations > 0) else {
+            return true;
+        };
+        let d = self.settings.budget;
+        let per_iteration = |total: f64| total / last.iterations as f64;
+        let work_left = d.ip_iterations.is_none_or(|m| {
+            m.saturating_sub(self.spent_ip.get()) as f64 >= per_iteration(last.ip_iterations as f64)
+        });
+        let time_left = match (d.wall_s, self.started.get()) {
+            (Some(w), Some(t0)) => w - t0.elapsed().as_secs_f64() >= per_iteration(last.time_s),
+            _ => true,
+        };
+        work_left && time_left
     }
 
     pub(super) fn budget_words(&self) -> String {

@@ -142,7 +142,9 @@ impl RecedingPlanner {
         self.attempts.borrow_mut().clear();
         self.carry.replace(None);
         let r = self.regenerate_inner(state, factors);
-        let late = self.out_of_time();
+        // Out of budget, or a solve stopped short of it because its next iteration would
+        // have overrun (the jump solve's progress is then carried all the same).
+        let late = self.out_of_time() || self.carry.borrow().is_some();
         let carry = self.carry.replace(None);
         match &r {
             Regeneration::Updated(_) | Regeneration::Skipped(_) => self.carried = None,
