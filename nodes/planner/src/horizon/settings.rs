@@ -74,20 +74,16 @@ pub struct ContinuationSettings {
     pub first_step: f64,
     pub max_step: f64,
     /// Largest step after one that ended unconverged: far from an optimum the flat valley
-    /// lets t_f overshoot (under Table 3, a jump from a = 0.75 to 1 led to t_f ≈ 380 s
-    /// instead of 285 s, and hundreds of iterations to come back).
+    /// lets t_f overshoot on a long step (docs/history.md, "the continuation").
     pub carried_step: f64,
     /// Below this step the continuation gives up.
     pub min_step: f64,
     /// It gives up, too, after this many failed steps before any step succeeded: where
     /// even the first small change of the data fails, the shifted mesh is the trouble, not
-    /// the step (under Table 3 at 10 s and 270 s, five halvings from a = 0.25 failed with
-    /// 100-150 iterations each, then the fresh-mesh continuation converged in 40-70).
+    /// the step, and the fresh-mesh continuation is tried.
     pub max_failures_at_start: usize,
-    /// It gives up after this many failed steps in all: under Table 3 at t = 10 s (the
-    /// vehicle 0.5° steeper than the plan, near its 85° bound) the shifted-mesh steps from
-    /// a = 0.75 wandered between branches (t_f 251-264 s against 284 s) for eight failed
-    /// steps and 1200 iterations; the fresh-mesh continuation then converged in 111.
+    /// It gives up after this many failed steps in all: shifted-mesh steps that keep
+    /// failing wander between branches, where the fresh mesh converges.
     pub max_failures: usize,
     /// Largest max. violation of a non-converged iterate that is handed on.
     pub carry_violation: f64,
@@ -96,9 +92,8 @@ pub struct ContinuationSettings {
     /// SQP iterations of all steps together (of both continuations of one regeneration).
     pub max_total_iterations: usize,
     /// When a factor moved by more than this fraction from the plan the solve starts from,
-    /// the continuation starts at once: the plain warm solve of such a jump fails (under
-    /// Table 3 at t = 1 s, nominal → (0.665, 0.91, 0.91): 60 iterations to its 2 s budget
-    /// before the continuation converged in 86). 0 never skips it.
+    /// the jump solve replaces the plain warm solve, which fails on such a jump. 0 never
+    /// skips the warm solve.
     pub direct_factor_change: f64,
 }
 
@@ -113,18 +108,9 @@ impl Default for ContinuationSettings {
             max_failures_at_start: 1,
             max_failures: 2,
             carry_violation: 1e-4,
-            // A step whose t_f moves far crawls along the flat valley: the QP's predicted
-            // decrease is first-order small, the constraints' curvature raises the L1
-            // violation by more, and the steps pass only through the second-order
-            // correction or the nonmonotone test. A longer memory of that test (15
-            // accepted iterates instead of 5) lets them pass. The Table 3 recovery at
-            // t = 1 s (`examples/regen_table3.rs 1`, the failed warm solve included) took
-            // 148 iterations instead of 274 with it (memory 0: 608; 10: 162; 20: 148; 25
-            // and 40 wandered at a = 1: 225, 259). ρ = 4 as in the warm solve: the warm
-            // start's multipliers (up to 0.5) belong to the previous problem, and with
-            // ρ = 1 the first steps traded violation for mass. Both together, in the Table 3
-            // closed loop: 167 iterations at t = 1 s (was 249), 199 at t = 10 s (was 276).
-            // The inertia shift, tried here too, made late regenerations of Table 3 fail.
+            // Steps far from an optimum crawl along a flat valley and pass only the
+            // nonmonotone test: a 15-iterate memory lets them; ρ = 4 because the warm
+            // multipliers belong to the previous problem (docs/history.md, "the continuation").
             sqp: SqpSettings {
                 max_iterations: 150,
                 inertia_shift: false,
@@ -145,18 +131,9 @@ impl Default for PlannerSettings {
             mesh_degree: 6,
             margins: PlanningMargins::default(),
             cold: SqpSettings::default(),
-            // Measured with `ascent bench plan`: from a warm start the inertia shift lowers
-            // the share of converged regenerations, from a cold guess it raises it; the
-            // rate proximal term (needed from cold guesses) costs a warm start QPs. A warm
-            // start's multipliers (max ≈ 0.5) belong to the previous problem: with ρ = 1 the
-            // first steps of perturbed regenerations trade violation for mass; ρ = 4 saves
-            // about one QP per regeneration (in-flight median 4 → 3 QPs).
-            // From a warm start the iterate is near a solution, where the per-node blocks
-            // clipped to be positive definite (`Clip`) step as well as the augmented exact
-            // Hessian, without its σ search (LDLᵀ factorisations) and with a sparse P; and
-            // the linearised constraints can nearly always be met, so the plain QP (no
-            // elastic slacks: half the rows) is tried first. Measured with the `sweep`
-            // example (50 in-flight cases): median 58 → 43 ms, p99 197 → 160 ms.
+            // A warm start is near a solution: clipped per-node Hessian blocks step as well
+            // as the exact Hessian without its σ search, and the plain QP (half the rows)
+            // can nearly always be met (docs/results.md, "The planner").
             warm: SqpSettings {
                 max_iterations: 60,
                 inertia_shift: false,
@@ -174,11 +151,8 @@ impl Default for PlannerSettings {
             terminal_accept_velocity_mps: 0.5,
             terminal_accept_path_angle_deg: 0.05,
             continuation: ContinuationSettings::default(),
-            // Under Table 3 at t = 10 s (factors unchanged, the vehicle 190 m, −25 m/s and
-            // +275 kg off the plan) a warm solve that converges reaches t_f 164 s and
-            // 96.4 t instead of the branch's 284 s and 100.8 t, and the flight that follows
-            // fails its late regenerations (−1.1 km): a drop of 4.4 t, where the state's
-            // own deviations move the optimum by tens of kg.
+            // A state's own deviations move the optimum by tens of kg; a drop of 1 % (about
+            // a tonne) is another branch (docs/history.md, "the continuation").
             branch_mass_drop: 0.01,
             branch_factor_change: 0.02,
             shift_first_interval: FirstInterval::KeepDegree,
