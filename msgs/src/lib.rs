@@ -68,6 +68,7 @@ mod error;
 mod estimation;
 mod header;
 pub mod keys;
+pub mod node;
 mod reference;
 mod sensing;
 mod session;
