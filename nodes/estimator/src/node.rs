@@ -28,14 +28,14 @@
 //! every run; the observer coasts through them as through frames that never arrived.
 
 use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use ascent_model::dynamics::Control;
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
 use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::node::{self, Joined, LivelinessToken};
 use ascent_msgs::{
-    Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, Sensors, SessionAction,
-    SessionControl,
+    Bus, Estimate, EstimatorStatus, Header, ModelFactors, NodeStatus, Sensors, SessionControl,
+    TypedPublisher, TypedSubscriber,
 };
 use serde::Deserialize;
 use std::path::PathBuf;
@@ -219,12 +219,29 @@ pub fn messages(k: u64, t: f64, out: &EstimatorOutput) -> (ModelFactors, Estimat
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<EstimatorConfig> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    Ok(node::load_toml(path)?)
 }
 
+/// The node (`msgs/PROTOCOL.md`): load the settings and the vehicle, connect and declare,
+/// join the session (wait for `Start`, or rejoin), answer every frame until the launcher's
+/// `Stop`, then publish the final `NodeStatus`.
 pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
+    let (cfg, vehicle) = load(args)?;
+    let est = crate::Estimator::new(cfg.settings())?;
+    let name = NodeName::new(SENDER)?;
+    let bus = node::connect(&args.session, &args.connect)?;
+    let mut node = EstimatorNode::declare(&bus, &name, args, cfg, vehicle, est)?;
+    let Some(_alive) = node.join(&bus, &name)? else {
+        return Ok(());
+    };
+    while let Some(frame) = node.next_frame()? {
+        node.answer(&frame)?;
+    }
+    node.finish()
+}
+
+/// The settings (`--config`, or the defaults), the vehicle, and the checks of the options.
+fn load(args: &EstimatorArgs) -> anyhow::Result<(EstimatorConfig, Vehicle)> {
     let cfg = match &args.config {
         Some(p) => load_config(p)?,
         None => EstimatorConfig::default(),
@@ -243,142 +260,208 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
         "--rejoin-window-s must be >= 0, found {}",
         args.rejoin_window_s
     );
-    let mut est = crate::Estimator::new(cfg.settings())?;
-    let node = NodeName::new(SENDER)?;
-    let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
-    let mut estimates = bus.publisher(Topic::EstimatorEstimate)?;
-    let mut factors = bus.publisher(Topic::EstimatorFactors)?;
-    let mut health = bus.publisher(Topic::NodeStatus(node.clone()))?;
-    let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
-    let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
-    let _alive = if args.rejoin {
-        tracing::warn!("rejoining a session in flight: initialising from the next frames");
-        while sensors.try_recv()?.is_some() {}
-        bus.declare_alive(&node)?
-    } else {
-        let alive = bus.declare_alive(&node)?;
-        if let StartOutcome::Stopped(_) = wait_for_start(
-            &control,
-            SENDER,
-            Duration::from_secs_f64(args.start_timeout_s),
-        )? {
-            return Ok(());
+    Ok((cfg, vehicle))
+}
+
+/// The estimator on the bus: its publishers and subscribers, and where the loop is.
+struct EstimatorNode<'a> {
+    args: &'a EstimatorArgs,
+    cfg: EstimatorConfig,
+    vehicle: Vehicle,
+    est: crate::Estimator,
+    estimates: TypedPublisher<Estimate>,
+    factors: TypedPublisher<ModelFactors>,
+    health: TypedPublisher<NodeStatus>,
+    sensors: TypedSubscriber<Sensors>,
+    control: TypedSubscriber<SessionControl>,
+    /// Rejoining: the observer has not started yet, and the first frame of the
+    /// initialisation window.
+    initialising: bool,
+    window_start: Option<Sensors>,
+    /// The next step to answer, and the command held over the last step answered.
+    next_k: u64,
+    last_u: Option<Control<f64>>,
+    /// Frames coasted through; of them, dropped by the fault injection (and the step of the
+    /// last one, whose copies are not dropped in lockstep).
+    coasted: u64,
+    dropped: u64,
+    lost_once: Option<u64>,
+    /// Answers sent again (lockstep retransmission).
+    resent: u64,
+}
+
+impl<'a> EstimatorNode<'a> {
+    /// Start, step 1: the publishers and the subscribers.
+    fn declare(
+        bus: &Bus,
+        name: &NodeName,
+        args: &'a EstimatorArgs,
+        cfg: EstimatorConfig,
+        vehicle: Vehicle,
+        est: crate::Estimator,
+    ) -> anyhow::Result<Self> {
+        Ok(EstimatorNode {
+            args,
+            cfg,
+            vehicle,
+            est,
+            estimates: bus.publisher(Topic::EstimatorEstimate)?,
+            factors: bus.publisher(Topic::EstimatorFactors)?,
+            health: bus.publisher(Topic::NodeStatus(name.clone()))?,
+            sensors: bus.subscriber::<Sensors>(Topic::PlantSensors)?,
+            control: bus.subscriber::<SessionControl>(Topic::SessionControl)?,
+            initialising: args.rejoin,
+            window_start: None,
+            next_k: 0,
+            last_u: None,
+            coasted: 0,
+            dropped: 0,
+            lost_once: None,
+            resent: 0,
+        })
+    }
+
+    /// Start, steps 2 and 3: the liveliness token, then `Start` (`None`: stopped before it).
+    /// Rejoining, the frames queued before the token are dropped and `Start` is not awaited.
+    fn join(&self, bus: &Bus, name: &NodeName) -> anyhow::Result<Option<LivelinessToken>> {
+        if self.args.rejoin {
+            tracing::warn!("rejoining a session in flight: initialising from the next frames");
+            return Ok(Some(node::rejoin(bus, name, &self.sensors)?));
         }
-        alive
-    };
-    // Rejoining: the first frame of the initialisation window, until the observer starts.
-    let mut window_start: Option<Sensors> = None;
-    let mut initialising = args.rejoin;
-    let mut dropped = 0u64;
-    let mut lost_once: Option<u64> = None;
-    let mut resent = 0u64;
-    let timeout = Duration::from_secs_f64(args.step_timeout_s);
-    let mut last_u: Option<Control<f64>> = None;
-    let mut next_k = 0u64;
-    let mut coasted = 0u64;
-    let stopped = |c: Option<SessionControl>| {
-        matches!(
-            c,
-            Some(SessionControl {
-                action: SessionAction::Stop { .. },
-                ..
-            })
-        )
-    };
-    'run: loop {
-        // The next frame.
+        let timeout = Duration::from_secs_f64(self.args.start_timeout_s);
+        Ok(match node::join(bus, name, &self.control, timeout)? {
+            Joined::Started(alive) => Some(alive),
+            Joined::Stopped(_) => None,
+        })
+    }
+
+    /// The next frame to answer (`None`: the launcher's `Stop`). Frames dropped by the fault
+    /// injection are skipped; a copy of the frame just answered is answered again.
+    fn next_frame(&mut self) -> anyhow::Result<Option<Sensors>> {
+        let timeout = Duration::from_secs_f64(self.args.step_timeout_s);
         let deadline = Instant::now() + timeout;
-        let frame = loop {
-            if stopped(control.try_recv()?) {
-                break 'run;
+        loop {
+            if node::stop_received(&self.control)?.is_some() {
+                return Ok(None);
             }
             if Instant::now() >= deadline {
                 bail!(
-                    "estimator: no Sensors frame on plant/sensors for {} s (expected step {next_k})",
-                    args.step_timeout_s
+                    "estimator: no Sensors frame on plant/sensors for {} s (expected step {})",
+                    self.args.step_timeout_s,
+                    self.next_k
                 );
             }
-            if let Some(s) = sensors.recv_timeout(Duration::from_millis(20))? {
-                // The fault: a frame lost on receipt. In lockstep only its first copy is lost
-                // (the plant sends it again), in realtime every copy.
-                if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors)
-                    && (args.realtime || lost_once != Some(s.step))
-                {
-                    lost_once = Some(s.step);
-                    dropped += 1;
-                    continue;
-                }
-                if s.step >= next_k {
-                    break s;
-                }
-                // Lockstep retransmission: the plant sent the frame just answered again, so
-                // an answer may have been lost; send it again (byte for byte).
-                if !args.realtime && s.step + 1 == next_k {
-                    factors.put_again()?;
-                    if estimates.put_again()? {
-                        resent += 1;
-                    }
-                }
-            }
-        };
-        let k = frame.step;
-        if initialising {
-            // Rejoining: collect the window, then start the observer at its last frame.
-            let first = window_start.get_or_insert_with(|| frame.clone());
-            if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < args.rejoin_window_s {
-                // Each frame of the window is answered, marked `Initialising`: the tracker
-                // holds these steps and knows the estimator is back (no factors yet).
-                estimates.put(initialising_estimate(first, &frame))?;
-                next_k = k + 1;
+            let Some(s) = self.sensors.recv_timeout(Duration::from_millis(20))? else {
+                continue;
+            };
+            if self.lost_by_fault(&s) {
                 continue;
             }
-            let theta = path_angle_between(first, &frame);
-            tracing::warn!(
-                t = frame.header.sim_time_s,
-                theta_deg = theta.to_degrees(),
-                "rejoined: observer initialised from the frames since t = {:.2} s",
-                first.header.sim_time_s
-            );
-            let mut settings = cfg.settings();
-            settings.initial_path_angle_rad = theta;
-            est = crate::Estimator::new(settings)?;
-            initialising = false;
-            next_k = k;
+            if s.step >= self.next_k {
+                return Ok(Some(s));
+            }
+            // Lockstep retransmission: the plant sent the frame just answered again, so
+            // an answer may have been lost; send it again (byte for byte).
+            if !self.args.realtime && s.step + 1 == self.next_k {
+                self.factors.put_again()?;
+                if self.estimates.put_again()? {
+                    self.resent += 1;
+                }
+            }
         }
+    }
+
+    /// The fault: a frame lost on receipt. In lockstep only its first copy is lost (the
+    /// plant sends it again), in realtime every copy.
+    fn lost_by_fault(&mut self, s: &Sensors) -> bool {
+        let args = self.args;
+        if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors)
+            && (args.realtime || self.lost_once != Some(s.step))
+        {
+            self.lost_once = Some(s.step);
+            self.dropped += 1;
+            return true;
+        }
+        false
+    }
+
+    /// Answer frame k: rejoining, within the initialisation window; otherwise the observer's
+    /// update and its `ModelFactors` and `Estimate`.
+    fn answer(&mut self, frame: &Sensors) -> anyhow::Result<()> {
+        if self.initialising && !self.initialise(frame)? {
+            return Ok(());
+        }
+        let k = frame.step;
         // The command held over [t_{k−1}, t_k] is the one the frame's overloads were
         // measured under, as the frame reports it (actuator feedback). Frames that never
         // arrived are coasted through with the last one known.
-        let u = (k > 0).then(|| applied_command(&frame));
-        for _ in next_k..k {
-            est.update(&vehicle, None, last_u.as_ref().or(u.as_ref()));
-            coasted += 1;
+        let u = (k > 0).then(|| applied_command(frame));
+        for _ in self.next_k..k {
+            self.est
+                .update(&self.vehicle, None, self.last_u.as_ref().or(u.as_ref()));
+            self.coasted += 1;
         }
-        last_u = u;
-        let y = measurement(&frame);
-        if let Some(out) = est.update(&vehicle, Some(&y), u.as_ref()) {
+        self.last_u = u;
+        let y = measurement(frame);
+        if let Some(out) = self.est.update(&self.vehicle, Some(&y), u.as_ref()) {
             let (f, e) = messages(k, frame.header.sim_time_s, &out);
-            factors.put(f)?;
-            estimates.put(e)?;
+            self.factors.put(f)?;
+            self.estimates.put(e)?;
         } else {
             tracing::warn!(k, "no valid frame yet; nothing published");
         }
-        next_k = k + 1;
+        self.next_k = k + 1;
+        Ok(())
     }
-    if resent > 0 {
-        tracing::info!(resent, "estimates sent again (lockstep retransmission)");
+
+    /// Rejoining: collect the window, then start the observer at its last frame. Whether the
+    /// observer has started (and so `frame` is to be estimated).
+    fn initialise(&mut self, frame: &Sensors) -> anyhow::Result<bool> {
+        let k = frame.step;
+        let first = self.window_start.get_or_insert_with(|| frame.clone());
+        if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < self.args.rejoin_window_s {
+            // Each frame of the window is answered, marked `Initialising`: the tracker
+            // holds these steps and knows the estimator is back (no factors yet).
+            self.estimates.put(initialising_estimate(first, frame))?;
+            self.next_k = k + 1;
+            return Ok(false);
+        }
+        let theta = path_angle_between(first, frame);
+        tracing::warn!(
+            t = frame.header.sim_time_s,
+            theta_deg = theta.to_degrees(),
+            "rejoined: observer initialised from the frames since t = {:.2} s",
+            first.header.sim_time_s
+        );
+        let mut settings = self.cfg.settings();
+        settings.initial_path_angle_rad = theta;
+        self.est = crate::Estimator::new(settings)?;
+        self.initialising = false;
+        self.next_k = k;
+        Ok(true)
     }
-    health.put(NodeStatus {
-        header: Header::new(SENDER, 0.0),
-        node: SENDER.into(),
-        state: NodeState::Finished,
-        dropped_messages: sensors.dropped() + control.dropped(),
-        last_error: if coasted > 0 {
+
+    /// Stop: the final `NodeStatus`, saying how many frames were coasted through.
+    fn finish(mut self) -> anyhow::Result<()> {
+        let resent = self.resent;
+        if resent > 0 {
+            tracing::info!(resent, "estimates sent again (lockstep retransmission)");
+        }
+        let (coasted, dropped) = (self.coasted, self.dropped);
+        let last_error = if coasted > 0 {
             format!(
                 "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"
             )
         } else {
             String::new()
-        },
-    })?;
-    Ok(())
+        };
+        let dropped_messages = self.sensors.dropped() + self.control.dropped();
+        self.health.put(NodeStatus::finished(
+            SENDER,
+            0.0,
+            dropped_messages,
+            last_error,
+        ))?;
+        Ok(())
+    }
 }
