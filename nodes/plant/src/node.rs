@@ -21,12 +21,14 @@ use crate::barrier::{Barriers, FaultBarrier, Presence};
 use crate::config::PlantConfig;
 use crate::sim::{CommandOutcome, Plant, PlantError};
 use crate::wire::{sensors_msg, truth_msg, SENDER};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use ascent_model::Vehicle;
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome, RESEND_AFTER};
+use ascent_msgs::bus::RESEND_AFTER;
 use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::node::{self, Joined};
 use ascent_msgs::{
-    Command, Header, NodeState, NodeStatus, PlantDone, SessionAction, SessionControl,
+    Bus, Command, Header, NodeStatus, PlannerStatus, PlantDone, Sensors, SessionControl, Truth,
+    TypedPublisher, TypedSubscriber,
 };
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -148,17 +150,49 @@ impl Tokens {
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<PlantConfig> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let cfg: PlantConfig =
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let cfg: PlantConfig = node::load_toml(path)?;
     cfg.validate()
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(cfg)
 }
 
 /// Run the plant node until the flight ends. Errors name what failed.
+///
+/// The steps of `msgs/PROTOCOL.md`: load the settings and the vehicle, connect and declare,
+/// join (liveliness, then `Start`), publish `Running`, take off (realtime: once the off-board
+/// reference exists), fly step by step, then `PlantDone`, the final `NodeStatus`, and wait
+/// for the launcher's `Stop`.
 pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
+    let plant = load(args)?;
+    let name = NodeName::new(SENDER)?;
+    let bus = node::connect(&args.session, &args.connect)?;
+    let mut node = PlantNode::declare(&bus, &name, args, plant)?;
+
+    // 2. Start.
+    tracing::info!(session = %args.session, "plant ready");
+    let timeout = Duration::from_secs_f64(args.start_timeout_s);
+    let _alive = match node::join(&bus, &name, &node.control, timeout)? {
+        Joined::Started(alive) => alive,
+        Joined::Stopped(reason) => {
+            tracing::info!(%reason, "stopped before start");
+            return Ok(());
+        }
+    };
+    node.status_pub.put(NodeStatus::running(SENDER, 0.0))?;
+
+    // 3. Lockstep (or realtime).
+    node.take_off()?;
+    let reason = node.fly()?;
+    node.report_flight(&reason);
+
+    // 4. The end of the flight, then stay until the launcher has what it needs (bounded).
+    node.finish(reason)?;
+    node::wait_for_stop(&node.control, Instant::now() + Duration::from_secs(5))?;
+    Ok(())
+}
+
+/// The settings (`--config`, or the defaults) and the vehicle: the plant at step 0.
+fn load(args: &PlantArgs) -> anyhow::Result<Plant> {
     let cfg = match &args.config {
         Some(p) => load_config(p)?,
         None => PlantConfig::default(),
@@ -167,65 +201,117 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     });
-    let mut plant = Plant::new(vehicle, cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Plant::new(vehicle, cfg).map_err(|e| anyhow::anyhow!("{e}"))
+}
 
-    let node = NodeName::new(SENDER)?;
-    let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
-    let mut sensors_pub = bus.publisher(Topic::PlantSensors)?;
-    let mut truth_pub = bus.publisher(Topic::PlantTruth)?;
-    let mut done_pub = bus.publisher(Topic::PlantDone)?;
-    let mut status_pub = bus.publisher(Topic::NodeStatus(node.clone()))?;
-    let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
-    let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
-    let planner_status = bus.subscriber::<ascent_msgs::PlannerStatus>(Topic::PlannerStatus)?;
-    anyhow::ensure!(
-        args.tracker_loss_hold_s.is_finite() && args.tracker_loss_hold_s >= 0.0,
-        "--tracker-loss-hold-s must be >= 0, found {}",
-        args.tracker_loss_hold_s
-    );
-    let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
-    let mut tokens = Tokens {
-        watch: bus.watch_alive()?,
-        present: Default::default(),
-        tracker_lost_at: None,
-        hold_s: args.tracker_loss_hold_s,
-    };
-    anyhow::ensure!(
-        args.fault_barrier.is_empty() || args.realtime_speed.is_none(),
-        "--fault-barrier is for lockstep sessions (a realtime plant never waits)"
-    );
-    let mut barriers = Barriers::new(args.fault_barrier.clone());
-    let _alive = bus.declare_alive(&node)?;
-    tracing::info!(session = %args.session, "plant ready");
+/// The plant on the bus: the simulator, its publishers and subscribers, the other nodes'
+/// tokens, and the counts of the flight.
+struct PlantNode<'a> {
+    args: &'a PlantArgs,
+    plant: Plant,
+    sensors_pub: TypedPublisher<Sensors>,
+    truth_pub: TypedPublisher<Truth>,
+    done_pub: TypedPublisher<PlantDone>,
+    status_pub: TypedPublisher<NodeStatus>,
+    commands: TypedSubscriber<Command>,
+    control: TypedSubscriber<SessionControl>,
+    planner_status: TypedSubscriber<PlannerStatus>,
+    tokens: Tokens,
+    barriers: Barriers,
+    step_timeout: Duration,
+    /// Commands of other steps ignored, and non-finite ones refused.
+    stale: u64,
+    refused: u64,
+    /// Wall time from Sensors(k) to Command(k), per lockstep step [µs].
+    round_trips_us: Vec<f64>,
+    /// Sensors frames sent again while waiting for a command.
+    resent: u64,
+    /// What the final `NodeStatus` reports (the tracker's loss, leaving the envelope).
+    last_error: String,
+}
 
-    // 2. Start.
-    let timeout = Duration::from_secs_f64(args.start_timeout_s);
-    if let StartOutcome::Stopped(reason) = wait_for_start(&control, SENDER, timeout)? {
-        tracing::info!(%reason, "stopped before start");
-        return Ok(());
-    }
-    status_pub.put(NodeStatus {
-        header: Header::new(SENDER, 0.0),
-        node: SENDER.into(),
-        state: NodeState::Running,
-        dropped_messages: 0,
-        last_error: String::new(),
-    })?;
+/// How the wait for a step's command ended.
+enum Waited {
+    Command(Command),
+    /// The tracker's token is gone: the last command stays held.
+    TrackerGone,
+    /// The launcher's `Stop`, with its reason.
+    Stopped(String),
+}
 
-    // 3. Lockstep (or realtime).
-    if let Some(x) = args.realtime_speed {
+impl<'a> PlantNode<'a> {
+    /// Start, step 1: the publishers, the subscribers and the liveliness watch; the checks
+    /// of the options.
+    fn declare(
+        bus: &Bus,
+        name: &NodeName,
+        args: &'a PlantArgs,
+        plant: Plant,
+    ) -> anyhow::Result<Self> {
+        let sensors_pub = bus.publisher(Topic::PlantSensors)?;
+        let truth_pub = bus.publisher(Topic::PlantTruth)?;
+        let done_pub = bus.publisher(Topic::PlantDone)?;
+        let status_pub = bus.publisher(Topic::NodeStatus(name.clone()))?;
+        let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
+        let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+        let planner_status = bus.subscriber::<PlannerStatus>(Topic::PlannerStatus)?;
         anyhow::ensure!(
-            x.is_finite() && x > 0.0,
-            "--realtime-speed must be > 0, found {x}"
+            args.tracker_loss_hold_s.is_finite() && args.tracker_loss_hold_s >= 0.0,
+            "--tracker-loss-hold-s must be >= 0, found {}",
+            args.tracker_loss_hold_s
         );
+        let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
+        let tokens = Tokens {
+            watch: bus.watch_alive()?,
+            present: Default::default(),
+            tracker_lost_at: None,
+            hold_s: args.tracker_loss_hold_s,
+        };
+        anyhow::ensure!(
+            args.fault_barrier.is_empty() || args.realtime_speed.is_none(),
+            "--fault-barrier is for lockstep sessions (a realtime plant never waits)"
+        );
+        Ok(PlantNode {
+            args,
+            plant,
+            sensors_pub,
+            truth_pub,
+            done_pub,
+            status_pub,
+            commands,
+            control,
+            planner_status,
+            tokens,
+            barriers: Barriers::new(args.fault_barrier.clone()),
+            step_timeout,
+            stale: 0,
+            refused: 0,
+            round_trips_us: Vec::new(),
+            resent: 0,
+            last_error: String::new(),
+        })
     }
-    if args.realtime_speed.is_some() {
-        // Realtime: take off once the off-board reference exists (request 0's status), as a
-        // vehicle would; in lockstep the tracker's gate does this.
-        let deadline = Instant::now() + timeout;
+
+    /// Realtime: take off once the off-board reference exists (request 0's status), as a
+    /// vehicle would; in lockstep the tracker's gate does this.
+    fn take_off(&mut self) -> anyhow::Result<()> {
+        let args = self.args;
+        if let Some(x) = args.realtime_speed {
+            anyhow::ensure!(
+                x.is_finite() && x > 0.0,
+                "--realtime-speed must be > 0, found {x}"
+            );
+        }
+        if args.realtime_speed.is_none() {
+            return Ok(());
+        }
+        let deadline = Instant::now() + Duration::from_secs_f64(args.start_timeout_s);
         loop {
-            match planner_status.recv_timeout(Duration::from_millis(50))? {
-                Some(s) if s.request_id == 0 => break,
+            match self
+                .planner_status
+                .recv_timeout(Duration::from_millis(50))?
+            {
+                Some(s) if s.request_id == 0 => return Ok(()),
                 _ => {}
             }
             if Instant::now() >= deadline {
@@ -236,182 +322,208 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let wall_start = Instant::now();
-    let mut stale = 0u64;
-    let mut round_trips_us: Vec<f64> = Vec::new();
-    let mut refused = 0u64;
-    let mut resent = 0u64;
-    let mut last_error = String::new();
-    let reason = 'flight: loop {
-        let k = plant.step();
-        let due = barriers.take_due(plant.time_s());
+
+    /// The flight, step by step, until its end; why it ended.
+    fn fly(&mut self) -> anyhow::Result<String> {
+        let wall_start = Instant::now();
+        loop {
+            let k = self.plant.step();
+            self.publish_step()?;
+            if self.plant.finished() {
+                return Ok(format!(
+                    "duration {} s flown",
+                    self.plant.config().duration_s
+                ));
+            }
+            if let Some(reason) = self.tokens.check(self.plant.time_s())? {
+                self.last_error = reason.clone();
+                return Ok(reason);
+            }
+            let stopped = match self.args.realtime_speed {
+                Some(speed) => self.realtime_command(wall_start, speed)?,
+                None => self.lockstep_command(k)?,
+            };
+            if let Some(reason) = stopped {
+                return Ok(format!("stopped by the launcher: {reason}"));
+            }
+            if let Some(reason) = self.advance()? {
+                return Ok(reason);
+            }
+        }
+    }
+
+    /// Sensors(k) and Truth(k). Sensors first: they start the step's chain (estimator,
+    /// tracker, back here). At a fault barrier Truth(k) first, which tells the launcher to
+    /// kill (or restart) the node, and Sensors(k) only once that has happened.
+    fn publish_step(&mut self) -> anyhow::Result<()> {
+        let due = self.barriers.take_due(self.plant.time_s());
         if due.is_empty() {
-            // Sensors first: they start the step's chain (estimator, tracker, back here).
-            sensors_pub.put(sensors_msg(&plant.sensors()))?;
-            truth_pub.put(truth_msg(&plant.truth()))?;
+            self.sensors_pub.put(sensors_msg(&self.plant.sensors()))?;
+            self.truth_pub.put(truth_msg(&self.plant.truth()))?;
         } else {
-            // A fault barrier: Truth(k) tells the launcher to kill (or restart) the node;
-            // Sensors(k) only once that has happened.
-            truth_pub.put(truth_msg(&plant.truth()))?;
+            self.truth_pub.put(truth_msg(&self.plant.truth()))?;
             for b in &due {
-                tokens.wait_for(b, plant.time_s(), step_timeout)?;
+                self.tokens
+                    .wait_for(b, self.plant.time_s(), self.step_timeout)?;
             }
-            sensors_pub.put(sensors_msg(&plant.sensors()))?;
+            self.sensors_pub.put(sensors_msg(&self.plant.sensors()))?;
         }
-        if plant.finished() {
-            break format!("duration {} s flown", plant.config().duration_s);
+        Ok(())
+    }
+
+    /// Realtime: the newest command, if any, then wait for the wall clock. `Some(reason)`:
+    /// the launcher's `Stop`.
+    fn realtime_command(
+        &mut self,
+        wall_start: Instant,
+        speed: f64,
+    ) -> anyhow::Result<Option<String>> {
+        if let Some(reason) = node::stop_received(&self.control)? {
+            return Ok(Some(reason));
         }
-        if let Some(reason) = tokens.check(plant.time_s())? {
-            last_error = reason.clone();
-            break reason;
-        }
-        if let Some(speed) = args.realtime_speed {
-            // Realtime: the newest command, if any, then wait for the wall clock.
-            if let Some(SessionControl {
-                action: SessionAction::Stop { reason },
-                ..
-            }) = control.try_recv()?
-            {
-                break 'flight format!("stopped by the launcher: {reason}");
-            }
-            let mut newest: Option<Command> = None;
-            while let Some(c) = commands.try_recv()? {
-                if newest.as_ref().is_none_or(|n| c.step >= n.step) {
-                    newest = Some(c);
-                }
-            }
-            if let Some(c) = newest {
-                if plant.apply(c.throttle, c.alpha_rad) == CommandOutcome::RejectedNonFinite {
-                    refused += 1;
-                }
-            }
-            let due = wall_start
-                + Duration::from_secs_f64((plant.time_s() + plant.config().step_s) / speed);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
-            match plant.advance() {
-                Ok(()) => continue,
-                Err(PlantError::OutOfEnvelope { reason, .. }) => {
-                    last_error = reason.clone();
-                    break format!("left the envelope: {reason}");
-                }
-                Err(e) => bail!("plant: {e}"),
+        let mut newest: Option<Command> = None;
+        while let Some(c) = self.commands.try_recv()? {
+            if newest.as_ref().is_none_or(|n| c.step >= n.step) {
+                newest = Some(c);
             }
         }
-        let deadline = Instant::now() + step_timeout;
+        if let Some(c) = newest {
+            self.apply(&c);
+        }
+        let due = wall_start
+            + Duration::from_secs_f64((self.plant.time_s() + self.plant.config().step_s) / speed);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        Ok(None)
+    }
+
+    /// Lockstep: wait for Command(k) and hold it; without a tracker the last command stays
+    /// held (zero-order hold). `Some(reason)`: the launcher's `Stop`.
+    fn lockstep_command(&mut self, k: u64) -> anyhow::Result<Option<String>> {
+        match self.wait_for_command(k)? {
+            Waited::Command(cmd) => self.apply(&cmd),
+            Waited::TrackerGone => {}
+            Waited::Stopped(reason) => return Ok(Some(reason)),
+        }
+        Ok(None)
+    }
+
+    /// Wait for Command(k) (older steps are ignored), sending Sensors(k) again every
+    /// `RESEND_AFTER` (lockstep retransmission).
+    fn wait_for_command(&mut self, k: u64) -> anyhow::Result<Waited> {
+        let deadline = Instant::now() + self.step_timeout;
         let mut sent = Instant::now();
         let published = sent;
-        let cmd = 'wait: loop {
-            if let Some(SessionControl {
-                action: SessionAction::Stop { reason },
-                ..
-            }) = control.try_recv()?
-            {
-                break 'flight format!("stopped by the launcher: {reason}");
+        loop {
+            if let Some(reason) = node::stop_received(&self.control)? {
+                return Ok(Waited::Stopped(reason));
             }
-            tokens.check(plant.time_s())?;
-            if tokens.tracker_lost_at.is_some() {
-                break 'wait None;
+            self.tokens.check(self.plant.time_s())?;
+            if self.tokens.tracker_lost_at.is_some() {
+                return Ok(Waited::TrackerGone);
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 bail!(
                     "plant: no Command for step {k} (t = {:.3} s) on tracker/command within {} s",
-                    plant.time_s(),
-                    args.step_timeout_s
+                    self.plant.time_s(),
+                    self.args.step_timeout_s
                 );
             }
-            match commands.recv_timeout(left.min(RESEND_AFTER))? {
+            match self.commands.recv_timeout(left.min(RESEND_AFTER))? {
                 Some(c) if c.step == k => {
-                    round_trips_us.push(published.elapsed().as_secs_f64() * 1e6);
-                    break Some(c);
+                    self.round_trips_us
+                        .push(published.elapsed().as_secs_f64() * 1e6);
+                    return Ok(Waited::Command(c));
                 }
-                Some(c) if c.step < k => stale += 1,
+                Some(c) if c.step < k => self.stale += 1,
                 Some(c) => {
                     tracing::warn!(
                         step = c.step,
                         expected = k,
                         "command from the future ignored"
                     );
-                    stale += 1;
+                    self.stale += 1;
                 }
                 // Nothing yet: send Sensors(k) again (lockstep retransmission). A sample
                 // lost on the way — to the estimator, or its Estimate to the tracker, or the
                 // Command back here — is sent again by the node that sent it when this
                 // reaches it; while the planning gate holds the loop the copies are ignored.
                 None if sent.elapsed() >= RESEND_AFTER => {
-                    if sensors_pub.put_again()? {
-                        resent += 1;
+                    if self.sensors_pub.put_again()? {
+                        self.resent += 1;
                     }
                     sent = Instant::now();
                 }
                 None => {}
             }
-        };
-        // Without a tracker the last command stays held (zero-order hold).
-        if let Some(cmd) = cmd {
-            if plant.apply(cmd.throttle, cmd.alpha_rad) == CommandOutcome::RejectedNonFinite {
-                refused += 1;
-            }
         }
-        match plant.advance() {
-            Ok(()) => {}
+    }
+
+    /// Hold `c` over the step (a non-finite one is refused and counted).
+    fn apply(&mut self, c: &Command) {
+        if self.plant.apply(c.throttle, c.alpha_rad) == CommandOutcome::RejectedNonFinite {
+            self.refused += 1;
+        }
+    }
+
+    /// Integrate over the step; `Some(reason)` when the flight left the envelope.
+    fn advance(&mut self) -> anyhow::Result<Option<String>> {
+        match self.plant.advance() {
+            Ok(()) => Ok(None),
             Err(PlantError::OutOfEnvelope { reason, .. }) => {
-                last_error = reason.clone();
-                break format!("left the envelope: {reason}");
+                self.last_error = reason.clone();
+                Ok(Some(format!("left the envelope: {reason}")))
             }
             Err(e) => bail!("plant: {e}"),
         }
-    };
-    if stale > 0 || refused > 0 {
-        tracing::info!(stale, refused, "commands ignored");
     }
-    if !round_trips_us.is_empty() {
-        // Wall time from Sensors(k) to Command(k): the bus loop's latency (and, at the
-        // planning gate, the regenerations).
-        round_trips_us.sort_by(f64::total_cmp);
-        let q = |p: f64| round_trips_us[((round_trips_us.len() - 1) as f64 * p).round() as usize];
-        tracing::info!(
-            steps = round_trips_us.len(),
-            p50_us = q(0.5).round(),
-            p90_us = q(0.9).round(),
-            p99_us = q(0.99).round(),
-            total_s = round_trips_us.iter().sum::<f64>() * 1e-6,
-            "Sensors → Command round trips"
-        );
-    }
-    if resent > 0 {
-        tracing::info!(
-            resent,
-            "Sensors frames sent again while waiting for a command"
-        );
-    }
-    tracing::info!(%reason, steps = plant.step(), "flight over");
-    let t_end = plant.time_s();
-    done_pub.put(PlantDone {
-        header: Header::new(SENDER, t_end),
-        steps: plant.step(),
-        final_time_s: t_end,
-        reason: reason.clone(),
-    })?;
-    status_pub.put(NodeStatus {
-        header: Header::new(SENDER, t_end),
-        node: SENDER.into(),
-        state: NodeState::Finished,
-        dropped_messages: commands.dropped() + control.dropped(),
-        last_error,
-    })?;
-    // 4. Stay until the launcher has what it needs (bounded).
-    let linger = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < linger {
-        if let Some(SessionControl {
-            action: SessionAction::Stop { .. },
-            ..
-        }) = control.recv_timeout(linger.saturating_duration_since(Instant::now()))?
-        {
-            break;
+
+    /// The flight's counts in the log.
+    fn report_flight(&mut self, reason: &str) {
+        let (stale, refused, resent) = (self.stale, self.refused, self.resent);
+        if stale > 0 || refused > 0 {
+            tracing::info!(stale, refused, "commands ignored");
         }
+        let round_trips_us = &mut self.round_trips_us;
+        if !round_trips_us.is_empty() {
+            // Wall time from Sensors(k) to Command(k): the bus loop's latency (and, at the
+            // planning gate, the regenerations).
+            round_trips_us.sort_by(f64::total_cmp);
+            let q =
+                |p: f64| round_trips_us[((round_trips_us.len() - 1) as f64 * p).round() as usize];
+            tracing::info!(
+                steps = round_trips_us.len(),
+                p50_us = q(0.5).round(),
+                p90_us = q(0.9).round(),
+                p99_us = q(0.99).round(),
+                total_s = round_trips_us.iter().sum::<f64>() * 1e-6,
+                "Sensors → Command round trips"
+            );
+        }
+        if resent > 0 {
+            tracing::info!(
+                resent,
+                "Sensors frames sent again while waiting for a command"
+            );
+        }
+        tracing::info!(%reason, steps = self.plant.step(), "flight over");
     }
-    Ok(())
+
+    /// `PlantDone` and the final `NodeStatus`, at the final time.
+    fn finish(&mut self, reason: String) -> anyhow::Result<()> {
+        let t_end = self.plant.time_s();
+        self.done_pub.put(PlantDone {
+            header: Header::new(SENDER, t_end),
+            steps: self.plant.step(),
+            final_time_s: t_end,
+            reason,
+        })?;
+        let dropped = self.commands.dropped() + self.control.dropped();
+        let last_error = std::mem::take(&mut self.last_error);
+        self.status_pub
+            .put(NodeStatus::finished(SENDER, t_end, dropped, last_error))?;
+        Ok(())
+    }
 }
