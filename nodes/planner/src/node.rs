@@ -19,17 +19,18 @@ use crate::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
 use crate::problem::InitialState;
 use crate::schedule::Schedule;
 use crate::wire::{reference_msg, status_msg, SENDER};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use ascent_model::{ScaleFactors, Vehicle};
-use ascent_msgs::bus::{wait_for_start, Bus, BusConfig, StartOutcome};
 use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::node::{self, Joined, LivelinessToken};
 use ascent_msgs::{
-    Command, Estimate, Header, ModelFactors, NodeState, NodeStatus, SessionAction, SessionControl,
+    Bus, Command, Estimate, ModelFactors, NodeStatus, PlannerStatus, Reference, SessionControl,
+    TypedPublisher, TypedSubscriber,
 };
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct PlannerArgs {
@@ -67,13 +68,43 @@ pub struct PlannerArgs {
     pub rejoin: bool,
 }
 
+/// The node (`msgs/PROTOCOL.md`): load the settings and the vehicle, connect and declare,
+/// join the session (wait for `Start`, or rejoin warm), publish the off-board reference
+/// (request 0), answer each due estimate with a regeneration until the launcher's `Stop`,
+/// then publish the final `NodeStatus`.
 pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
+    let (settings, vehicle) = load(args)?;
+    let name = NodeName::new(SENDER)?;
+    let bus = node::connect(&args.session, &args.connect)?;
+    let mut node = PlannerNode::declare(&bus, &name, args, settings, vehicle)?;
+    let Some(_alive) = node.join(&bus, &name)? else {
+        return Ok(());
+    };
+    if !args.rejoin {
+        node.publish_offboard()?;
+    }
+    node.set_schedule()?;
+    loop {
+        let est = match node.next_estimate()? {
+            Next::Stopped => break,
+            Next::Nothing => continue,
+            Next::Estimate(est) => est,
+        };
+        let Some(request) = node.due_request(&est) else {
+            continue;
+        };
+        let Some((factors, command)) = node.inputs_of(&est)? else {
+            break;
+        };
+        node.regenerate(request, &est, factors, command)?;
+    }
+    node.finish()
+}
+
+/// The settings (`--config`, or the defaults), the checks of the options, and the vehicle.
+fn load(args: &PlannerArgs) -> anyhow::Result<(PlannerSettings, Arc<Vehicle>)> {
     let settings: PlannerSettings = match &args.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read", p.display()))?;
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
-        }
+        Some(p) => node::load_toml(p)?,
         None => PlannerSettings::default(),
     };
     settings
@@ -91,92 +122,159 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     });
-    let node = NodeName::new(SENDER)?;
-    let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
-    let mut references = bus.publisher(Topic::PlannerReference)?;
-    let mut statuses = bus.publisher(Topic::PlannerStatus)?;
-    let mut health = bus.publisher(Topic::NodeStatus(node.clone()))?;
-    let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
-    let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
-    let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
-    let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
-    let mut planner = RecedingPlanner::new(vehicle, settings);
-    let _alive = if args.rejoin {
+    Ok((settings, vehicle))
+}
+
+/// What the loop's wait for an estimate brought.
+enum Next {
+    /// The launcher's `Stop`.
+    Stopped,
+    /// No new estimate (none yet, or a step already seen, answered again in lockstep).
+    Nothing,
+    Estimate(Estimate),
+}
+
+/// The factors of a step (and whether the estimator has identified them).
+type Factors = (ScaleFactors, bool);
+
+/// The planner on the bus: the receding-horizon planner, its publishers and subscribers, the
+/// schedule, and the samples kept for the next regeneration.
+struct PlannerNode<'a> {
+    args: &'a PlannerArgs,
+    planner: RecedingPlanner,
+    references: TypedPublisher<Reference>,
+    statuses: TypedPublisher<PlannerStatus>,
+    health: TypedPublisher<NodeStatus>,
+    estimates: TypedSubscriber<Estimate>,
+    factors_sub: TypedSubscriber<ModelFactors>,
+    commands: TypedSubscriber<Command>,
+    control: TypedSubscriber<SessionControl>,
+    schedule: Option<Schedule>,
+    /// The due time of the next regeneration; `None` once the schedule is over (or, joining
+    /// mid-flight, until the first estimate sets it).
+    next_due: Option<f64>,
+    /// Whether the first estimate has been seen (joining mid-flight).
+    joined: bool,
+    /// The step of the last estimate taken, and the answers sent again.
+    last_step: Option<u64>,
+    resent: u64,
+    /// Factors by time and commands by step, so a regeneration uses exactly those of its
+    /// step whatever order the samples arrive in (lockstep determinism); with the factors,
+    /// whether the estimator has identified them.
+    factors_at: BTreeMap<u64, Factors>,
+    commands_at: BTreeMap<u64, Command>,
+}
+
+impl<'a> PlannerNode<'a> {
+    /// Start, step 1: the publishers and the subscribers, and the planner.
+    fn declare(
+        bus: &Bus,
+        name: &NodeName,
+        args: &'a PlannerArgs,
+        settings: PlannerSettings,
+        vehicle: Arc<Vehicle>,
+    ) -> anyhow::Result<Self> {
+        let references = bus.publisher(Topic::PlannerReference)?;
+        let statuses = bus.publisher(Topic::PlannerStatus)?;
+        let health = bus.publisher(Topic::NodeStatus(name.clone()))?;
+        let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
+        let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
+        let commands = bus.subscriber::<Command>(Topic::TrackerCommand)?;
+        let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+        Ok(PlannerNode {
+            args,
+            planner: RecedingPlanner::new(vehicle, settings),
+            references,
+            statuses,
+            health,
+            estimates,
+            factors_sub,
+            commands,
+            control,
+            schedule: None,
+            next_due: None,
+            joined: !args.rejoin,
+            last_step: None,
+            resent: 0,
+            factors_at: BTreeMap::new(),
+            commands_at: BTreeMap::new(),
+        })
+    }
+
+    /// Start, steps 2 and 3: the liveliness token, then `Start` (`None`: stopped before it).
+    /// Rejoining, the off-board plan is re-solved first as the warm start, and only then is
+    /// the token declared (the estimates queued during the solve are dropped).
+    fn join(&mut self, bus: &Bus, name: &NodeName) -> anyhow::Result<Option<LivelinessToken>> {
+        if !self.args.rejoin {
+            let timeout = Duration::from_secs_f64(self.args.start_timeout_s);
+            return Ok(match node::join(bus, name, &self.control, timeout)? {
+                Joined::Started(alive) => Some(alive),
+                Joined::Stopped(_) => None,
+            });
+        }
         tracing::warn!(
             "rejoining a session in flight: re-solving the off-board plan as the warm start"
         );
-        let plan = planner.cold_start(ScaleFactors::NOMINAL).map_err(|e| {
-            anyhow::anyhow!("planner: rejoining: the off-board re-solve failed: {e}")
-        })?;
+        let plan = self
+            .planner
+            .cold_start(ScaleFactors::NOMINAL)
+            .map_err(|e| {
+                anyhow::anyhow!("planner: rejoining: the off-board re-solve failed: {e}")
+            })?;
         tracing::info!(
             tf = plan.tf_s(),
             "warm start ready; planning from the next regeneration due"
         );
         // Estimates queued during the solve are old; the first one after the token counts.
-        while estimates.try_recv()?.is_some() {}
-        bus.declare_alive(&node)?
-    } else {
-        let alive = bus.declare_alive(&node)?;
-        let timeout = Duration::from_secs_f64(args.start_timeout_s);
-        if let StartOutcome::Stopped(_) = wait_for_start(&control, SENDER, timeout)? {
-            return Ok(());
-        }
-        alive
-    };
-    let first = if args.rejoin {
-        None
-    } else {
-        Some(planner.cold_start(ScaleFactors::NOMINAL))
-    };
-    match first {
-        None => {}
-        Some(Ok(plan)) => {
-            references.put(reference_msg(plan, 0, 0.0, 0.0))?;
-            statuses.put(status_msg(
-                0,
-                0.0,
-                &plan.stats,
-                (plan.trajectory.final_mass_kg(), plan.tf_s()),
-                &[],
-            ))?;
-        }
-        Some(Err(e)) => {
-            health.put(NodeStatus {
-                header: Header::new(SENDER, 0.0),
-                node: SENDER.into(),
-                state: NodeState::Failed,
-                dropped_messages: 0,
-                last_error: e.to_string(),
-            })?;
-            bail!("planner: the off-board solve failed: {e}");
+        Ok(Some(node::rejoin(bus, name, &self.estimates)?))
+    }
+
+    /// Request 0: the off-board reference from the launch state, or `Failed` and an error.
+    fn publish_offboard(&mut self) -> anyhow::Result<()> {
+        match self.planner.cold_start(ScaleFactors::NOMINAL) {
+            Ok(plan) => {
+                self.references.put(reference_msg(plan, 0, 0.0, 0.0))?;
+                self.statuses.put(status_msg(
+                    0,
+                    0.0,
+                    &plan.stats,
+                    (plan.trajectory.final_mass_kg(), plan.tf_s()),
+                    &[],
+                ))?;
+                Ok(())
+            }
+            Err(e) => {
+                self.health
+                    .put(NodeStatus::failed(SENDER, 0.0, e.to_string()))?;
+                bail!("planner: the off-board solve failed: {e}");
+            }
         }
     }
-    let schedule = (args.period_s > 0.0).then_some(Schedule {
-        period_s: args.period_s,
-        delay_s: args.delay_s,
-        first_s: args.first_s,
-    });
-    if let Some(s) = &schedule {
-        s.validate()
-            .map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
+
+    /// The regeneration schedule (none when `--period-s` is 0) and its first due time;
+    /// joining mid-flight, the first estimate seen sets that.
+    fn set_schedule(&mut self) -> anyhow::Result<()> {
+        let args = self.args;
+        self.schedule = (args.period_s > 0.0).then_some(Schedule {
+            period_s: args.period_s,
+            delay_s: args.delay_s,
+            first_s: args.first_s,
+        });
+        if let Some(s) = &self.schedule {
+            s.validate()
+                .map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
+        }
+        self.next_due = self
+            .schedule
+            .filter(|_| !args.rejoin)
+            .map(|s| s.next_after(None));
+        Ok(())
     }
-    // Joining mid-flight: the first due time is set by the first estimate seen.
-    let mut next_due = schedule
-        .filter(|_| !args.rejoin)
-        .map(|s| s.next_after(None));
-    let mut joined = !args.rejoin;
-    let (mut last_step, mut resent): (Option<u64>, u64) = (None, 0);
-    let step_timeout = Duration::from_secs_f64(args.step_timeout_s);
-    // Factors by time and commands by step, so a regeneration uses exactly those of its
-    // step whatever order the samples arrive in (lockstep determinism); with the factors,
-    // whether the estimator has identified them.
-    let mut factors_at: BTreeMap<u64, (ScaleFactors, bool)> = BTreeMap::new();
-    let mut commands_at: BTreeMap<u64, Command> = BTreeMap::new();
-    let drain = |factors_at: &mut BTreeMap<u64, (ScaleFactors, bool)>,
-                 commands_at: &mut BTreeMap<u64, Command>|
-     -> anyhow::Result<()> {
-        while let Some(f) = factors_sub.try_recv()? {
-            factors_at.insert(
+
+    /// Take in the factors and commands that arrived.
+    fn drain(&mut self) -> anyhow::Result<()> {
+        while let Some(f) = self.factors_sub.try_recv()? {
+            self.factors_at.insert(
                 f.header.sim_time_s.to_bits(),
                 (
                     ScaleFactors {
@@ -188,44 +286,48 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 ),
             );
         }
-        while let Some(c) = commands.try_recv()? {
-            commands_at.insert(c.step, c);
+        while let Some(c) = self.commands.try_recv()? {
+            self.commands_at.insert(c.step, c);
         }
         Ok(())
-    };
-    loop {
-        if let Some(SessionControl {
-            action: SessionAction::Stop { .. },
-            ..
-        }) = control.try_recv()?
-        {
-            break;
+    }
+
+    /// The next estimate of a step not seen yet (realtime: the newest).
+    fn next_estimate(&mut self) -> anyhow::Result<Next> {
+        if node::stop_received(&self.control)?.is_some() {
+            return Ok(Next::Stopped);
         }
-        drain(&mut factors_at, &mut commands_at)?;
-        let Some(mut est) = estimates.recv_timeout(Duration::from_millis(50))? else {
-            continue;
+        self.drain()?;
+        let Some(mut est) = self.estimates.recv_timeout(Duration::from_millis(50))? else {
+            return Ok(Next::Nothing);
         };
-        if args.realtime {
+        if self.args.realtime {
             // Samples queued while the last solve ran are old: take the newest.
-            while let Some(e) = estimates.try_recv()? {
+            while let Some(e) = self.estimates.try_recv()? {
                 est = e;
             }
         }
         // Lockstep retransmission (`ascent_msgs::bus::RESEND_AFTER`): an estimate of a step
         // already seen means the loop is waiting; the status (and reference) it may be
         // waiting for could have been lost, so send the last ones again, byte for byte.
-        if !args.realtime && last_step.is_some_and(|s| est.step <= s) {
-            references.put_again()?;
-            if statuses.put_again()? {
-                resent += 1;
+        if !self.args.realtime && self.last_step.is_some_and(|s| est.step <= s) {
+            self.references.put_again()?;
+            if self.statuses.put_again()? {
+                self.resent += 1;
             }
-            continue;
+            return Ok(Next::Nothing);
         }
-        last_step = Some(est.step);
+        self.last_step = Some(est.step);
+        Ok(Next::Estimate(est))
+    }
+
+    /// The request a regeneration due at this estimate answers (`None`: none is due; the
+    /// samples of older steps are let go).
+    fn due_request(&mut self, est: &Estimate) -> Option<u64> {
         let t = est.header.sim_time_s;
-        if !joined {
-            joined = true;
-            if let Some(s) = &schedule {
+        if !self.joined {
+            self.joined = true;
+            if let Some(s) = &self.schedule {
                 let step_s = if est.step > 0 {
                     t / est.step as f64
                 } else {
@@ -238,62 +340,75 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                     request = s.request_of(due),
                     "joined: first estimate; first regeneration"
                 );
-                next_due = Some(due);
+                self.next_due = Some(due);
             }
         }
-        let (Some(sched), Some(due)) = (schedule, next_due) else {
-            factors_at.clear();
-            commands_at.clear();
-            continue;
+        let (Some(sched), Some(due)) = (self.schedule, self.next_due) else {
+            self.factors_at.clear();
+            self.commands_at.clear();
+            return None;
         };
         if !Schedule::is_due(t, due) {
             // Keep those of this step and later, and the newest of each (realtime holds it).
             let (nf, nc) = (
-                factors_at.keys().next_back().copied(),
-                commands_at.keys().next_back().copied(),
+                self.factors_at.keys().next_back().copied(),
+                self.commands_at.keys().next_back().copied(),
             );
-            factors_at.retain(|&bits, _| f64::from_bits(bits) >= t || Some(bits) == nf);
-            commands_at.retain(|&k, _| k + 1 >= est.step || Some(k) == nc);
-            continue;
+            self.factors_at
+                .retain(|&bits, _| f64::from_bits(bits) >= t || Some(bits) == nf);
+            self.commands_at
+                .retain(|&k, _| k + 1 >= est.step || Some(k) == nc);
+            return None;
         }
-        next_due = Some(sched.next_after(Some(t)));
-        // The factors of this frame and the command in force over the last step.
-        let deadline = std::time::Instant::now() + step_timeout;
-        let Some((factors, command)) = (loop {
-            drain(&mut factors_at, &mut commands_at)?;
-            let mut f = factors_at.get(&t.to_bits()).copied();
+        self.next_due = Some(sched.next_after(Some(t)));
+        Some(sched.request_of(due))
+    }
+
+    /// The factors of this frame and the command in force over the last step (realtime: the
+    /// newest); `None`: the launcher's `Stop` came first.
+    fn inputs_of(&mut self, est: &Estimate) -> anyhow::Result<Option<(Factors, Option<Command>)>> {
+        let t = est.header.sim_time_s;
+        let deadline = Instant::now() + Duration::from_secs_f64(self.args.step_timeout_s);
+        loop {
+            self.drain()?;
+            let mut f = self.factors_at.get(&t.to_bits()).copied();
             let mut c = match est.step {
                 0 => Some(None),
-                k => commands_at.get(&(k - 1)).map(|c| Some(c.clone())),
+                k => self.commands_at.get(&(k - 1)).map(|c| Some(c.clone())),
             };
-            if args.realtime {
+            if self.args.realtime {
                 f = f
-                    .or(factors_at.values().next_back().copied())
+                    .or(self.factors_at.values().next_back().copied())
                     .or(Some((ScaleFactors::NOMINAL, false)));
-                c = c.or(Some(commands_at.values().next_back().cloned()));
+                c = c.or(Some(self.commands_at.values().next_back().cloned()));
             }
             if let (Some(f), Some(c)) = (f, c) {
-                break Some((f, c));
+                return Ok(Some((f, c)));
             }
-            if let Some(SessionControl {
-                action: SessionAction::Stop { .. },
-                ..
-            }) = control.try_recv()?
-            {
-                break None;
+            if node::stop_received(&self.control)?.is_some() {
+                return Ok(None);
             }
-            if std::time::Instant::now() >= deadline {
+            if Instant::now() >= deadline {
                 bail!(
                     "planner: no ModelFactors for t = {t} s or Command for step {} within {} s",
                     est.step.saturating_sub(1),
-                    args.step_timeout_s
+                    self.args.step_timeout_s
                 );
             }
             std::thread::sleep(Duration::from_micros(200));
-        }) else {
-            break;
-        };
-        let request = sched.request_of(due);
+        }
+    }
+
+    /// Regeneration `request` from this estimate, its factors and the command in force, and
+    /// its answer: the `Reference` (when one was planned), then the `PlannerStatus`.
+    fn regenerate(
+        &mut self,
+        request: u64,
+        est: &Estimate,
+        factors: Factors,
+        command: Option<Command>,
+    ) -> anyhow::Result<()> {
+        let t = est.header.sim_time_s;
         let state = InitialState {
             t0_s: t,
             h_m: est.altitude_m,
@@ -304,16 +419,23 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
             throttle: command.as_ref().map(|c| c.throttle),
             alpha_rad: command.as_ref().map(|c| c.alpha_rad),
         };
-        let factors = planner.planning_factors(factors.0, factors.1);
-        match planner.regenerate(state, factors) {
+        let factors = self.planner.planning_factors(factors.0, factors.1);
+        let regeneration = self.planner.regenerate(state, factors);
+        self.publish(request, t, regeneration)
+    }
+
+    /// The answer to a regeneration planned at `t`.
+    fn publish(&mut self, request: u64, t: f64, regeneration: Regeneration) -> anyhow::Result<()> {
+        let planner = &self.planner;
+        match regeneration {
             Regeneration::Updated(stats) => {
                 let plan = planner.current().expect("updated");
                 // From t_r + d at the earliest (realtime: when it arrives); under a work
                 // budget (lockstep), when realtime would have it.
                 let from =
-                    crate::horizon::in_force_from(&planner.settings, t, args.delay_s, &stats);
-                references.put(reference_msg(plan, request, t, from))?;
-                statuses.put(status_msg(
+                    crate::horizon::in_force_from(&planner.settings, t, self.args.delay_s, &stats);
+                self.references.put(reference_msg(plan, request, t, from))?;
+                self.statuses.put(status_msg(
                     request,
                     t,
                     &stats,
@@ -329,7 +451,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 );
                 let mut st = status_msg(request, t, &refused, (f64::NAN, f64::NAN), &[]);
                 st.outcome = ascent_msgs::PlanOutcome::Refused;
-                statuses.put(st)?;
+                self.statuses.put(st)?;
             }
             Regeneration::Kept(err) => {
                 tracing::warn!(t, %err, "regeneration failed; the previous reference stands");
@@ -340,7 +462,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                         err.to_string(),
                     ),
                 };
-                statuses.put(status_msg(
+                self.statuses.put(status_msg(
                     request,
                     t,
                     &stats,
@@ -355,23 +477,25 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
                 );
                 let mut st = status_msg(request, t, &skipped, (f64::NAN, f64::NAN), &[]);
                 st.outcome = ascent_msgs::PlanOutcome::Skipped;
-                statuses.put(st)?;
-                next_due = None;
+                self.statuses.put(st)?;
+                self.next_due = None;
             }
         }
+        Ok(())
     }
-    if resent > 0 {
-        tracing::info!(resent, "statuses sent again (lockstep retransmission)");
+
+    /// Stop: the final `NodeStatus`.
+    fn finish(mut self) -> anyhow::Result<()> {
+        let resent = self.resent;
+        if resent > 0 {
+            tracing::info!(resent, "statuses sent again (lockstep retransmission)");
+        }
+        let dropped = self.estimates.dropped()
+            + self.factors_sub.dropped()
+            + self.commands.dropped()
+            + self.control.dropped();
+        self.health
+            .put(NodeStatus::finished(SENDER, 0.0, dropped, String::new()))?;
+        Ok(())
     }
-    health.put(NodeStatus {
-        header: Header::new(SENDER, 0.0),
-        node: SENDER.into(),
-        state: NodeState::Finished,
-        dropped_messages: estimates.dropped()
-            + factors_sub.dropped()
-            + commands.dropped()
-            + control.dropped(),
-        last_error: String::new(),
-    })?;
-    Ok(())
 }
