@@ -31,17 +31,16 @@
 //!   estimates and the plant holds the last command.
 
 use crate::{ReferenceTrajectory, Tracker, TrackerSettings, TrackerState};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use ascent_estimator::EsoEstimate;
 use ascent_model::schedule::Schedule;
 use ascent_model::{ScaleFactors, Vehicle};
-use ascent_msgs::bus::{
-    wait_for_start, AliveEvent, AliveWatch, Bus, BusConfig, StartOutcome, TypedSubscriber,
-};
+use ascent_msgs::bus::{AliveEvent, AliveWatch, Bus, TypedPublisher, TypedSubscriber};
 use ascent_msgs::keys::{NodeName, Topic};
+use ascent_msgs::node::{self, Joined};
 use ascent_msgs::{
-    Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeState, NodeStatus, PlanOutcome,
-    PlannerStatus, Reference, Sensors, SessionAction, SessionControl, TrackerStatus,
+    Command, Estimate, EstimatorStatus, Header, ModelFactors, NodeStatus, PlanOutcome,
+    PlannerStatus, Reference, Sensors, SessionControl, TrackerStatus,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -190,9 +189,7 @@ pub fn command_msg(k: u64, t: f64, out: &crate::TrackerOutput) -> Command {
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<TrackerConfig> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    Ok(node::load_toml(path)?)
 }
 
 struct Inbox {
@@ -324,35 +321,24 @@ enum Lost {
 
 /// The launcher's `Stop` on `session/control`, remembered once read: the loss checks look
 /// for it too, and the run's loop must still see it.
-struct StopWatch<'a> {
-    control: &'a TypedSubscriber<SessionControl>,
+struct StopWatch {
+    control: TypedSubscriber<SessionControl>,
     seen: bool,
 }
 
-impl StopWatch<'_> {
-    fn is_stop(c: Option<SessionControl>) -> bool {
-        matches!(
-            c,
-            Some(SessionControl {
-                action: SessionAction::Stop { .. },
-                ..
-            })
-        )
-    }
-
+impl StopWatch {
     /// Has the Stop come (by now)?
     fn now(&mut self) -> anyhow::Result<bool> {
         if !self.seen {
-            self.seen = Self::is_stop(self.control.try_recv()?);
+            self.seen = node::stop_received(&self.control)?.is_some();
         }
         Ok(self.seen)
     }
 
     /// Does the Stop come within STOP_GRACE (waiting for it)?
     fn within_grace(&mut self) -> anyhow::Result<bool> {
-        let until = Instant::now() + STOP_GRACE;
-        while !self.seen && Instant::now() < until {
-            self.seen = Self::is_stop(self.control.recv_timeout(Duration::from_millis(5))?);
+        if !self.seen {
+            self.seen = node::wait_for_stop(&self.control, Instant::now() + STOP_GRACE)?;
         }
         Ok(self.seen)
     }
@@ -451,7 +437,32 @@ impl Peers {
     }
 }
 
+/// The node (`msgs/PROTOCOL.md`): load the settings and the vehicle, connect and declare,
+/// join the session (liveliness, then `Start`), wait for the off-board reference (the gate
+/// of step 0), answer each step with a `Command` until the launcher's `Stop`, then publish
+/// the final `NodeStatus`.
 pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
+    let (cfg, schedule, vehicle) = load(args)?;
+    let tracker = Tracker::new(cfg.settings())?;
+    let name = NodeName::new(SENDER)?;
+    let bus = node::connect(&args.session, &args.connect)?;
+    let mut node = TrackerNode::declare(&bus, &name, args, schedule, vehicle, tracker)?;
+    let timeout = Duration::from_secs_f64(args.start_timeout_s);
+    let _alive = match node::join(&bus, &name, &node.stop.control, timeout)? {
+        Joined::Started(alive) => alive,
+        Joined::Stopped(_) => return Ok(()),
+    };
+    // Request 0 (the off-board reference) gates step 0.
+    if let Flow::Stop = node.gate_offboard()? {
+        return Ok(());
+    }
+    while let Flow::Go(()) = node.step()? {}
+    node.finish()
+}
+
+/// The settings (`--config`, or the defaults), the regeneration schedule, the checks of
+/// the options, and the vehicle.
+fn load(args: &TrackerArgs) -> anyhow::Result<(TrackerConfig, Option<Schedule>, Vehicle)> {
     let cfg = match &args.config {
         Some(p) => load_config(p)?,
         None => TrackerConfig::default(),
@@ -479,270 +490,437 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     };
-    let mut tracker = Tracker::new(cfg.settings())?;
-    let node = NodeName::new(SENDER)?;
-    let bus = Bus::connect(BusConfig::client(&args.session, &args.connect)?)?;
-    let mut commands = bus.publisher(Topic::TrackerCommand)?;
-    let mut health = bus.publisher(Topic::NodeStatus(node.clone()))?;
-    let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
-    let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
-    let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
-    // Lockstep: the plant's step clock, for the steps without an estimate.
-    let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
-    let mut inbox = Inbox {
-        references: bus.subscriber::<Reference>(Topic::PlannerReference)?,
-        statuses: bus.subscriber::<PlannerStatus>(Topic::PlannerStatus)?,
-        outcomes: BTreeMap::new(),
-        received: BTreeMap::new(),
-        rejected: 0,
-        delay_s: args.reference_delay_s,
-        delayed: Vec::new(),
-    };
-    let mut peers = Peers {
-        watch: bus.watch_alive()?,
-        planner_since: Some(-1),
-        estimator_lost_at: None,
-        planner_lost: None,
-        unreported: Vec::new(),
-        step: 0,
-    };
-    let _alive = bus.declare_alive(&node)?;
-    if let StartOutcome::Stopped(_) = wait_for_start(
-        &control,
-        SENDER,
-        Duration::from_secs_f64(args.start_timeout_s),
-    )? {
-        return Ok(());
+    Ok((cfg, schedule, vehicle))
+}
+
+/// A part of the loop, or the launcher's `Stop`, which ends it.
+enum Flow<T> {
+    Go(T),
+    Stop,
+}
+
+/// The tracker on the bus: the tracking law, its publishers and subscribers, the planner's
+/// messages and the other nodes' tokens, and where the loop is.
+struct TrackerNode<'a> {
+    args: &'a TrackerArgs,
+    vehicle: Vehicle,
+    tracker: Tracker,
+    schedule: Option<Schedule>,
+    /// Lockstep: the planning gate holds the loop (off with `--no-gate`, realtime).
+    gate: bool,
+    commands: TypedPublisher<Command>,
+    health: TypedPublisher<NodeStatus>,
+    estimates: TypedSubscriber<Estimate>,
+    factors_sub: TypedSubscriber<ModelFactors>,
+    /// Lockstep: the plant's step clock, for the steps without an estimate.
+    sensors: TypedSubscriber<Sensors>,
+    inbox: Inbox,
+    peers: Peers,
+    stop: StopWatch,
+    /// Factors by time, not yet used.
+    factors_at: BTreeMap<u64, ScaleFactors>,
+    /// The due time of the next regeneration, and the requests (n, t_r) the gate awaits.
+    next_due: Option<f64>,
+    pending: Vec<(u64, f64)>,
+    /// Lockstep: sensor frames (step → time) and estimates (step → estimate) not yet used.
+    frames: BTreeMap<u64, f64>,
+    ests: BTreeMap<u64, Estimate>,
+    next_k: u64,
+    /// Steps flown on a held command (no estimate), and commands sent again.
+    held: u64,
+    resent: u64,
+}
+
+impl<'a> TrackerNode<'a> {
+    /// Start, step 1: the publishers, the subscribers and the liveliness watch.
+    fn declare(
+        bus: &Bus,
+        name: &NodeName,
+        args: &'a TrackerArgs,
+        schedule: Option<Schedule>,
+        vehicle: Vehicle,
+        tracker: Tracker,
+    ) -> anyhow::Result<Self> {
+        let commands = bus.publisher(Topic::TrackerCommand)?;
+        let health = bus.publisher(Topic::NodeStatus(name.clone()))?;
+        let estimates = bus.subscriber::<Estimate>(Topic::EstimatorEstimate)?;
+        let factors_sub = bus.subscriber::<ModelFactors>(Topic::EstimatorFactors)?;
+        let control = bus.subscriber::<SessionControl>(Topic::SessionControl)?;
+        let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
+        let inbox = Inbox {
+            references: bus.subscriber::<Reference>(Topic::PlannerReference)?,
+            statuses: bus.subscriber::<PlannerStatus>(Topic::PlannerStatus)?,
+            outcomes: BTreeMap::new(),
+            received: BTreeMap::new(),
+            rejected: 0,
+            delay_s: args.reference_delay_s,
+            delayed: Vec::new(),
+        };
+        let peers = Peers {
+            watch: bus.watch_alive()?,
+            planner_since: Some(-1),
+            estimator_lost_at: None,
+            planner_lost: None,
+            unreported: Vec::new(),
+            step: 0,
+        };
+        Ok(TrackerNode {
+            args,
+            vehicle,
+            tracker,
+            next_due: schedule.map(|s| s.next_after(None)),
+            schedule,
+            gate: !args.no_gate,
+            commands,
+            health,
+            estimates,
+            factors_sub,
+            sensors,
+            inbox,
+            peers,
+            stop: StopWatch {
+                control,
+                seen: false,
+            },
+            factors_at: BTreeMap::new(),
+            pending: Vec::new(),
+            frames: BTreeMap::new(),
+            ests: BTreeMap::new(),
+            next_k: 0,
+            held: 0,
+            resent: 0,
+        })
     }
-    let timeout = Duration::from_secs_f64(args.step_timeout_s);
-    let gate = !args.no_gate;
-    let mut stop = StopWatch {
-        control: &control,
-        seen: false,
-    };
-    // Request 0 (the off-board reference) gates step 0.
-    if gate {
-        if let Gate::Stopped =
-            inbox.resolve(&mut tracker, (0, 0.0), timeout, &mut stop, &mut peers)?
-        {
-            return Ok(());
+
+    /// How long to wait for an estimate, its factors, or a gated reference.
+    fn timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.args.step_timeout_s)
+    }
+
+    /// Lockstep: wait for request 0, the off-board reference, before step 0.
+    fn gate_offboard(&mut self) -> anyhow::Result<Flow<()>> {
+        if !self.gate {
+            return Ok(Flow::Go(()));
         }
+        let timeout = self.timeout();
+        let gate = self.inbox.resolve(
+            &mut self.tracker,
+            (0, 0.0),
+            timeout,
+            &mut self.stop,
+            &mut self.peers,
+        )?;
+        Ok(match gate {
+            Gate::Stopped => Flow::Stop,
+            _ => Flow::Go(()),
+        })
     }
-    let mut factors_at: BTreeMap<u64, ScaleFactors> = BTreeMap::new();
-    let mut next_due = schedule.map(|s| s.next_after(None));
-    let mut pending: Vec<(u64, f64)> = Vec::new();
-    // Lockstep: sensor frames (step → time) and estimates (step → estimate) not yet used.
-    let mut frames: BTreeMap<u64, f64> = BTreeMap::new();
-    let mut ests: BTreeMap<u64, Estimate> = BTreeMap::new();
-    let mut next_k = 0u64;
-    let mut held = 0u64;
-    let mut resent = 0u64;
-    'run: loop {
-        // 1. The step: lockstep, the plant's next frame (or its estimate); realtime, the next
-        //    estimate.
-        let deadline = Instant::now() + timeout;
+
+    /// One step k of the loop: its time, its estimate and factors, the schedule and the
+    /// gate, then `Command(k)`.
+    fn step(&mut self) -> anyhow::Result<Flow<()>> {
+        // 1. The step.
+        let Flow::Go((k, t)) = self.next_step()? else {
+            return Ok(Flow::Stop);
+        };
+        self.peers.step = k as i64;
+        self.peers.poll(t)?;
+        self.peers.settle_losses(&mut self.stop)?;
+        // 2. Its estimate.
+        let Flow::Go(est) = self.estimate_of(k, t)? else {
+            return Ok(Flow::Stop);
+        };
+        // 3. Its factors (same time).
+        let factors = self.factors_of(est.as_ref(), t)?;
+        // 4. The schedule and the gate.
+        self.schedule_regeneration(est.is_some(), t);
+        if let Flow::Stop = self.pass_gate(t)? {
+            return Ok(Flow::Stop);
+        }
+        // 5. The command.
+        self.command(k, t, est.as_ref(), factors)?;
+        Ok(Flow::Go(()))
+    }
+
+    /// The next step (k, t_k): lockstep, the plant's next frame (or its estimate); realtime,
+    /// the next estimate. A copy of the estimate just answered is answered again.
+    fn next_step(&mut self) -> anyhow::Result<Flow<(u64, f64)>> {
+        let gate = self.gate;
+        let deadline = Instant::now() + self.timeout();
         // `Stop` is looked at only after QUIET without any message: the step in flight when
         // the launcher stops the session is still answered, as it always was.
         let mut heard = Instant::now();
-        let (k, t) =
-            loop {
-                if Instant::now() >= deadline {
-                    bail!(
-                    "tracker: no Estimate on estimator/estimate{} for step {next_k} within {} s",
-                    if gate { " nor Sensors on plant/sensors" } else { "" },
-                    args.step_timeout_s
-                );
-                }
-                match estimates.recv_timeout(Duration::from_millis(if gate { 1 } else { 20 }))? {
-                    Some(e) => {
-                        heard = Instant::now();
-                        if e.step >= next_k {
-                            ests.insert(e.step, e);
-                        } else if gate && e.step + 1 == next_k && commands.put_again()? {
-                            // The estimate just answered, sent again: the command may have
-                            // been lost (lockstep retransmission, `RESEND_AFTER`).
-                            resent += 1;
-                        }
-                    }
-                    None if heard.elapsed() >= QUIET && stop.now()? => break 'run,
-                    None => {}
-                }
-                if gate {
-                    while let Some(f) = sensors.try_recv()? {
-                        heard = Instant::now();
-                        if f.step >= next_k {
-                            frames.insert(f.step, f.header.sim_time_s);
-                        }
-                    }
-                } else {
-                    while sensors.try_recv()?.is_some() {}
-                }
-                let from_est = ests.iter().next().map(|(k, e)| (*k, e.header.sim_time_s));
-                let from_frame = frames.iter().next().map(|(k, t)| (*k, *t));
-                match (from_est, from_frame) {
-                    (Some(a), Some(b)) => break if a.0 <= b.0 { a } else { b },
-                    (Some(a), None) => break a,
-                    (None, Some(b)) => break b,
-                    (None, None) => {}
-                }
-            };
-        peers.step = k as i64;
-        peers.poll(t)?;
-        peers.settle_losses(&mut stop)?;
-        // 2. Its estimate: waited for while the estimator is there, briefly while it is gone.
-        let mut est = ests.remove(&k);
-        if est.is_none() {
-            let was_there = peers.estimator_lost_at.is_none();
-            let started = Instant::now();
-            let grace = Duration::from_secs_f64(args.estimate_grace_s);
-            // A token that comes back during the grace makes the wait a long one again.
-            let waited_out = |peers: &Peers| {
-                started.elapsed()
-                    >= if peers.estimator_lost_at.is_none() {
-                        timeout
-                    } else {
-                        grace
-                    }
-            };
-            let heard = Instant::now();
-            while est.is_none() && !waited_out(&peers) {
-                match estimates.recv_timeout(Duration::from_millis(1))? {
-                    Some(e) if e.step == k => est = Some(e),
-                    Some(e) if e.step > k => {
-                        ests.insert(e.step, e);
-                    }
-                    Some(e) if gate && e.step + 1 == k => {
-                        if commands.put_again()? {
-                            resent += 1;
-                        }
-                    }
-                    Some(_) => {}
-                    None if heard.elapsed() >= QUIET && stop.now()? => break 'run,
-                    None => {}
-                }
-                peers.poll(t)?;
-                if was_there && peers.estimator_lost_at.is_some() {
-                    // At the end of a session the estimator can exit before the launcher's
-                    // Stop is read here: a Stop within a moment ends the run instead of a
-                    // held command (the nominal record once differed in the tracker's last
-                    // status by this race).
-                    if stop.within_grace()? {
-                        break 'run;
-                    }
-                    peers.report(Lost::Estimator);
-                    break;
-                }
-            }
-            if est.is_none() && peers.estimator_lost_at.is_none() {
+        loop {
+            if Instant::now() >= deadline {
                 bail!(
-                    "tracker: no Estimate for step {k} (t = {t} s) on estimator/estimate within {} s",
-                    args.step_timeout_s
+                    "tracker: no Estimate on estimator/estimate{} for step {} within {} s",
+                    if gate {
+                        " nor Sensors on plant/sensors"
+                    } else {
+                        ""
+                    },
+                    self.next_k,
+                    self.args.step_timeout_s
                 );
+            }
+            let wait = Duration::from_millis(if gate { 1 } else { 20 });
+            match self.estimates.recv_timeout(wait)? {
+                Some(e) => {
+                    heard = Instant::now();
+                    if e.step >= self.next_k {
+                        self.ests.insert(e.step, e);
+                    } else if gate && e.step + 1 == self.next_k && self.commands.put_again()? {
+                        // The estimate just answered, sent again: the command may have
+                        // been lost (lockstep retransmission, `RESEND_AFTER`).
+                        self.resent += 1;
+                    }
+                }
+                None if heard.elapsed() >= QUIET && self.stop.now()? => return Ok(Flow::Stop),
+                None => {}
+            }
+            if gate {
+                while let Some(f) = self.sensors.try_recv()? {
+                    heard = Instant::now();
+                    if f.step >= self.next_k {
+                        self.frames.insert(f.step, f.header.sim_time_s);
+                    }
+                }
+            } else {
+                while self.sensors.try_recv()?.is_some() {}
+            }
+            if let Some(step) = self.first_known_step() {
+                return Ok(Flow::Go(step));
             }
         }
+    }
+
+    /// The earliest step known from an estimate or a sensor frame, with its time.
+    fn first_known_step(&self) -> Option<(u64, f64)> {
+        let from_est = self
+            .ests
+            .iter()
+            .next()
+            .map(|(k, e)| (*k, e.header.sim_time_s));
+        let from_frame = self.frames.iter().next().map(|(k, t)| (*k, *t));
+        match (from_est, from_frame) {
+            (Some(a), Some(b)) => Some(if a.0 <= b.0 { a } else { b }),
+            (a, None) => a,
+            (None, b) => b,
+        }
+    }
+
+    /// The estimate of step k, if any to fly on: one that is (re)initialising has no values
+    /// to fly on, and the step is held as if none had come.
+    fn estimate_of(&mut self, k: u64, t: f64) -> anyhow::Result<Flow<Option<Estimate>>> {
+        let mut est = self.ests.remove(&k);
+        if est.is_none() {
+            let Flow::Go(e) = self.wait_for_estimate(k, t)? else {
+                return Ok(Flow::Stop);
+            };
+            est = e;
+        }
         if est.is_some() {
-            if let Some(lost) = peers.estimator_lost_at.take() {
+            if let Some(lost) = self.peers.estimator_lost_at.take() {
                 // Only after a reported loss: the estimate of the step can still come from an
                 // estimator that is exiting at the end of the session.
-                if !peers.is_unreported(Lost::Estimator) {
+                if !self.peers.is_unreported(Lost::Estimator) {
+                    let held = self.held;
                     tracing::warn!(t, lost_s = lost, held, "estimates again: tracking resumes");
                 }
             }
         }
-        // An estimator that is (re)initialising publishes estimates without values to fly on:
-        // the step is held as if none had come.
-        let est = est.filter(|e| e.status != EstimatorStatus::Initialising);
-        // 3. Its factors (same time).
-        let factors = match &est {
-            None => None,
-            Some(_) => {
-                let deadline = Instant::now() + timeout;
-                Some(loop {
-                    while let Some(f) = factors_sub.try_recv()? {
-                        factors_at.insert(
-                            f.header.sim_time_s.to_bits(),
-                            ScaleFactors {
-                                thrust: f.k_thrust,
-                                drag: f.k_drag,
-                                lift: f.k_lift,
-                            },
-                        );
-                    }
-                    if let Some(f) = factors_at.get(&t.to_bits()) {
-                        break *f;
-                    }
-                    if Instant::now() >= deadline {
-                        bail!("tracker: no ModelFactors for t = {t} s on estimator/factors");
-                    }
-                    std::thread::sleep(Duration::from_micros(100));
-                })
-            }
-        };
-        factors_at.retain(|&bits, _| f64::from_bits(bits) > t);
-        // 4. The schedule and the gate.
-        if let (Some(s), Some(due)) = (schedule, next_due) {
-            if Schedule::is_due(t, due) {
-                let n = s.request_of(due);
-                if !gate {
-                } else if est.is_some() && peers.planner_answers() {
-                    pending.push((n, t));
+        Ok(Flow::Go(
+            est.filter(|e| e.status != EstimatorStatus::Initialising),
+        ))
+    }
+
+    /// Wait for the estimate of step k: long while the estimator is there, for
+    /// `--estimate-grace-s` while it is gone (`None`: none came).
+    fn wait_for_estimate(&mut self, k: u64, t: f64) -> anyhow::Result<Flow<Option<Estimate>>> {
+        let timeout = self.timeout();
+        let was_there = self.peers.estimator_lost_at.is_none();
+        let started = Instant::now();
+        let grace = Duration::from_secs_f64(self.args.estimate_grace_s);
+        // A token that comes back during the grace makes the wait a long one again.
+        let waited_out = |peers: &Peers| {
+            started.elapsed()
+                >= if peers.estimator_lost_at.is_none() {
+                    timeout
                 } else {
-                    // A regeneration is due, so a planner that left did not leave at the end.
-                    peers.report(Lost::Planner);
-                    tracing::warn!(
-                        request = n,
-                        t,
-                        "regeneration not awaited: {}",
-                        if est.is_none() {
-                            "no estimate at this step"
-                        } else {
-                            "the planner is not there"
-                        }
-                    );
+                    grace
                 }
-                next_due = Some(s.next_after(Some(t)));
+        };
+        let heard = Instant::now();
+        let mut est = None;
+        while est.is_none() && !waited_out(&self.peers) {
+            match self.estimates.recv_timeout(Duration::from_millis(1))? {
+                Some(e) if e.step == k => est = Some(e),
+                Some(e) if e.step > k => {
+                    self.ests.insert(e.step, e);
+                }
+                Some(e) if self.gate && e.step + 1 == k => {
+                    if self.commands.put_again()? {
+                        self.resent += 1;
+                    }
+                }
+                Some(_) => {}
+                None if heard.elapsed() >= QUIET && self.stop.now()? => return Ok(Flow::Stop),
+                None => {}
+            }
+            self.peers.poll(t)?;
+            if was_there && self.peers.estimator_lost_at.is_some() {
+                // At the end of a session the estimator can exit before the launcher's
+                // Stop is read here: a Stop within a moment ends the run instead of a
+                // held command (the nominal record once differed in the tracker's last
+                // status by this race).
+                if self.stop.within_grace()? {
+                    return Ok(Flow::Stop);
+                }
+                self.peers.report(Lost::Estimator);
+                break;
             }
         }
-        if gate {
-            let d = args.delay_s;
-            if peers.planner_since.is_none() && !pending.is_empty() {
-                peers.report(Lost::Planner);
-                tracing::warn!(?pending, "the planner is gone: regenerations released");
-                pending.clear();
+        if est.is_none() && self.peers.estimator_lost_at.is_none() {
+            bail!(
+                "tracker: no Estimate for step {k} (t = {t} s) on estimator/estimate within {} s",
+                self.args.step_timeout_s
+            );
+        }
+        Ok(Flow::Go(est))
+    }
+
+    /// The factors of time t, waited for when there is an estimate to fly on; the older ones
+    /// are let go.
+    fn factors_of(
+        &mut self,
+        est: Option<&Estimate>,
+        t: f64,
+    ) -> anyhow::Result<Option<ScaleFactors>> {
+        let factors = match est {
+            None => None,
+            Some(_) => Some(self.wait_for_factors(t)?),
+        };
+        self.factors_at.retain(|&bits, _| f64::from_bits(bits) > t);
+        Ok(factors)
+    }
+
+    fn wait_for_factors(&mut self, t: f64) -> anyhow::Result<ScaleFactors> {
+        let deadline = Instant::now() + self.timeout();
+        loop {
+            while let Some(f) = self.factors_sub.try_recv()? {
+                self.factors_at.insert(
+                    f.header.sim_time_s.to_bits(),
+                    ScaleFactors {
+                        thrust: f.k_thrust,
+                        drag: f.k_drag,
+                        lift: f.k_lift,
+                    },
+                );
             }
-            while let Some(&(n, tr)) = pending.first() {
-                if t + 1e-9 < tr + d {
-                    break;
+            if let Some(f) = self.factors_at.get(&t.to_bits()) {
+                return Ok(*f);
+            }
+            if Instant::now() >= deadline {
+                bail!("tracker: no ModelFactors for t = {t} s on estimator/factors");
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        }
+    }
+
+    /// A regeneration due at this step: the gate awaits it (lockstep) when the planner will
+    /// answer it.
+    fn schedule_regeneration(&mut self, has_estimate: bool, t: f64) {
+        let (Some(s), Some(due)) = (self.schedule, self.next_due) else {
+            return;
+        };
+        if !Schedule::is_due(t, due) {
+            return;
+        }
+        let n = s.request_of(due);
+        if self.gate {
+            if has_estimate && self.peers.planner_answers() {
+                self.pending.push((n, t));
+            } else {
+                // A regeneration is due, so a planner that left did not leave at the end.
+                self.peers.report(Lost::Planner);
+                tracing::warn!(
+                    request = n,
+                    t,
+                    "regeneration not awaited: {}",
+                    if !has_estimate {
+                        "no estimate at this step"
+                    } else {
+                        "the planner is not there"
+                    }
+                );
+            }
+        }
+        self.next_due = Some(s.next_after(Some(t)));
+    }
+
+    /// The planning gate (lockstep): not past t_r + d before request n is resolved.
+    fn pass_gate(&mut self, t: f64) -> anyhow::Result<Flow<()>> {
+        if !self.gate {
+            return Ok(Flow::Go(()));
+        }
+        let d = self.args.delay_s;
+        if self.peers.planner_since.is_none() && !self.pending.is_empty() {
+            self.peers.report(Lost::Planner);
+            tracing::warn!(pending = ?self.pending, "the planner is gone: regenerations released");
+            self.pending.clear();
+        }
+        let timeout = self.timeout();
+        while let Some(&(n, tr)) = self.pending.first() {
+            if t + 1e-9 < tr + d {
+                break;
+            }
+            let gate = self.inbox.resolve(
+                &mut self.tracker,
+                (n, t),
+                timeout,
+                &mut self.stop,
+                &mut self.peers,
+            )?;
+            match gate {
+                Gate::Stopped => return Ok(Flow::Stop),
+                Gate::Resolved(PlanOutcome::Skipped) => {
+                    self.next_due = None;
+                    self.pending.clear();
                 }
-                match inbox.resolve(&mut tracker, (n, t), timeout, &mut stop, &mut peers)? {
-                    Gate::Stopped => break 'run,
-                    Gate::Resolved(PlanOutcome::Skipped) => {
-                        next_due = None;
-                        pending.clear();
-                    }
-                    Gate::Resolved(_) => {
-                        pending.remove(0);
-                    }
-                    Gate::Released => {
-                        if peers.planner_since.is_none() {
-                            pending.clear();
-                        } else {
-                            pending.remove(0);
-                        }
+                Gate::Resolved(_) => {
+                    self.pending.remove(0);
+                }
+                Gate::Released => {
+                    if self.peers.planner_since.is_none() {
+                        self.pending.clear();
+                    } else {
+                        self.pending.remove(0);
                     }
                 }
             }
         }
-        // 5. The command.
-        inbox.drain(&mut tracker, t)?;
-        let cmd = match (&est, factors) {
+        Ok(Flow::Go(()))
+    }
+
+    /// `Command(k)`: the tracking law's, or the last command held (no estimate).
+    fn command(
+        &mut self,
+        k: u64,
+        t: f64,
+        est: Option<&Estimate>,
+        factors: Option<ScaleFactors>,
+    ) -> anyhow::Result<()> {
+        self.inbox.drain(&mut self.tracker, t)?;
+        let cmd = match (est, factors) {
             (Some(e), Some(f)) => {
-                let out = tracker.step(&vehicle, t, &eso_estimate(e), e.mass_kg, &f);
+                let out = self
+                    .tracker
+                    .step(&self.vehicle, t, &eso_estimate(e), e.mass_kg, &f);
                 command_msg(k, t, &out)
             }
             _ => {
-                held += 1;
-                let u = tracker.last_command();
+                self.held += 1;
+                let u = self.tracker.last_command();
                 Command {
                     header: Header::new(SENDER, t),
                     step: k,
@@ -752,41 +930,50 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
                 }
             }
         };
-        if let (true, Some((t0, w0))) = (gate, peers.planner_lost) {
+        self.pace_without_planner(t);
+        self.commands.put(cmd)?;
+        self.next_k = k + 1;
+        let next_k = self.next_k;
+        self.frames.retain(|&s, _| s >= next_k);
+        self.ests.retain(|&s, _| s >= next_k);
+        Ok(())
+    }
+
+    /// Lockstep, planner gone: real time for the first `PLANNER_LOSS_PACE_S` of flight.
+    fn pace_without_planner(&self, t: f64) {
+        if let (true, Some((t0, w0))) = (self.gate, self.peers.planner_lost) {
             if t - t0 < PLANNER_LOSS_PACE_S {
                 let due = w0 + Duration::from_secs_f64(t - t0);
                 std::thread::sleep(due.saturating_duration_since(Instant::now()));
             }
         }
-        commands.put(cmd)?;
-        next_k = k + 1;
-        frames.retain(|&s, _| s >= next_k);
-        ests.retain(|&s, _| s >= next_k);
     }
-    for (who, t, _) in &peers.unreported {
-        tracing::debug!(?who, t, "left at the end of the session");
-    }
-    if held > 0 {
-        tracing::warn!(held, "steps flown on a held command (no estimate)");
-    }
-    if resent > 0 {
-        tracing::info!(resent, "commands sent again (lockstep retransmission)");
-    }
-    health.put(NodeStatus {
-        header: Header::new(SENDER, 0.0),
-        node: SENDER.into(),
-        state: NodeState::Finished,
-        dropped_messages: estimates.dropped()
-            + factors_sub.dropped()
-            + control.dropped()
-            + inbox.references.dropped()
-            + inbox.statuses.dropped()
-            + inbox.rejected,
-        last_error: if held > 0 {
+
+    /// Stop: the final `NodeStatus`, saying at how many steps the last command was held.
+    fn finish(mut self) -> anyhow::Result<()> {
+        for (who, t, _) in &self.peers.unreported {
+            tracing::debug!(?who, t, "left at the end of the session");
+        }
+        let (held, resent) = (self.held, self.resent);
+        if held > 0 {
+            tracing::warn!(held, "steps flown on a held command (no estimate)");
+        }
+        if resent > 0 {
+            tracing::info!(resent, "commands sent again (lockstep retransmission)");
+        }
+        let dropped = self.estimates.dropped()
+            + self.factors_sub.dropped()
+            + self.stop.control.dropped()
+            + self.inbox.references.dropped()
+            + self.inbox.statuses.dropped()
+            + self.inbox.rejected;
+        let last_error = if held > 0 {
             format!("held the last command at {held} steps without an estimate")
         } else {
             String::new()
-        },
-    })?;
-    Ok(())
+        };
+        self.health
+            .put(NodeStatus::finished(SENDER, 0.0, dropped, last_error))?;
+        Ok(())
+    }
 }
