@@ -1,6 +1,6 @@
 //! The in-process closed loop (no bus): `cargo run --release --example closed_loop -- <case>`
 //! with case one of nominal, margin, table3, table3-regen, noise.
-use ascent_launch::closed_loop::{run, LoopConfig, Regen};
+use ascent_launch::session::in_process::{run, LoopConfig, Regen};
 use ascent_model::{Bias, Vehicle};
 use ascent_planner::horizon::PlannerSettings;
 use ascent_planner::problem::PlanningMargins;

@@ -96,7 +96,7 @@ fn valid_traffic(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
                 data = encode(&s);
             }
             if t.ends_with("plant/done") {
-                // The steps the plant flew before Stop reached it (launch/src/record.rs).
+                // The steps the plant flew before Stop reached it (launch/src/outputs/record.rs).
                 let mut d = ascent_msgs::codec::decode::<ascent_msgs::PlantDone>(&data).unwrap();
                 d.steps = 0;
                 d.final_time_s = 0.0;

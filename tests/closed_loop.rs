@@ -1,7 +1,7 @@
 //! The closed loop in one process (no bus): plant, estimator (ESO + RLS) and tracker flying
 //! the off-board optimal reference, without regeneration — the cases of the estimator and
 //! tracker issue. Each prints its figures (`cargo test --test closed_loop -- --nocapture`).
-use ascent_launch::closed_loop::{run, LoopConfig, LoopResult};
+use ascent_launch::session::in_process::{run, LoopConfig, LoopResult};
 use ascent_model::{Bias, Vehicle};
 use ascent_planner::horizon::PlannerSettings;
 use ascent_planner::problem::PlanningMargins;

@@ -377,7 +377,7 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
 /// and the keys the file leaves out, also inside a nested table, keep the planner's defaults.
 #[test]
 fn nested_planner_settings_reach_the_planner() {
-    use ascent_launch::launchfile::Launch;
+    use ascent_launch::launch_file::Launch;
     use ascent_planner::horizon::PlannerSettings;
     let text = format!(
         "{BASE}[planner]\nrefine_tolerance = 1e-3\n[planner.warm]\nmax_iterations = 7\n\

@@ -1,29 +1,17 @@
 //! The `ascent` application: launch files, guidance sessions over the bus (with the
 //! embedded router), and the checks a user runs on a vehicle. The binary (`main.rs`) is a
 //! thin command-line front end; every node also runs from it as `ascent node <name>`.
+//!
+//! - [`commands`]: the bodies of `main`'s subcommands (`ascent run`, `report`, `bench`, ...).
+//! - [`launch_file`]: reading and validating launch files (and what campaign files share).
+//! - [`session`]: flying a session — over the bus (router, node processes, supervision,
+//!   faults, pacing) or in process.
+//! - [`outputs`]: what a session leaves — the record, `summary.json`, `run.csv`, figures,
+//!   the verdict and the error budget.
+//! - [`campaign`]: many sessions over seeds and dispersions, on workers.
 
-pub mod bench_tail;
 pub mod campaign;
-pub mod closed_loop;
-pub mod cmd_bench;
-pub mod cmd_faults;
-pub mod cmd_plan;
-pub mod cmd_report;
-pub mod cmd_run;
-pub mod cmd_vehicle;
-pub mod config_file;
-pub mod error_budget;
-pub mod faults;
-pub mod figures;
-pub mod guidance;
-pub mod launchfile;
-pub mod pacing;
-pub mod record;
-pub mod record_export;
-pub mod report;
-pub mod role;
-pub mod router;
+pub mod commands;
+pub mod launch_file;
+pub mod outputs;
 pub mod session;
-pub mod supervisor;
-pub mod tls;
-pub mod verdict;

@@ -26,22 +26,22 @@ enum Command {
         in_process: bool,
     },
     /// Fly a set of launch files and print their terminal errors beside the paper's Tables 5-6.
-    Report(ascent_launch::cmd_report::ReportArgs),
+    Report(ascent_launch::commands::report::ReportArgs),
     /// A dispersion campaign: N dispersed cases flown by worker processes over the bus.
     Campaign(ascent_launch::campaign::CampaignArgs),
     /// Take campaign cases from the bus, fly them, return the results on the bus.
     Worker(ascent_launch::campaign::worker::WorkerArgs),
     /// Fly a realtime launch file under each combination of message faults (dropped sensor
     /// frames, delayed references) and print the terminal errors as a table.
-    Faults(ascent_launch::cmd_faults::FaultsArgs),
+    Faults(ascent_launch::commands::faults::FaultsArgs),
     /// Check a launch file (and the vehicle it names) without flying it.
     Validate { launch_file: PathBuf },
     /// Benchmarks (`ascent bench plan`): medians and percentiles on this machine.
-    Bench(ascent_launch::cmd_bench::BenchArgs),
+    Bench(ascent_launch::commands::bench::BenchArgs),
     /// Solve the optimal ascent offline and write it as JSON.
-    Plan(ascent_launch::cmd_plan::PlanArgs),
+    Plan(ascent_launch::commands::plan::PlanArgs),
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
-    Vehicle(ascent_launch::cmd_vehicle::VehicleArgs),
+    Vehicle(ascent_launch::commands::vehicle::VehicleArgs),
     /// Work on a run's record (`record.mcap`).
     #[command(subcommand)]
     Record(Record),
@@ -110,7 +110,7 @@ fn main() -> std::process::ExitCode {
             out,
             connect,
             in_process,
-        } => match ascent_launch::cmd_run::run(&ascent_launch::cmd_run::RunRequest {
+        } => match ascent_launch::commands::run::run(&ascent_launch::commands::run::RunRequest {
             launch_file,
             out,
             connect,
@@ -119,11 +119,13 @@ fn main() -> std::process::ExitCode {
         }) {
             // The flight ran but missed its mission: a code of its own (scripts and CI).
             Ok(Some(s)) if s.verdict.as_ref().is_some_and(|v| !v.success) => {
-                return std::process::ExitCode::from(ascent_launch::verdict::MISSION_MISSED_EXIT)
+                return std::process::ExitCode::from(
+                    ascent_launch::outputs::verdict::MISSION_MISSED_EXIT,
+                )
             }
             r => r.map(|_| ()),
         },
-        Command::Validate { launch_file } => ascent_launch::launchfile::Launch::load(&launch_file)
+        Command::Validate { launch_file } => ascent_launch::launch_file::Launch::load(&launch_file)
             .map(|l| {
                 println!(
                     "{}: ok (session `{}`)",
@@ -134,15 +136,15 @@ fn main() -> std::process::ExitCode {
             .map_err(anyhow::Error::from),
         Command::Campaign(args) => ascent_launch::campaign::run(&args).map(|_| ()),
         Command::Worker(args) => ascent_launch::campaign::worker::run(&args),
-        Command::Report(args) => ascent_launch::cmd_report::run_report(&args),
-        Command::Faults(args) => ascent_launch::cmd_faults::run(&args),
-        Command::Bench(args) => ascent_launch::cmd_bench::run(&args),
-        Command::Plan(args) => ascent_launch::cmd_plan::run(&args),
-        Command::Vehicle(args) => ascent_launch::cmd_vehicle::run(&args),
+        Command::Report(args) => ascent_launch::commands::report::run_report(&args),
+        Command::Faults(args) => ascent_launch::commands::faults::run(&args),
+        Command::Bench(args) => ascent_launch::commands::bench::run(&args),
+        Command::Plan(args) => ascent_launch::commands::plan::run(&args),
+        Command::Vehicle(args) => ascent_launch::commands::vehicle::run(&args),
         Command::Record(Record::Export { record, output }) => {
-            let output =
-                output.unwrap_or_else(|| ascent_launch::record_export::default_output(&record));
-            ascent_launch::record_export::export(&record, &output)
+            let output = output
+                .unwrap_or_else(|| ascent_launch::outputs::record_export::default_output(&record));
+            ascent_launch::outputs::record_export::export(&record, &output)
                 .map(|s| print!("{s}"))
                 .map_err(anyhow::Error::from)
         }
@@ -150,7 +152,7 @@ fn main() -> std::process::ExitCode {
         Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
         Command::Node(Node::Estimator(args)) => ascent_estimator::node::run(&args),
         Command::Node(Node::Tracker(args)) => ascent_tracker::node::run(&args),
-        Command::Router { listen } => ascent_launch::router::run_forever(listen),
+        Command::Router { listen } => ascent_launch::session::router::run_forever(listen),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

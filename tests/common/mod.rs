@@ -178,7 +178,7 @@ pub fn run_ok(file: &std::path::Path, out: &std::path::Path) -> serde_json::Valu
 }
 
 /// `ascent run`'s exit code for a flight that ran but missed its mission
-/// (`ascent_launch::verdict::MISSION_MISSED_EXIT`).
+/// (`ascent_launch::outputs::verdict::MISSION_MISSED_EXIT`).
 pub const MISSION_MISSED_EXIT: i32 = 3;
 
 /// A run folder's summary.json.

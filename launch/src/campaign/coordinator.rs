@@ -14,7 +14,7 @@
 
 use super::draw::Case;
 use super::report::ResultRecord;
-use crate::supervisor::NodeProcess;
+use crate::session::supervisor::NodeProcess;
 use anyhow::{bail, Context};
 use ascent_msgs::bus::{AliveEvent, Bus, BusConfig, Mode};
 use ascent_msgs::keys::{self, NodeName, SessionName, WORKERS_SESSION};
@@ -101,7 +101,7 @@ pub fn run(
             let listen = if plan.listen.is_empty() {
                 vec![format!(
                     "tcp/127.0.0.1:{}",
-                    crate::session::free_loopback_port()?
+                    crate::session::scripted::free_loopback_port()?
                 )]
             } else {
                 plan.listen.clone()

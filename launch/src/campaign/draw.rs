@@ -223,7 +223,7 @@ fn case_launch_toml(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::launchfile::Launch;
+    use crate::launch_file::Launch;
     use std::path::PathBuf;
 
     fn campaign(text: &str) -> Campaign {
@@ -286,7 +286,7 @@ beta = { dist = "uniform", min = 2.0, max = 2.0 }
         let l = Launch::parse(&dir.join(case.file_name()), &case.launch_toml).unwrap();
         assert_eq!(l.spec.session.name, "c-case-0003");
         assert_eq!(l.spec.session.seed, case.seed);
-        assert_eq!(l.spec.session.mode, crate::launchfile::Mode::Inprocess);
+        assert_eq!(l.spec.session.mode, crate::launch_file::Mode::Inprocess);
         assert_eq!(l.spec.plant.bias.density, case.drawn["bias.density"]);
         assert_eq!(l.spec.plant.bias.lift, case.drawn["bias.lift"]);
         // Not dispersed: the base file's value (Table 3's +30 % drag).

@@ -38,8 +38,8 @@
 //! A normal draw with `min`/`max` (for biases, Table 4's bounds by default) is redrawn until
 //! it falls inside them.
 
-use crate::config_file::{self, ConfigError};
-use crate::launchfile::{Launch, LaunchError};
+use crate::launch_file::config_file::{self, ConfigError};
+use crate::launch_file::{Launch, LaunchError};
 use ascent_model::SettingError;
 use ascent_plant::SensorNoise;
 use serde::Deserialize;

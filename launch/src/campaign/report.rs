@@ -68,7 +68,7 @@ impl ErrorsRecord {
     }
 }
 
-/// A case's error budget as `results.jsonl` lists it (see `crate::error_budget`).
+/// A case's error budget as `results.jsonl` lists it (see `crate::outputs::error_budget`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BudgetRecord {
     pub last_plan_from_s: f64,
@@ -546,7 +546,7 @@ pub fn histograms(path: &Path, panels: &[(&str, Vec<f64>)]) -> anyhow::Result<()
     let e = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: {e}", path.display());
     let rows = panels.len().div_ceil(2) as u32;
     // Plotters measures text with the registered font, in SVG too.
-    crate::figures::register_font();
+    crate::outputs::figures::register_font();
     let root = SVGBackend::new(path, (1040, 320 * rows)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     for ((title, values), area) in panels.iter().zip(root.split_evenly((rows as usize, 2))) {

@@ -11,7 +11,7 @@
 //! wall-time limit runs out, which is reported as `TimedOut`. The child dies with the worker
 //! (Linux: `PR_SET_PDEATHSIG`).
 
-use crate::supervisor::NodeProcess;
+use crate::session::supervisor::NodeProcess;
 use anyhow::Context;
 use ascent_msgs::bus::{Bus, BusConfig};
 use ascent_msgs::keys::{self, NodeName, SessionName, WORKERS_SESSION};
@@ -294,7 +294,7 @@ fn fill(r: &mut CaseResult, s: &serde_json::Value) {
     r.message = s["end_reason"].as_str().unwrap_or("").to_string();
 }
 
-/// `summary.json`'s `error_budget` (see `crate::error_budget::ErrorBudget`), if complete.
+/// `summary.json`'s `error_budget` (see `crate::outputs::error_budget::ErrorBudget`), if complete.
 fn error_budget(b: &serde_json::Value) -> Option<ErrorBudget> {
     let errors = |part: &str| -> Option<TerminalErrors> {
         let e = &b[part];

@@ -8,7 +8,7 @@
 //! written in a canonical order — simulated time, then key, then sequence number (read from
 //! the common header, WIRE.md) — with log and publish time = simulated time, so two lockstep
 //! runs of one launch file give the same record. `ascent record export`
-//! ([`crate::record_export`]) turns a record into JSON channels that viewers decode.
+//! ([`crate::outputs::record_export`]) turns a record into JSON channels that viewers decode.
 //!
 //! # Where the record ends
 //!

@@ -3,7 +3,7 @@
 //! `[faults] drop_sensors` and `delay_references_s` replaced) and print the terminal errors as
 //! a table, also written as `<out>/faults_table.json`.
 
-use crate::launchfile::{Launch, Mode};
+use crate::launch_file::{Launch, Mode};
 use anyhow::{bail, Context};
 use std::path::PathBuf;
 
@@ -64,7 +64,7 @@ pub fn run(args: &FaultsArgs) -> anyhow::Result<()> {
                 "drop_sensors {drop}, delay_references_s {delay}: {}",
                 dir.display()
             );
-            let s = crate::guidance::run_over_bus(&launch, &dir, None, true)
+            let s = crate::session::bus::run_over_bus(&launch, &dir, None, true)
                 .with_context(|| format!("drop_sensors {drop}, delay_references_s {delay}"))?;
             cells.push(FaultCell {
                 drop_sensors: drop,

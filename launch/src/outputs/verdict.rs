@@ -202,8 +202,8 @@ impl Verdict {
 
 /// The verdict on a flight of `launch`.
 pub fn of_run(
-    launch: &crate::launchfile::Launch,
-    result: &crate::closed_loop::LoopResult,
+    launch: &crate::launch_file::Launch,
+    result: &crate::session::in_process::LoopResult,
 ) -> Verdict {
     let max_path_angle_deg = result
         .rows

@@ -256,7 +256,7 @@ pub enum Poll {
 /// A node process under the launch file's restart policy.
 pub struct Supervised {
     pub spec: SpawnSpec,
-    pub policy: crate::launchfile::RestartPolicy,
+    pub policy: crate::launch_file::RestartPolicy,
     pub max_restarts: u32,
     pub restarts: u32,
     process: Option<NodeProcess>,
@@ -264,14 +264,14 @@ pub struct Supervised {
     killed: bool,
     /// A killed node's restart waits until the plant's time reaches this ([`KillFault::down_s`]).
     ///
-    /// [`KillFault::down_s`]: crate::launchfile::KillFault::down_s
+    /// [`KillFault::down_s`]: crate::launch_file::KillFault::down_s
     restart_at_s: Option<f64>,
 }
 
 impl Supervised {
     pub fn start(
         spec: SpawnSpec,
-        policy: crate::launchfile::RestartPolicy,
+        policy: crate::launch_file::RestartPolicy,
         max_restarts: u32,
     ) -> anyhow::Result<Self> {
         let p = NodeProcess::spawn_with_env(
@@ -317,7 +317,7 @@ impl Supervised {
             return Ok(Poll::Running);
         };
         // On failure only: a non-zero exit or a signal (a clean exit is not restarted).
-        let restartable = self.policy == crate::launchfile::RestartPolicy::OnFailure
+        let restartable = self.policy == crate::launch_file::RestartPolicy::OnFailure
             && self.restarts < self.max_restarts
             && how != "exit code 0";
         if !restartable {

@@ -1,7 +1,7 @@
 //! `ascent plan`: solve the ascent problem offline (the off-board reference, or a
 //! regeneration from a given state) and write it as JSON.
 
-use crate::launchfile::Launch;
+use crate::launch_file::Launch;
 use anyhow::Context;
 use ascent_model::ScaleFactors;
 use ascent_planner::mesh::Mesh;
@@ -10,7 +10,7 @@ use ascent_planner::refine::{solve_refined, RefineSettings};
 use ascent_planner::solution::{interval_errors, open_loop_drift, Trajectory};
 use ascent_planner::sqp::{solve, SolveStats};
 
-use crate::figures::Panel;
+use crate::outputs::figures::Panel;
 use ascent_planner::transcription::Transcription;
 use serde_json::json;
 use std::path::PathBuf;
@@ -121,7 +121,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
     };
     let deg = 180.0 / std::f64::consts::PI;
-    crate::figures::write_panels(
+    crate::outputs::figures::write_panels(
         &svg,
         "t [s]",
         &[

@@ -14,8 +14,8 @@
 //!    start (7)-(9) on the shifted mesh (P_k itself, without the planner's refinement or
 //!    terminal-phase forms), printed beside the planner with the ratio of the two.
 
-use crate::closed_loop;
-use crate::launchfile::Launch;
+use crate::launch_file::Launch;
+use crate::session::in_process;
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
@@ -119,7 +119,7 @@ fn launch_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 fn record_flight(launch: &Launch, name: &str) -> anyhow::Result<Vec<RegenerationCase>> {
     let mut cases = Vec::new();
     let vehicle = Arc::new(launch.vehicle.clone());
-    let r = closed_loop::run_observed(
+    let r = in_process::run_observed(
         vehicle,
         &launch.loop_config(),
         |_| {},
@@ -330,7 +330,7 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
     ms.sort_by(f64::total_cmp);
     let mut ip: Vec<f64> = solved.iter().map(|x| x.ip_iterations as f64).collect();
     ip.sort_by(f64::total_cmp);
-    let p = |v: &[f64], q: f64| super::cmd_bench::percentile(v, q);
+    let p = |v: &[f64], q: f64| super::bench::percentile(v, q);
     let converged = solved.iter().filter(|x| x.outcome == "converged").count();
     let on_time = solved
         .iter()
@@ -408,7 +408,7 @@ fn print_ipopt(solved: &[&Replayed], deadline_s: f64) {
     if ip.is_empty() {
         return;
     }
-    let p = |v: &[f64], q: f64| super::cmd_bench::percentile(v, q);
+    let p = |v: &[f64], q: f64| super::bench::percentile(v, q);
     let mut ms: Vec<f64> = ip.iter().map(|(_, i)| i.ms).collect();
     ms.sort_by(f64::total_cmp);
     let mut planner_ms: Vec<f64> = ip.iter().map(|(r, _)| r.ms).collect();

@@ -2,7 +2,7 @@
 //! default, `--bus` for full multi-process sessions) and print their terminal errors beside
 //! the paper's Tables 5 and 6 where the paper has a value for that case.
 
-use crate::cmd_run::{run, RunRequest};
+use crate::commands::run::{run, RunRequest};
 use anyhow::Context;
 use std::path::PathBuf;
 
@@ -54,7 +54,7 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<()> {
     }
     let mut lines = Vec::new();
     for f in &files {
-        let launch = crate::launchfile::Launch::load(f)?;
+        let launch = crate::launch_file::Launch::load(f)?;
         let name = launch.spec.session.name.clone();
         eprintln!("{}: {name}", f.display());
         let res = run(&RunRequest {

@@ -13,7 +13,7 @@
 //! had it ended at the first crossing of Mach_f instead of at the reference's t_f (the
 //! termination rule).
 
-use crate::closed_loop::{terminal_error, StepRow, TerminalError};
+use crate::session::in_process::{terminal_error, StepRow, TerminalError};
 use ascent_model::Vehicle;
 use serde::Serialize;
 

@@ -1,9 +1,9 @@
 //! `ascent run <launch file>`: the open-loop scripted session (a `[script]`), or the closed
 //! loop — every node its own process on the bus (lockstep), or in process.
 
-use crate::closed_loop;
-use crate::launchfile::{Launch, Mode};
-use crate::report::{write_run, Summary};
+use crate::launch_file::{Launch, Mode};
+use crate::outputs::summary::{write_run, Summary};
+use crate::session::in_process;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -20,14 +20,14 @@ pub struct RunRequest {
 pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
     let launch = Launch::load(&req.launch_file)?;
     if launch.spec.script.is_some() {
-        let opts = crate::session::RunOptions {
+        let opts = crate::session::scripted::RunOptions {
             out_dir: req.out.clone(),
             connect: req.connect.clone(),
             progress: !req.quiet,
             ..Default::default()
         };
-        let summary = crate::session::run_session(&launch, &opts)?;
-        crate::session::print_summary(&summary);
+        let summary = crate::session::scripted::run_session(&launch, &opts)?;
+        crate::session::scripted::print_summary(&summary);
         return Ok(None);
     }
     let name = launch.spec.session.name.clone();
@@ -45,7 +45,7 @@ pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
     let summary = if in_process {
         run_in_process(&launch, &run_dir, req.quiet)?
     } else {
-        crate::guidance::run_over_bus(&launch, &run_dir, req.connect.as_deref(), req.quiet)?
+        crate::session::bus::run_over_bus(&launch, &run_dir, req.connect.as_deref(), req.quiet)?
     };
     if !req.quiet {
         summary.print();
@@ -61,7 +61,7 @@ pub fn run_in_process(
     let wall = Instant::now();
     let vehicle = Arc::new(launch.vehicle.clone());
     let mut last = 0.0;
-    let result = closed_loop::run(vehicle, &launch.loop_config(), |row| {
+    let result = in_process::run(vehicle, &launch.loop_config(), |row| {
         if !quiet && row.t_s >= last + 10.0 {
             last = row.t_s;
             eprint!(
@@ -81,8 +81,8 @@ pub fn run_in_process(
         wall.elapsed().as_secs_f64(),
         run_dir,
     );
-    summary.verdict = Some(crate::verdict::of_run(launch, &result));
-    summary.error_budget = crate::error_budget::error_budget(
+    summary.verdict = Some(crate::outputs::verdict::of_run(launch, &result));
+    summary.error_budget = crate::outputs::error_budget::error_budget(
         &launch.vehicle,
         &result.rows,
         result.final_time_s,

@@ -14,7 +14,7 @@
 //!   recovers), the tracker applies references `delay_references_s` late
 //!   (`--reference-delay-s`, realtime only).
 
-use crate::launchfile::{FaultsSection, KillFault};
+use crate::launch_file::{FaultsSection, KillFault};
 use ascent_plant::barrier::reached;
 use serde::Serialize;
 

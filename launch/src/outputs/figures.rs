@@ -9,7 +9,7 @@ use std::path::Path;
 
 // The same plotters drawing code renders both formats, so no SVG rasteriser (resvg, with its
 // own font database) is needed; ab_glyph reads the embedded font directly.
-static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 
 /// Register the embedded font as plotters' "sans-serif" (once per process). Plotters with
 /// `ab_glyph` measures text with it in every backend, so it must precede any drawing.

@@ -1,5 +1,5 @@
 //! `ascent bench plan`: the planner's tail on regenerations recorded from real flights
-//! (`bench_tail.rs`); with `--sweeps` also the cold (off-board) solve and warm regenerations
+//! ([`super::bench_tail`]); with `--sweeps` also the cold (off-board) solve and warm regenerations
 //! from mid-flight states perturbed from the nominal solution. `bench session` and
 //! `bench campaign`: whole sessions and campaign throughput. Benchmarks, not tests: figures
 //! depend on the machine, which is named in the output.
@@ -85,7 +85,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if args.what == "campaign" {
         return crate::campaign::bench::run(&args.campaign, args.campaign_cases, 2).map(|_| ());
     }
-    crate::bench_tail::run(&crate::bench_tail::TailOptions {
+    crate::commands::bench_tail::run(&crate::commands::bench_tail::TailOptions {
         flights: &args.flights,
         campaign: &args.tail_campaign,
         campaign_flights: args.campaign_flights,
@@ -176,7 +176,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
 /// Wall time and real-time factor of whole sessions, over the bus (lockstep, four node
 /// processes, the embedded router) and in process.
 fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
-    let launch = crate::launchfile::Launch::load(&args.launch)?;
+    let launch = crate::launch_file::Launch::load(&args.launch)?;
     let out = std::env::temp_dir().join(format!("ascent-bench-{}", std::process::id()));
     for (mode, in_process) in [("lockstep, 4 processes", false), ("in process", true)] {
         let mut wall = Vec::new();
@@ -184,9 +184,9 @@ fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
         for i in 0..args.runs {
             let dir = out.join(format!("{i}"));
             let s = if in_process {
-                crate::cmd_run::run_in_process(&launch, &dir, true)?
+                crate::commands::run::run_in_process(&launch, &dir, true)?
             } else {
-                crate::guidance::run_over_bus(&launch, &dir, None, true)?
+                crate::session::bus::run_over_bus(&launch, &dir, None, true)?
             };
             wall.push(s.wall_time_s);
             line = format!(

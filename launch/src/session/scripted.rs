@@ -5,8 +5,8 @@
 //! `Sensors(k)` with the launch file's scripted open-loop command: the plant still runs as
 //! its own process and every sample crosses the bus.
 
-use crate::launchfile::Launch;
-use crate::supervisor::NodeProcess;
+use crate::launch_file::Launch;
+use crate::session::supervisor::NodeProcess;
 use anyhow::{bail, Context};
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};

@@ -1,4 +1,4 @@
-//! `ascent record export`: a session record (`record.mcap`, bincode payloads, [`crate::record`])
+//! `ascent record export`: a session record (`record.mcap`, bincode payloads, [`crate::outputs::record`])
 //! rewritten as an MCAP whose channels viewers decode: message encoding `json`, one schema per
 //! message type with encoding `jsonschema`. Foxglove then plots any field, e.g.
 //! `/ascent/<session>/plant/truth.altitude_m`.

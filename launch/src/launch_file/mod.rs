@@ -2,13 +2,17 @@
 //!
 //! Every section and key, with an example, is in `docs/launch-file.md`. `[planner]` is the
 //! planner's own `PlannerSettings`, read over its defaults; `[guidance]` sets its budget.
+//! What launch and campaign files share is in [`config_file`]; the node roles in [`role`].
 
-use crate::config_file::{self, ConfigError};
-use crate::role::{NodeRole, UnknownRole};
+pub mod config_file;
+pub mod role;
+
 use ascent_model::vehicle::toml_key_line;
 use ascent_model::{Bias, Vehicle};
 use ascent_planner::horizon::{Budget, PlannerSettings};
 use ascent_plant::{InitialOffset, PlantConfig, SensorNoise};
+use config_file::ConfigError;
+use role::{NodeRole, UnknownRole};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -54,7 +58,7 @@ pub struct LaunchFile {
     pub faults: FaultsSection,
     /// The mission's success bounds (`[success]`): the flight's verdict.
     #[serde(default)]
-    pub success: crate::verdict::SuccessBounds,
+    pub success: crate::outputs::verdict::SuccessBounds,
 }
 
 /// `[faults]`: faults the launcher injects into a bus session, for testing the guidance's
@@ -204,7 +208,7 @@ impl GuidanceSection {
 }
 
 /// The wall time a reference needs on the bus, kept out of a realtime deadline: the
-/// realtime pacing check's bound on the sample latency p99 (`pacing.rs`).
+/// realtime pacing check's bound on the sample latency p99 ([`crate::session::pacing`]).
 pub const BUS_ALLOWANCE_S: f64 = 0.05;
 
 fn yes() -> bool {
@@ -615,21 +619,22 @@ impl Launch {
     }
 
     /// The schedule as the summary and Figure 6 show it, with the solve budget.
-    pub fn schedule_summary(&self) -> Option<crate::report::ScheduleSummary> {
+    pub fn schedule_summary(&self) -> Option<crate::outputs::summary::ScheduleSummary> {
         let g = &self.spec.guidance;
-        self.schedule().map(|s| crate::report::ScheduleSummary {
-            period_s: s.period_s,
-            delay_s: s.delay_s,
-            budget_s: g.deadline.then(|| g.budget().0),
-        })
+        self.schedule()
+            .map(|s| crate::outputs::summary::ScheduleSummary {
+                period_s: s.period_s,
+                delay_s: s.delay_s,
+                budget_s: g.deadline.then(|| g.budget().0),
+            })
     }
 
     /// The in-process closed loop of this launch file.
-    pub fn loop_config(&self) -> crate::closed_loop::LoopConfig {
+    pub fn loop_config(&self) -> crate::session::in_process::LoopConfig {
         let estimator = self.spec.estimator.settings();
         let mut tracker = self.spec.tracker.settings();
         tracker.step_s = self.spec.session.step_s;
-        crate::closed_loop::LoopConfig {
+        crate::session::in_process::LoopConfig {
             plant: self.plant_config(),
             estimator: ascent_estimator::EstimatorSettings {
                 eso: ascent_estimator::EsoSettings {

@@ -2,8 +2,8 @@
 //! and reference at the control rate) and the analogues of the paper's Figures 3–7 as SVG.
 //! In-process and bus sessions both fill a [`Run`] and write it here.
 
-use crate::closed_loop::{RegenRecord, RegenStatus, StepRow, TerminalError};
-use crate::figures::{write_panels, Panel};
+use crate::outputs::figures::{write_panels, Panel};
+use crate::session::in_process::{RegenRecord, RegenStatus, StepRow, TerminalError};
 use anyhow::Context;
 use serde::Serialize;
 use std::io::Write;
@@ -49,20 +49,20 @@ pub struct Summary {
     pub real_time_factor: f64,
     pub run_dir: PathBuf,
     /// The MCAP record of every message (bus sessions).
-    pub record: Option<crate::record::RecordStats>,
+    pub record: Option<crate::outputs::record::RecordStats>,
     /// What happened to the nodes (kills, deaths, restarts, liveliness changes after the
     /// start), in order; empty in a session without faults.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub faults: Vec<crate::faults::FaultEvent>,
+    pub faults: Vec<crate::session::faults::FaultEvent>,
     /// Realtime sessions: whether the machine kept `speed` × wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub pacing: Option<crate::pacing::PacingReport>,
+    pub pacing: Option<crate::session::pacing::PacingReport>,
     /// Did the mission succeed (`[success]` bounds, q_max, no loop)?
-    pub verdict: Option<crate::verdict::Verdict>,
+    pub verdict: Option<crate::outputs::verdict::Verdict>,
     /// The regeneration schedule (T_r, d), if the flight regenerated.
     pub schedule: Option<ScheduleSummary>,
-    /// The terminal error by source ([`crate::error_budget`]).
-    pub error_budget: Option<crate::error_budget::ErrorBudget>,
+    /// The terminal error by source ([`crate::outputs::error_budget`]).
+    pub error_budget: Option<crate::outputs::error_budget::ErrorBudget>,
 }
 
 /// The summary's `schedule`.
@@ -80,7 +80,7 @@ impl Summary {
         session: &str,
         mode: &str,
         m0: f64,
-        result: &crate::closed_loop::LoopResult,
+        result: &crate::session::in_process::LoopResult,
         wall_time_s: f64,
         run_dir: &Path,
     ) -> Self {
@@ -337,7 +337,7 @@ pub fn figures(
         .map(|r| (r.t_s, r.solve_ms))
         .collect();
     let marks = schedule.map(solve_time_marks).unwrap_or_default();
-    crate::figures::write_solve_times(&dir.join("fig6_planner_time.svg"), &cpu, &marks)?;
+    crate::outputs::figures::write_solve_times(&dir.join("fig6_planner_time.svg"), &cpu, &marks)?;
     write_panels(
         &dir.join("fig7_estimation.svg"),
         "t [s]",
@@ -419,7 +419,7 @@ mod tests {
         };
         assert_eq!(ms(off), [1e3, 5e3]);
     }
-    use crate::closed_loop::{LoopResult, RegenRecord, TerminalError};
+    use crate::session::in_process::{LoopResult, RegenRecord, TerminalError};
 
     fn regen(request: u64, status: RegenStatus, message: &str) -> RegenRecord {
         RegenRecord {

@@ -8,16 +8,16 @@
 //! on how quickly `Stop` reaches the plant. A plant that ends first (duration, envelope) ends
 //! the session as not completed. A node that exits early ends it with its name, exit code
 //! and last log lines — unless its restart policy (`[nodes.<name>] restart`) starts it again,
-//! or the launcher killed it on purpose (`[faults] kill`, see [`crate::faults`]): then the
+//! or the launcher killed it on purpose (`[faults] kill`, see [`crate::session::faults`]): then the
 //! session goes on and the other nodes' fallbacks act (README, "Faults"). What happened
 //! to the nodes is listed in `summary.json` (`faults`).
 
-use crate::closed_loop::{terminal_error, LoopResult, RegenRecord, RegenStatus, StepRow};
-use crate::faults::{FaultEvent, KillSchedule};
-use crate::launchfile::Launch;
-use crate::report::{write_run, Summary};
-use crate::session::free_loopback_port;
-use crate::supervisor::{Poll, SpawnSpec, Supervised};
+use crate::launch_file::Launch;
+use crate::outputs::summary::{write_run, Summary};
+use crate::session::faults::{FaultEvent, KillSchedule};
+use crate::session::in_process::{terminal_error, LoopResult, RegenRecord, RegenStatus, StepRow};
+use crate::session::scripted::free_loopback_port;
+use crate::session::supervisor::{Poll, SpawnSpec, Supervised};
 use anyhow::{bail, Context};
 use ascent_msgs::bus::{AliveEvent, Bus, BusConfig, Mode};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
@@ -31,7 +31,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use crate::role::NodeRole;
+use crate::launch_file::role::NodeRole;
 
 /// How long the lockstep planning gate may wait for one regeneration [s] (beyond the launch
 /// file's `step_timeout_s`).
@@ -103,7 +103,7 @@ pub fn run_over_bus(
     }
     // TLS: a fresh CA and router certificate; the nodes get the CA in their environment.
     if spec.bus.tls {
-        let files = crate::tls::generate(&run_dir.join("tls"), &name)?;
+        let files = crate::session::tls::generate(&run_dir.join("tls"), &name)?;
         for node in NodeRole::names() {
             node_env.entry(node).or_default().push((
                 ascent_msgs::bus::ENV_TLS_ROOT_CA.to_string(),
@@ -168,11 +168,11 @@ pub fn run_over_bus(
     let done_sub = bus.subscriber::<PlantDone>(Topic::PlantDone)?;
     let mut control = bus.publisher(Topic::SessionControl)?;
     let watch = bus.watch_alive()?;
-    let recorder = crate::record::Recorder::start(&bus)?;
+    let recorder = crate::outputs::record::Recorder::start(&bus)?;
 
     let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
     let realtime =
-        (spec.session.mode == crate::launchfile::Mode::Realtime).then_some(spec.session.speed);
+        (spec.session.mode == crate::launch_file::Mode::Realtime).then_some(spec.session.speed);
     let schedule = launch.schedule();
     let sched_args = |v: &mut Vec<String>| match &schedule {
         Some(s) => {
@@ -231,7 +231,7 @@ pub fn run_over_bus(
         if let Some(v) = &launch.vehicle_path {
             args.extend(["--vehicle".into(), v.display().to_string()]);
         }
-        args.extend(crate::faults::node_options(
+        args.extend(crate::session::faults::node_options(
             &spec.faults,
             spec.session.seed,
             node,
@@ -242,7 +242,7 @@ pub fn run_over_bus(
                 spec.plant.tracker_loss_hold_s.to_string(),
             ]);
             if realtime.is_none() {
-                args.extend(crate::faults::plant_barriers(&spec.faults));
+                args.extend(crate::session::faults::plant_barriers(&spec.faults));
             }
         }
         if let Some(speed) = realtime {
@@ -261,7 +261,7 @@ pub fn run_over_bus(
                 continue;
             }
             // A command in any language: the same options as the built-in node.
-            Some(crate::launchfile::NodeSpec {
+            Some(crate::launch_file::NodeSpec {
                 command: Some(cmd), ..
             }) => {
                 let mut full: Vec<String> = cmd[1..].to_vec();
@@ -356,7 +356,7 @@ pub fn run_over_bus(
     let mut last_seen = Instant::now();
     let stall = Duration::from_secs_f64(spec.session.step_timeout_s + GATE_ALLOWANCE_S + 40.0);
     let mut last_progress = 0.0;
-    let mut pacing = realtime.map(crate::pacing::Pacing::new);
+    let mut pacing = realtime.map(crate::session::pacing::Pacing::new);
     loop {
         let now_sim = truths.last().map_or(0.0, |t| t.header.sim_time_s);
         supervise(&mut procs, &mut faults, now_sim)?;
@@ -644,8 +644,8 @@ pub fn run_over_bus(
     summary.record = Some(record);
     summary.faults = faults;
     summary.pacing = pacing.map(|p| p.report());
-    summary.verdict = Some(crate::verdict::of_run(launch, &result));
-    summary.error_budget = crate::error_budget::error_budget(
+    summary.verdict = Some(crate::outputs::verdict::of_run(launch, &result));
+    summary.error_budget = crate::outputs::error_budget::error_budget(
         veh,
         &result.rows,
         result.final_time_s,

@@ -1,0 +1,9 @@
+//! The bodies of the `ascent` subcommands; `main.rs` only parses the command line.
+
+pub mod bench;
+pub mod bench_tail;
+pub mod faults;
+pub mod plan;
+pub mod report;
+pub mod run;
+pub mod vehicle;
