@@ -101,7 +101,7 @@ pub fn run(
             let listen = if plan.listen.is_empty() {
                 vec![format!(
                     "tcp/127.0.0.1:{}",
-                    crate::session::scripted::free_loopback_port()?
+                    crate::session::setup::free_loopback_port()?
                 )]
             } else {
                 plan.listen.clone()

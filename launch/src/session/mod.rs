@@ -9,5 +9,6 @@ pub mod in_process;
 pub mod pacing;
 pub mod router;
 pub mod scripted;
+pub mod setup;
 pub mod supervisor;
 pub mod tls;

@@ -6,6 +6,7 @@
 //! its own process and every sample crosses the bus.
 
 use crate::launch_file::Launch;
+use crate::session::setup::free_loopback_port;
 use crate::session::supervisor::NodeProcess;
 use anyhow::{bail, Context};
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
@@ -63,12 +64,6 @@ pub struct RunSummary {
     pub wall_time_s: f64,
     pub real_time_factor: f64,
     pub run_dir: PathBuf,
-}
-
-/// Pick a free TCP port on loopback for the embedded router.
-pub fn free_loopback_port() -> anyhow::Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").context("cannot bind a loopback port")?;
-    Ok(l.local_addr()?.port())
 }
 
 /// Run the session a launch file describes and write its run folder.
