@@ -1,22 +1,20 @@
-//! A guidance session over the bus: the embedded router (or an external one), the node
-//! processes, the lockstep driver, and the run folder it leaves.
-//!
-//! Until the estimator, tracker and planner nodes exist, the launcher itself answers each
-//! `Sensors(k)` with the launch file's scripted open-loop command: the plant still runs as
-//! its own process and every sample crosses the bus.
+//! The scripted open-loop session (a launch file with a `[script]`): the plant runs as its own
+//! process on the bus, and the launcher itself answers each `Sensors(k)` with the script's
+//! command, so every sample crosses the bus without the other nodes. It is set up as the
+//! guidance session is ([`super::setup`]: run folder, bus, node command line, liveliness).
 
-use crate::launch_file::Launch;
-use crate::session::setup::free_loopback_port;
-use crate::session::supervisor::NodeProcess;
+use crate::launch_file::{Launch, RestartPolicy, Script};
+use crate::session::setup;
+use crate::session::supervisor::{SpawnSpec, Supervised};
 use anyhow::{bail, Context};
-use ascent_msgs::bus::{Bus, BusConfig, Mode};
-use ascent_msgs::keys::{NodeName, SessionName, Topic};
+use ascent_msgs::bus::{BusConfig, Mode, TypedPublisher, TypedSubscriber};
+use ascent_msgs::keys::{SessionName, Topic};
 use ascent_msgs::{
     Command, Header, PlantDone, Sensors, SessionAction, SessionControl, TrackerStatus, Truth,
 };
 use serde::Serialize;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// How to run a session.
@@ -77,155 +75,44 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
         .out_dir
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&name));
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("cannot create the run folder {}", run_dir.display()))?;
-    let plant_toml = run_dir.join("plant.toml");
-    std::fs::write(&plant_toml, toml::to_string(&launch.plant_config())?)
-        .with_context(|| format!("cannot write {}", plant_toml.display()))?;
+    setup::create_run_folder(&run_dir)?;
+    let plant_toml = setup::write_run_file(
+        &run_dir,
+        "plant.toml",
+        toml::to_string(&launch.plant_config())?,
+    )?;
 
     // The bus: embedded router on a free loopback port, or the given one.
     let session = SessionName::new(name.as_str())?;
-    let (bus, endpoint) = match &opts.connect {
-        Some(e) => (
-            Bus::connect(
-                BusConfig::new(session)
-                    .mode(Mode::Client)
-                    .connect(e.clone()),
-            )?,
-            e.clone(),
-        ),
-        None => {
-            let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port()?);
-            (
-                Bus::connect(
-                    BusConfig::new(session)
-                        .mode(Mode::Router)
-                        .listen(endpoint.clone()),
-                )?,
-                endpoint,
-            )
-        }
+    let router = BusConfig::new(session.clone()).mode(Mode::Router);
+    let (bus, endpoint) = setup::open_bus(session, opts.connect.as_deref(), router, "tcp")?;
+    let mut open_loop = OpenLoop {
+        sensors: bus.subscriber::<Sensors>(Topic::PlantSensors)?,
+        truth: bus.subscriber::<Truth>(Topic::PlantTruth)?,
+        done: bus.subscriber::<PlantDone>(Topic::PlantDone)?,
+        commands: bus.publisher(Topic::TrackerCommand)?,
+        control: bus.publisher(Topic::SessionControl)?,
+        last_truth: None,
+        max_q: 0.0,
     };
-    let sensors = bus.subscriber::<Sensors>(Topic::PlantSensors)?;
-    let truth = bus.subscriber::<Truth>(Topic::PlantTruth)?;
-    let done = bus.subscriber::<PlantDone>(Topic::PlantDone)?;
-    let mut commands = bus.publisher(Topic::TrackerCommand)?;
-    let mut control = bus.publisher(Topic::SessionControl)?;
 
-    // The nodes.
-    let exe = match &opts.node_exe {
-        Some(p) => p.clone(),
-        None => std::env::current_exe().context("cannot locate the ascent executable")?,
-    };
-    let mut args = vec![
-        "node".into(),
-        "plant".into(),
-        "--session".into(),
-        name.clone(),
-        "--connect".into(),
-        endpoint.clone(),
-        "--config".into(),
-        plant_toml.display().to_string(),
-        "--step-timeout-s".into(),
-        spec.session.step_timeout_s.to_string(),
-    ];
-    if let Some(v) = &launch.vehicle_path {
-        args.extend(["--vehicle".into(), v.display().to_string()]);
-    }
-    let mut plant = NodeProcess::spawn("plant", &exe, &args, Some(&run_dir.join("plant.log")))?;
+    let mut plant = start_plant(launch, opts, &run_dir, &endpoint, &plant_toml)?;
     let watch = bus.watch_alive()?;
-    let plant_name = NodeName::new("plant")?;
     let deadline = Instant::now() + opts.startup_timeout;
-    loop {
-        if let Some(e) = plant.death_report() {
-            return Err(e);
-        }
-        match watch.recv_timeout(Duration::from_millis(20))? {
-            Some(ascent_msgs::bus::AliveEvent::Alive(n)) if n == plant_name => break,
-            _ => {}
-        }
-        if Instant::now() > deadline {
-            bail!(
-                "node `plant` did not show its liveliness token within {:?}",
-                opts.startup_timeout
-            );
-        }
+    let missing =
+        setup::wait_for_liveliness(&watch, &["plant"], deadline, || plant.poll(0.0).map(|_| ()))?;
+    if !missing.is_empty() {
+        bail!(
+            "node `plant` did not show its liveliness token within {:?}",
+            opts.startup_timeout
+        );
     }
 
-    let mut csv = std::io::BufWriter::new(
-        std::fs::File::create(run_dir.join("truth.csv")).context("cannot create truth.csv")?,
-    );
-    writeln!(csv, "t_s,altitude_m,range_m,velocity_mps,path_angle_deg,mass_kg,mach,dynamic_pressure_pa,throttle,alpha_deg")?;
-
+    let mut csv = truth_csv(&run_dir)?;
     let wall = Instant::now();
-    control.put(SessionControl {
-        header: Header::new("launcher", 0.0),
-        action: SessionAction::Start,
-    })?;
-    let step_timeout = Duration::from_secs_f64(spec.session.step_timeout_s);
-    let mut last_truth: Option<Truth> = None;
-    let mut max_q: f64 = 0.0;
-    let mut last_progress = Instant::now();
-    let end: PlantDone = loop {
-        if let Some(d) = done.try_recv()? {
-            break d;
-        }
-        match sensors.recv_timeout(Duration::from_millis(100))? {
-            Some(s) => {
-                let (throttle, alpha_deg) = script.at(s.header.sim_time_s);
-                commands.put(Command {
-                    header: Header::new("launcher", s.header.sim_time_s),
-                    step: s.step,
-                    throttle,
-                    alpha_rad: alpha_deg.to_radians(),
-                    status: TrackerStatus::Tracking,
-                })?;
-                last_progress = Instant::now();
-                if opts.progress && s.step % 1000 == 0 {
-                    eprint!(
-                        "\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s",
-                        s.header.sim_time_s, s.altitude_m, s.velocity_mps
-                    );
-                }
-            }
-            None => {
-                if let Some(e) = plant.death_report() {
-                    return Err(e);
-                }
-                if last_progress.elapsed() > step_timeout {
-                    bail!("no Sensors from the plant within {step_timeout:?}");
-                }
-            }
-        }
-        while let Some(t) = truth.try_recv()? {
-            max_q = max_q.max(t.dynamic_pressure_pa);
-            writeln!(
-                csv,
-                "{},{},{},{},{},{},{},{},{},{}",
-                t.header.sim_time_s,
-                t.altitude_m,
-                t.range_m,
-                t.velocity_mps,
-                t.path_angle_rad.to_degrees(),
-                t.mass_kg,
-                t.mach,
-                t.dynamic_pressure_pa,
-                t.throttle,
-                t.alpha_rad.to_degrees()
-            )?;
-            last_truth = Some(t);
-        }
-    };
-    // Drain the last truth frames (published before PlantDone, so already here or arriving).
-    let drain = Instant::now() + Duration::from_millis(500);
-    while last_truth.as_ref().map(|t| t.step) != Some(end.steps) && Instant::now() < drain {
-        if let Some(t) = truth.recv_timeout(Duration::from_millis(20))? {
-            max_q = max_q.max(t.dynamic_pressure_pa);
-            last_truth = Some(t);
-        }
-    }
+    let end = open_loop.fly(&script, &mut plant, &mut csv, spec, opts.progress)?;
     let wall_s = wall.elapsed().as_secs_f64();
-    control.put(SessionControl {
+    open_loop.control.put(SessionControl {
         header: Header::new("launcher", end.final_time_s),
         action: SessionAction::Stop {
             reason: "session over".into(),
@@ -236,9 +123,23 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
         eprintln!();
     }
     plant.finish(Duration::from_secs(10));
-    let t = last_truth.context("no Truth frame was received from the plant")?;
+    write_summary(launch, run_dir, &end, &open_loop, wall_s)
+}
+
+/// `summary.json`: the plant's end and its last frame.
+fn write_summary(
+    launch: &Launch,
+    run_dir: PathBuf,
+    end: &PlantDone,
+    open_loop: &OpenLoop,
+    wall_s: f64,
+) -> anyhow::Result<RunSummary> {
+    let t = open_loop
+        .last_truth
+        .as_ref()
+        .context("no Truth frame was received from the plant")?;
     let summary = RunSummary {
-        session: name,
+        session: launch.spec.session.name.clone(),
         completed: end.reason.starts_with("duration"),
         end_reason: end.reason.clone(),
         steps: end.steps,
@@ -249,7 +150,7 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
         final_mach: t.mach,
         final_mass_kg: t.mass_kg,
         fuel_used_kg: launch.vehicle.m0 - t.mass_kg,
-        max_dynamic_pressure_pa: max_q,
+        max_dynamic_pressure_pa: open_loop.max_q,
         wall_time_s: wall_s,
         real_time_factor: end.final_time_s / wall_s.max(1e-9),
         run_dir: run_dir.clone(),
@@ -259,6 +160,153 @@ pub fn run_session(launch: &Launch, opts: &RunOptions) -> anyhow::Result<RunSumm
         serde_json::to_string_pretty(&summary)?,
     )?;
     Ok(summary)
+}
+
+/// The plant process, supervised as in the guidance session (no restarts: a plant that dies
+/// ends the session with its name, exit code and last log lines).
+fn start_plant(
+    launch: &Launch,
+    opts: &RunOptions,
+    run_dir: &Path,
+    endpoint: &str,
+    plant_toml: &Path,
+) -> anyhow::Result<Supervised> {
+    let spec = &launch.spec;
+    let exe = match &opts.node_exe {
+        Some(p) => p.clone(),
+        None => std::env::current_exe().context("cannot locate the ascent executable")?,
+    };
+    let mut args = setup::node_args("plant", &spec.session.name, endpoint);
+    args.extend([
+        "--config".into(),
+        plant_toml.display().to_string(),
+        "--step-timeout-s".into(),
+        spec.session.step_timeout_s.to_string(),
+    ]);
+    if let Some(v) = &launch.vehicle_path {
+        args.extend(["--vehicle".into(), v.display().to_string()]);
+    }
+    Supervised::start(
+        SpawnSpec {
+            name: "plant".into(),
+            program: exe,
+            args,
+            env: Vec::new(),
+            log: run_dir.join("plant.log"),
+        },
+        RestartPolicy::Never,
+        0,
+    )
+}
+
+/// `truth.csv` with its header.
+fn truth_csv(run_dir: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+    let mut csv = std::io::BufWriter::new(
+        std::fs::File::create(run_dir.join("truth.csv")).context("cannot create truth.csv")?,
+    );
+    writeln!(csv, "t_s,altitude_m,range_m,velocity_mps,path_angle_deg,mass_kg,mach,dynamic_pressure_pa,throttle,alpha_deg")?;
+    Ok(csv)
+}
+
+/// The launcher's side of the open loop: the plant's frames in, the script's commands out.
+struct OpenLoop {
+    sensors: TypedSubscriber<Sensors>,
+    truth: TypedSubscriber<Truth>,
+    done: TypedSubscriber<PlantDone>,
+    commands: TypedPublisher<Command>,
+    control: TypedPublisher<SessionControl>,
+    last_truth: Option<Truth>,
+    max_q: f64,
+}
+
+impl OpenLoop {
+    /// Start the session and answer every `Sensors(k)` with the script's command until the
+    /// plant ends the flight; its `PlantDone`.
+    fn fly(
+        &mut self,
+        script: &Script,
+        plant: &mut Supervised,
+        csv: &mut impl Write,
+        spec: &crate::launch_file::LaunchFile,
+        progress: bool,
+    ) -> anyhow::Result<PlantDone> {
+        self.control.put(SessionControl {
+            header: Header::new("launcher", 0.0),
+            action: SessionAction::Start,
+        })?;
+        let step_timeout = Duration::from_secs_f64(spec.session.step_timeout_s);
+        let mut last_progress = Instant::now();
+        let end: PlantDone = loop {
+            if let Some(d) = self.done.try_recv()? {
+                break d;
+            }
+            match self.sensors.recv_timeout(Duration::from_millis(100))? {
+                Some(s) => {
+                    self.command(script, &s)?;
+                    last_progress = Instant::now();
+                    if progress && s.step % 1000 == 0 {
+                        eprint!(
+                            "\r  t = {:>7.2} s  h = {:>8.0} m  v = {:>7.1} m/s",
+                            s.header.sim_time_s, s.altitude_m, s.velocity_mps
+                        );
+                    }
+                }
+                None => {
+                    plant.poll(0.0)?;
+                    if last_progress.elapsed() > step_timeout {
+                        bail!("no Sensors from the plant within {step_timeout:?}");
+                    }
+                }
+            }
+            while let Some(t) = self.truth.try_recv()? {
+                self.max_q = self.max_q.max(t.dynamic_pressure_pa);
+                write_truth_row(csv, &t)?;
+                self.last_truth = Some(t);
+            }
+        };
+        // Drain the last truth frames (published before PlantDone, so already here or arriving).
+        let drain = Instant::now() + Duration::from_millis(500);
+        while self.last_truth.as_ref().map(|t| t.step) != Some(end.steps) && Instant::now() < drain
+        {
+            if let Some(t) = self.truth.recv_timeout(Duration::from_millis(20))? {
+                self.max_q = self.max_q.max(t.dynamic_pressure_pa);
+                self.last_truth = Some(t);
+            }
+        }
+        Ok(end)
+    }
+
+    /// The script's command for the frame `s`.
+    fn command(&mut self, script: &Script, s: &Sensors) -> anyhow::Result<()> {
+        let (throttle, alpha_deg) = script.at(s.header.sim_time_s);
+        self.commands.put(Command {
+            header: Header::new("launcher", s.header.sim_time_s),
+            step: s.step,
+            throttle,
+            alpha_rad: alpha_deg.to_radians(),
+            status: TrackerStatus::Tracking,
+        })?;
+        Ok(())
+    }
+}
+
+/// One row of `truth.csv`.
+fn write_truth_row(csv: &mut impl Write, t: &Truth) -> anyhow::Result<()> {
+    writeln!(
+        csv,
+        "{},{},{},{},{},{},{},{},{},{}",
+        t.header.sim_time_s,
+        t.altitude_m,
+        t.range_m,
+        t.velocity_mps,
+        t.path_angle_rad.to_degrees(),
+        t.mass_kg,
+        t.mach,
+        t.dynamic_pressure_pa,
+        t.throttle,
+        t.alpha_rad.to_degrees()
+    )?;
+    Ok(())
 }
 
 /// Human-readable report of a summary.
