@@ -348,220 +348,18 @@ impl Launch {
         let invalid = |section: &str, key: &str, message: String| -> LaunchError {
             config_file::invalid(file, text, section, key, message).into()
         };
-        let s = &spec.session;
-        if s.name.is_empty()
-            || !s
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
-            return Err(invalid(
-                "session",
-                "name",
-                format!("`{}`: use letters, digits, `-` and `_`", s.name),
-            ));
-        }
-        for (key, v) in [
-            ("duration_s", s.duration_s),
-            ("step_s", s.step_s),
-            ("step_timeout_s", s.step_timeout_s),
-            ("speed", s.speed),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(
-                    "session",
-                    key,
-                    format!("must be a positive number, found {v}"),
-                ));
-            }
-        }
-        let plant = PlantConfig {
-            step_s: s.step_s,
-            substeps: spec.plant.substeps,
-            duration_s: s.duration_s,
-            bias: spec.plant.bias,
-            noise: spec.plant.noise,
-            seed: s.seed,
-            initial_throttle: 0.0,
-            initial_alpha_deg: 0.0,
-            initial_offset: spec.plant.initial_offset,
-        };
-        plant
-            .validate()
-            .map_err(|e| setting_invalid(file, text, "plant", e))?;
-        if let Some(script) = &spec.script {
-            if script.points.is_empty() {
-                return Err(invalid(
-                    "script",
-                    "points",
-                    "needs at least one [t_s, throttle, alpha_deg] point".into(),
-                ));
-            }
-            for (i, p) in script.points.iter().enumerate() {
-                if !p.iter().all(|v| v.is_finite()) {
-                    return Err(invalid(
-                        "script",
-                        "points",
-                        format!("point {i} is not finite: {p:?}"),
-                    ));
-                }
-                if i > 0 && p[0] <= script.points[i - 1][0] {
-                    return Err(invalid(
-                        "script",
-                        "points",
-                        format!(
-                            "point {i}: time {} not after {}",
-                            p[0],
-                            script.points[i - 1][0]
-                        ),
-                    ));
-                }
-            }
-        }
-        if planner_sets_budget(text) {
-            return Err(invalid(
-                "planner",
-                "budget",
-                "is set by [guidance] deadline and budget_s (wall time in realtime, work in lockstep and in-process)".into(),
-            ));
-        }
-        spec.planner
-            .validate()
-            .map_err(|e| setting_invalid(file, text, "planner", e))?;
-        for (name, n) in &spec.nodes {
-            let role: NodeRole = name.parse().map_err(|e: UnknownRole| {
-                invalid(&format!("nodes.{name}"), "command", e.to_string())
-            })?;
-            let section = format!("nodes.{name}");
-            match (&n.command, n.external) {
-                (Some(c), false) if !c.is_empty() => {}
-                (None, true) => {}
-                (None, false) if n.restart.is_some() => {}
-                _ => {
-                    return Err(invalid(
-                        &section,
-                        if n.external { "external" } else { "command" },
-                        "give either a non-empty `command` or `external = true` (or, for the built-in node, a `restart` policy)".into(),
-                    ))
-                }
-            }
-            if !(1..=10).contains(&n.max_restarts) {
-                return Err(invalid(
-                    &section,
-                    "max_restarts",
-                    format!("must be within 1..=10, found {}", n.max_restarts),
-                ));
-            }
-            if n.restart_policy() == RestartPolicy::OnFailure {
-                let why = match role {
-                    _ if n.external => Some("an external node is not started by the launcher"),
-                    _ if n.command.is_some() => {
-                        Some("a `command` node does not implement `--rejoin`")
-                    }
-                    NodeRole::Plant => Some("the plant owns simulated time and the truth"),
-                    NodeRole::Tracker => Some("a restarted tracker would have no reference to fly"),
-                    NodeRole::Estimator | NodeRole::Planner => None,
-                };
-                if let Some(why) = why {
-                    return Err(invalid(
-                        &section,
-                        "restart",
-                        format!("`{name}` cannot be restarted: {why} (planner and estimator can)"),
-                    ));
-                }
-            }
-        }
-        if !(spec.plant.tracker_loss_hold_s.is_finite() && spec.plant.tracker_loss_hold_s >= 0.0) {
-            return Err(invalid(
-                "plant",
-                "tracker_loss_hold_s",
-                format!(
-                    "must be a number >= 0, found {}",
-                    spec.plant.tracker_loss_hold_s
-                ),
-            ));
-        }
+        // In this order: a file with several errors reports the first of them.
+        validate_session(&spec.session, &invalid)?;
+        validate_plant(&spec, file, text)?;
+        validate_script(&spec, &invalid)?;
+        validate_planner(&spec, file, text, &invalid)?;
+        validate_nodes(&spec, &invalid)?;
+        validate_tracker_loss_hold(&spec, &invalid)?;
         validate_faults(&spec, &invalid)?;
-        if let Some((key, v)) = spec.success.invalid_key() {
-            return Err(invalid(
-                "success",
-                key,
-                format!("must be a positive bound, found {v}"),
-            ));
-        }
-        if spec.bus.tls && spec.bus.access_control {
-            return Err(invalid(
-                "bus",
-                "tls",
-                "tls and access_control cannot be combined yet (one router security at a time)"
-                    .into(),
-            ));
-        }
-        let g = &spec.guidance;
-        if spec.script.is_none() && g.regeneration {
-            if let Err(e) = (ascent_planner::schedule::Schedule {
-                period_s: g.period_s,
-                delay_s: g.delay_s,
-                first_s: g.first_s,
-            })
-            .validate()
-            {
-                return Err(setting_invalid(file, text, "guidance", e));
-            }
-            let (budget, budget_key) = g.budget();
-            let wall = if spec.session.mode == Mode::Realtime {
-                budget / spec.session.speed
-            } else {
-                budget
-            };
-            if g.deadline && !(wall > BUS_ALLOWANCE_S) {
-                return Err(invalid(
-                    "guidance",
-                    budget_key,
-                    format!(
-                        "a budget of {wall} s of wall time ({budget_key} / speed) leaves no time to solve: the bus alone needs {BUS_ALLOWANCE_S} s"
-                    ),
-                ));
-            }
-            if budget > g.period_s {
-                return Err(invalid(
-                    "guidance",
-                    budget_key,
-                    format!(
-                        "must not exceed period_s ({} s), by which the next regeneration is due; found {budget}",
-                        g.period_s
-                    ),
-                ));
-            }
-            if g.delay_s >= g.period_s {
-                return Err(invalid(
-                    "guidance",
-                    "delay_s",
-                    format!(
-                        "must be below period_s ({} s), found {}",
-                        g.period_s, g.delay_s
-                    ),
-                ));
-            }
-        }
-        if let Err(e) = spec.tracker.settings().validate() {
-            return Err(setting_invalid(file, text, "tracker", e));
-        }
-        if let Err(e) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
-            return Err(setting_invalid(file, text, "estimator", e));
-        }
-        let vehicle_path = spec
-            .vehicle
-            .path
-            .as_ref()
-            .map(|p| file.parent().unwrap_or(Path::new(".")).join(p));
-        let vehicle = match &vehicle_path {
-            Some(p) => Vehicle::load(p).map_err(|error| LaunchError::Vehicle {
-                file: file.to_path_buf(),
-                error,
-            })?,
-            None => Vehicle::default_vehicle(),
-        };
+        validate_success_and_bus(&spec, &invalid)?;
+        validate_guidance(&spec, file, text, &invalid)?;
+        validate_node_settings(&spec, file, text)?;
+        let (vehicle_path, vehicle) = load_vehicle(&spec, file)?;
         Ok(Launch {
             file: file.to_path_buf(),
             spec,
@@ -656,6 +454,293 @@ impl Launch {
     }
 }
 
+/// `[session]`: a name usable in key expressions, positive times and speed.
+fn validate_session(
+    s: &SessionSection,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    if s.name.is_empty()
+        || !s
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        return Err(invalid(
+            "session",
+            "name",
+            format!("`{}`: use letters, digits, `-` and `_`", s.name),
+        ));
+    }
+    for (key, v) in [
+        ("duration_s", s.duration_s),
+        ("step_s", s.step_s),
+        ("step_timeout_s", s.step_timeout_s),
+        ("speed", s.speed),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(invalid(
+                "session",
+                key,
+                format!("must be a positive number, found {v}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[plant]` through the plant's own validation.
+fn validate_plant(spec: &LaunchFile, file: &Path, text: &str) -> Result<(), LaunchError> {
+    let s = &spec.session;
+    let plant = PlantConfig {
+        step_s: s.step_s,
+        substeps: spec.plant.substeps,
+        duration_s: s.duration_s,
+        bias: spec.plant.bias,
+        noise: spec.plant.noise,
+        seed: s.seed,
+        initial_throttle: 0.0,
+        initial_alpha_deg: 0.0,
+        initial_offset: spec.plant.initial_offset,
+    };
+    plant
+        .validate()
+        .map_err(|e| setting_invalid(file, text, "plant", e))?;
+    Ok(())
+}
+
+/// `[script]`: at least one point, finite, in strictly increasing time.
+fn validate_script(
+    spec: &LaunchFile,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    if let Some(script) = &spec.script {
+        if script.points.is_empty() {
+            return Err(invalid(
+                "script",
+                "points",
+                "needs at least one [t_s, throttle, alpha_deg] point".into(),
+            ));
+        }
+        for (i, p) in script.points.iter().enumerate() {
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(invalid(
+                    "script",
+                    "points",
+                    format!("point {i} is not finite: {p:?}"),
+                ));
+            }
+            if i > 0 && p[0] <= script.points[i - 1][0] {
+                return Err(invalid(
+                    "script",
+                    "points",
+                    format!(
+                        "point {i}: time {} not after {}",
+                        p[0],
+                        script.points[i - 1][0]
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `[planner]`: no budget of its own (`[guidance]` sets it), and the planner's validation.
+fn validate_planner(
+    spec: &LaunchFile,
+    file: &Path,
+    text: &str,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    if planner_sets_budget(text) {
+        return Err(invalid(
+            "planner",
+            "budget",
+            "is set by [guidance] deadline and budget_s (wall time in realtime, work in lockstep and in-process)".into(),
+        ));
+    }
+    spec.planner
+        .validate()
+        .map_err(|e| setting_invalid(file, text, "planner", e))?;
+    Ok(())
+}
+
+/// `[nodes.<name>]`: a known role, a command or external (or a restart policy), and a
+/// restart only where the node supports one.
+fn validate_nodes(
+    spec: &LaunchFile,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    for (name, n) in &spec.nodes {
+        let role: NodeRole = name.parse().map_err(|e: UnknownRole| {
+            invalid(&format!("nodes.{name}"), "command", e.to_string())
+        })?;
+        let section = format!("nodes.{name}");
+        match (&n.command, n.external) {
+            (Some(c), false) if !c.is_empty() => {}
+            (None, true) => {}
+            (None, false) if n.restart.is_some() => {}
+            _ => {
+                return Err(invalid(
+                    &section,
+                    if n.external { "external" } else { "command" },
+                    "give either a non-empty `command` or `external = true` (or, for the built-in node, a `restart` policy)".into(),
+                ))
+            }
+        }
+        if !(1..=10).contains(&n.max_restarts) {
+            return Err(invalid(
+                &section,
+                "max_restarts",
+                format!("must be within 1..=10, found {}", n.max_restarts),
+            ));
+        }
+        if n.restart_policy() == RestartPolicy::OnFailure {
+            let why = match role {
+                _ if n.external => Some("an external node is not started by the launcher"),
+                _ if n.command.is_some() => Some("a `command` node does not implement `--rejoin`"),
+                NodeRole::Plant => Some("the plant owns simulated time and the truth"),
+                NodeRole::Tracker => Some("a restarted tracker would have no reference to fly"),
+                NodeRole::Estimator | NodeRole::Planner => None,
+            };
+            if let Some(why) = why {
+                return Err(invalid(
+                    &section,
+                    "restart",
+                    format!("`{name}` cannot be restarted: {why} (planner and estimator can)"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `[plant] tracker_loss_hold_s`.
+fn validate_tracker_loss_hold(
+    spec: &LaunchFile,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    if !(spec.plant.tracker_loss_hold_s.is_finite() && spec.plant.tracker_loss_hold_s >= 0.0) {
+        return Err(invalid(
+            "plant",
+            "tracker_loss_hold_s",
+            format!(
+                "must be a number >= 0, found {}",
+                spec.plant.tracker_loss_hold_s
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `[success]` bounds, and one router security at a time in `[bus]`.
+fn validate_success_and_bus(
+    spec: &LaunchFile,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    if let Some((key, v)) = spec.success.invalid_key() {
+        return Err(invalid(
+            "success",
+            key,
+            format!("must be a positive bound, found {v}"),
+        ));
+    }
+    if spec.bus.tls && spec.bus.access_control {
+        return Err(invalid(
+            "bus",
+            "tls",
+            "tls and access_control cannot be combined yet (one router security at a time)".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// `[guidance]` of a closed loop that regenerates: the schedule, and a budget that leaves
+/// time to solve and fits the period.
+fn validate_guidance(
+    spec: &LaunchFile,
+    file: &Path,
+    text: &str,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    let g = &spec.guidance;
+    if spec.script.is_none() && g.regeneration {
+        if let Err(e) = (ascent_planner::schedule::Schedule {
+            period_s: g.period_s,
+            delay_s: g.delay_s,
+            first_s: g.first_s,
+        })
+        .validate()
+        {
+            return Err(setting_invalid(file, text, "guidance", e));
+        }
+        let (budget, budget_key) = g.budget();
+        let wall = if spec.session.mode == Mode::Realtime {
+            budget / spec.session.speed
+        } else {
+            budget
+        };
+        if g.deadline && !(wall > BUS_ALLOWANCE_S) {
+            return Err(invalid(
+                "guidance",
+                budget_key,
+                format!(
+                    "a budget of {wall} s of wall time ({budget_key} / speed) leaves no time to solve: the bus alone needs {BUS_ALLOWANCE_S} s"
+                ),
+            ));
+        }
+        if budget > g.period_s {
+            return Err(invalid(
+                "guidance",
+                budget_key,
+                format!(
+                    "must not exceed period_s ({} s), by which the next regeneration is due; found {budget}",
+                    g.period_s
+                ),
+            ));
+        }
+        if g.delay_s >= g.period_s {
+            return Err(invalid(
+                "guidance",
+                "delay_s",
+                format!(
+                    "must be below period_s ({} s), found {}",
+                    g.period_s, g.delay_s
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[tracker]` and `[estimator]` through their libraries' validation.
+fn validate_node_settings(spec: &LaunchFile, file: &Path, text: &str) -> Result<(), LaunchError> {
+    if let Err(e) = spec.tracker.settings().validate() {
+        return Err(setting_invalid(file, text, "tracker", e));
+    }
+    if let Err(e) = ascent_estimator::Estimator::new(spec.estimator.settings()) {
+        return Err(setting_invalid(file, text, "estimator", e));
+    }
+    Ok(())
+}
+
+/// `[vehicle] path` (relative to the launch file), or the default vehicle.
+fn load_vehicle(spec: &LaunchFile, file: &Path) -> Result<(Option<PathBuf>, Vehicle), LaunchError> {
+    let vehicle_path = spec
+        .vehicle
+        .path
+        .as_ref()
+        .map(|p| file.parent().unwrap_or(Path::new(".")).join(p));
+    let vehicle = match &vehicle_path {
+        Some(p) => Vehicle::load(p).map_err(|error| LaunchError::Vehicle {
+            file: file.to_path_buf(),
+            error,
+        })?,
+        None => Vehicle::default_vehicle(),
+    };
+    Ok((vehicle_path, vehicle))
+}
+
 /// The error for a setting of `[section]` that its settings' `validate` refused, at the
 /// setting's line. A nested key (`cold.penalty`, `bias.density`) may be written in its own
 /// table (`[planner.cold]`), as a dotted key or in an inline table (`cold = { ... }`).
@@ -747,63 +832,7 @@ fn validate_faults(
 ) -> Result<(), LaunchError> {
     let f = &spec.faults;
     for k in &f.kill {
-        let role: NodeRole = k
-            .node
-            .parse()
-            .map_err(|e: UnknownRole| invalid("faults", "kill", e.to_string()))?;
-        if role == NodeRole::Plant {
-            return Err(invalid(
-                "faults",
-                "kill",
-                "the plant cannot be killed: it owns simulated time (kill estimator, tracker or planner)".into(),
-            ));
-        }
-        if spec.nodes.get(&k.node).is_some_and(|n| n.external) {
-            return Err(invalid(
-                "faults",
-                "kill",
-                format!(
-                    "`{}` is external: the launcher has no process to kill",
-                    k.node
-                ),
-            ));
-        }
-        if let Some(d) = k.down_s {
-            let restarts = spec
-                .nodes
-                .get(&k.node)
-                .is_some_and(|n| n.restart_policy() == RestartPolicy::OnFailure);
-            if !restarts {
-                return Err(invalid(
-                    "faults",
-                    "kill",
-                    format!(
-                        "{}: down_s is the time before the restart, but [nodes.{}] restart is not \"on-failure\"",
-                        k.node, k.node
-                    ),
-                ));
-            }
-            if !(d.is_finite() && d > 0.0 && k.at_s + d < spec.session.duration_s) {
-                return Err(invalid(
-                    "faults",
-                    "kill",
-                    format!(
-                        "{}: down_s must be > 0 and end within duration_s = {}, found {d}",
-                        k.node, spec.session.duration_s
-                    ),
-                ));
-            }
-        }
-        if !(k.at_s.is_finite() && k.at_s > 0.0 && k.at_s < spec.session.duration_s) {
-            return Err(invalid(
-                "faults",
-                "kill",
-                format!(
-                    "{}: at_s must be within (0, duration_s = {}), found {}",
-                    k.node, spec.session.duration_s, k.at_s
-                ),
-            ));
-        }
+        validate_kill(spec, k, invalid)?;
     }
     if !(f.drop_sensors.is_finite() && (0.0..1.0).contains(&f.drop_sensors)) {
         return Err(invalid(
@@ -832,6 +861,73 @@ fn validate_faults(
             "drop_sensors",
             "message faults need a bus session (lockstep or realtime), not in-process stepping"
                 .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// One `[[faults.kill]]`: a node the launcher started, other than the plant, killed within
+/// the flight; `down_s` only for a node that restarts.
+fn validate_kill(
+    spec: &LaunchFile,
+    k: &KillFault,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    let role: NodeRole = k
+        .node
+        .parse()
+        .map_err(|e: UnknownRole| invalid("faults", "kill", e.to_string()))?;
+    if role == NodeRole::Plant {
+        return Err(invalid(
+            "faults",
+            "kill",
+            "the plant cannot be killed: it owns simulated time (kill estimator, tracker or planner)".into(),
+        ));
+    }
+    if spec.nodes.get(&k.node).is_some_and(|n| n.external) {
+        return Err(invalid(
+            "faults",
+            "kill",
+            format!(
+                "`{}` is external: the launcher has no process to kill",
+                k.node
+            ),
+        ));
+    }
+    if let Some(d) = k.down_s {
+        let restarts = spec
+            .nodes
+            .get(&k.node)
+            .is_some_and(|n| n.restart_policy() == RestartPolicy::OnFailure);
+        if !restarts {
+            return Err(invalid(
+                "faults",
+                "kill",
+                format!(
+                    "{}: down_s is the time before the restart, but [nodes.{}] restart is not \"on-failure\"",
+                    k.node, k.node
+                ),
+            ));
+        }
+        if !(d.is_finite() && d > 0.0 && k.at_s + d < spec.session.duration_s) {
+            return Err(invalid(
+                "faults",
+                "kill",
+                format!(
+                    "{}: down_s must be > 0 and end within duration_s = {}, found {d}",
+                    k.node, spec.session.duration_s
+                ),
+            ));
+        }
+    }
+    if !(k.at_s.is_finite() && k.at_s > 0.0 && k.at_s < spec.session.duration_s) {
+        return Err(invalid(
+            "faults",
+            "kill",
+            format!(
+                "{}: at_s must be within (0, duration_s = {}), found {}",
+                k.node, spec.session.duration_s, k.at_s
+            ),
         ));
     }
     Ok(())
