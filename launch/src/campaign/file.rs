@@ -223,108 +223,23 @@ impl Campaign {
 
     pub fn parse(file: &Path, text: &str) -> Result<Self, CampaignError> {
         let spec: CampaignSpec = config_file::parse(file, text)?;
-        let invalid = |section: &str, key: &str, message: String| -> CampaignError {
-            config_file::invalid(file, text, section, key, message).into()
+        // The checks return the file's error (file, line and key) as a `ConfigError`, small
+        // beside `CampaignError` (clippy's `result_large_err`).
+        let invalid = |section: &str, key: &str, message: String| -> ConfigError {
+            config_file::invalid(file, text, section, key, message)
         };
-        let c = &spec.campaign;
-        if c.name.is_empty()
-            || c.name.len() > MAX_NAME_LEN
-            || !c
-                .name
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
-        {
-            return Err(invalid(
-                "campaign",
-                "name",
-                format!(
-                    "`{}`: use 1 to {MAX_NAME_LEN} letters, digits, `-` and `_`",
-                    c.name
-                ),
-            ));
-        }
-        if c.cases == 0 || c.cases > 1_000_000 {
-            return Err(invalid(
-                "campaign",
-                "cases",
-                format!("must be within 1..=1000000, found {}", c.cases),
-            ));
-        }
-        if !(c.time_limit_s.is_finite() && c.time_limit_s > 0.0) {
-            return Err(invalid(
-                "campaign",
-                "time_limit_s",
-                format!(
-                    "must be a positive number of seconds, found {}",
-                    c.time_limit_s
-                ),
-            ));
-        }
-        let s = &spec.success;
-        for (key, v) in [
-            ("altitude_m", s.altitude_m),
-            ("velocity_mps", s.velocity_mps),
-            ("path_angle_deg", s.path_angle_deg),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(
-                    "success",
-                    key,
-                    format!("must be a positive bound, found {v}"),
-                ));
-            }
-        }
-        if let Some(n) = &spec.noise {
-            for (key, v) in [
-                ("altitude_m", n.altitude_m),
-                ("velocity_mps", n.velocity_mps),
-                ("mass_kg", n.mass_kg),
-                ("range_m", n.range_m),
-                ("overload_g", n.overload_g),
-            ] {
-                if !(v.is_finite() && v >= 0.0) {
-                    return Err(invalid(
-                        "noise",
-                        key,
-                        format!("must be a standard deviation >= 0, found {v}"),
-                    ));
-                }
-            }
-        }
+        // In this order: a file with several errors reports the first of them.
+        validate_campaign(&spec.campaign, &invalid)?;
+        validate_success_and_noise(&spec, &invalid)?;
         // Every dispersion resolves (bounds ordered, sigma > 0, biases above -1, factors > 0).
         for (section, key, d) in spec.dispersions() {
-            let r = resolve(section, key, &d).map_err(|e| invalid(section, key, e.to_string()))?;
-            let (lo, hi) = r.bounds();
-            if section == "bias" && lo <= -1.0 {
-                return Err(invalid(
-                    section,
-                    key,
-                    format!("a relative bias must stay above -1, the range reaches {lo}"),
-                ));
-            }
-            if section == "gains" && lo <= 0.0 {
-                return Err(invalid(
-                    section,
-                    key,
-                    format!("a gain factor must stay positive, the range reaches {lo}"),
-                ));
-            }
-            if section == "gains" && !hi.is_finite() {
-                return Err(invalid(
-                    section,
-                    key,
-                    "a normal gain factor needs `max` (and `min` > 0)".into(),
-                ));
-            }
-            if section == "gains" && matches!(r, Resolved::Normal { min, .. } if !min.is_finite()) {
-                return Err(invalid(
-                    section,
-                    key,
-                    "a normal gain factor needs `min` > 0".into(),
-                ));
-            }
+            validate_dispersion(section, key, &d, &invalid)?;
         }
-        let base_file = file.parent().unwrap_or(Path::new(".")).join(&c.base);
+        // The base launch file (relative to the campaign file), read and validated.
+        let base_file = file
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&spec.campaign.base);
         let base_text = std::fs::read_to_string(&base_file).map_err(|error| {
             invalid(
                 "campaign",
@@ -336,40 +251,7 @@ impl Campaign {
             file: file.to_path_buf(),
             error,
         })?;
-        // The true initial state must stay physical: on or above the ground, moving, massive.
-        let m = &base.vehicle.mission;
-        for (key, d, floor, what) in [
-            (
-                "altitude_m",
-                spec.initial.altitude_m,
-                -m.h0_m,
-                "altitude h0",
-            ),
-            (
-                "velocity_mps",
-                spec.initial.velocity_mps,
-                -m.v0_mps,
-                "velocity v0",
-            ),
-            ("mass_kg", spec.initial.mass_kg, -base.vehicle.m0, "mass m0"),
-        ] {
-            let Some(d) = d else { continue };
-            let (lo, _) = resolve("initial", key, &d)
-                .map_err(|e| invalid("initial", key, e.to_string()))?
-                .bounds();
-            let strict = key != "altitude_m";
-            if lo < floor || (strict && lo == floor) {
-                return Err(invalid(
-                    "initial",
-                    key,
-                    format!(
-                        "the offset reaches {lo}, which takes the initial {what} = {} below {} (give `min`)",
-                        -floor,
-                        if strict { "or to 0" } else { "0 (the ground)" }
-                    ),
-                ));
-            }
-        }
+        validate_initial(&spec, &base, &invalid)?;
         if base.spec.script.is_some() {
             return Err(invalid(
                 "campaign",
@@ -378,7 +260,8 @@ impl Campaign {
                     "{} is an open-loop [script] session; a campaign flies the guidance loop",
                     base_file.display()
                 ),
-            ));
+            )
+            .into());
         }
         Ok(Campaign {
             file: file.to_path_buf(),
@@ -389,6 +272,169 @@ impl Campaign {
             base,
         })
     }
+}
+
+/// `[campaign]`: a name usable in keys and paths, a number of cases, a time limit.
+fn validate_campaign(
+    c: &CampaignSection,
+    invalid: &dyn Fn(&str, &str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    if c.name.is_empty()
+        || c.name.len() > MAX_NAME_LEN
+        || !c
+            .name
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+    {
+        return Err(invalid(
+            "campaign",
+            "name",
+            format!(
+                "`{}`: use 1 to {MAX_NAME_LEN} letters, digits, `-` and `_`",
+                c.name
+            ),
+        ));
+    }
+    if c.cases == 0 || c.cases > 1_000_000 {
+        return Err(invalid(
+            "campaign",
+            "cases",
+            format!("must be within 1..=1000000, found {}", c.cases),
+        ));
+    }
+    if !(c.time_limit_s.is_finite() && c.time_limit_s > 0.0) {
+        return Err(invalid(
+            "campaign",
+            "time_limit_s",
+            format!(
+                "must be a positive number of seconds, found {}",
+                c.time_limit_s
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `[success]` bounds and `[noise]` standard deviations.
+fn validate_success_and_noise(
+    spec: &CampaignSpec,
+    invalid: &dyn Fn(&str, &str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    let s = &spec.success;
+    for (key, v) in [
+        ("altitude_m", s.altitude_m),
+        ("velocity_mps", s.velocity_mps),
+        ("path_angle_deg", s.path_angle_deg),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(invalid(
+                "success",
+                key,
+                format!("must be a positive bound, found {v}"),
+            ));
+        }
+    }
+    if let Some(n) = &spec.noise {
+        for (key, v) in [
+            ("altitude_m", n.altitude_m),
+            ("velocity_mps", n.velocity_mps),
+            ("mass_kg", n.mass_kg),
+            ("range_m", n.range_m),
+            ("overload_g", n.overload_g),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(
+                    "noise",
+                    key,
+                    format!("must be a standard deviation >= 0, found {v}"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One dispersion: it resolves, and its range keeps the quantity meaningful.
+fn validate_dispersion(
+    section: &str,
+    key: &str,
+    d: &Dist,
+    invalid: &dyn Fn(&str, &str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    let r = resolve(section, key, d).map_err(|e| invalid(section, key, e.to_string()))?;
+    let (lo, hi) = r.bounds();
+    if section == "bias" && lo <= -1.0 {
+        return Err(invalid(
+            section,
+            key,
+            format!("a relative bias must stay above -1, the range reaches {lo}"),
+        ));
+    }
+    if section == "gains" && lo <= 0.0 {
+        return Err(invalid(
+            section,
+            key,
+            format!("a gain factor must stay positive, the range reaches {lo}"),
+        ));
+    }
+    if section == "gains" && !hi.is_finite() {
+        return Err(invalid(
+            section,
+            key,
+            "a normal gain factor needs `max` (and `min` > 0)".into(),
+        ));
+    }
+    if section == "gains" && matches!(r, Resolved::Normal { min, .. } if !min.is_finite()) {
+        return Err(invalid(
+            section,
+            key,
+            "a normal gain factor needs `min` > 0".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// `[initial]` offsets: the true initial state must stay physical.
+fn validate_initial(
+    spec: &CampaignSpec,
+    base: &Launch,
+    invalid: &dyn Fn(&str, &str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    // On or above the ground, moving, massive.
+    let m = &base.vehicle.mission;
+    for (key, d, floor, what) in [
+        (
+            "altitude_m",
+            spec.initial.altitude_m,
+            -m.h0_m,
+            "altitude h0",
+        ),
+        (
+            "velocity_mps",
+            spec.initial.velocity_mps,
+            -m.v0_mps,
+            "velocity v0",
+        ),
+        ("mass_kg", spec.initial.mass_kg, -base.vehicle.m0, "mass m0"),
+    ] {
+        let Some(d) = d else { continue };
+        let (lo, _) = resolve("initial", key, &d)
+            .map_err(|e| invalid("initial", key, e.to_string()))?
+            .bounds();
+        let strict = key != "altitude_m";
+        if lo < floor || (strict && lo == floor) {
+            return Err(invalid(
+            "initial",
+            key,
+            format!(
+                "the offset reaches {lo}, which takes the initial {what} = {} below {} (give `min`)",
+                -floor,
+                if strict { "or to 0" } else { "0 (the ground)" }
+            ),
+        ));
+        }
+    }
+    Ok(())
 }
 
 impl CampaignSpec {
