@@ -1,6 +1,6 @@
 //! `ascent bench plan`: the planner's tail on regenerations recorded from real flights
-//! ([`super::bench_tail`]); with `--sweeps` also the cold (off-board) solve and warm regenerations
-//! from mid-flight states perturbed from the nominal solution. `bench session` and
+//! ([`super::bench_tail`]); with `--sweeps` also the cold (off-board) solve and warm
+//! regenerations from mid-flight states perturbed from the nominal solution. `bench session` and
 //! `bench campaign`: whole sessions and campaign throughput. Benchmarks, not tests: figures
 //! depend on the machine, which is named in the output.
 
