@@ -280,7 +280,9 @@ impl OpenLoop {
     fn command(&mut self, script: &Script, s: &Sensors) -> anyhow::Result<()> {
         let (throttle, alpha_deg) = script.at(s.header.sim_time_s);
         self.commands.put(Command {
-            header: Header::new("launcher", s.header.sim_time_s),
+            // The script stands in for the tracker: `tracker/command` has one publisher,
+            // and readers drop a Command from any other sender (msgs/WIRE.md).
+            header: Header::new("tracker", s.header.sim_time_s),
             step: s.step,
             throttle,
             alpha_rad: alpha_deg.to_radians(),
