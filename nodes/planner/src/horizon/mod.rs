@@ -175,27 +175,72 @@ impl RecedingPlanner {
         }
     }
 
+    /// The ladder: refuse or skip the request, the first rung (the jump solve after a
+    /// factor jump, else the warm solve) and its branch check, the fallbacks (the
+    /// least-miss form near t_f, the continuation), then what to take when they fail.
     fn regenerate_inner(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
-        let Some(prev) = self.current.as_ref() else {
-            return Regeneration::Kept(PlanError::NoPlan);
+        if let Some(stop) = self.refused_or_skipped(state, factors) {
+            return stop;
+        }
+        self.trace_offset(state);
+        let (first, direct) = self.first_rung(state, factors);
+        if direct && self.carry.borrow().is_some() {
+            // The budget cut the jump solve short: its iterate is carried into the next
+            // regeneration, and the rest of this one's budget is too small for anything else.
+            return match first {
+                Err(e) => Regeneration::Kept(e),
+                Ok(p) => self.accept(p),
+            };
+        }
+        let (first, off_branch) = self.branch_check(first, state, factors);
+        if let Err(e) = &first {
+            tracing::debug!("warm solve at {:.1} s: {e}", state.t0_s);
+        }
+        let (result, least_miss) = match self.fallbacks(first, off_branch.is_some(), state, factors)
+        {
+            Fallback::Done(r) => return r,
+            Fallback::Go { result, least_miss } => (result, least_miss),
         };
-        // The request itself first: implausible factors, a non-finite state or one outside
-        // the envelope are refused before any work (the plan in force stays).
+        let result = off_branch_if_failed(result, off_branch);
+        let result = self.least_miss_if_failed(result, least_miss, state);
+        match result {
+            Ok(plan) => {
+                let plan = self.refined(plan);
+                self.accept(plan)
+            }
+            Err(e) => Regeneration::Kept(e),
+        }
+    }
+
+    /// The request itself first: implausible factors, a non-finite state or one outside the
+    /// envelope are refused before any work (the plan in force stays); within
+    /// `min_remaining_s` of t_f none is attempted.
+    fn refused_or_skipped(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Option<Regeneration> {
+        let Some(prev) = self.current.as_ref() else {
+            return Some(Regeneration::Kept(PlanError::NoPlan));
+        };
         let mut target = prev.transcription.ocp.clone();
         target.initial = clamp_command(&target.limits, state);
         target.factors = factors;
         if let Err(e) = target.validate() {
-            return Regeneration::Kept(PlanError::Problem(e));
+            return Some(Regeneration::Kept(PlanError::Problem(e)));
         }
-        let t_prevf = prev.tf_s();
-        if t_prevf - state.t0_s < self.settings.min_remaining_s {
-            return Regeneration::Skipped(Skip::TerminalPhase {
-                remaining_s: t_prevf - state.t0_s,
+        let remaining_s = prev.tf_s() - state.t0_s;
+        (remaining_s < self.settings.min_remaining_s).then_some(Regeneration::Skipped(
+            Skip::TerminalPhase {
+                remaining_s,
                 min_remaining_s: self.settings.min_remaining_s,
-            });
-        }
+            },
+        ))
+    }
+
+    /// The vehicle's offset from the plan in force at t_k (a debug trace).
+    fn trace_offset(&self, state: InitialState) {
         if tracing::enabled!(tracing::Level::DEBUG) {
-            // The vehicle's offset from the plan in force at t_k.
             let q = self.predicted_state(state);
             tracing::debug!(
                 "offset at {:.1} s: h {:+.2} m, v {:+.3} m/s, θ {:+.4}°, m {:+.1} kg",
@@ -206,94 +251,114 @@ impl RecedingPlanner {
                 state.m_kg - q.m_kg
             );
         }
-        let continuation = self.settings.continuation.enabled;
-        let cap = self.settings.continuation.max_total_iterations;
-        let terminal = self.settings.terminal_penalty > 0.0
-            && t_prevf - state.t0_s < self.settings.terminal_phase_s;
-        // The terminal phase's least-miss plan, kept while the hard problem is retried.
-        let mut least_miss: Option<Plan> = None;
-        // A warm plan that left the branch of the plan in force: kept while the
-        // continuation looks for the branch's optimum.
-        let mut off_branch: Option<Plan> = None;
-        // A factor jump: the plain warm solve would fail (see `direct_factor_change`).
+    }
+
+    /// The jump solve after a factor jump (the plain warm solve would fail, see
+    /// `direct_factor_change`) or when resuming a carried one, else the warm solve; and
+    /// whether it was the jump solve.
+    fn first_rung(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> (Result<Plan, PlanError>, bool) {
         let jump = self
             .source()
             .map_or(0.0, |p| factor_change(p.factors, factors));
         let resume_jump = matches!(self.carried, Some((_, Stage::Jump)));
-        let direct = continuation
-            && (resume_jump
-                || self.settings.continuation.direct_factor_change > 0.0
-                    && jump > self.settings.continuation.direct_factor_change);
-        let warm = if direct {
-            self.jump_solve(state, factors).map_err(|e| match e {
-                PlanError::NotConverged { mut stats, .. } => {
-                    stats.message = format!(
-                        "a factor moved by {:.0} % from the plan's; the stretched solve: {}",
-                        100.0 * jump,
-                        stats.message
-                    );
-                    PlanError::not_converged(*stats)
-                }
-                other => other,
-            })
-        } else {
-            self.warm_solve(state, factors)
-        };
-        if direct && self.carry.borrow().is_some() {
-            // The budget cut the jump solve short: its iterate is carried into the next
-            // regeneration, and the rest of this one's budget is too small for anything else.
-            return match warm {
-                Err(e) => Regeneration::Kept(e),
-                Ok(p) => self.accept(p),
-            };
+        let c = &self.settings.continuation;
+        let direct = c.enabled
+            && (resume_jump || c.direct_factor_change > 0.0 && jump > c.direct_factor_change);
+        if !direct {
+            return (self.warm_solve(state, factors), false);
         }
-        let warm = match warm {
-            Ok(p) if continuation && self.left_the_branch(&p, state, factors) => {
+        let r = self.jump_solve(state, factors).map_err(|e| match e {
+            PlanError::NotConverged { mut stats, .. } => {
+                stats.message = format!(
+                    "a factor moved by {:.0} % from the plan's; the stretched solve: {}",
+                    100.0 * jump,
+                    stats.message
+                );
+                PlanError::not_converged(*stats)
+            }
+            other => other,
+        });
+        (r, true)
+    }
+
+    /// A warm plan that left the branch of the plan in force is held back (the second
+    /// value) while the continuation looks for the branch's optimum.
+    fn branch_check(
+        &self,
+        first: Result<Plan, PlanError>,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> (Result<Plan, PlanError>, Option<Plan>) {
+        match first {
+            Ok(p)
+                if self.settings.continuation.enabled
+                    && self.left_the_branch(&p, state, factors) =>
+            {
                 let mut stats = p.stats.clone();
                 stats.message = format!(
                     "the warm solve left the branch of the plan in force (final mass {:.0} kg)",
                     p.trajectory.final_mass_kg()
                 );
-                off_branch = Some(p);
-                Err(PlanError::not_converged(stats))
+                (Err(PlanError::not_converged(stats)), Some(p))
             }
-            other => other,
-        };
-        if let Err(e) = &warm {
-            tracing::debug!("warm solve at {:.1} s: {e}", state.t0_s);
+            other => (other, None),
         }
-        let result = match warm {
-            Err(PlanError::NotConverged { stats, .. }) if off_branch.is_some() => {
+    }
+
+    /// After a failed first rung: near t_f the least-miss form (taken at once when its miss
+    /// is acceptable, else kept for later), then the continuation.
+    fn fallbacks(
+        &mut self,
+        first: Result<Plan, PlanError>,
+        off_branch: bool,
+        state: InitialState,
+        factors: ScaleFactors,
+    ) -> Fallback {
+        let continuation = self.settings.continuation.enabled;
+        let cap = self.settings.continuation.max_total_iterations;
+        let terminal = self.settings.terminal_penalty > 0.0
+            && self
+                .current
+                .as_ref()
+                .is_some_and(|p| p.tf_s() - state.t0_s < self.settings.terminal_phase_s);
+        let mut least_miss = None;
+        let result = match first {
+            Err(PlanError::NotConverged { stats, .. }) if off_branch => {
                 self.continuations(state, factors, *stats, cap)
             }
             Err(PlanError::NotConverged { stats, .. }) if terminal || continuation => {
                 if terminal {
                     match self.warm_solve_form(state, factors, true) {
                         Ok(p) if self.miss_acceptable(&p) || !continuation => {
-                            return self.accept(p);
+                            return Fallback::Done(self.accept(p));
                         }
                         Ok(p) => least_miss = Some(p),
                         Err(_) => {}
                     }
                 }
                 if !continuation {
-                    return Regeneration::Kept(PlanError::not_converged(*stats));
+                    return Fallback::Done(Regeneration::Kept(PlanError::not_converged(*stats)));
                 }
                 self.continuations(state, factors, *stats, cap)
             }
             other => other,
         };
-        let result = match (result, off_branch) {
-            (Err(_), Some(mut p)) => {
-                p.stats.message = format!(
-                    "{}; the continuation failed, so it is taken",
-                    p.stats.message
-                );
-                Ok(p)
-            }
-            (r, _) => r,
-        };
-        let result = match (result, least_miss) {
+        Fallback::Go { result, least_miss }
+    }
+
+    /// The least-miss plan when everything else failed, if it misses by less than the
+    /// vehicle deviates from the plan in force.
+    fn least_miss_if_failed(
+        &self,
+        result: Result<Plan, PlanError>,
+        least_miss: Option<Plan>,
+        state: InitialState,
+    ) -> Result<Plan, PlanError> {
+        match (result, least_miss) {
             (Err(_), Some(p)) if self.miss_below_deviation(&p, state) => Ok(p),
             (Err(PlanError::NotConverged { mut stats, .. }), Some(p)) => {
                 let [dh, dv, dth] = planned_miss(&p);
@@ -304,13 +369,6 @@ impl RecedingPlanner {
                 Err(PlanError::not_converged(*stats))
             }
             (r, _) => r,
-        };
-        match result {
-            Ok(plan) => {
-                let plan = self.refined(plan);
-                self.accept(plan)
-            }
-            Err(e) => Regeneration::Kept(e),
         }
     }
 
@@ -345,6 +403,33 @@ impl RecedingPlanner {
             Some(p) => predicted_state(p, state),
             None => state,
         }
+    }
+}
+
+/// What the fallbacks of a failed first rung came to: the regeneration's end, or a result
+/// to go on with and the least-miss plan kept for the case that it failed.
+enum Fallback {
+    Done(Regeneration),
+    Go {
+        result: Result<Plan, PlanError>,
+        least_miss: Option<Plan>,
+    },
+}
+
+/// The off-branch warm plan when the continuation failed too: a plan, if not the branch's.
+fn off_branch_if_failed(
+    result: Result<Plan, PlanError>,
+    off_branch: Option<Plan>,
+) -> Result<Plan, PlanError> {
+    match (result, off_branch) {
+        (Err(_), Some(mut p)) => {
+            p.stats.message = format!(
+                "{}; the continuation failed, so it is taken",
+                p.stats.message
+            );
+            Ok(p)
+        }
+        (r, _) => r,
     }
 }
 
