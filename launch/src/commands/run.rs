@@ -2,7 +2,7 @@
 //! loop — every node its own process on the bus (lockstep), or in process.
 
 use crate::launch_file::{Launch, Mode};
-use crate::outputs::summary::{write_run, Summary};
+use crate::outputs::summary::Summary;
 use crate::session::in_process;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -73,7 +73,7 @@ pub fn run_in_process(
     if !quiet {
         eprintln!();
     }
-    let mut summary = Summary::new(
+    let summary = Summary::new(
         &launch.spec.session.name,
         "inprocess",
         launch.vehicle.m0,
@@ -81,14 +81,5 @@ pub fn run_in_process(
         wall.elapsed().as_secs_f64(),
         run_dir,
     );
-    summary.verdict = Some(crate::outputs::verdict::of_run(launch, &result));
-    summary.error_budget = crate::outputs::error_budget::error_budget(
-        &launch.vehicle,
-        &result.rows,
-        result.final_time_s,
-        result.terminal_error,
-    );
-    summary.set_schedule(launch.schedule_summary());
-    write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
-    Ok(summary)
+    crate::outputs::summary::complete_and_write(launch, run_dir, summary, &result)
 }

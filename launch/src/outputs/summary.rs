@@ -230,6 +230,26 @@ impl Summary {
 }
 
 /// Write summary.json, run.csv and the figures.
+/// The verdict, the error budget and the schedule into a flight's summary (the same in
+/// every session mode), then the run folder's files.
+pub fn complete_and_write(
+    launch: &crate::launch_file::Launch,
+    run_dir: &Path,
+    mut summary: Summary,
+    result: &crate::session::in_process::LoopResult,
+) -> anyhow::Result<Summary> {
+    summary.verdict = Some(crate::outputs::verdict::of_run(launch, result));
+    summary.error_budget = crate::outputs::error_budget::error_budget(
+        &launch.vehicle,
+        &result.rows,
+        result.final_time_s,
+        result.terminal_error,
+    );
+    summary.set_schedule(launch.schedule_summary());
+    write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
+    Ok(summary)
+}
+
 pub fn write_run(
     dir: &Path,
     summary: &Summary,

@@ -20,7 +20,7 @@
 use crate::launch_file::role::NodeRole;
 use crate::launch_file::{Launch, NodeSpec};
 use crate::outputs::record::Recorder;
-use crate::outputs::summary::{write_run, Summary};
+use crate::outputs::summary::Summary;
 use crate::session::faults::{FaultEvent, KillSchedule};
 use crate::session::in_process::{terminal_error, LoopResult, RegenRecord, RegenStatus, StepRow};
 use crate::session::pacing::Pacing;
@@ -112,7 +112,7 @@ pub fn run_over_bus(
     summary.record = Some(record);
     summary.faults = nodes.faults;
     summary.pacing = flight.pacing.map(|p| p.report());
-    write_outputs(launch, run_dir, summary, &result)
+    crate::outputs::summary::complete_and_write(launch, run_dir, summary, &result)
 }
 
 /// Where the session's bus is (for monitors and tests).
@@ -130,25 +130,6 @@ fn write_bus_json(
             .to_string(),
     )?;
     Ok(())
-}
-
-/// The verdict, the error budget and the schedule into the summary; the run folder's files.
-fn write_outputs(
-    launch: &Launch,
-    run_dir: &Path,
-    mut summary: Summary,
-    result: &LoopResult,
-) -> anyhow::Result<Summary> {
-    summary.verdict = Some(crate::outputs::verdict::of_run(launch, result));
-    summary.error_budget = crate::outputs::error_budget::error_budget(
-        &launch.vehicle,
-        &result.rows,
-        result.final_time_s,
-        result.terminal_error,
-    );
-    summary.set_schedule(launch.schedule_summary());
-    write_run(run_dir, &summary, &result.rows, &result.regenerations)?;
-    Ok(summary)
 }
 
 /// The files the nodes read their settings from (`--config`), in the run folder.
