@@ -10,8 +10,7 @@ mod common;
 fn the_scripted_open_loop_flies_its_command_profile_over_the_bus() {
     let _lock = common::session_lock();
     let dir = common::scratch_dir("scripted-session");
-    let file = common::launch_variant(&dir, "examples/open_loop.toml", "scripted-test", "", "")
-        .with_file_name("scripted-test.toml");
+    let file = common::launch_variant(&dir, "examples/open_loop.toml", "scripted-test", "", "");
     let text = std::fs::read_to_string(&file)
         .unwrap()
         .replace("duration_s = 600.0", "duration_s = 5.0");
