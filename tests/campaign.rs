@@ -4,10 +4,12 @@
 //! elsewhere; the same seed on another bus (embedded router, local workers) must give the
 //! same case files and the same results; an interrupted campaign resumed with `--resume`
 //! flies only its missing cases; a case file re-runs alone as an ordinary launch file with
-//! the same result; and bad campaign files are refused naming file, line and key.
+//! the same result; bad campaign files are refused naming file, line and key; and the Slurm
+//! recipe's array task (`deploy/slurm/workers.sbatch`) runs workers that fly a campaign and
+//! end by themselves.
 mod common;
 
-use common::{ascent_exe, scratch_dir, start_router, Proc};
+use common::{ascent_exe, free_port, scratch_dir, start_router, Proc};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -278,6 +280,89 @@ fn a_campaign_survives_a_killed_worker_and_the_same_seed_gives_the_same_results(
         r["path_angle_error_deg"]
     );
     assert!(run1.join("histograms.svg").exists() && run1.join("report.md").exists());
+}
+
+/// Waits for `child` to exit, at most `limit`; `None` if it is still running then.
+fn wait_for(child: &mut std::process::Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline {
+        if let Some(s) = child.try_wait().unwrap() {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    None
+}
+
+/// `deploy/slurm/workers.sbatch` run by bash as two array tasks would run it (without
+/// Slurm, whose variables the test sets): the workers join a coordinator started with
+/// `--listen`, fly its cases, and end with code 0 once no case is left for them.
+#[test]
+fn the_slurm_array_tasks_fly_the_campaign_and_end_by_themselves() {
+    let dir = scratch_dir("campaign_slurm");
+    let file = campaign_file(&dir);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let run = dir.join("run");
+    let log = std::fs::File::create(dir.join("coordinator.log")).unwrap();
+    let mut coord = Proc(
+        Command::new(ascent_exe())
+            .arg("campaign")
+            .arg(&file)
+            .args(["--cases", "3", "--no-local-workers", "--listen", &endpoint])
+            .arg("--out")
+            .arg(&run)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    );
+    let addr = endpoint.trim_start_matches("tcp/").to_string();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(&addr).is_err() {
+        assert!(Instant::now() < deadline, "no router on {endpoint}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/slurm/workers.sbatch");
+    let mut tasks: Vec<Proc> = (0..2)
+        .map(|i| {
+            let log = std::fs::File::create(dir.join(format!("task-{i}.log"))).unwrap();
+            Proc(
+                Command::new("bash")
+                    .arg(script)
+                    .env("SLURM_ARRAY_JOB_ID", "77")
+                    .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                    .env("ASCENT_ROUTER", &endpoint)
+                    .env("ASCENT_BIN", ascent_exe())
+                    .env("ASCENT_IDLE_EXIT_S", "5")
+                    .env("TMPDIR", &dir)
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::from(log))
+                    .spawn()
+                    .unwrap(),
+            )
+        })
+        .collect();
+    let coord_log = || std::fs::read_to_string(dir.join("coordinator.log")).unwrap();
+    let status = wait_for(&mut coord.0, Duration::from_secs(300));
+    assert!(status.is_some_and(|s| s.success()), "{}", coord_log());
+    for (i, t) in tasks.iter_mut().enumerate() {
+        let status = wait_for(&mut t.0, Duration::from_secs(60));
+        let task_log = std::fs::read_to_string(dir.join(format!("task-{i}.log"))).unwrap();
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "task {i} did not end by itself with code 0: {status:?}\n{task_log}"
+        );
+        assert!(task_log.contains("no case for"), "{task_log}");
+    }
+    let rs = results(&run);
+    assert_eq!(rs.len(), 3, "{}", coord_log());
+    for r in &rs {
+        assert_eq!(r["outcome"], "completed", "{r:#}");
+        let worker = r["worker"].as_str().unwrap();
+        assert!(worker.starts_with("slurm-77-"), "{r:#}");
+    }
 }
 
 #[test]

@@ -38,6 +38,23 @@ pub struct WorkerArgs {
     /// its case.toml, summary.json and log stay.
     #[arg(long)]
     pub keep_runs: bool,
+    /// Exit (code 0) after this many seconds with no case to fly: a batch job's worker
+    /// (a Slurm array task, a Kubernetes Job's pod) then ends with the campaign. By default
+    /// a worker waits for cases until it is stopped.
+    #[arg(long, value_parser = positive_seconds)]
+    pub idle_exit_s: Option<f64>,
+}
+
+/// A `--idle-exit-s` that is not a positive number of seconds.
+#[derive(Debug, thiserror::Error)]
+#[error("must be a positive number of seconds, found `{0}`")]
+pub struct NotPositiveSeconds(String);
+
+fn positive_seconds(text: &str) -> Result<f64, NotPositiveSeconds> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(NotPositiveSeconds(text.to_string())),
+    }
 }
 
 /// `<host>-<pid>`, cut to a node name.
@@ -84,13 +101,14 @@ pub fn run(args: &WorkerArgs) -> anyhow::Result<()> {
     let cases =
         bus.subscriber_from::<CampaignCase>(keys::campaign_case_wildcard(&name), COORDINATOR)?;
     let _alive = bus.declare_alive(&name)?;
-    eprintln!("worker `{name}` on {}", args.connect.join(", "));
+    tracing::info!("worker `{name}` on {}", args.connect.join(", "));
     let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
     let mut acks: BTreeMap<String, TypedPublisher<CaseAck>> = BTreeMap::new();
     let mut results: BTreeMap<String, TypedPublisher<CaseResult>> = BTreeMap::new();
     let mut seen: BTreeSet<CaseKey> = BTreeSet::new();
     let mut queue: VecDeque<CampaignCase> = VecDeque::new();
     let mut running: Option<Running> = None;
+    let mut idle_since = Instant::now();
     loop {
         while let Some(case) = cases.recv_timeout(Duration::from_millis(if running.is_some() {
             50
@@ -139,6 +157,18 @@ pub fn run(args: &WorkerArgs) -> anyhow::Result<()> {
             if let Some(case) = queue.pop_front() {
                 running = Some(start(&exe, &work, &args.connect, case)?);
             }
+        }
+        if running.is_some() || !queue.is_empty() {
+            idle_since = Instant::now();
+        } else if args
+            .idle_exit_s
+            .is_some_and(|s| idle_since.elapsed().as_secs_f64() >= s)
+        {
+            tracing::info!(
+                "worker `{name}`: no case for {:.0} s, exiting",
+                idle_since.elapsed().as_secs_f64()
+            );
+            return Ok(());
         }
     }
 }
