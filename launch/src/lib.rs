@@ -9,9 +9,11 @@
 //! - [`outputs`]: what a session leaves — the record, `summary.json`, `run.csv`, figures,
 //!   the verdict and the error budget.
 //! - [`campaign`]: many sessions over seeds and dispersions, on workers.
+//! - [`replay`]: one node fed a record's inputs, its outputs compared with the record.
 
 pub mod campaign;
 pub mod commands;
 pub mod launch_file;
 pub mod outputs;
+pub mod replay;
 pub mod session;

@@ -42,6 +42,9 @@ enum Command {
     Plan(ascent_launch::commands::plan::PlanArgs),
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
     Vehicle(ascent_launch::commands::vehicle::VehicleArgs),
+    /// Feed one node a lockstep record's inputs for its role and compare what it publishes
+    /// with the record, message by message (the built-in node, or `-- <command…>`).
+    Replay(ascent_launch::commands::replay::ReplayArgs),
     /// Work on a run's record (`record.mcap`).
     #[command(subcommand)]
     Record(Record),
@@ -148,6 +151,14 @@ fn main() -> std::process::ExitCode {
                 .map(|s| print!("{s}"))
                 .map_err(anyhow::Error::from)
         }
+        Command::Replay(args) => match ascent_launch::commands::replay::run(&args) {
+            Ok(false) => {
+                return std::process::ExitCode::from(
+                    ascent_launch::commands::replay::DIVERGED_EXIT,
+                )
+            }
+            r => r.map(|_| ()),
+        },
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
         Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
         Command::Node(Node::Estimator(args)) => ascent_estimator::node::run(&args),

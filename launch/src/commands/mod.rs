@@ -4,6 +4,7 @@ pub mod bench;
 pub mod bench_tail;
 pub mod faults;
 pub mod plan;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod vehicle;

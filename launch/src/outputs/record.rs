@@ -28,6 +28,13 @@
 //!
 //! The other nodes stamp their final `NodeStatus` with time 0 (they keep no simulated time
 //! at exit), so those sort at the start of the record.
+//!
+//! # How each node was started
+//!
+//! One MCAP metadata record per role, named `ascent.node.<role>` ([`NodeLaunch`]): the
+//! options the launcher gave the node (without `--connect` and `--config`, which name this
+//! run's router and files) and the text of its config file. `ascent replay` starts a node
+//! from them.
 
 use anyhow::Context;
 use ascent_msgs::bus::Bus;
@@ -66,6 +73,63 @@ fn is_closing(key: &str) -> bool {
     topic == "plant/done" || topic.starts_with("status/")
 }
 
+/// How the launcher started one node: what `ascent replay` needs to start it again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeLaunch {
+    /// The role, as its `ascent node <role>` subcommand names it.
+    pub role: String,
+    /// The role's options after `--session S` (`--connect` and `--config` left out).
+    pub options: Vec<String>,
+    /// The config file's text (TOML).
+    pub config_toml: String,
+}
+
+/// The prefix of a [`NodeLaunch`]'s metadata record name.
+pub const NODE_METADATA: &str = "ascent.node.";
+
+impl NodeLaunch {
+    /// From the node's whole command line (`node <role> --session S --connect E --config F
+    /// …`) and its config text.
+    pub fn from_args(role: &str, args: &[String], config_toml: String) -> Self {
+        let mut options = Vec::new();
+        let mut it = args.iter().skip(2);
+        while let Some(a) = it.next() {
+            if a == "--connect" || a == "--config" || a == "--session" {
+                it.next();
+            } else {
+                options.push(a.clone());
+            }
+        }
+        NodeLaunch {
+            role: role.to_string(),
+            options,
+            config_toml,
+        }
+    }
+
+    fn metadata(&self) -> mcap::records::Metadata {
+        let options = serde_json::to_string(&self.options).expect("strings serialise");
+        mcap::records::Metadata {
+            name: format!("{NODE_METADATA}{}", self.role),
+            metadata: BTreeMap::from([
+                ("options".to_string(), options),
+                ("config.toml".to_string(), self.config_toml.clone()),
+            ]),
+        }
+    }
+
+    /// From a metadata record written by [`Recorder::finish`]; `None` for another record.
+    pub fn from_metadata(m: &mcap::records::Metadata) -> Option<Result<Self, serde_json::Error>> {
+        let role = m.name.strip_prefix(NODE_METADATA)?;
+        let options = m.metadata.get("options").map_or("[]", |s| s.as_str());
+        Some(serde_json::from_str(options).map(|options| NodeLaunch {
+            role: role.to_string(),
+            options,
+            config_toml: m.metadata.get("config.toml").cloned().unwrap_or_default(),
+        }))
+    }
+}
+
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RecordStats {
     pub messages: usize,
@@ -100,7 +164,12 @@ impl Recorder {
     /// with the flight and the closing messages (module doc): other samples stamped later
     /// (the steps the plant flew before `Stop` reached it) are left out, so the record does
     /// not depend on how fast `Stop` travelled.
-    pub fn finish(self, path: &Path, until: Option<f64>) -> anyhow::Result<RecordStats> {
+    pub fn finish(
+        self,
+        path: &Path,
+        until: Option<f64>,
+        nodes: &[NodeLaunch],
+    ) -> anyhow::Result<RecordStats> {
         drop(self._subscriber);
         let mut samples: Vec<Sample> = self
             .rx
@@ -182,6 +251,10 @@ impl Recorder {
             )
             .map_err(|e| anyhow::anyhow!("{}: message {i}: {e}", path.display()))?;
             bytes += s.payload.len() as u64;
+        }
+        for n in nodes {
+            w.write_metadata(&n.metadata())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         }
         w.finish()
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

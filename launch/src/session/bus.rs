@@ -19,7 +19,7 @@
 
 use crate::launch_file::role::NodeRole;
 use crate::launch_file::{Launch, NodeSpec};
-use crate::outputs::record::Recorder;
+use crate::outputs::record::{NodeLaunch, Recorder};
 use crate::outputs::summary::Summary;
 use crate::session::faults::{FaultEvent, KillSchedule};
 use crate::session::in_process::{terminal_error, LoopResult, RegenRecord, RegenStatus, StepRow};
@@ -100,7 +100,8 @@ pub fn run_over_bus(
     flight.take_late_samples(&subs)?;
     nodes.finish();
     flight.date_regenerations();
-    let record = recorder.finish(&run_dir.join("record.mcap"), end.map(|_| t_end))?;
+    let launches = node_launches(launch, &configs, realtime)?;
+    let record = recorder.finish(&run_dir.join("record.mcap"), end.map(|_| t_end), &launches)?;
 
     let result = flight.result(launch, ended, end);
     let mode = if realtime.is_some() {
@@ -141,6 +142,15 @@ struct NodeConfigs {
 }
 
 impl NodeConfigs {
+    fn path(&self, role: NodeRole) -> &str {
+        match role {
+            NodeRole::Plant => &self.plant,
+            NodeRole::Estimator => &self.estimator,
+            NodeRole::Tracker => &self.tracker,
+            NodeRole::Planner => &self.planner,
+        }
+    }
+
     fn write(launch: &Launch, run_dir: &Path) -> anyhow::Result<Self> {
         let spec = &launch.spec;
         let write = |file: &str, text: String| -> anyhow::Result<String> {
@@ -546,6 +556,23 @@ fn node_options(
         }
     }
     args
+}
+
+/// How each node was started, for the record (`ascent replay` starts a node from it).
+fn node_launches(
+    launch: &Launch,
+    configs: &NodeConfigs,
+    realtime: Option<f64>,
+) -> anyhow::Result<Vec<NodeLaunch>> {
+    NodeRole::ALL
+        .into_iter()
+        .map(|role| {
+            let args = node_options(launch, role, "", configs, realtime);
+            let path = configs.path(role);
+            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
+            Ok(NodeLaunch::from_args(role.as_str(), &args, text))
+        })
+        .collect()
 }
 
 /// The true state where the flight ended: at the t_f of the reference in force,
