@@ -1,7 +1,8 @@
 //! `ascent replay`: each built-in node of a lockstep session fed its inputs from the
 //! session's record, over a real router, publishes every message of the record again (bit
-//! for bit but for the planner's wall-clock solve times); a node changed on purpose (an
-//! estimator that drops sensor frames) is reported at the first message where it diverges;
+//! for bit but for the planner's wall-clock solve times); a node changed on purpose (the
+//! estimator with another observer bandwidth) is reported at the first message where it
+//! diverges;
 //! and a corrupt record is refused naming the file and the byte offset.
 mod common;
 
@@ -69,24 +70,48 @@ fn every_built_in_node_replays_its_lockstep_record_and_a_changed_one_shows_where
         assert!(n >= least, "{role}: {n} compared\n{out}");
     }
 
-    // An estimator that drops 5 % of the sensor frames (seeded) coasts through them: its
-    // estimates then differ from the record's, and the replay names the first one.
+    // The same node given as a command, as an external one would be.
     let exe = ascent_exe();
-    let changed = [
-        exe.to_str().unwrap(),
-        "node",
+    let as_command = [exe.to_str().unwrap(), "node", "estimator"];
+    let o = replay(
+        record,
         "estimator",
-        "--drop-sensors",
-        "0.05",
-        "--fault-seed",
-        "7",
-    ];
-    let o = replay(record, "estimator", &dir.join("replay-changed"), &changed);
+        &dir.join("replay-command"),
+        &as_command,
+    );
+    assert!(
+        o.status.success() && text(&o).contains("IDENTICAL"),
+        "{}",
+        text(&o)
+    );
+
+    // The estimator changed on purpose: its observer's velocity bandwidth 0.5 → 0.6 from
+    // the same inputs. Its estimates then differ from the record's; the replay names the
+    // first one and the field.
+    let recorded = std::fs::read_to_string(record.with_file_name("estimator.toml")).unwrap();
+    assert!(recorded.contains("omega_v = 0.5\n"), "{recorded}");
+    let changed = dir.join("changed.toml");
+    std::fs::write(
+        &changed,
+        recorded.replace("omega_v = 0.5\n", "omega_v = 0.6\n"),
+    )
+    .unwrap();
+    let mut c = Command::new(ascent_exe());
+    c.arg("replay")
+        .arg(record)
+        .args(["--node", "estimator", "--timeout-s", "60", "--config"])
+        .arg(&changed)
+        .arg("--out")
+        .arg(dir.join("replay-changed"));
+    let o = c.output().expect("run ascent replay");
     let out = text(&o);
     assert_eq!(o.status.code(), Some(DIVERGED_EXIT), "{out}");
     assert!(out.contains("DIVERGED at t = "), "{out}");
     assert!(out.contains("ascent/nominal/estimator/"), "{out}");
-    assert!(out.contains("recorded:") && out.contains("published:"), "{out}");
+    assert!(
+        out.contains("recorded:") && out.contains("published:"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -98,7 +123,10 @@ fn a_corrupt_record_is_refused_naming_the_file_and_the_offset() {
     let o = replay(&cut, "estimator", &dir.join("r"), &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
-    assert!(err.contains("cut.mcap") && err.contains("byte offset"), "{err}");
+    assert!(
+        err.contains("cut.mcap") && err.contains("byte offset"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
 
     // A record without the launch metadata (here: none at all) names what is missing.
@@ -107,5 +135,8 @@ fn a_corrupt_record_is_refused_naming_the_file_and_the_offset() {
     let o = replay(&empty, "estimator", &dir.join("r2"), &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
-    assert!(err.contains("empty.mcap") && err.contains("byte offset 0"), "{err}");
+    assert!(
+        err.contains("empty.mcap") && err.contains("byte offset 0"),
+        "{err}"
+    );
 }

@@ -153,9 +153,7 @@ fn main() -> std::process::ExitCode {
         }
         Command::Replay(args) => match ascent_launch::commands::replay::run(&args) {
             Ok(false) => {
-                return std::process::ExitCode::from(
-                    ascent_launch::commands::replay::DIVERGED_EXIT,
-                )
+                return std::process::ExitCode::from(ascent_launch::commands::replay::DIVERGED_EXIT)
             }
             r => r.map(|_| ()),
         },

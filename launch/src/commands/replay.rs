@@ -18,6 +18,10 @@ pub struct ReplayArgs {
     /// Where the node's config and log go (default: beside the record, replay-<role>/).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Start the node with this config file instead of the recorded one (what would it have
+    /// published with other settings, from the same inputs?).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// The longest wait for one message of the node [s].
     #[arg(long, default_value_t = 120.0)]
     pub timeout_s: f64,
@@ -41,6 +45,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<bool> {
         command: args.command.clone(),
         out,
         timeout: Duration::from_secs_f64(args.timeout_s.max(0.1)),
+        config: args.config.clone(),
     })?;
     print!("{}", text(&report));
     Ok(report.outcome == Outcome::Identical)

@@ -26,7 +26,10 @@ pub fn first_difference(topic: &str, recorded: &[u8], published: &[u8]) -> Optio
     let (Some(a), Some(b)) = (comparable(topic, recorded), comparable(topic, published)) else {
         return Some(FieldDifference {
             recorded: format!("{} bytes", recorded.len()),
-            published: format!("{} bytes that do not decode as the recorded type", published.len()),
+            published: format!(
+                "{} bytes that do not decode as the recorded type",
+                published.len()
+            ),
         });
     };
     if a == b {
@@ -36,7 +39,10 @@ pub fn first_difference(topic: &str, recorded: &[u8], published: &[u8]) -> Optio
     let i = (0..la.len().max(lb.len()))
         .find(|&i| la.get(i) != lb.get(i))
         .unwrap_or(0);
-    let line = |l: &[&str]| l.get(i).map_or("(nothing)".to_string(), |s| s.trim().to_string());
+    let line = |l: &[&str]| {
+        l.get(i)
+            .map_or("(nothing)".to_string(), |s| s.trim().to_string())
+    };
     Some(FieldDifference {
         recorded: line(&la),
         published: line(&lb),
@@ -98,9 +104,15 @@ mod tests {
 
     #[test]
     fn the_first_differing_field_is_named_and_left_out_fields_are_not() {
-        assert_eq!(first_difference("status/plant", &status(0, 1.0), &status(0, 1.0)), None);
+        assert_eq!(
+            first_difference("status/plant", &status(0, 1.0), &status(0, 1.0)),
+            None
+        );
         // The plant's closing time depends on when Stop arrived.
-        assert_eq!(first_difference("status/plant", &status(0, 1.0), &status(0, 2.0)), None);
+        assert_eq!(
+            first_difference("status/plant", &status(0, 1.0), &status(0, 2.0)),
+            None
+        );
         let d = first_difference("status/plant", &status(0, 1.0), &status(3, 1.0)).unwrap();
         assert_eq!(d.recorded, "dropped_messages: 0,");
         assert_eq!(d.published, "dropped_messages: 3,");

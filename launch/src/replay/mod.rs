@@ -46,6 +46,9 @@ pub struct ReplayRequest {
     pub out: PathBuf,
     /// The longest wait for one message of the node.
     pub timeout: Duration,
+    /// A config file to start the node with instead of the recorded one: the same inputs
+    /// fed to the node with other settings.
+    pub config: Option<PathBuf>,
 }
 
 /// How a replay ended.
@@ -75,7 +78,10 @@ pub enum DivergenceKind {
     /// Not published within the timeout.
     Missing { waited_s: f64 },
     /// The node exited first.
-    Exited { status: String, log_tail: Vec<String> },
+    Exited {
+        status: String,
+        log_tail: Vec<String>,
+    },
 }
 
 /// What a replay did.
@@ -107,11 +113,11 @@ pub enum ReplayError {
         what: &'static str,
         source: std::io::Error,
     },
-    #[error("the replay's bus: {0}")]
+    #[error("the replay's bus")]
     Bus(#[from] BusError),
     #[error("the session `{0}` of the record is not a session name")]
     Session(String),
-    #[error("cannot start the {role} node: {source:#}")]
+    #[error("cannot start the {role} node")]
     Start {
         role: NodeRole,
         source: anyhow::Error,
@@ -149,7 +155,10 @@ pub fn replay(req: &ReplayRequest) -> Result<ReplayReport, ReplayError> {
     let outcome = run.replay_all(&rec, req.role);
     let (steps, compared, same_bytes) = (run.steps, run.compared, run.same_bytes);
     if node.finish(Duration::from_secs(10)).is_none() {
-        tracing::warn!("the {} node did not exit within 10 s of Stop: killed", req.role);
+        tracing::warn!(
+            "the {} node did not exit within 10 s of Stop: killed",
+            req.role
+        );
     }
     Ok(ReplayReport {
         role: req.role,
@@ -255,7 +264,11 @@ fn start_node(
     };
     std::fs::create_dir_all(&req.out).map_err(io(&req.out, "cannot create the folder"))?;
     let config = req.out.join(format!("{}.toml", req.role));
-    std::fs::write(&config, &launch.config_toml).map_err(io(&config, "cannot write"))?;
+    let text = match &req.config {
+        Some(path) => std::fs::read_to_string(path).map_err(io(path, "cannot read"))?,
+        None => launch.config_toml.clone(),
+    };
+    std::fs::write(&config, text).map_err(io(&config, "cannot write"))?;
     let mut args: Vec<String> = Vec::new();
     let program = match req.command.split_first() {
         Some((program, rest)) => {
@@ -303,7 +316,11 @@ fn wait_for_token(
             return Err(ReplayError::NoToken {
                 role: req.role,
                 waited_s: req.timeout.as_secs_f64(),
-                log: exited.into_iter().chain(node.tail()).collect::<Vec<_>>().join(" | "),
+                log: exited
+                    .into_iter()
+                    .chain(node.tail())
+                    .collect::<Vec<_>>()
+                    .join(" | "),
             });
         }
     }
@@ -380,38 +397,46 @@ impl Run<'_> {
             .iter()
             .filter(|m| m.topic == "session/control")
             .collect();
-        let (start, stop) = (control.first(), control.last().filter(|_| control.len() > 1));
+        let (start, stop) = (
+            control.first(),
+            control.last().filter(|_| control.len() > 1),
+        );
         if let Some(m) = start {
             self.publish(m);
         }
-        let mut i = 0;
-        while i < rec.messages.len() {
-            // One simulated time: its inputs, then the node's outputs.
-            let t = rec.messages[i].sim_time_s;
-            let end = rec.messages[i..]
+        let outcome = self.replay_steps(rec, role);
+        // Stop in any case, so that the node ends as it would in a session.
+        if let Some(m) = stop {
+            self.publish(m);
+        }
+        if outcome != Outcome::Identical {
+            return outcome;
+        }
+        for expected in rec.messages.iter().filter(|m| is_closing(role, &m.topic)) {
+            if let Some(d) = self.compare(expected, &[]) {
+                return Outcome::Diverged(d);
+            }
+        }
+        Outcome::Identical
+    }
+
+    /// Each logged time of the record in turn: the node's inputs, then its outputs.
+    fn replay_steps(&mut self, rec: &Recorded, role: NodeRole) -> Outcome {
+        for group in rec.messages.chunk_by(|a, b| a.log_time_ns == b.log_time_ns) {
+            let ins: Vec<&RecordedMessage> = group
                 .iter()
-                .position(|m| m.sim_time_s.to_bits() != t.to_bits())
-                .map_or(rec.messages.len(), |n| i + n);
-            let group = &rec.messages[i..end];
-            i = end;
-            let ins: Vec<&RecordedMessage> =
-                group.iter().filter(|m| inputs(role).contains(&m.topic.as_str())).collect();
-            let outs = group.iter().filter(|m| outputs(role).contains(&m.topic.as_str()));
+                .filter(|m| inputs(role).contains(&m.topic.as_str()))
+                .collect();
             ins.iter().for_each(|m| self.publish(m));
+            let outs = group
+                .iter()
+                .filter(|m| outputs(role).contains(&m.topic.as_str()));
             for expected in outs {
                 if let Some(d) = self.compare(expected, &ins) {
                     return Outcome::Diverged(d);
                 }
             }
             self.steps += 1;
-        }
-        if let Some(m) = stop {
-            self.publish(m);
-        }
-        for expected in rec.messages.iter().filter(|m| is_closing(role, &m.topic)) {
-            if let Some(d) = self.compare(expected, &[]) {
-                return Outcome::Diverged(d);
-            }
         }
         Outcome::Identical
     }
@@ -431,7 +456,11 @@ impl Run<'_> {
 
     /// Wait for the node's copy of `expected` (sending `inputs` again every
     /// [`ascent_msgs::bus::RESEND_AFTER`] meanwhile, as a lockstep peer would) and compare.
-    fn compare(&mut self, expected: &RecordedMessage, inputs: &[&RecordedMessage]) -> Option<Divergence> {
+    fn compare(
+        &mut self,
+        expected: &RecordedMessage,
+        inputs: &[&RecordedMessage],
+    ) -> Option<Divergence> {
         let key = (expected.topic.clone(), expected.sequence);
         let waited = Instant::now();
         let mut resend = Instant::now() + ascent_msgs::bus::RESEND_AFTER;

@@ -17,6 +17,9 @@ pub struct RecordedMessage {
     /// From its header (0 for a payload too short to have one).
     pub sequence: u64,
     pub sim_time_s: f64,
+    /// The record's log time [ns]: the simulated time, or the flight's end for a closing
+    /// message stamped after it (`outputs::record` module doc); the record's order.
+    pub log_time_ns: u64,
 }
 
 /// A record read whole.
@@ -30,19 +33,19 @@ pub struct Recorded {
 /// Why a record cannot be replayed.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
-    #[error("cannot read the record {path}: {source}")]
+    #[error("cannot read the record {path}")]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: corrupt at byte offset {offset} of {bytes}: {source}")]
+    #[error("{path}: corrupt at byte offset {offset} of {bytes}")]
     Corrupt {
         path: PathBuf,
         offset: u64,
         bytes: usize,
         source: mcap::McapError,
     },
-    #[error("{path}: metadata record `{name}`: {source}")]
+    #[error("{path}: metadata record `{name}`")]
     Metadata {
         path: PathBuf,
         name: String,
@@ -72,7 +75,10 @@ pub fn read(path: &Path) -> Result<Recorded, RecordError> {
     };
     let mut messages = Vec::new();
     let mut session: Option<String> = None;
-    for (index, m) in mcap::MessageStream::new(&bytes).map_err(corrupt)?.enumerate() {
+    for (index, m) in mcap::MessageStream::new(&bytes)
+        .map_err(corrupt)?
+        .enumerate()
+    {
         let m = m.map_err(corrupt)?;
         let key = m.channel.topic.clone();
         let bad_key = || RecordError::Key {
@@ -98,6 +104,7 @@ pub fn read(path: &Path) -> Result<Recorded, RecordError> {
             payload: m.data.into_owned(),
             sequence,
             sim_time_s,
+            log_time_ns: m.log_time,
         });
     }
     let session = session.ok_or_else(|| RecordError::Empty {

@@ -569,7 +569,8 @@ fn node_launches(
         .map(|role| {
             let args = node_options(launch, role, "", configs, realtime);
             let path = configs.path(role);
-            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
             Ok(NodeLaunch::from_args(role.as_str(), &args, text))
         })
         .collect()
