@@ -9,9 +9,11 @@
 //! - [`outputs`]: what a session leaves — the record, `summary.json`, `run.csv`, figures,
 //!   the verdict and the error budget.
 //! - [`campaign`]: many sessions over seeds and dispersions, on workers.
+//! - [`conformance`]: the conformance kit for external nodes (`ascent conformance`).
 
 pub mod campaign;
 pub mod commands;
+pub mod conformance;
 pub mod launch_file;
 pub mod outputs;
 pub mod session;

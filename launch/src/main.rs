@@ -42,6 +42,10 @@ enum Command {
     Plan(ascent_launch::commands::plan::PlanArgs),
     /// Print the atmosphere and every model quantity at one flight condition, as JSON.
     Vehicle(ascent_launch::commands::vehicle::VehicleArgs),
+    /// Check an external node against the node protocol (msgs/PROTOCOL.md): the other
+    /// three roles built in, over the bus, in lockstep and realtime. Exit code 0 if every
+    /// check passed, 4 if one failed.
+    Conformance(ascent_launch::commands::conformance::ConformanceArgs),
     /// Work on a run's record (`record.mcap`).
     #[command(subcommand)]
     Record(Record),
@@ -148,6 +152,14 @@ fn main() -> std::process::ExitCode {
                 .map(|s| print!("{s}"))
                 .map_err(anyhow::Error::from)
         }
+        Command::Conformance(args) => match ascent_launch::commands::conformance::run(&args) {
+            Ok(report) if !report.passed() => {
+                return std::process::ExitCode::from(
+                    ascent_launch::conformance::CONFORMANCE_FAILED_EXIT,
+                )
+            }
+            r => r.map(|_| ()).map_err(anyhow::Error::from),
+        },
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
         Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
         Command::Node(Node::Estimator(args)) => ascent_estimator::node::run(&args),

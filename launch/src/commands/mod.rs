@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_tail;
+pub mod conformance;
 pub mod faults;
 pub mod plan;
 pub mod report;

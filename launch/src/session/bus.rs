@@ -49,6 +49,19 @@ pub fn run_over_bus(
     connect: Option<&str>,
     quiet: bool,
 ) -> anyhow::Result<Summary> {
+    run_over_bus_with(launch, run_dir, connect, quiet, &mut || {})
+}
+
+/// [`run_over_bus`], calling `before_stop` once the flight has ended (its last step
+/// answered) and before the launcher's `Stop` goes out: the conformance kit
+/// ([`crate::conformance`]) probes the paused loop there.
+pub fn run_over_bus_with(
+    launch: &Launch,
+    run_dir: &Path,
+    connect: Option<&str>,
+    quiet: bool,
+    before_stop: &mut dyn FnMut(),
+) -> anyhow::Result<Summary> {
     let spec = &launch.spec;
     let name = spec.session.name.clone();
     setup::create_run_folder(run_dir)?;
@@ -91,6 +104,7 @@ pub fn run_over_bus(
     if realtime.is_none() && end.is_some() {
         flight.await_last_command(&subs)?;
     }
+    before_stop();
     control.put(SessionControl {
         header: Header::new("launcher", t_end),
         action: SessionAction::Stop {
@@ -130,6 +144,20 @@ fn write_bus_json(
             .to_string(),
     )?;
     Ok(())
+}
+
+/// The command line the launcher would give the built-in node of `role` (less the program
+/// and `node <role>`), its `--config` file written into `config_dir`: what the conformance
+/// kit starts a node under test with, as a launch file's `command` node gets it.
+pub fn node_command_line(
+    launch: &Launch,
+    role: NodeRole,
+    endpoint: &str,
+    config_dir: &Path,
+    realtime: Option<f64>,
+) -> anyhow::Result<Vec<String>> {
+    let configs = NodeConfigs::write(launch, config_dir)?;
+    Ok(node_options(launch, role, endpoint, &configs, realtime)[2..].to_vec())
 }
 
 /// The files the nodes read their settings from (`--config`), in the run folder.

@@ -1,0 +1,43 @@
+//! The flight went on step by step with the node, to its end, and the launcher's session
+//! ended cleanly.
+
+use super::last_step;
+use crate::conformance::report::{Check, Rule};
+use crate::conformance::session::{LauncherEnd, Observation};
+
+pub fn check(obs: &Observation) -> Check {
+    let at = last_step(&obs.seen);
+    let rule = Rule::LockstepProgress;
+    if let Some(why) = &obs.aborted {
+        return Check::fail(
+            rule,
+            at,
+            "plant/truth",
+            format!("the kit stopped the flight: {why}"),
+        );
+    }
+    match &obs.launcher {
+        LauncherEnd::Finished => Check::pass(
+            rule,
+            at,
+            "plant/truth",
+            "the flight ran to its end and the session closed",
+        ),
+        LauncherEnd::Failed(e) => Check::fail(
+            rule,
+            at,
+            "-",
+            format!("the session failed: {}", first_line(e)),
+        ),
+        LauncherEnd::Abandoned => Check::fail(
+            rule,
+            at,
+            "-",
+            "the launcher did not end after the kit stopped the flight",
+        ),
+    }
+}
+
+fn first_line(e: &str) -> &str {
+    e.lines().next().unwrap_or(e)
+}
