@@ -9,11 +9,16 @@ pub fn check(obs: &Observation) -> Check {
     let at = last_step(&obs.seen);
     let rule = Rule::LockstepProgress;
     if let Some(why) = &obs.aborted {
+        let then = match &obs.launcher {
+            LauncherEnd::Finished => String::new(),
+            LauncherEnd::Failed(e) => format!("; the session then failed: {}", first_line(e)),
+            LauncherEnd::Abandoned => "; the launcher did not end".to_string(),
+        };
         return Check::fail(
             rule,
             at,
             "plant/truth",
-            format!("the kit stopped the flight: {why}"),
+            format!("the kit stopped the flight: {why}{then}"),
         );
     }
     match &obs.launcher {

@@ -27,7 +27,7 @@ pub fn check(obs: &Observation, keys: &RoleKeys) -> Check {
             rule,
             At::Phase("end of flight"),
             keys.input,
-            "the flight did not end with an input the kit could send again",
+            "not probed: the flight did not reach its end, where the kit sends the last input again",
         );
     };
     let input = crate::conformance::observe::Seen {
