@@ -18,10 +18,10 @@ pub struct ConformanceArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Simulated seconds of the lockstep sessions.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = seconds)]
     pub duration_s: f64,
     /// Seconds of the realtime session (1× wall time).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = seconds)]
     pub realtime_duration_s: f64,
     /// Skip the comparison with the built-in node.
     #[arg(long)]
@@ -29,11 +29,14 @@ pub struct ConformanceArgs {
     /// Skip the realtime session.
     #[arg(long)]
     pub no_realtime: bool,
+    /// How long the node may take to declare its liveliness token [s].
+    #[arg(long, default_value_t = 60.0, value_parser = seconds)]
+    pub startup_timeout_s: f64,
     /// How long the loop may stand still between two steps before the kit stops it [s].
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, value_parser = seconds)]
     pub stall_timeout_s: f64,
     /// How long the node may take to exit after Stop [s].
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = seconds)]
     pub stop_timeout_s: f64,
     /// The node's command: program and arguments (the launcher's options for the role are
     /// appended, as for a launch file's `command`).
@@ -41,9 +44,22 @@ pub struct ConformanceArgs {
     pub command: Vec<String>,
 }
 
+/// A duration on the command line that is not a finite number of seconds > 0.
+#[derive(Debug, thiserror::Error)]
+#[error("`{0}` is not a number of seconds > 0")]
+pub struct NotSeconds(String);
+
+fn seconds(text: &str) -> Result<f64, NotSeconds> {
+    match text.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x < 1e9 => Ok(x),
+        _ => Err(NotSeconds(text.to_string())),
+    }
+}
+
 impl ConformanceArgs {
     pub fn request(&self) -> KitRequest {
         let limits = Limits {
+            startup: Duration::from_secs_f64(self.startup_timeout_s),
             stall: Duration::from_secs_f64(self.stall_timeout_s),
             stop: Duration::from_secs_f64(self.stop_timeout_s),
             ..Limits::default()

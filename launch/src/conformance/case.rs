@@ -38,11 +38,11 @@ pub fn load(file: Option<&Path>) -> Result<Launch, KitError> {
     match file {
         Some(f) => Launch::load(f).map_err(|source| KitError::Case {
             file: f.to_path_buf(),
-            source,
+            source: Box::new(source),
         }),
         None => Launch::parse(Path::new(NOMINAL_FILE), NOMINAL).map_err(|source| KitError::Case {
             file: PathBuf::from(NOMINAL_FILE),
-            source,
+            source: Box::new(source),
         }),
     }
 }

@@ -13,8 +13,9 @@ pub enum KitError {
     #[error("the case {file}: {source}")]
     Case {
         file: PathBuf,
+        /// Boxed: a launch error is large (clippy's `result_large_err`).
         #[source]
-        source: crate::launch_file::LaunchError,
+        source: Box<crate::launch_file::LaunchError>,
     },
     #[error("the case's session: {0}")]
     SessionName(#[from] ascent_msgs::keys::KeyError),

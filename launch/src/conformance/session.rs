@@ -415,6 +415,8 @@ struct Watch {
     plant_done: bool,
     last_truth: Option<(u64, Instant)>,
     aborted: Option<(String, Instant)>,
+    /// When the kit last sent its own `Stop`.
+    stop_sent: Instant,
 }
 
 impl Watch {
@@ -436,6 +438,7 @@ impl Watch {
             plant_done: false,
             last_truth: None,
             aborted: None,
+            stop_sent: Instant::now(),
         }
     }
 
@@ -444,12 +447,21 @@ impl Watch {
         self.note_exit();
         self.note_samples(seen);
         self.corrupt_input(seen, keys)?;
-        if self.aborted.is_none() {
-            if let Some(why) = self.stalled() {
-                tracing::warn!(%why, "the kit stops the flight");
-                self.injector.stop(&format!("conformance kit: {why}"))?;
-                self.aborted = Some((why, Instant::now()));
+        match &self.aborted {
+            None => {
+                if let Some(why) = self.stalled() {
+                    tracing::warn!(%why, "the kit stops the flight");
+                    self.injector.stop(&format!("conformance kit: {why}"))?;
+                    self.aborted = Some((why, Instant::now()));
+                    self.stop_sent = Instant::now();
+                }
             }
+            // Again every second, for the nodes that subscribed after the first one.
+            Some((why, _)) if self.stop_sent.elapsed() > Duration::from_secs(1) => {
+                self.injector.stop(&format!("conformance kit: {why}"))?;
+                self.stop_sent = Instant::now();
+            }
+            Some(_) => {}
         }
         Ok(())
     }

@@ -60,6 +60,9 @@ pub fn checks(obs: &Observation) -> Vec<Check> {
 /// step order; every question has its answer.
 fn answers(key: &str, (qn, q): (&str, &[Stamp]), (an, a): (&str, &[Stamp])) -> Check {
     let rule = Rule::LockstepPairing;
+    if q.is_empty() {
+        return nothing_flown(key);
+    }
     let by_step: BTreeMap<u64, Stamp> = q.iter().map(|s| (s.step, *s)).collect();
     let mut prev: Option<u64> = None;
     for x in a {
@@ -122,6 +125,16 @@ fn answers(key: &str, (qn, q): (&str, &[Stamp]), (an, a): (&str, &[Stamp])) -> C
     )
 }
 
+/// No step to pair: the flight never started (see `lockstep.progress`).
+fn nothing_flown(key: &str) -> Check {
+    Check::fail(
+        Rule::LockstepPairing,
+        At::Phase("flight"),
+        key,
+        "no step was flown: nothing to pair",
+    )
+}
+
 /// Every message of `name` carries the time of one of the frames.
 fn same_times<M: ascent_msgs::Message>(
     key: &str,
@@ -130,6 +143,9 @@ fn same_times<M: ascent_msgs::Message>(
     frames: &[Stamp],
 ) -> Check {
     let rule = Rule::LockstepPairing;
+    if frames.is_empty() {
+        return nothing_flown(key);
+    }
     let times: BTreeMap<u64, u64> = frames.iter().map(|s| (s.t.to_bits(), s.step)).collect();
     for m in msgs {
         let t = m.msg.header().sim_time_s;

@@ -26,10 +26,15 @@ fn liveliness(obs: &Observation) -> Check {
             Rule::StartLiveliness,
             at,
             &key,
-            format!(
-                "no liveliness token within {:?} of the node's start",
-                obs.limits.startup
-            ),
+            match &obs.exit {
+                Some(e) if !e.killed_by_kit => {
+                    format!("no liveliness token: the node ended first ({})", e.how)
+                }
+                _ => format!(
+                    "no liveliness token within {:?} of the node's start",
+                    obs.limits.startup
+                ),
+            },
         ),
     }
 }
