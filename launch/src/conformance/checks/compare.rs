@@ -189,3 +189,44 @@ fn same(
         _ => Err(format!("{path}: {a} against the built-in node's {b}")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn check(a: Value, b: Value) -> Result<(), String> {
+        same(&a, &b, "", Tolerance::default(), &mut (0.0, String::new()))
+    }
+
+    #[test]
+    fn floats_agree_within_the_tolerance_and_integers_exactly() {
+        assert!(check(json!({"x": 1000.0}), json!({"x": 1000.0005})).is_ok());
+        let e = check(json!({"x": 1000.0}), json!({"x": 1000.01})).unwrap_err();
+        assert!(e.starts_with("x:"), "{e}");
+        let e = check(json!({"step": 3}), json!({"step": 4})).unwrap_err();
+        assert!(e.starts_with("step:"), "{e}");
+        let e = check(json!({"h": {"sender": "a"}}), json!({"h": {"sender": "b"}})).unwrap_err();
+        assert!(e.starts_with("h.sender:"), "{e}");
+    }
+
+    #[test]
+    fn wall_clock_fields_are_not_compared() {
+        assert!(check(json!({"solve_time_ms": 1.0}), json!({"solve_time_ms": 9.0})).is_ok());
+    }
+
+    #[test]
+    fn the_largest_difference_is_kept_with_its_field() {
+        let mut worst = (0.0, String::new());
+        same(
+            &json!({"a": 1.0, "b": [2.0, 3.0]}),
+            &json!({"a": 1.0, "b": [2.0, 3.0 + 1e-9]}),
+            "",
+            Tolerance::default(),
+            &mut worst,
+        )
+        .unwrap();
+        assert_eq!(worst.1, "b[1]");
+        assert!(worst.0 > 0.0);
+    }
+}
