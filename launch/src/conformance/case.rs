@@ -53,7 +53,8 @@ pub fn name(file: Option<&Path>) -> String {
 }
 
 /// `base` as one of the kit's sessions: its own session name, `duration_s` of flight, the
-/// mode of the variant, and the role's node external (started by the kit) or built in.
+/// mode of the variant, and the role's node external (started by the kit) or built in;
+/// without the case's `[bus]` security, `[faults]` and `[script]` (the closed loop).
 pub fn variant(base: &Launch, role: NodeRole, which: Variant, duration_s: f64) -> Launch {
     let mut launch = base.clone();
     let session = &mut launch.spec.session;
@@ -65,6 +66,10 @@ pub fn variant(base: &Launch, role: NodeRole, which: Variant, duration_s: f64) -
     } else {
         session.mode = Mode::Lockstep;
     }
+    // The kit's router is plain TCP on loopback, and the kit injects its own faults.
+    launch.spec.bus = Default::default();
+    launch.spec.faults = Default::default();
+    launch.spec.script = None;
     launch.spec.nodes.remove(role.as_str());
     if which != Variant::Reference {
         launch.spec.nodes.insert(

@@ -31,12 +31,6 @@ pub enum KitError {
     },
     #[error("no command to start the node under test (give it after `--`)")]
     NoCommand,
-    #[error("the launcher's session thread panicked")]
-    SessionPanicked,
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("cannot start the launcher's thread: {0}")]
+    Thread(#[source] std::io::Error),
 }

@@ -313,10 +313,7 @@ fn start_launcher(
             )
             .map(|_| ())
         })
-        .map_err(|source| KitError::Io {
-            path: plan.run_dir.clone(),
-            source,
-        })
+        .map_err(KitError::Thread)
 }
 
 fn launcher_result(handle: JoinHandle<anyhow::Result<()>>) -> LauncherEnd {
