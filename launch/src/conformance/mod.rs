@@ -10,18 +10,21 @@
 //! 2. the built-in node of the role in lockstep: the outputs to compare with;
 //! 3. the node under test in realtime at 1×.
 //!
+//! While it flies, the kit watches ([`watch`]) and publishes ([`inject`]) on its router.
 //! The checks ([`checks`]) are functions of what each session left (every sample in arrival
-//! order, the node's token and exit); the [`report::Report`] lists them. Every wait of the
+//! order ([`observe`]), the node's token and exit); the [`report::Report`] lists them. Every wait of the
 //! kit is bounded ([`session::Limits`]): a broken node gives a failed check naming the rule
 //! and the step, never a hang.
 
 pub mod case;
 pub mod checks;
 pub mod error;
+pub mod inject;
 pub mod observe;
 pub mod report;
 pub mod roles;
 pub mod session;
+pub mod watch;
 
 pub use checks::compare::Tolerance;
 pub use error::KitError;

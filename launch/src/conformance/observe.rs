@@ -3,6 +3,7 @@
 //! checks need the arrival order and every copy).
 
 use super::error::KitError;
+use super::roles::RoleKeys;
 use ascent_msgs::bus::{Bus, BusError};
 use ascent_msgs::codec::decode;
 use ascent_msgs::Message;
@@ -119,4 +120,26 @@ pub fn first_copies<M: Message>(seen: &[Seen], topic: &str) -> Vec<Arrived<M>> {
         }
     }
     out
+}
+
+/// A sample on one of the role's outputs after `index` that is no copy of an earlier one.
+pub fn new_output_after(seen: &[Seen], keys: &RoleKeys, index: usize) -> bool {
+    seen.iter().enumerate().skip(index + 1).any(|(i, s)| {
+        keys.is_output(&s.topic)
+            && !seen[..i]
+                .iter()
+                .any(|e| e.topic == s.topic && e.payload == s.payload)
+    })
+}
+
+/// The first sample on one of the role's outputs at or after `index` whose bytes are those
+/// of a sample of the same key before `index`: the node's answer, sent again.
+pub fn copy_after<'a>(seen: &'a [Seen], keys: &RoleKeys, index: usize) -> Option<&'a Seen> {
+    let (before, after) = seen.split_at(index.min(seen.len()));
+    after.iter().find(|s| {
+        keys.is_output(&s.topic)
+            && before
+                .iter()
+                .any(|e| e.topic == s.topic && e.payload == s.payload)
+    })
 }

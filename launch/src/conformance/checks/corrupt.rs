@@ -2,9 +2,10 @@
 //! mid-flight; the node goes on, and its final `NodeStatus.dropped_messages` counts it.
 
 use super::{at_of, final_status};
+use crate::conformance::observe::new_output_after;
 use crate::conformance::report::{At, Check, Rule};
 use crate::conformance::roles::RoleKeys;
-use crate::conformance::session::{new_output_after, InjectionKind, Observation};
+use crate::conformance::session::{InjectionKind, Observation};
 
 pub fn check(obs: &Observation, keys: &RoleKeys) -> Check {
     let rule = Rule::CorruptSample;

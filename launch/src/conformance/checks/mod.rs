@@ -79,7 +79,8 @@ fn last_step(seen: &[Seen]) -> At {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conformance::session::{copy_after, LauncherEnd, Limits};
+    use crate::conformance::observe::copy_after;
+    use crate::conformance::session::{LauncherEnd, Limits};
     use crate::launch_file::role::NodeRole;
     use std::time::Instant;
 

@@ -2,9 +2,10 @@
 //! end: the node answers, publishes its final status and exits with code 0 after `Stop`.
 
 use super::{final_status, last_step, progress, stop};
+use crate::conformance::observe::new_output_after;
 use crate::conformance::report::{Check, Rule};
 use crate::conformance::roles::RoleKeys;
-use crate::conformance::session::{new_output_after, Observation};
+use crate::conformance::session::Observation;
 
 pub fn realtime(obs: &Observation) -> Vec<Check> {
     let keys = RoleKeys::of(obs.role);

@@ -3,9 +3,10 @@
 //! sequence number), within [`Limits::answer`](crate::conformance::session::Limits).
 
 use super::at_of;
+use crate::conformance::observe::copy_after;
 use crate::conformance::report::{At, Check, Rule};
 use crate::conformance::roles::RoleKeys;
-use crate::conformance::session::{copy_after, InjectionKind, Observation};
+use crate::conformance::session::{InjectionKind, Observation};
 use crate::outputs::record::header_fields;
 
 pub fn check(obs: &Observation, keys: &RoleKeys) -> Check {
