@@ -118,6 +118,7 @@ fn broken_nodes_fail_naming_the_rule() {
         ("estimator_no_status.py", "stop.final-status"),
         ("estimator_ignores_stop.py", "stop.exit"),
         ("estimator_wrong_step.py", "lockstep.pairing"),
+        ("estimator_no_resend.py", "retransmission"),
     ] {
         let (o, report) = conformance(script, &lockstep_only, &python_node(&fixture(script)));
         assert_fails_rule(script, &o, &report, rule);
