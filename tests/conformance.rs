@@ -2,7 +2,8 @@
 //! "Checking a node"): it passes on the Python estimator (python/estimator_node.py, through
 //! the venv of tests/python_estimator.rs) and on the built-in Rust estimator run as an
 //! external command, and fails — exit code 4, naming the broken rule — on each broken
-//! fixture under tests/fixtures/conformance/.
+//! fixture under tests/fixtures/conformance/ (no final status, ignores Stop, answers with the
+//! wrong step, never answers again), and with exit code 1 on a command that cannot start.
 //!
 //! Short flights (the nominal case cut to 2 s), lockstep mostly: the broken fixtures fly
 //! the lockstep session only. The tests hold `session_lock` (one session at a time on the
@@ -113,7 +114,16 @@ fn the_rust_estimator_conforms() {
 #[test]
 fn broken_nodes_fail_naming_the_rule() {
     let _lock = session_lock();
-    let lockstep_only = ["--no-compare", "--no-realtime", "--stall-timeout-s", "10"];
+    // Lockstep only; the kit's bounds on a stalled loop and on the exit after Stop at 5 s
+    // (a healthy step takes milliseconds, a healthy exit a fraction of a second).
+    let lockstep_only = [
+        "--no-compare",
+        "--no-realtime",
+        "--stall-timeout-s",
+        "5",
+        "--stop-timeout-s",
+        "5",
+    ];
     for (script, rule) in [
         ("estimator_no_status.py", "stop.final-status"),
         ("estimator_ignores_stop.py", "stop.exit"),
