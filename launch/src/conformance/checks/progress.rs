@@ -43,6 +43,9 @@ pub fn check(obs: &Observation) -> Check {
     }
 }
 
+/// The error's first line, without the launcher's lead-in to a node's log lines (they are in
+/// the run folder).
 fn first_line(e: &str) -> &str {
-    e.lines().next().unwrap_or(e)
+    let line = e.lines().next().unwrap_or(e);
+    line.strip_suffix("; its last log lines:").unwrap_or(line)
 }
