@@ -10,9 +10,11 @@
 //!   the verdict and the error budget.
 //! - [`campaign`]: many sessions over seeds and dispersions, on workers.
 //! - [`replay`]: one node fed a record's inputs, its outputs compared with the record.
+//! - [`conformance`]: the conformance kit for external nodes (`ascent conformance`).
 
 pub mod campaign;
 pub mod commands;
+pub mod conformance;
 pub mod launch_file;
 pub mod outputs;
 pub mod replay;

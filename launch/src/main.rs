@@ -45,6 +45,10 @@ enum Command {
     /// Feed one node a lockstep record's inputs for its role and compare what it publishes
     /// with the record, message by message (the built-in node, or `-- <command…>`).
     Replay(ascent_launch::commands::replay::ReplayArgs),
+    /// Check an external node against the node protocol (msgs/PROTOCOL.md): the other
+    /// three roles built in, over the bus, in lockstep and realtime. Exit code 0 if every
+    /// check passed, 4 if one failed.
+    Conformance(ascent_launch::commands::conformance::ConformanceArgs),
     /// Work on a run's record (`record.mcap`).
     #[command(subcommand)]
     Record(Record),
@@ -156,6 +160,14 @@ fn main() -> std::process::ExitCode {
                 return std::process::ExitCode::from(ascent_launch::commands::replay::DIVERGED_EXIT)
             }
             r => r.map(|_| ()),
+        },
+        Command::Conformance(args) => match ascent_launch::commands::conformance::run(&args) {
+            Ok(report) if !report.passed() => {
+                return std::process::ExitCode::from(
+                    ascent_launch::conformance::CONFORMANCE_FAILED_EXIT,
+                )
+            }
+            r => r.map(|_| ()).map_err(anyhow::Error::from),
         },
         Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
         Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
