@@ -17,28 +17,54 @@ fn main() {
     let mut p = RecedingPlanner::new(vehicle.clone(), settings);
     p.cold_start(ScaleFactors::NOMINAL).unwrap();
     let plan = p.current().unwrap();
-    let h = ascent_planner::jump::energy_rate_horizon(&vehicle, &plan.trajectory, at1.t0_s, plan.factors, k).unwrap();
+    let h = ascent_planner::jump::energy_rate_horizon(
+        &vehicle,
+        &plan.trajectory,
+        at1.t0_s,
+        plan.factors,
+        k,
+    )
+    .unwrap();
     let wp = p.warm_problem(at1, k).unwrap();
     let (tr0, mut w0) = (wp.transcription, wp.w0);
     w0[tr0.t()] = h / TIME_UNIT;
-    let fresh = Transcription::new(tr0.ocp.clone(), ascent_planner::mesh::Mesh::uniform(16, 6).unwrap());
+    let fresh = Transcription::new(
+        tr0.ocp.clone(),
+        ascent_planner::mesh::Mesh::uniform(16, 6).unwrap(),
+    );
     let w = ascent_planner::refine::transfer(&tr0, &w0, &fresh);
     let shifted = std::env::var("SHIFTED").is_ok();
-    let (fresh, w) = if shifted { (tr0.clone(), w0.clone()) } else { (fresh, w) };
-    println!("mesh: {} intervals, {} nodes", fresh.mesh.interval_count(), fresh.n_nodes);
-    for mem in std::env::args().skip(1).map(|a| a.parse::<usize>().unwrap()) {
+    let (fresh, w) = if shifted {
+        (tr0.clone(), w0.clone())
+    } else {
+        (fresh, w)
+    };
+    println!(
+        "mesh: {} intervals, {} nodes",
+        fresh.mesh.interval_count(),
+        fresh.n_nodes
+    );
+    for mem in std::env::args()
+        .skip(1)
+        .map(|a| a.parse::<usize>().unwrap())
+    {
         let s = SqpSettings {
             max_iterations: 200,
             nonmonotone_memory: mem,
-            penalty: std::env::var("RHO").map_or(settings.continuation.sqp.penalty, |v| v.parse().unwrap()),
-            trust_radius: std::env::var("RADIUS").map_or(settings.continuation.sqp.trust_radius, |v| v.parse().unwrap()),
+            penalty: std::env::var("RHO")
+                .map_or(settings.continuation.sqp.penalty, |v| v.parse().unwrap()),
+            trust_radius: std::env::var("RADIUS")
+                .map_or(settings.continuation.sqp.trust_radius, |v| {
+                    v.parse().unwrap()
+                }),
             ..settings.continuation.sqp
         };
         let mut tr = fresh.clone();
         let r = sqp::solve(&mut tr, &w, None, &s);
         println!(
             "memory {mem} rho {} radius {}: {:?} it {} ip {} {:.0} ms m_f {:.1} t_f {:.1}",
-            s.penalty, s.trust_radius,
+            s.penalty,
+            s.trust_radius,
             r.stats.status,
             r.stats.iterations,
             r.stats.ip_iterations,
@@ -50,6 +76,9 @@ fn main() {
         let e = ascent_planner::solution::interval_errors(&tr, &traj, 20);
         let worst = e.iter().cloned().fold(0.0, f64::max);
         let over = e.iter().filter(|&&x| x > settings.refine_tolerance).count();
-        println!("  worst interval error {worst:.1e}, {over} intervals over {:.0e}", settings.refine_tolerance);
+        println!(
+            "  worst interval error {worst:.1e}, {over} intervals over {:.0e}",
+            settings.refine_tolerance
+        );
     }
 }
