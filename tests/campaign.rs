@@ -345,16 +345,34 @@ fn the_slurm_array_tasks_fly_the_campaign_and_end_by_themselves() {
         })
         .collect();
     let coord_log = || std::fs::read_to_string(dir.join("coordinator.log")).unwrap();
-    let status = wait_for(&mut coord.0, Duration::from_secs(300));
-    assert!(status.is_some_and(|s| s.success()), "{}", coord_log());
+    let task_log = |i: usize| std::fs::read_to_string(dir.join(format!("task-{i}.log"))).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let status = loop {
+        if let Some(s) = coord.0.try_wait().unwrap() {
+            break s;
+        }
+        // A task that fails before the campaign ends (a broken script) fails the test now.
+        for (i, t) in tasks.iter_mut().enumerate() {
+            if let Some(s) = t.0.try_wait().unwrap() {
+                assert!(s.success(), "task {i} failed ({s}):\n{}", task_log(i));
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the campaign did not end:\n{}",
+            coord_log()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(status.success(), "{}", coord_log());
     for (i, t) in tasks.iter_mut().enumerate() {
         let status = wait_for(&mut t.0, Duration::from_secs(60));
-        let task_log = std::fs::read_to_string(dir.join(format!("task-{i}.log"))).unwrap();
+        let log = task_log(i);
         assert!(
             status.is_some_and(|s| s.success()),
-            "task {i} did not end by itself with code 0: {status:?}\n{task_log}"
+            "task {i} did not end by itself with code 0: {status:?}\n{log}"
         );
-        assert!(task_log.contains("no case for"), "{task_log}");
+        assert!(log.contains("no case for"), "{log}");
     }
     let rs = results(&run);
     assert_eq!(rs.len(), 3, "{}", coord_log());

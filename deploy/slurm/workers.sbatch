@@ -19,7 +19,7 @@
 #SBATCH --output=ascent-worker-%A_%a.log
 set -euo pipefail
 
-: "${ASCENT_ROUTER:?set ASCENT_ROUTER to the coordinator's endpoint, e.g. tcp/login1:7447}"
+: "${ASCENT_ROUTER:?set ASCENT_ROUTER to the endpoint of the coordinator, e.g. tcp/login1:7447}"
 ascent=${ASCENT_BIN:-ascent}
 job=${SLURM_ARRAY_JOB_ID:-${SLURM_JOB_ID:-local}}
 task=${SLURM_ARRAY_TASK_ID:-0}
