@@ -39,6 +39,9 @@ pub struct CampaignArgs {
     /// Fly only the first N cases (the same cases as the whole campaign's first N).
     #[arg(long)]
     pub cases: Option<usize>,
+    /// Override the file's seed: other cases from the same dispersions.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Override the file's mode: `inprocess` or `bus`.
     #[arg(long, value_parser = ["inprocess", "bus"])]
     pub mode: Option<String>,
@@ -68,6 +71,9 @@ pub fn load(args: &CampaignArgs) -> anyhow::Result<Campaign> {
     if let Some(n) = args.cases {
         anyhow::ensure!(n > 0, "--cases must be at least 1");
         c.spec.campaign.cases = n;
+    }
+    if let Some(seed) = args.seed {
+        c.spec.campaign.seed = seed;
     }
     if let Some(m) = &args.mode {
         c.spec.campaign.mode = if m == "bus" {
