@@ -128,6 +128,28 @@ fn compare_key(
     )
 }
 
+/// The first field in which two messages disagree, and how.
+#[derive(Debug, Clone, PartialEq)]
+struct Mismatch {
+    path: String,
+    detail: String,
+}
+
+impl Mismatch {
+    fn at(path: &str, detail: String) -> Self {
+        Mismatch {
+            path: path.to_string(),
+            detail,
+        }
+    }
+}
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.path, self.detail)
+    }
+}
+
 /// `Ok` if `a` and `b` agree; the first difference (its field path, both values) if not.
 /// `worst` keeps the largest float difference seen and its field.
 fn same(
@@ -136,7 +158,7 @@ fn same(
     path: &str,
     tol: Tolerance,
     worst: &mut (f64, String),
-) -> Result<(), String> {
+) -> Result<(), Mismatch> {
     match (a, b) {
         (Value::Object(x), Value::Object(y)) => {
             for (k, va) in x {
@@ -150,17 +172,16 @@ fn same(
                 };
                 let vb = y
                     .get(k)
-                    .ok_or_else(|| format!("{p}: missing in the built-in node's"))?;
+                    .ok_or_else(|| Mismatch::at(&p, "missing in the built-in node's".into()))?;
                 same(va, vb, &p, tol, worst)?;
             }
             Ok(())
         }
         (Value::Array(x), Value::Array(y)) => {
             if x.len() != y.len() {
-                return Err(format!(
-                    "{path}: {} items, the built-in node {}",
-                    x.len(),
-                    y.len()
+                return Err(Mismatch::at(
+                    path,
+                    format!("{} items, the built-in node {}", x.len(), y.len()),
                 ));
             }
             for (i, (va, vb)) in x.iter().zip(y).enumerate() {
@@ -180,13 +201,17 @@ fn same(
             if d <= tol.abs + tol.rel * p.abs().max(q.abs()) {
                 Ok(())
             } else {
-                Err(format!(
-                    "{path}: {p} against the built-in node's {q} (|Δ| = {d:.3e})"
+                Err(Mismatch::at(
+                    path,
+                    format!("{p} against the built-in node's {q} (|Δ| = {d:.3e})"),
                 ))
             }
         }
         _ if a == b => Ok(()),
-        _ => Err(format!("{path}: {a} against the built-in node's {b}")),
+        _ => Err(Mismatch::at(
+            path,
+            format!("{a} against the built-in node's {b}"),
+        )),
     }
 }
 
@@ -195,18 +220,24 @@ mod tests {
     use super::*;
     use serde_json::json;
 
-    fn check(a: Value, b: Value) -> Result<(), String> {
+    fn check(a: Value, b: Value) -> Result<(), Mismatch> {
         same(&a, &b, "", Tolerance::default(), &mut (0.0, String::new()))
     }
 
     #[test]
     fn floats_agree_within_the_tolerance_and_integers_exactly() {
         assert!(check(json!({"x": 1000.0}), json!({"x": 1000.0005})).is_ok());
-        let e = check(json!({"x": 1000.0}), json!({"x": 1000.01})).unwrap_err();
+        let e = check(json!({"x": 1000.0}), json!({"x": 1000.01}))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("x:"), "{e}");
-        let e = check(json!({"step": 3}), json!({"step": 4})).unwrap_err();
+        let e = check(json!({"step": 3}), json!({"step": 4}))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("step:"), "{e}");
-        let e = check(json!({"h": {"sender": "a"}}), json!({"h": {"sender": "b"}})).unwrap_err();
+        let e = check(json!({"h": {"sender": "a"}}), json!({"h": {"sender": "b"}}))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("h.sender:"), "{e}");
     }
 
