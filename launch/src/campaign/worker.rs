@@ -41,20 +41,8 @@ pub struct WorkerArgs {
     /// Exit (code 0) after this many seconds with no case to fly: a batch job's worker
     /// (a Slurm array task, a Kubernetes Job's pod) then ends with the campaign. By default
     /// a worker waits for cases until it is stopped.
-    #[arg(long, value_parser = positive_seconds)]
+    #[arg(long, value_parser = crate::commands::args::seconds)]
     pub idle_exit_s: Option<f64>,
-}
-
-/// A `--idle-exit-s` that is not a positive number of seconds.
-#[derive(Debug, thiserror::Error)]
-#[error("must be a positive number of seconds, found `{0}`")]
-pub struct NotPositiveSeconds(String);
-
-fn positive_seconds(text: &str) -> Result<f64, NotPositiveSeconds> {
-    match text.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(NotPositiveSeconds(text.to_string())),
-    }
 }
 
 /// `<host>-<pid>`, cut to a node name.

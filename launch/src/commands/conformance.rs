@@ -1,6 +1,7 @@
 //! `ascent conformance <role> [--case FILE] [--out DIR] -- <command…>`: the conformance kit
 //! ([`crate::conformance`]) on an external node; prints the report.
 
+use crate::commands::args::seconds;
 use crate::conformance::session::Limits;
 use crate::conformance::{KitError, KitRequest, Report, Tolerance};
 use crate::launch_file::role::NodeRole;
@@ -42,18 +43,6 @@ pub struct ConformanceArgs {
     /// appended, as for a launch file's `command`).
     #[arg(last = true, required = true)]
     pub command: Vec<String>,
-}
-
-/// A duration on the command line that is not a finite number of seconds > 0.
-#[derive(Debug, thiserror::Error)]
-#[error("`{0}` is not a number of seconds > 0")]
-pub struct NotSeconds(String);
-
-fn seconds(text: &str) -> Result<f64, NotSeconds> {
-    match text.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 && x < 1e9 => Ok(x),
-        _ => Err(NotSeconds(text.to_string())),
-    }
 }
 
 impl ConformanceArgs {

@@ -1,5 +1,6 @@
 //! The bodies of the `ascent` subcommands; `main.rs` only parses the command line.
 
+pub mod args;
 pub mod bench;
 pub mod bench_tail;
 pub mod conformance;

@@ -23,7 +23,7 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// The longest wait for one message of the node [s].
-    #[arg(long, default_value_t = 120.0)]
+    #[arg(long, default_value_t = 120.0, value_parser = crate::commands::args::seconds)]
     pub timeout_s: f64,
     /// An external node's command (it gets the role's options after it); default: the
     /// built-in node.
@@ -44,7 +44,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<bool> {
         role: args.node,
         command: args.command.clone(),
         out,
-        timeout: Duration::from_secs_f64(args.timeout_s.max(0.1)),
+        timeout: Duration::from_secs_f64(args.timeout_s),
         config: args.config.clone(),
     })?;
     print!("{}", text(&report));

@@ -26,17 +26,22 @@ pub struct RoleKeys {
 
 impl RoleKeys {
     pub fn of(role: NodeRole) -> Self {
-        let status = format!("status/{role}");
-        let outputs = |keys: &[&str]| -> Vec<String> {
-            keys.iter()
-                .map(|k| k.to_string())
-                .chain([status.clone()])
-                .collect()
+        let done: &[&str] = if role == NodeRole::Plant {
+            &["plant/done"]
+        } else {
+            &[]
         };
+        let outputs: Vec<String> = role
+            .step_outputs()
+            .iter()
+            .chain(done)
+            .map(|k| k.to_string())
+            .chain([format!("status/{role}")])
+            .collect();
         match role {
             NodeRole::Plant => RoleKeys {
                 role,
-                outputs: outputs(&["plant/sensors", "plant/truth", "plant/done"]),
+                outputs,
                 input: "tracker/command",
                 input_encoding: encoding_string::<Command>(),
                 compared: &["plant/sensors", "plant/truth"],
@@ -44,7 +49,7 @@ impl RoleKeys {
             },
             NodeRole::Estimator => RoleKeys {
                 role,
-                outputs: outputs(&["estimator/factors", "estimator/estimate"]),
+                outputs,
                 input: "plant/sensors",
                 input_encoding: encoding_string::<Sensors>(),
                 compared: &["estimator/estimate", "estimator/factors"],
@@ -52,7 +57,7 @@ impl RoleKeys {
             },
             NodeRole::Tracker => RoleKeys {
                 role,
-                outputs: outputs(&["tracker/command"]),
+                outputs,
                 input: "estimator/estimate",
                 input_encoding: encoding_string::<Estimate>(),
                 compared: &["tracker/command"],
@@ -60,7 +65,7 @@ impl RoleKeys {
             },
             NodeRole::Planner => RoleKeys {
                 role,
-                outputs: outputs(&["planner/reference", "planner/status"]),
+                outputs,
                 input: "estimator/estimate",
                 input_encoding: encoding_string::<Estimate>(),
                 compared: &["planner/reference"],

@@ -32,6 +32,33 @@ impl NodeRole {
         }
     }
 
+    /// The topics (after `ascent/<session>/`) the role publishes at each step, its status
+    /// and `plant/done` aside (msgs/PROTOCOL.md, "Keys and roles").
+    pub fn step_outputs(self) -> &'static [&'static str] {
+        match self {
+            NodeRole::Plant => &["plant/sensors", "plant/truth"],
+            NodeRole::Estimator => &["estimator/factors", "estimator/estimate"],
+            NodeRole::Tracker => &["tracker/command"],
+            NodeRole::Planner => &["planner/reference", "planner/status"],
+        }
+    }
+
+    /// The topics the role takes in lockstep, `session/control` aside (msgs/PROTOCOL.md).
+    pub fn step_inputs(self) -> &'static [&'static str] {
+        match self {
+            NodeRole::Plant => &["tracker/command", "planner/status"],
+            NodeRole::Estimator => &["plant/sensors"],
+            NodeRole::Tracker => &[
+                "estimator/estimate",
+                "estimator/factors",
+                "plant/sensors",
+                "planner/reference",
+                "planner/status",
+            ],
+            NodeRole::Planner => &["estimator/estimate", "estimator/factors", "tracker/command"],
+        }
+    }
+
     /// The names of all roles.
     pub fn names() -> [&'static str; 4] {
         NodeRole::ALL.map(NodeRole::as_str)

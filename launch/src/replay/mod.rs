@@ -171,33 +171,6 @@ pub fn replay(req: &ReplayRequest) -> Result<ReplayReport, ReplayError> {
     })
 }
 
-/// The topics a role takes in lockstep (msgs/PROTOCOL.md, "Keys and roles"), but
-/// `session/control`, which the replay sends itself.
-fn inputs(role: NodeRole) -> &'static [&'static str] {
-    match role {
-        NodeRole::Plant => &["tracker/command", "planner/status"],
-        NodeRole::Estimator => &["plant/sensors"],
-        NodeRole::Tracker => &[
-            "estimator/estimate",
-            "estimator/factors",
-            "plant/sensors",
-            "planner/reference",
-            "planner/status",
-        ],
-        NodeRole::Planner => &["estimator/estimate", "estimator/factors", "tracker/command"],
-    }
-}
-
-/// The topics a role publishes at each step (its status and `plant/done` are closing ones).
-fn outputs(role: NodeRole) -> &'static [&'static str] {
-    match role {
-        NodeRole::Plant => &["plant/sensors", "plant/truth"],
-        NodeRole::Estimator => &["estimator/estimate", "estimator/factors"],
-        NodeRole::Tracker => &["tracker/command"],
-        NodeRole::Planner => &["planner/reference", "planner/status"],
-    }
-}
-
 fn is_closing(role: NodeRole, topic: &str) -> bool {
     topic.strip_prefix("status/") == Some(role.as_str())
         || (role == NodeRole::Plant && topic == "plant/done")
@@ -347,7 +320,7 @@ impl Inbox {
                 let Some(topic) = s.key_expr().as_str().strip_prefix(&prefix) else {
                     return;
                 };
-                if outputs(role).contains(&topic) || is_closing(role, topic) {
+                if role.step_outputs().contains(&topic) || is_closing(role, topic) {
                     let _ = tx.send((topic.to_string(), s.payload().to_bytes().into_owned()));
                 }
             })
@@ -425,12 +398,12 @@ impl Run<'_> {
         for group in rec.messages.chunk_by(|a, b| a.log_time_ns == b.log_time_ns) {
             let ins: Vec<&RecordedMessage> = group
                 .iter()
-                .filter(|m| inputs(role).contains(&m.topic.as_str()))
+                .filter(|m| role.step_inputs().contains(&m.topic.as_str()))
                 .collect();
             ins.iter().for_each(|m| self.publish(m));
             let outs = group
                 .iter()
-                .filter(|m| outputs(role).contains(&m.topic.as_str()));
+                .filter(|m| role.step_outputs().contains(&m.topic.as_str()));
             for expected in outs {
                 if let Some(d) = self.compare(expected, &ins) {
                     return Outcome::Diverged(d);
