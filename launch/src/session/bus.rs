@@ -42,6 +42,8 @@ use std::time::{Duration, Instant};
 /// How long the lockstep planning gate may wait for one regeneration [s] (beyond the launch
 /// file's `step_timeout_s`).
 const GATE_ALLOWANCE_S: f64 = 600.0;
+/// How long a lockstep kill waits for the doomed node's last answer to reach the launcher.
+const LAST_ANSWER_WAIT: Duration = Duration::from_secs(5);
 
 pub fn run_over_bus(
     launch: &Launch,
@@ -663,6 +665,9 @@ impl Flight {
             let now_sim = self.truths.last().map_or(0.0, |t| t.header.sim_time_s);
             nodes.supervise(now_sim)?;
             nodes.note_liveliness(watch, now_sim)?;
+            if self.pacing.is_none() {
+                self.await_last_answers(subs, &nodes.kills)?;
+            }
             nodes.inject_kills(now_sim);
             self.take_plans(subs, now_sim)?;
             self.take_samples(subs, true)?;
@@ -700,6 +705,58 @@ impl Flight {
                 return Ok((ended, Some(end)));
             }
             self.truths.push(t);
+        }
+    }
+
+    /// Lockstep, at a kill's barrier step k: wait until the launcher has the doomed node's
+    /// answer to step k − 1 before the SIGKILL. That answer reached the plant (which then
+    /// published Truth(k)) by another link than the launcher's, and a killed process loses
+    /// what it has not yet sent: the record would miss the node's last steps.
+    fn await_last_answers(
+        &mut self,
+        subs: &Subscriptions,
+        kills: &KillSchedule,
+    ) -> anyhow::Result<()> {
+        let Some(t) = self.truths.last() else {
+            return Ok(());
+        };
+        let (now, Some(before)) = (t.header.sim_time_s, t.step.checked_sub(1)) else {
+            return Ok(());
+        };
+        let doomed: Vec<NodeRole> = kills
+            .due_nodes(now)
+            .filter_map(|n| n.parse().ok())
+            .collect();
+        let deadline = Instant::now() + LAST_ANSWER_WAIT;
+        loop {
+            self.take_samples(subs, false)?;
+            let missing: Vec<NodeRole> = doomed
+                .iter()
+                .copied()
+                .filter(|r| !self.has_answer(*r, before))
+                .collect();
+            if missing.is_empty() {
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                tracing::warn!(
+                    ?missing,
+                    step = before,
+                    "launcher: killing without the node's last answer in the record"
+                );
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Has the launcher the role's step output for `step`? (The planner answers requests, not
+    /// steps: nothing to wait for.)
+    fn has_answer(&self, role: NodeRole, step: u64) -> bool {
+        match role {
+            NodeRole::Estimator => self.estimates.contains_key(&step),
+            NodeRole::Tracker => self.commands.contains_key(&step),
+            NodeRole::Planner | NodeRole::Plant => true,
         }
     }
 

@@ -43,6 +43,15 @@ impl KillSchedule {
         KillSchedule { pending }
     }
 
+    /// The nodes whose kill is due at `now_s`, without taking the kills.
+    pub fn due_nodes(&self, now_s: f64) -> impl Iterator<Item = &str> {
+        self.pending
+            .iter()
+            .rev()
+            .take_while(move |k| reached(now_s, k.at_s))
+            .map(|k| k.node.as_str())
+    }
+
     /// The kills due now that the plant's time is `now_s` (the plant's barrier rule).
     pub fn due(&mut self, now_s: f64) -> Vec<KillFault> {
         let mut out = Vec::new();
