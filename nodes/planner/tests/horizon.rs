@@ -521,6 +521,143 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
 }
 
+/// Campaign case 353 (`launch/examples/table4_seed2022_case353.toml`): the factors RLS
+/// identifies by t = 1 s move by 9 %, under the jump solve's 10 %, so the warm solve runs
+/// and fails and the continuation needs more than one budget of 450 QP interior-point
+/// iterations. Regenerated from the flight's estimates at t = 1, 5, 10, … s (flown on the
+/// nominal plan, which stays in force until a regeneration succeeds), every one out of
+/// budget carries the work nearest the request (the continuation's last step, or the warm
+/// solve still nearly feasible when the budget stopped it), and a later one converges, to
+/// the unbounded regeneration's optimum from the same state. Before, a regeneration whose
+/// last solve stopped one iteration short of the budget dropped its work, each one started
+/// again from the nominal plan, and in flight the vehicle looped.
+#[test]
+fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
+    use ascent_planner::horizon::Budget;
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: usize = 450;
+    let identified = ScaleFactors {
+        thrust: 0.9101075047411981,
+        drag: 1.088757536035346,
+        lift: 1.0816976537130545,
+    };
+    // (t, ĥ, s, v̂, θ̂ [deg], m, φ and α [deg] in force) from the flight's run.csv.
+    let state =
+        |t0_s, h_m, s_m, v_mps, theta_deg: f64, m_kg, throttle, alpha_deg: f64| InitialState {
+            t0_s,
+            h_m,
+            s_m,
+            v_mps,
+            theta_rad: theta_deg.to_radians(),
+            m_kg,
+            throttle: Some(throttle),
+            alpha_rad: Some(alpha_deg.to_radians()),
+        };
+    let flight = [
+        state(
+            1.0,
+            9.127416654710162,
+            133.59131509081905,
+            182.36840992254236,
+            6.901015165687644,
+            127678.05234550576,
+            1.9753552337052698,
+            7.377284330492614,
+        ),
+        state(
+            5.0,
+            431.7284335407223,
+            1223.3054758570784,
+            364.8692414526858,
+            34.34334574745962,
+            126867.28737109079,
+            2.0,
+            4.372850510854456,
+        ),
+        state(
+            10.0,
+            1825.6574478992816,
+            2651.8564238038316,
+            428.8768762790987,
+            49.09085340121,
+            126012.03833633519,
+            2.0,
+            2.160600587546028,
+        ),
+        state(
+            15.0,
+            3471.6660984056416,
+            4138.903766255725,
+            449.8955087053772,
+            40.027613480876184,
+            125265.75019944321,
+            1.9505936154322938,
+            -0.812696372298148,
+        ),
+        state(
+            20.0,
+            4621.305674841426,
+            6085.484968407613,
+            460.3804252960286,
+            23.15803240115368,
+            124632.19522111038,
+            1.8923618733653906,
+            0.5237665171402179,
+        ),
+    ];
+    let planner = |budget: Budget| {
+        let settings = PlannerSettings {
+            margins: TABLE3_MARGINS,
+            budget,
+            ..PlannerSettings::default()
+        };
+        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+        p.cold_start(ScaleFactors::NOMINAL).unwrap();
+        p
+    };
+    let mut p = planner(Budget {
+        wall_s: None,
+        ip_iterations: Some(BUDGET),
+    });
+    let mut late = 0;
+    let (at, stats) = 'flight: {
+        for x in flight {
+            match p.regenerate(x, identified) {
+                Regeneration::Updated(s) => break 'flight (x, s),
+                Regeneration::Kept(PlanError::NotConverged { status, stats, .. }) => {
+                    assert_eq!(status, SolveStatus::TimeBudget, "{}", stats.message);
+                    assert!(
+                        p.carried().is_some(),
+                        "t = {} s: nothing carried: {}",
+                        x.t0_s,
+                        stats.message
+                    );
+                    late += 1;
+                }
+                other => panic!("t = {} s: {other:?}", x.t0_s),
+            }
+        }
+        panic!("no regeneration finished the work");
+    };
+    let m = p.current().unwrap().trajectory.final_mass_kg();
+    let mut free = planner(Budget::default());
+    assert!(matches!(
+        free.regenerate(at, identified),
+        Regeneration::Updated(_)
+    ));
+    let optimum = free.current().unwrap().trajectory.final_mass_kg();
+    println!(
+        "{late} regenerations out of budget, then at t = {} s {:?}: {m:.1} kg (unbounded {optimum:.1} kg), {}",
+        at.t0_s, stats.status, stats.message
+    );
+    assert!(
+        late >= 1,
+        "{BUDGET} iterations were enough: the test no longer tests the carry"
+    );
+    assert!(p.carried().is_none());
+    assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
+}
+
 /// The answer at the deadline when the solve is nearly done: a regeneration recorded from
 /// the Table 3 closed loop at t = 15 s (`tests/data`, from `ascent bench plan`'s cases)
 /// converges unbounded in about 560 QP interior-point iterations. Its warm solve is nearly

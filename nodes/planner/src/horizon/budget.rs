@@ -1,7 +1,7 @@
 //! The budget of one regeneration, the time its plan comes into force, and the bookkeeping
 //! of the work its solves spend.
 
-use super::{Attempt, AttemptStage, PlannerSettings, RecedingPlanner};
+use super::{Attempt, AttemptStage, Carry, Plan, PlannerSettings, RecedingPlanner, Stage};
 use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
 use crate::transcription::Transcription;
 use serde::{Deserialize, Serialize};
@@ -109,6 +109,21 @@ impl RecedingPlanner {
             .borrow_mut()
             .push(Attempt::new(stage, blend, &r.stats, final_mass_kg));
         r
+    }
+
+    /// Whether the budget has ended the running regeneration: spent, or what is left of it
+    /// too small for another SQP iteration.
+    pub(super) fn budget_spent(&self) -> bool {
+        self.out_of_time() || !self.room_for_an_iteration()
+    }
+
+    /// Offer `plan` (blended at `blend`, see [`super::Carry`]) as the work to carry if the
+    /// budget ends this regeneration; the offer nearest the request stays.
+    pub(super) fn offer_carry(&self, plan: Plan, stage: Stage, blend: f64) {
+        let mut carry = self.carry.borrow_mut();
+        if carry.as_ref().is_none_or(|c| blend >= c.blend) {
+            *carry = Some(Carry { plan, stage, blend });
+        }
     }
 
     /// Whether what is left of the budget buys one more SQP iteration at the rate of this

@@ -149,9 +149,9 @@ impl RecedingPlanner {
                 step *= 0.5;
             }
         }
-        if let (Some(tr), true) = (handed_on, self.out_of_time()) {
-            // The deadline cut the continuation short: its last step (data blended at a)
-            // is the next regeneration's start.
+        if let Some(tr) = handed_on {
+            // Should the budget end the regeneration, the last step handed on (data
+            // blended at a) is the next one's start.
             let trajectory = Trajectory::from_vector(&tr, &w);
             let factors = tr.ocp.factors;
             let plan = Plan {
@@ -163,7 +163,7 @@ impl RecedingPlanner {
                 factors,
                 stats: last.clone(),
             };
-            self.carry.replace(Some((plan, Stage::Continuation)));
+            self.offer_carry(plan, Stage::Continuation, a);
         }
         last.iterations = total.iterations;
         last.qp_solves = total.qp_solves;

@@ -55,8 +55,19 @@ use std::sync::Arc;
 /// The stage of a regeneration that carried work stopped in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stage {
+    /// The jump solve: the next regeneration resumes it.
     Jump,
+    /// A warm solve or a continuation step: the next regeneration warm-starts from it.
     Continuation,
+}
+
+/// Work on offer for the next regeneration, should this one end at its budget: a plan of
+/// the problem blended at `blend` from the source's factors and state to the request's
+/// (1 for an iterate of the requested problem itself).
+struct Carry {
+    plan: Plan,
+    stage: Stage,
+    blend: f64,
 }
 
 pub struct RecedingPlanner {
@@ -67,9 +78,10 @@ pub struct RecedingPlanner {
     /// the last continuation step (converged, or feasible to `carry_violation`) — and the
     /// stage it stopped in: a warm start for the next regeneration, never flown.
     carried: Option<(Plan, Stage)>,
-    /// Set by the jump solve or the continuation while it runs; taken into `carried` at
-    /// the end.
-    carry: std::cell::RefCell<Option<(Plan, Stage)>>,
+    /// Offered by the jump solve, the warm solve and the continuation while they run (the
+    /// offer nearest the request stays); taken into `carried` if the budget ends the
+    /// regeneration without a plan.
+    carry: std::cell::RefCell<Option<Carry>>,
     /// The running regeneration's start and the QP work it has spent.
     started: std::cell::Cell<Option<std::time::Instant>>,
     spent_ip: std::cell::Cell<usize>,
@@ -142,18 +154,23 @@ impl RecedingPlanner {
         self.attempts.borrow_mut().clear();
         self.carry.replace(None);
         let r = self.regenerate_inner(state, factors);
-        // Out of budget, or a solve stopped short of it because its next iteration would
-        // have overrun (the jump solve's progress is then carried all the same).
-        let late = self.out_of_time() || self.carry.borrow().is_some();
+        // Out of budget: spent, or its last solve stopped because the next iteration would
+        // have overrun it.
+        let late = self.budget_spent()
+            || self
+                .attempts
+                .borrow()
+                .last()
+                .is_some_and(|a| a.status == SolveStatus::TimeBudget);
+        // Ended by the budget without a plan: the work done is carried (the offer nearest
+        // the request), or, with nothing to offer, the work it was given. A ladder that
+        // failed within its budget carries nothing.
         let carry = self.carry.replace(None);
-        match &r {
-            Regeneration::Updated(_) | Regeneration::Skipped(_) => self.carried = None,
-            Regeneration::Kept(_) if late => {
-                if carry.is_some() {
-                    self.carried = carry;
-                }
-            }
-            Regeneration::Kept(_) => self.carried = None,
+        match (&r, carry) {
+            (Regeneration::Updated(_) | Regeneration::Skipped(_), _) => self.carried = None,
+            (Regeneration::Kept(_), Some(c)) if late => self.carried = Some((c.plan, c.stage)),
+            (Regeneration::Kept(_), None) if late => {}
+            (Regeneration::Kept(_), _) => self.carried = None,
         }
         self.started.set(None);
         match r {
@@ -184,7 +201,12 @@ impl RecedingPlanner {
         }
         self.trace_offset(state);
         let (first, direct) = self.first_rung(state, factors);
-        if direct && self.carry.borrow().is_some() {
+        let jump_cut_short = self
+            .carry
+            .borrow()
+            .as_ref()
+            .is_some_and(|c| c.stage == Stage::Jump);
+        if direct && jump_cut_short {
             // The budget cut the jump solve short: its iterate is carried into the next
             // regeneration, and the rest of this one's budget is too small for anything else.
             return match first {

@@ -70,7 +70,23 @@ impl RecedingPlanner {
         } else {
             r
         };
+        if !l1_terminal && self.on_its_way_when_spent(&r) {
+            // Nearly feasible when the budget ran out: the next regeneration goes on from it.
+            self.offer_carry(
+                Plan::iterate(tr.clone(), r.clone(), factors),
+                Stage::Continuation,
+                1.0,
+            );
+        }
         Plan::from_solve(tr, r, factors)
+    }
+
+    /// Whether a warm solve that the budget stopped had come close to a plan.
+    fn on_its_way_when_spent(&self, r: &crate::sqp::SqpResult) -> bool {
+        r.stats.status == SolveStatus::TimeBudget
+            && r.stats.iterations > 0
+            && r.stats.max_violation <= self.settings.continuation.carry_violation
+            && r.w.iter().all(|v| v.is_finite())
     }
 
     /// Whether a solve cut short by its share of the budget is close enough to a plan to
@@ -121,8 +137,7 @@ impl RecedingPlanner {
         if cut_short {
             // The next regeneration resumes this solve from its iterate.
             let stats = r.stats.clone();
-            self.carry
-                .replace(Some((Plan::iterate(tr, r, factors), Stage::Jump)));
+            self.offer_carry(Plan::iterate(tr, r, factors), Stage::Jump, 1.0);
             return Err(PlanError::not_converged(stats));
         }
         Plan::from_solve(tr, r, factors)
