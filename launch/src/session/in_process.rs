@@ -13,7 +13,9 @@
 //! Terminal errors are those of the true state at the end against Table 1: h − h_f,
 //! v − Ma_f·a(h), θ − θ_f.
 
-use ascent_estimator::{Estimator, EstimatorOutput, EstimatorSettings, Measurement};
+use ascent_estimator::{
+    Estimator, EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement,
+};
 use ascent_model::dynamics::Control;
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{Attempt, Plan, PlannerSettings, RecedingPlanner, Regeneration};
@@ -347,6 +349,14 @@ pub fn run_observed(
         let Some(est) = estimator.update(veh, Some(&y), u_prev.as_ref()) else {
             anyhow::bail!("estimator: no valid first frame at t = {t} s: {y:?}");
         };
+        // Every estimate counts in the deviation window, as the planner node's do.
+        if matches!(
+            est.health,
+            EstimatorHealth::Ok | EstimatorHealth::Coasting { .. }
+        ) {
+            let z = &est.estimate;
+            planner.observe(t, z.h_m, z.v_mps, z.theta_rad);
+        }
         // Regeneration from the estimate at t_r.
         if let (Some(r), Some(tn)) = (cfg.regeneration, next_regen) {
             if Regen::is_due(t, tn) {
@@ -359,6 +369,7 @@ pub fn run_observed(
                 );
                 tracing::debug!("regen {request}: {state:?} factors {:?}", est.factors);
                 let factors = planner.planning_factors(est.factors, est.factors_converged);
+                let state = planner.request_state(state);
                 on_request(&planner, request, state, factors);
                 let out = planner.regenerate(state, factors);
                 let plan = matches!(out, Regeneration::Updated(_))

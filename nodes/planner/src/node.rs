@@ -24,8 +24,8 @@ use ascent_model::{ScaleFactors, Vehicle};
 use ascent_msgs::keys::{NodeName, Topic};
 use ascent_msgs::node::{self, Joined, LivelinessToken};
 use ascent_msgs::{
-    Bus, Command, Estimate, ModelFactors, NodeStatus, PlannerStatus, Reference, SessionControl,
-    TypedPublisher, TypedSubscriber,
+    Bus, Command, Estimate, EstimatorStatus, ModelFactors, NodeStatus, PlannerStatus, Reference,
+    SessionControl, TypedPublisher, TypedSubscriber,
 };
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -302,8 +302,10 @@ impl<'a> PlannerNode<'a> {
             return Ok(Next::Nothing);
         };
         if self.args.realtime {
-            // Samples queued while the last solve ran are old: take the newest.
+            // Samples queued while the last solve ran are old: take the newest (the others
+            // still count in the deviation window).
             while let Some(e) = self.estimates.try_recv()? {
+                self.observe(&est);
                 est = e;
             }
         }
@@ -318,7 +320,21 @@ impl<'a> PlannerNode<'a> {
             return Ok(Next::Nothing);
         }
         self.last_step = Some(est.step);
+        self.observe(&est);
         Ok(Next::Estimate(est))
+    }
+
+    /// The estimate's deviation from the plan in force, for the state the next
+    /// regeneration plans from (`RecedingPlanner::observe`).
+    fn observe(&mut self, est: &Estimate) {
+        if matches!(est.status, EstimatorStatus::Ok | EstimatorStatus::Coasting) {
+            self.planner.observe(
+                est.header.sim_time_s,
+                est.altitude_m,
+                est.velocity_mps,
+                est.path_angle_rad,
+            );
+        }
     }
 
     /// The request a regeneration due at this estimate answers (`None`: none is due; the
@@ -420,6 +436,7 @@ impl<'a> PlannerNode<'a> {
             alpha_rad: command.as_ref().map(|c| c.alpha_rad),
         };
         let factors = self.planner.planning_factors(factors.0, factors.1);
+        let state = self.planner.request_state(state);
         let regeneration = self.planner.regenerate(state, factors);
         self.publish(request, t, regeneration)
     }

@@ -89,6 +89,7 @@ impl RecedingPlanner {
             factors: s.factors,
             stats: SolveStats::not_run(SolveStatus::Converged, "restored"),
         });
+        self.clear_deviations();
         Ok(())
     }
 }

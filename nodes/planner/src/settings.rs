@@ -98,6 +98,7 @@ impl PlannerSettings {
         }
         non_negative("refine_tolerance", self.refine_tolerance)?;
         self.budget.validate().map_err(|e| e.within("budget"))?;
+        non_negative("estimate_window_s", self.estimate_window_s)?;
         Ok(())
     }
 }

@@ -782,3 +782,82 @@ fn the_report_of_a_regeneration_lists_every_solve_it_ran() {
         );
     }
 }
+
+/// The state a regeneration plans from (`estimate_window_s`, `RecedingPlanner::request_state`):
+/// estimates at a constant offset from the plan in force, with noise like the observer's on
+/// θ̂ (0.012° rms, here white) and on ĥ (0.12 m), over the second before t_r. The planned-from
+/// state keeps the offset and averages the noise out (100 samples: a tenth of it), where the
+/// last estimate alone carries its own noise; with the window off it is that estimate; a
+/// new plan in force starts the window again.
+#[test]
+fn a_regeneration_plans_from_the_mean_deviation_of_the_last_second() {
+    let mut p = RecedingPlanner::new(
+        Arc::new(Vehicle::default_vehicle()),
+        PlannerSettings::default(),
+    );
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    let (dh, dv, dth) = (0.8, -0.05, 3e-4);
+    let (sigma_h, sigma_th) = (0.12, 0.012f64.to_radians());
+    // A reproducible normal sequence (Box–Muller on a 64-bit LCG).
+    let mut seed: u64 = 2021;
+    let mut uniform = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    };
+    let mut normal = || (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+    let t_r = 20.0;
+    let mut last = None;
+    for k in 0..=100 {
+        let t = t_r - 1.0 + 0.01 * k as f64;
+        let on = state_on(&p, t, dh, dv);
+        let x = InitialState {
+            h_m: on.h_m + sigma_h * normal(),
+            theta_rad: on.theta_rad + dth + sigma_th * normal(),
+            ..on
+        };
+        p.observe(t, x.h_m, x.v_mps, x.theta_rad);
+        last = Some(x);
+    }
+    let raw = last.unwrap();
+    let truth = state_on(&p, t_r, dh, dv);
+    let planned = p.request_state(raw);
+    let (e_th, e_h) = (
+        (planned.theta_rad - truth.theta_rad - dth).abs(),
+        (planned.h_m - truth.h_m).abs(),
+    );
+    println!(
+        "θ error {:.5}° (last estimate {:.5}°), h error {e_h:.3} m (last estimate {:.3} m)",
+        e_th.to_degrees(),
+        (raw.theta_rad - truth.theta_rad - dth).abs().to_degrees(),
+        (raw.h_m - truth.h_m).abs()
+    );
+    assert!(e_th < 0.3 * sigma_th, "θ: {e_th:e} rad");
+    assert!(e_h < 0.3 * sigma_h, "h: {e_h} m");
+    assert!((planned.v_mps - truth.v_mps).abs() < 1e-9);
+    assert_eq!(
+        (
+            planned.s_m,
+            planned.m_kg,
+            planned.throttle,
+            planned.alpha_rad
+        ),
+        (raw.s_m, raw.m_kg, raw.throttle, raw.alpha_rad)
+    );
+
+    let mut off = RecedingPlanner::new(
+        Arc::new(Vehicle::default_vehicle()),
+        PlannerSettings {
+            estimate_window_s: 0.0,
+            ..PlannerSettings::default()
+        },
+    );
+    off.cold_start(ScaleFactors::NOMINAL).unwrap();
+    off.observe(t_r, raw.h_m, raw.v_mps, raw.theta_rad);
+    assert_eq!(off.request_state(raw), raw);
+
+    // A new plan in force: the deviations from the old one no longer count.
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    assert_eq!(p.request_state(raw), raw);
+}

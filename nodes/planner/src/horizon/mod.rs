@@ -31,6 +31,7 @@
 
 mod budget;
 mod continuation;
+mod deviation;
 mod plan;
 mod refinement;
 mod report;
@@ -87,6 +88,8 @@ pub struct RecedingPlanner {
     spent_ip: std::cell::Cell<usize>,
     /// The solves of the running regeneration, in order; then those of the last one.
     attempts: std::cell::RefCell<Vec<Attempt>>,
+    /// The estimates' deviations from the plan in force (`observe`, `request_state`).
+    deviations: deviation::DeviationWindow,
 }
 
 impl RecedingPlanner {
@@ -100,6 +103,7 @@ impl RecedingPlanner {
             started: std::cell::Cell::new(None),
             spent_ip: std::cell::Cell::new(0),
             attempts: std::cell::RefCell::new(Vec::new()),
+            deviations: deviation::DeviationWindow::default(),
         }
     }
 
@@ -141,6 +145,7 @@ impl RecedingPlanner {
         let w0 = self.settings.guess.vector(&tr);
         let r = solve(&mut tr, &w0, None, &self.settings.cold);
         self.current = Some(Plan::from_solve(tr, r, factors)?);
+        self.clear_deviations();
         Ok(self.current.as_ref().expect("just set"))
     }
 
@@ -415,6 +420,7 @@ impl RecedingPlanner {
         }
         let stats = plan.stats.clone();
         self.current = Some(plan);
+        self.clear_deviations();
         Regeneration::Updated(stats)
     }
 

@@ -57,6 +57,10 @@ pub struct PlannerSettings {
     pub refine_tolerance: f64,
     /// The budget of one regeneration, all of its solves together ([`Budget`]).
     pub budget: Budget,
+    /// A regeneration plans from the plan in force plus the estimates' mean deviation from
+    /// it over this many seconds before t_r, not from the last estimate alone
+    /// (`RecedingPlanner::request_state`); 0 plans from the last estimate.
+    pub estimate_window_s: f64,
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -159,6 +163,7 @@ impl Default for PlannerSettings {
             path_angle_penalty: 1.0,
             refine_tolerance: 5e-3,
             budget: Budget::default(),
+            estimate_window_s: 1.0,
         }
     }
 }
