@@ -5,7 +5,8 @@
 //!   solve's multipliers (does the jump get easier when t_f cannot move?);
 //! - `globalisation M…`: with nonmonotone memory M (and `RHO`, `RADIUS` from the
 //!   environment for the penalty and the first trust radius; `SHIFTED=1` for the shifted
-//!   mesh instead of a fresh uniform one), with the worst interval error of the result.
+//!   mesh instead of a fresh uniform one), with the worst interval error of the result;
+//! - `coarse K N`: first on a uniform K × N mesh, then on the 16 × 6 one from there.
 //!
 //! `docs/history.md` has what they gave (neither makes the jump reliably cheaper).
 //! `cargo run --release -p ascent-planner --example jump_variants -- fixed 237 260 284 300`
@@ -33,7 +34,8 @@ fn main() {
     match mode.as_str() {
         "fixed" => fixed_horizons(&settings, &base, &values),
         "globalisation" => globalisation(&settings, &base, &values),
-        _ => eprintln!("usage: jump_variants fixed H… | globalisation M…"),
+        "coarse" => coarse_first(&settings, &base, &values),
+        _ => eprintln!("usage: jump_variants fixed H… | globalisation M… | coarse K N"),
     }
 }
 
@@ -130,4 +132,28 @@ fn globalisation(settings: &PlannerSettings, base: &SqpSettings, memories: &[f64
             settings.refine_tolerance
         );
     }
+}
+
+/// The jump solved first on a coarse uniform mesh of `K` intervals × `N` points, then moved
+/// to the 16 × 6 mesh and solved again from there (with the coarse solve's multipliers
+/// dropped): is the jump's work cheaper where each QP is smaller?
+fn coarse_first(settings: &PlannerSettings, s: &SqpSettings, values: &[f64]) {
+    let (k, n) = (values[0] as usize, values[1] as usize);
+    let (fine, w) = jump_problem(settings, None, false);
+    let coarse_tr = Transcription::new(fine.ocp.clone(), Mesh::uniform(k, n).unwrap());
+    let mut coarse = coarse_tr.clone();
+    let wc = ascent_planner::refine::transfer(&fine, &w, &coarse);
+    let r = sqp::solve(&mut coarse, &wc, None, s);
+    println!(
+        "coarse {k} x {n} ({} variables): {}",
+        coarse.n_var,
+        line(&coarse, &r)
+    );
+    let mut tr = fine.clone();
+    let wf = ascent_planner::refine::transfer(&coarse, &r.w, &tr);
+    let r2 = sqp::solve(&mut tr, &wf, None, s);
+    println!("  then 16 x 6 ({} variables): {}", tr.n_var, line(&tr, &r2));
+    let mut direct = fine;
+    let r3 = sqp::solve(&mut direct, &w, None, s);
+    println!("direct 16 x 6: {}", line(&direct, &r3));
 }
