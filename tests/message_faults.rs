@@ -78,12 +78,16 @@ fn realtime_session_with_dropped_sensors_and_late_references_completes() {
         .map(|l| field(l, "applied_s") - field(l, "received_s"))
         .collect();
     println!("reference lags: {lags:.3?}");
-    // Every regenerated reference is delayed (those that spent their budget have none).
+    // Every regenerated reference is delayed: converged or acceptable at the budget (those
+    // that spent it without a plan have none).
     let references = s["regenerations"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|r| r["request"].as_u64() > Some(0) && r["status"] == "converged")
+        .filter(|r| {
+            r["request"].as_u64() > Some(0)
+                && (r["status"] == "converged" || r["status"] == "acceptable")
+        })
         .count();
     assert!(
         lags.len() == references && lags.len() > 10,

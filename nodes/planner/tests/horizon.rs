@@ -453,6 +453,18 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
     );
 }
 
+/// A planner with the paper's margins and `budget`, the nominal off-board plan in force.
+fn table3_planner(budget: ascent_planner::horizon::Budget) -> RecedingPlanner {
+    let settings = PlannerSettings {
+        margins: TABLE3_MARGINS,
+        budget,
+        ..PlannerSettings::default()
+    };
+    let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    p
+}
+
 /// The designed answer at the budget: the Table 3 factor jump at t = 1 s needs about 750
 /// QP interior-point iterations; with 300 per regeneration (d = 1 s buys 450 on the
 /// reference machine) each one ends `TimeBudget` with the plan in force kept and the
@@ -464,16 +476,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     const BUDGET: usize = 300;
     use ascent_planner::sqp::SolveStatus;
     let at1 = TABLE3_AT_1S;
-    let planner = |budget: Budget| {
-        let settings = PlannerSettings {
-            margins: TABLE3_MARGINS,
-            budget,
-            ..PlannerSettings::default()
-        };
-        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
-        p.cold_start(ScaleFactors::NOMINAL).unwrap();
-        p
-    };
+    let planner = table3_planner;
     let mut free = planner(Budget::default());
     assert!(matches!(
         free.regenerate(at1, TABLE3),
@@ -605,16 +608,7 @@ fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
             0.5237665171402179,
         ),
     ];
-    let planner = |budget: Budget| {
-        let settings = PlannerSettings {
-            margins: TABLE3_MARGINS,
-            budget,
-            ..PlannerSettings::default()
-        };
-        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
-        p.cold_start(ScaleFactors::NOMINAL).unwrap();
-        p
-    };
+    let planner = table3_planner;
     let mut p = planner(Budget {
         wall_s: None,
         ip_iterations: Some(BUDGET),
