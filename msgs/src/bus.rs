@@ -134,7 +134,7 @@ pub const ENV_PEERS: &str = "ASCENT_BUS_PEERS";
 /// copy of each message (same key, same sequence number).
 pub const RESEND_AFTER: Duration = Duration::from_millis(50);
 /// How long [`Bus::connect`] waits for the peer links of [`ENV_PEERS`].
-const PEER_MESH_TIMEOUT: Duration = Duration::from_secs(10);
+pub const PEER_MESH_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// User name and password for Zenoh's `usrpwd` authentication.
 #[derive(Clone, PartialEq, Eq)]
@@ -479,15 +479,7 @@ impl Bus {
     }
 
     fn check_topic<M: Message>(&self, topic: &Topic) -> Result<String, BusError> {
-        let key_expr = topic.key_expr(&self.session);
-        if topic.message_type() != M::TYPE_NAME {
-            return Err(BusError::TopicMismatch {
-                key_expr,
-                expected: topic.message_type(),
-                requested: M::TYPE_NAME,
-            });
-        }
-        Ok(key_expr)
+        topic_key_expr::<M>(&self.session, topic)
     }
 
     /// A publisher of `M` on `topic` (congestion control `Block`: samples are
@@ -564,13 +556,7 @@ impl Bus {
         expected_sender: ExpectedSender,
     ) -> Result<TypedSubscriber<M>, BusError> {
         let (tx, rx) = std::sync::mpsc::channel();
-        let filter = Arc::new(SampleFilter {
-            expected_encoding: Encoding::APPLICATION_OCTET_STREAM
-                .with_schema(codec::encoding_schema::<M>()),
-            expected_sender,
-            dropped: AtomicU64::new(0),
-            last_error: Mutex::new(None),
-        });
+        let filter = Arc::new(SampleFilter::new::<M>(expected_sender));
         let f = filter.clone();
         let subscriber = self
             .zenoh
@@ -654,6 +640,23 @@ impl Bus {
     }
 }
 
+/// The key expression of `topic` in `session`, if the topic carries `M` (the check of
+/// [`Bus::publisher`] and [`Bus::subscriber`]).
+pub fn topic_key_expr<M: Message>(
+    session: &SessionName,
+    topic: &Topic,
+) -> Result<String, BusError> {
+    let key_expr = topic.key_expr(session);
+    if topic.message_type() != M::TYPE_NAME {
+        return Err(BusError::TopicMismatch {
+            key_expr,
+            expected: topic.message_type(),
+            requested: M::TYPE_NAME,
+        });
+    }
+    Ok(key_expr)
+}
+
 /// Publishes messages of type `M` on one key expression.
 #[derive(Debug)]
 pub struct TypedPublisher<M: Message> {
@@ -728,9 +731,11 @@ pub struct TypedSubscriber<M: Message> {
     filter: Arc<SampleFilter>,
 }
 
-/// The check every sample of a subscriber passes, with its counters.
+/// The check every sample of a subscriber passes, with its counters: shared by
+/// [`TypedSubscriber`] and the async node runtime (`ascent-runtime`), so that both drop,
+/// count and log the same samples.
 #[derive(Debug)]
-struct SampleFilter {
+pub struct SampleFilter {
     expected_encoding: Encoding,
     expected_sender: ExpectedSender,
     dropped: AtomicU64,
@@ -738,7 +743,30 @@ struct SampleFilter {
 }
 
 impl SampleFilter {
-    fn accept<M: Message>(&self, sample: &Sample) -> Option<M> {
+    fn new<M: Message>(expected_sender: ExpectedSender) -> Self {
+        SampleFilter {
+            expected_encoding: Encoding::APPLICATION_OCTET_STREAM
+                .with_schema(codec::encoding_schema::<M>()),
+            expected_sender,
+            dropped: AtomicU64::new(0),
+            last_error: Mutex::new(None),
+        }
+    }
+
+    /// The check of a subscriber of `M` on `topic`: only messages of its one publisher
+    /// ([`Topic::publisher`]) pass, as with [`Bus::subscriber`].
+    pub fn for_topic<M: Message>(topic: &Topic) -> Self {
+        Self::new::<M>(ExpectedSender::Named(topic.publisher()))
+    }
+
+    /// Samples dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// The message `sample` carries, if it passes; otherwise `None`, and the sample is
+    /// counted and logged (the first ten, then every 1000th) with its key and reason.
+    pub fn accept<M: Message>(&self, sample: &Sample) -> Option<M> {
         match self.check::<M>(sample) {
             Ok(m) => Some(m),
             Err(error) => {
@@ -830,7 +858,7 @@ impl<M: Message> TypedSubscriber<M> {
     /// Samples dropped so far (wrong encoding, undecodable, wrong version,
     /// invalid content, delete samples).
     pub fn dropped(&self) -> u64 {
-        self.filter.dropped.load(Ordering::Relaxed)
+        self.filter.dropped()
     }
 
     /// Why the most recent sample was dropped.
