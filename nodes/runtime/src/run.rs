@@ -1,0 +1,201 @@
+//! A node's life (`msgs/PROTOCOL.md`): connect and declare, join (wait for `Start`, or
+//! rejoin), step until the launcher's `Stop`, publish the final status.
+
+use std::time::Duration;
+
+use ascent_msgs::bus::RESEND_AFTER;
+use ascent_msgs::{NodeStatus, SessionAction, SessionControl};
+use tokio::time::{sleep_until, timeout, Instant};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::Session;
+
+use crate::args::NodeArgs;
+use crate::error::RuntimeError;
+use crate::io::{connect, NodeIo};
+use crate::step::{Reaction, StepNode};
+use crate::wiring::Wiring;
+
+/// Runs `node` with its `wiring` on a tokio runtime of its own until it ends: `Ok` after
+/// the launcher's `Stop` (or a `Stop` before `Start`), else the error that ended it.
+pub fn run<N: StepNode>(
+    args: &NodeArgs,
+    wiring: Wiring<N::Input>,
+    node: N,
+) -> Result<(), RuntimeError> {
+    // Zenoh needs the multi-thread scheduler (it panics on the current-thread one); one
+    // worker keeps the node on one thread beside Zenoh's own.
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .map_err(RuntimeError::Reactor)?
+        .block_on(run_async(args, wiring, node))
+}
+
+/// [`run`] on the caller's tokio runtime (a multi-thread one).
+pub async fn run_async<N: StepNode>(
+    args: &NodeArgs,
+    wiring: Wiring<N::Input>,
+    mut node: N,
+) -> Result<(), RuntimeError> {
+    let start_timeout = args.start_timeout(N::START_TIMEOUT_S)?;
+    let step_timeout = args.step_timeout(N::STEP_TIMEOUT_S)?;
+    let zenoh = connect(args).await?;
+    let mut io = NodeIo::declare(&zenoh, wiring).await?;
+    let flown = match join(&zenoh, &mut io, args.rejoin, start_timeout).await {
+        Ok(Some(alive)) => fly(&mut io, &mut node, step_timeout).await.map(|()| alive),
+        Ok(None) => return close(zenoh, Ok(())).await,
+        Err(e) => Err(e),
+    };
+    let ended = match flown {
+        Ok(_alive) => finish(&mut io, &mut node).await,
+        Err(e) if N::REPORTS_FAILURE => report_failure(&mut io, e).await,
+        Err(e) => Err(e),
+    };
+    close(zenoh, ended).await
+}
+
+/// Start, steps 2 and 3: the liveliness token, then `Start` within `start_timeout`
+/// (`None`: a `Stop` came first). Rejoining, the inputs queued before the token are
+/// dropped and `Start` is not awaited.
+async fn join<I: Send + 'static>(
+    zenoh: &Session,
+    io: &mut NodeIo<I>,
+    rejoin: bool,
+    start_timeout: Duration,
+) -> Result<Option<LivelinessToken>, RuntimeError> {
+    if rejoin {
+        tracing::info!(
+            node = io.node,
+            "rejoining: inputs queued before the token dropped, no Start awaited"
+        );
+        io.drop_queued_inputs();
+        return io.declare_alive(zenoh).await.map(Some);
+    }
+    let alive = io.declare_alive(zenoh).await?;
+    let first = timeout(start_timeout, io.control.recv()).await;
+    match first {
+        Err(_) => Err(RuntimeError::Timeout {
+            node: io.node.clone(),
+            what: format!("Start on {}", io.control_key),
+            waited: start_timeout,
+        }),
+        Ok(None) => Err(io.control_closed()),
+        Ok(Some(c)) => Ok(match stop_reason(c) {
+            None => Some(alive),
+            Some(reason) => {
+                tracing::info!(node = io.node, reason, "stopped before Start");
+                None
+            }
+        }),
+    }
+}
+
+/// The loop: each input to the step, in arrival order, until `Stop`. `Stop` is looked at
+/// first, so that nothing is answered once it has come. The step timeout runs from the
+/// last step answered; a node that resends while waiting sends its answers again every
+/// `RESEND_AFTER` without a step.
+async fn fly<N: StepNode>(
+    io: &mut NodeIo<N::Input>,
+    node: &mut N,
+    step_timeout: Duration,
+) -> Result<(), RuntimeError> {
+    node.on_start(&mut io.outbox)
+        .map_err(|e| step_error(io, e))?;
+    io.publish_queued().await?;
+    let mut deadline = Instant::now() + step_timeout;
+    let mut resend_at = Instant::now() + RESEND_AFTER;
+    loop {
+        tokio::select! {
+            biased;
+            control = io.control.recv() => {
+                let control = control.ok_or_else(|| io.control_closed())?;
+                if let Some(reason) = stop_reason(control) {
+                    tracing::info!(node = io.node, reason, "Stop");
+                    return Ok(());
+                }
+            }
+            input = io.inputs.recv() => {
+                let input = input.ok_or_else(|| io.inputs_closed())?;
+                let reaction = node.on_input(input, &mut io.outbox).map_err(|e| step_error(io, e))?;
+                io.publish_queued().await?;
+                match reaction {
+                    Reaction::Stepped => {
+                        deadline = Instant::now() + step_timeout;
+                        resend_at = Instant::now() + RESEND_AFTER;
+                    }
+                    Reaction::Repeat => io.resend().await?,
+                    Reaction::Ignored => {}
+                }
+            }
+            _ = sleep_until(resend_at), if N::RESEND_WHILE_WAITING => {
+                io.resend().await?;
+                resend_at = Instant::now() + RESEND_AFTER;
+            }
+            _ = sleep_until(deadline) => {
+                return Err(RuntimeError::Timeout {
+                    node: io.node.clone(),
+                    what: node.awaiting(),
+                    waited: step_timeout,
+                });
+            }
+        }
+    }
+}
+
+/// Stop: the final `NodeStatus { state: Finished }`, with the samples the subscribers
+/// dropped and what the node says it worked around.
+async fn finish<N: StepNode>(io: &mut NodeIo<N::Input>, node: &mut N) -> Result<(), RuntimeError> {
+    let finish = node.finish();
+    if io.resent > 0 {
+        tracing::info!(
+            node = io.node,
+            resent = io.resent,
+            "answers sent again (lockstep retransmission)"
+        );
+    }
+    let status = NodeStatus::finished(&io.node, finish.sim_time_s, io.dropped(), finish.last_error);
+    io.outbox.status(status).map_err(|e| step_error(io, e))?;
+    io.publish_queued().await
+}
+
+/// `NodeStatus { state: Failed }` naming `error`, then `error`.
+async fn report_failure<I: Send + 'static>(
+    io: &mut NodeIo<I>,
+    error: RuntimeError,
+) -> Result<(), RuntimeError> {
+    io.outbox.take_queued();
+    let status = NodeStatus::failed(&io.node, 0.0, error.to_string());
+    if io.outbox.status(status).is_ok() {
+        if let Err(e) = io.publish_queued().await {
+            tracing::warn!(node = io.node, error = %e, "the Failed status was not sent");
+        }
+    }
+    Err(error)
+}
+
+/// Closes the session once the node is done (undeclaring the token); a failure to close
+/// after a clean flight is only logged.
+async fn close(zenoh: Session, ended: Result<(), RuntimeError>) -> Result<(), RuntimeError> {
+    if let Err(e) = zenoh.close().await {
+        tracing::warn!(error = %e, "closing the session");
+    }
+    ended
+}
+
+fn step_error<I: Send + 'static>(
+    io: &NodeIo<I>,
+    e: impl std::error::Error + Send + Sync + 'static,
+) -> RuntimeError {
+    RuntimeError::Step {
+        node: io.node.clone(),
+        source: Box::new(e),
+    }
+}
+
+fn stop_reason(c: SessionControl) -> Option<String> {
+    match c.action {
+        SessionAction::Stop { reason } => Some(reason),
+        SessionAction::Start => None,
+    }
+}

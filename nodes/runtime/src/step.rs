@@ -1,0 +1,72 @@
+//! A node's own logic, as the runtime drives it.
+
+use crate::wiring::Outbox;
+
+/// What a step made of one input; the runtime acts on it after publishing the outbox.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reaction {
+    /// A new step was answered: the step timeout (and the resend timer) start again.
+    Stepped,
+    /// A copy of the input just answered came (the sender's retransmission, so an answer
+    /// may have been lost): the last message of every [`Resend::WithStep`] output is sent
+    /// again, byte for byte.
+    ///
+    /// [`Resend::WithStep`]: crate::Resend::WithStep
+    Repeat,
+    /// Nothing to do (an old step, a frame lost by fault injection, an input the node only
+    /// keeps): the wait for the next step goes on.
+    Ignored,
+}
+
+/// What the final `NodeStatus { state: Finished }` says besides the dropped samples (which
+/// the runtime counts).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Finish {
+    /// The plant's final time; 0 for the others.
+    pub sim_time_s: f64,
+    /// What the node had to work around (empty if nothing).
+    pub last_error: String,
+}
+
+/// A node's logic behind the runtime. The runtime owns the protocol (joining, `Start` and
+/// `Stop`, timeouts, retransmission, the final status); the node sees its inputs one at a
+/// time, in arrival order, and puts its answers in the [`Outbox`].
+///
+/// Steps run on the reactor's thread and must not block for long: a node whose step solves
+/// (the planner) would hand the work to `tokio::task::spawn_blocking` and answer when it is
+/// done (not yet needed: the estimator's step is microseconds).
+pub trait StepNode {
+    /// The node's inputs as one type (an enum for a node of several topics), built by the
+    /// `wrap` of each [`Wiring::input`](crate::Wiring::input).
+    type Input: Send + 'static;
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// `--start-timeout-s` and `--step-timeout-s` when not given [s].
+    const START_TIMEOUT_S: f64 = 60.0;
+    const STEP_TIMEOUT_S: f64 = 30.0;
+    /// Waiting for the next step's input, send the last answers again every `RESEND_AFTER`
+    /// (the plant, waiting for `Command(k)`, sends `Sensors(k)` again). Off: answers are
+    /// sent again only on [`Reaction::Repeat`].
+    const RESEND_WHILE_WAITING: bool = false;
+    /// When the node fails after `Start`, publish `NodeStatus { state: Failed }` naming the
+    /// error before exiting.
+    const REPORTS_FAILURE: bool = false;
+
+    /// Once `Start` has come (or at once, rejoining): the first messages (the plant's
+    /// `Running` status and step 0).
+    fn on_start(&mut self, _out: &mut Outbox) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    /// One input.
+    fn on_input(&mut self, input: Self::Input, out: &mut Outbox) -> Result<Reaction, Self::Error>;
+
+    /// What the node waits for now, for the step timeout's error, with the key: e.g.
+    /// "Sensors frame on plant/sensors (expected step 12)".
+    fn awaiting(&self) -> String;
+
+    /// The launcher's `Stop` came: what the final status says.
+    fn finish(&mut self) -> Finish {
+        Finish::default()
+    }
+}
