@@ -28,45 +28,27 @@
 //! every run; the observer coasts through them as through frames that never arrived.
 
 use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
-use anyhow::bail;
 use ascent_model::dynamics::Control;
-use ascent_model::Vehicle;
-use ascent_msgs::keys::{NodeName, Topic};
-use ascent_msgs::node::{self, Joined, LivelinessToken};
-use ascent_msgs::{
-    Bus, Estimate, EstimatorStatus, Header, ModelFactors, NodeStatus, Sensors, SessionControl,
-    TypedPublisher, TypedSubscriber,
+use ascent_model::{SettingError, Vehicle};
+use ascent_msgs::keys::Topic;
+use ascent_msgs::{Estimate, EstimatorStatus, Header, ModelFactors, Sensors};
+use ascent_runtime::{
+    Finish, InvalidOutput, NodeArgs, Outbox, Output, Reaction, Resend, StepNode, Wiring,
 };
 use serde::Deserialize;
-use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
 pub const SENDER: &str = "estimator";
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct EstimatorArgs {
-    #[arg(long)]
-    pub session: String,
-    #[arg(long, required = true)]
-    pub connect: Vec<String>,
-    /// Estimator settings (TOML, the fields of [`EstimatorConfig`]); defaults if omitted.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    #[arg(long)]
-    pub vehicle: Option<PathBuf>,
-    #[arg(long, default_value_t = 60.0)]
-    pub start_timeout_s: f64,
-    /// How long to wait for the next sensor frame [s].
-    #[arg(long, default_value_t = 30.0)]
-    pub step_timeout_s: f64,
+    // Session, router, `--config` (the fields of `EstimatorConfig`), vehicle, timeouts
+    // (`--step-timeout-s`: the wait for the next sensor frame, 30 s), `--rejoin`.
+    #[command(flatten)]
+    pub node: NodeArgs,
     /// Realtime mode: no lockstep retransmission (a frame seen again is not answered again,
     /// and a frame dropped by fault injection is lost in every copy).
     #[arg(long)]
     pub realtime: bool,
-    /// Join a session already flying (a restart): do not wait for `Start`, initialise from
-    /// the frames that arrive from now on.
-    #[arg(long)]
-    pub rejoin: bool,
     /// Rejoining: the frames [s of simulated time] the initial path angle is taken from.
     #[arg(long, default_value_t = 0.3)]
     pub rejoin_window_s: f64,
@@ -219,34 +201,45 @@ pub fn messages(k: u64, t: f64, out: &EstimatorOutput) -> (ModelFactors, Estimat
 }
 
 pub fn load_config(path: &std::path::Path) -> anyhow::Result<EstimatorConfig> {
-    Ok(node::load_toml(path)?)
+    Ok(ascent_msgs::node::load_toml(path)?)
 }
 
-/// The node (`msgs/PROTOCOL.md`): load the settings and the vehicle, connect and declare,
-/// join the session (wait for `Start`, or rejoin), answer every frame until the launcher's
-/// `Stop`, then publish the final `NodeStatus`.
+/// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
+/// vehicle, then answer every frame from `Start` (or a rejoin) until the launcher's `Stop`.
 pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     let (cfg, vehicle) = load(args)?;
     let est = crate::Estimator::new(cfg.settings())?;
-    let name = NodeName::new(SENDER)?;
-    let bus = node::connect(&args.session, &args.connect)?;
-    let mut node = EstimatorNode::declare(&bus, &name, args, cfg, vehicle, est)?;
-    let Some(_alive) = node.join(&bus, &name)? else {
-        return Ok(());
+    let mut wiring = Wiring::new(&args.node, SENDER)?;
+    wiring.input(Topic::PlantSensors, |s: Sensors| s)?;
+    let node = EstimatorNode {
+        // Factors before the estimate: the order the tracker pairs them in, and resends.
+        factors: wiring.output(Topic::EstimatorFactors, Resend::WithStep)?,
+        estimates: wiring.output(Topic::EstimatorEstimate, Resend::WithStep)?,
+        realtime: args.realtime,
+        rejoin_window_s: args.rejoin_window_s,
+        drop_sensors: args.drop_sensors,
+        fault_seed: args.fault_seed,
+        cfg,
+        vehicle,
+        est,
+        initialising: args.node.rejoin,
+        window_start: None,
+        next_k: 0,
+        last_u: None,
+        coasted: 0,
+        dropped: 0,
+        lost_once: None,
     };
-    while let Some(frame) = node.next_frame()? {
-        node.answer(&frame)?;
+    if args.node.rejoin {
+        tracing::warn!("rejoining a session in flight: initialising from the next frames");
     }
-    node.finish()
+    Ok(ascent_runtime::run(&args.node, wiring, node)?)
 }
 
 /// The settings (`--config`, or the defaults), the vehicle, and the checks of the options.
 fn load(args: &EstimatorArgs) -> anyhow::Result<(EstimatorConfig, Vehicle)> {
-    let cfg = match &args.config {
-        Some(p) => load_config(p)?,
-        None => EstimatorConfig::default(),
-    };
-    let vehicle = match &args.vehicle {
+    let cfg: EstimatorConfig = args.node.load_config()?;
+    let vehicle = match &args.node.vehicle {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     };
@@ -263,17 +256,27 @@ fn load(args: &EstimatorArgs) -> anyhow::Result<(EstimatorConfig, Vehicle)> {
     Ok((cfg, vehicle))
 }
 
-/// The estimator on the bus: its publishers and subscribers, and where the loop is.
-struct EstimatorNode<'a> {
-    args: &'a EstimatorArgs,
+/// What can end the estimator's step.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    #[error(transparent)]
+    Publish(#[from] InvalidOutput),
+    /// The observer, restarted at the end of a rejoin window.
+    #[error("restarting the observer: {0}")]
+    Settings(#[from] SettingError),
+}
+
+/// The estimator's state between frames, and its outputs.
+struct EstimatorNode {
+    factors: Output<ModelFactors>,
+    estimates: Output<Estimate>,
+    realtime: bool,
+    rejoin_window_s: f64,
+    drop_sensors: f64,
+    fault_seed: u64,
     cfg: EstimatorConfig,
     vehicle: Vehicle,
     est: crate::Estimator,
-    estimates: TypedPublisher<Estimate>,
-    factors: TypedPublisher<ModelFactors>,
-    health: TypedPublisher<NodeStatus>,
-    sensors: TypedSubscriber<Sensors>,
-    control: TypedSubscriber<SessionControl>,
     /// Rejoining: the observer has not started yet, and the first frame of the
     /// initialisation window.
     initialising: bool,
@@ -286,97 +289,58 @@ struct EstimatorNode<'a> {
     coasted: u64,
     dropped: u64,
     lost_once: Option<u64>,
-    /// Answers sent again (lockstep retransmission).
-    resent: u64,
 }
 
-impl<'a> EstimatorNode<'a> {
-    /// Start, step 1: the publishers and the subscribers.
-    fn declare(
-        bus: &Bus,
-        name: &NodeName,
-        args: &'a EstimatorArgs,
-        cfg: EstimatorConfig,
-        vehicle: Vehicle,
-        est: crate::Estimator,
-    ) -> anyhow::Result<Self> {
-        Ok(EstimatorNode {
-            args,
-            cfg,
-            vehicle,
-            est,
-            estimates: bus.publisher(Topic::EstimatorEstimate)?,
-            factors: bus.publisher(Topic::EstimatorFactors)?,
-            health: bus.publisher(Topic::NodeStatus(name.clone()))?,
-            sensors: bus.subscriber::<Sensors>(Topic::PlantSensors)?,
-            control: bus.subscriber::<SessionControl>(Topic::SessionControl)?,
-            initialising: args.rejoin,
-            window_start: None,
-            next_k: 0,
-            last_u: None,
-            coasted: 0,
-            dropped: 0,
-            lost_once: None,
-            resent: 0,
-        })
-    }
+impl StepNode for EstimatorNode {
+    type Input = Sensors;
+    type Error = StepError;
+    const START_TIMEOUT_S: f64 = 60.0;
+    const STEP_TIMEOUT_S: f64 = 30.0;
 
-    /// Start, steps 2 and 3: the liveliness token, then `Start` (`None`: stopped before it).
-    /// Rejoining, the frames queued before the token are dropped and `Start` is not awaited.
-    fn join(&self, bus: &Bus, name: &NodeName) -> anyhow::Result<Option<LivelinessToken>> {
-        if self.args.rejoin {
-            tracing::warn!("rejoining a session in flight: initialising from the next frames");
-            return Ok(Some(node::rejoin(bus, name, &self.sensors)?));
-        }
-        let timeout = Duration::from_secs_f64(self.args.start_timeout_s);
-        Ok(match node::join(bus, name, &self.control, timeout)? {
-            Joined::Started(alive) => Some(alive),
-            Joined::Stopped(_) => None,
-        })
-    }
-
-    /// The next frame to answer (`None`: the launcher's `Stop`). Frames dropped by the fault
-    /// injection are skipped; a copy of the frame just answered is answered again.
-    fn next_frame(&mut self) -> anyhow::Result<Option<Sensors>> {
-        let timeout = Duration::from_secs_f64(self.args.step_timeout_s);
-        let deadline = Instant::now() + timeout;
-        loop {
-            if node::stop_received(&self.control)?.is_some() {
-                return Ok(None);
-            }
-            if Instant::now() >= deadline {
-                bail!(
-                    "estimator: no Sensors frame on plant/sensors for {} s (expected step {})",
-                    self.args.step_timeout_s,
-                    self.next_k
-                );
-            }
-            let Some(s) = self.sensors.recv_timeout(Duration::from_millis(20))? else {
-                continue;
-            };
-            if self.lost_by_fault(&s) {
-                continue;
-            }
-            if s.step >= self.next_k {
-                return Ok(Some(s));
-            }
-            // Lockstep retransmission: the plant sent the frame just answered again, so
-            // an answer may have been lost; send it again (byte for byte).
-            if !self.args.realtime && s.step + 1 == self.next_k {
-                self.factors.put_again()?;
-                if self.estimates.put_again()? {
-                    self.resent += 1;
-                }
-            }
+    /// A new frame is answered; a copy of the frame just answered is answered again in
+    /// lockstep (the plant sent it again, so an answer may have been lost).
+    fn on_input(&mut self, s: Sensors, out: &mut Outbox) -> Result<Reaction, StepError> {
+        if self.lost_by_fault(&s) {
+            Ok(Reaction::Ignored)
+        } else if s.step >= self.next_k {
+            self.answer(&s, out)?;
+            Ok(Reaction::Stepped)
+        } else if !self.realtime && s.step + 1 == self.next_k {
+            Ok(Reaction::Repeat)
+        } else {
+            Ok(Reaction::Ignored)
         }
     }
 
+    fn awaiting(&self) -> String {
+        format!(
+            "Sensors frame on plant/sensors (expected step {})",
+            self.next_k
+        )
+    }
+
+    /// The final status says how many frames were coasted through.
+    fn finish(&mut self) -> Finish {
+        let (coasted, dropped) = (self.coasted, self.dropped);
+        Finish {
+            sim_time_s: 0.0,
+            last_error: if coasted > 0 {
+                format!(
+                    "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"
+                )
+            } else {
+                String::new()
+            },
+        }
+    }
+}
+
+impl EstimatorNode {
     /// The fault: a frame lost on receipt. In lockstep only its first copy is lost (the
     /// plant sends it again), in realtime every copy.
     fn lost_by_fault(&mut self, s: &Sensors) -> bool {
-        let args = self.args;
-        if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors)
-            && (args.realtime || self.lost_once != Some(s.step))
+        if dropped_by_fault(self.fault_seed, s.step, self.drop_sensors)
+            && (self.realtime || self.lost_once != Some(s.step))
         {
             self.lost_once = Some(s.step);
             self.dropped += 1;
@@ -387,8 +351,8 @@ impl<'a> EstimatorNode<'a> {
 
     /// Answer frame k: rejoining, within the initialisation window; otherwise the observer's
     /// update and its `ModelFactors` and `Estimate`.
-    fn answer(&mut self, frame: &Sensors) -> anyhow::Result<()> {
-        if self.initialising && !self.initialise(frame)? {
+    fn answer(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<(), StepError> {
+        if self.initialising && !self.initialise(frame, out)? {
             return Ok(());
         }
         let k = frame.step;
@@ -403,10 +367,10 @@ impl<'a> EstimatorNode<'a> {
         }
         self.last_u = u;
         let y = measurement(frame);
-        if let Some(out) = self.est.update(&self.vehicle, Some(&y), u.as_ref()) {
-            let (f, e) = messages(k, frame.header.sim_time_s, &out);
-            self.factors.put(f)?;
-            self.estimates.put(e)?;
+        if let Some(o) = self.est.update(&self.vehicle, Some(&y), u.as_ref()) {
+            let (f, e) = messages(k, frame.header.sim_time_s, &o);
+            out.put(&self.factors, f)?;
+            out.put(&self.estimates, e)?;
         } else {
             tracing::warn!(k, "no valid frame yet; nothing published");
         }
@@ -416,13 +380,13 @@ impl<'a> EstimatorNode<'a> {
 
     /// Rejoining: collect the window, then start the observer at its last frame. Whether the
     /// observer has started (and so `frame` is to be estimated).
-    fn initialise(&mut self, frame: &Sensors) -> anyhow::Result<bool> {
+    fn initialise(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<bool, StepError> {
         let k = frame.step;
         let first = self.window_start.get_or_insert_with(|| frame.clone());
-        if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < self.args.rejoin_window_s {
+        if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < self.rejoin_window_s {
             // Each frame of the window is answered, marked `Initialising`: the tracker
             // holds these steps and knows the estimator is back (no factors yet).
-            self.estimates.put(initialising_estimate(first, frame))?;
+            out.put(&self.estimates, initialising_estimate(first, frame))?;
             self.next_k = k + 1;
             return Ok(false);
         }
@@ -439,29 +403,5 @@ impl<'a> EstimatorNode<'a> {
         self.initialising = false;
         self.next_k = k;
         Ok(true)
-    }
-
-    /// Stop: the final `NodeStatus`, saying how many frames were coasted through.
-    fn finish(mut self) -> anyhow::Result<()> {
-        let resent = self.resent;
-        if resent > 0 {
-            tracing::info!(resent, "estimates sent again (lockstep retransmission)");
-        }
-        let (coasted, dropped) = (self.coasted, self.dropped);
-        let last_error = if coasted > 0 {
-            format!(
-                "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"
-            )
-        } else {
-            String::new()
-        };
-        let dropped_messages = self.sensors.dropped() + self.control.dropped();
-        self.health.put(NodeStatus::finished(
-            SENDER,
-            0.0,
-            dropped_messages,
-            last_error,
-        ))?;
-        Ok(())
     }
 }
