@@ -27,15 +27,21 @@
 //! receipt, frame k when a hash of (`--fault-seed`, k) falls below F — the same frames in
 //! every run; the observer coasts through them as through frames that never arrived.
 
-use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
+mod config;
+mod messages;
+
+pub use config::{load_config, EstimatorConfig};
+pub use messages::{
+    applied_command, initialising_estimate, measurement, messages, path_angle_between,
+};
+
 use ascent_model::dynamics::Control;
 use ascent_model::{SettingError, Vehicle};
 use ascent_msgs::keys::Topic;
-use ascent_msgs::{Estimate, EstimatorStatus, Header, ModelFactors, Sensors};
+use ascent_msgs::{Estimate, ModelFactors, Sensors};
 use ascent_runtime::{
     Finish, InvalidOutput, NodeArgs, Outbox, Output, Reaction, Resend, StepNode, Wiring,
 };
-use serde::Deserialize;
 
 pub const SENDER: &str = "estimator";
 
@@ -72,136 +78,6 @@ pub fn dropped_by_fault(seed: u64, step: u64, share: f64) -> bool {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
     (z as f64) < share * (u64::MAX as f64)
-}
-
-/// The path angle [rad] two frames `dt` apart imply: sin θ = Δh / (v̄ dt), clamped.
-pub fn path_angle_between(a: &Sensors, b: &Sensors) -> f64 {
-    let dt = b.header.sim_time_s - a.header.sim_time_s;
-    let v = 0.5 * (a.velocity_mps + b.velocity_mps);
-    if !(dt > 0.0 && v > 0.0) {
-        return 0.0;
-    }
-    ((b.altitude_m - a.altitude_m) / (v * dt))
-        .clamp(-1.0, 1.0)
-        .asin()
-}
-
-/// The launch file's `[estimator]` section: gains of section IV and the switches.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EstimatorConfig {
-    /// β0..β5 of (17) (SI).
-    pub beta: [f64; 6],
-    pub omega_v: f64,
-    pub omega_theta: f64,
-    pub delta0: f64,
-    /// RLS forgetting factor λ ∈ (0, 1].
-    pub forgetting: f64,
-    /// Model modification (RLS factors fed to the observer, tracker and planner).
-    pub model_modification: bool,
-    /// Sensor period [s] (the observer's integration step).
-    pub step_s: f64,
-}
-
-impl Default for EstimatorConfig {
-    fn default() -> Self {
-        let s = EstimatorSettings::default();
-        EstimatorConfig {
-            beta: s.eso.beta,
-            omega_v: s.eso.omega_v,
-            omega_theta: s.eso.omega_theta,
-            delta0: s.eso.delta0,
-            forgetting: s.rls.forgetting,
-            model_modification: s.model_modification,
-            step_s: s.eso.step_s,
-        }
-    }
-}
-
-impl EstimatorConfig {
-    pub fn settings(&self) -> EstimatorSettings {
-        let mut s = EstimatorSettings::default();
-        s.eso.beta = self.beta;
-        s.eso.omega_v = self.omega_v;
-        s.eso.omega_theta = self.omega_theta;
-        s.eso.delta0 = self.delta0;
-        s.eso.step_s = self.step_s;
-        s.rls.forgetting = self.forgetting;
-        s.model_modification = self.model_modification;
-        s
-    }
-}
-
-/// The command a frame reports as held over [t_{k−1}, t_k].
-pub fn applied_command(s: &Sensors) -> Control<f64> {
-    Control {
-        throttle: s.throttle,
-        alpha: s.alpha_rad,
-    }
-}
-
-pub fn measurement(s: &Sensors) -> Measurement {
-    Measurement {
-        altitude_m: s.altitude_m,
-        velocity_mps: s.velocity_mps,
-        mass_kg: s.mass_kg,
-        range_m: s.range_m,
-        overload_x: s.overload_x,
-        overload_y: s.overload_y,
-    }
-}
-
-/// A rejoining estimator's answer to a frame of its initialisation window: the measured
-/// values, the path angle of the window so far, no disturbance, status `Initialising`
-/// (nothing to fly on).
-pub fn initialising_estimate(first: &Sensors, frame: &Sensors) -> Estimate {
-    Estimate {
-        header: Header::new(SENDER, frame.header.sim_time_s),
-        step: frame.step,
-        altitude_m: frame.altitude_m,
-        velocity_mps: frame.velocity_mps,
-        path_angle_rad: path_angle_between(first, frame),
-        range_m: frame.range_m,
-        mass_kg: frame.mass_kg,
-        disturbance_v_mps2: 0.0,
-        disturbance_theta_mps2: 0.0,
-        status: EstimatorStatus::Initialising,
-    }
-}
-
-/// The two messages of one estimator output at step k, time t.
-pub fn messages(k: u64, t: f64, out: &EstimatorOutput) -> (ModelFactors, Estimate) {
-    let f = out.factors;
-    let factors = ModelFactors {
-        header: Header::new(SENDER, t),
-        k_thrust: f.thrust,
-        k_drag: f.drag,
-        k_lift: f.lift,
-        observations: out.rls_frames,
-        converged: out.factors_converged,
-    };
-    let z = out.estimate;
-    let estimate = Estimate {
-        header: Header::new(SENDER, t),
-        step: k,
-        altitude_m: z.h_m,
-        velocity_mps: z.v_mps,
-        path_angle_rad: z.theta_rad,
-        range_m: out.range_m,
-        mass_kg: out.mass_kg,
-        disturbance_v_mps2: z.dist_v_mps2,
-        disturbance_theta_mps2: z.dist_theta_mps2,
-        status: match out.health {
-            EstimatorHealth::Ok => EstimatorStatus::Ok,
-            EstimatorHealth::Initialising => EstimatorStatus::Initialising,
-            EstimatorHealth::Coasting { .. } => EstimatorStatus::Coasting,
-        },
-    };
-    (factors, estimate)
-}
-
-pub fn load_config(path: &std::path::Path) -> anyhow::Result<EstimatorConfig> {
-    Ok(ascent_msgs::node::load_toml(path)?)
 }
 
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
