@@ -39,12 +39,15 @@ impl<M> Clone for Output<M> {
 }
 impl<M> Copy for Output<M> {}
 
+/// How a sample of one input becomes the node's `Input` (`None`: dropped by the check).
+type Accept<I> = Box<dyn Fn(&Sample) -> Option<I> + Send + Sync>;
+
 /// One input: its key, the check its samples pass (with its drop counter), and how a
 /// message that passes becomes the node's `Input`.
 pub(crate) struct InputDecl<I> {
     pub key_expr: String,
     pub filter: Arc<SampleFilter>,
-    pub accept: Box<dyn Fn(&Sample) -> Option<I> + Send + Sync>,
+    pub accept: Accept<I>,
 }
 
 pub(crate) struct OutputDecl {
