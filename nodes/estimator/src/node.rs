@@ -27,46 +27,34 @@
 //! receipt, frame k when a hash of (`--fault-seed`, k) falls below F — the same frames in
 //! every run; the observer coasts through them as through frames that never arrived.
 
-use crate::{EstimatorHealth, EstimatorOutput, EstimatorSettings, Measurement};
-use anyhow::bail;
-use ascent_model::dynamics::Control;
-use ascent_model::Vehicle;
-use ascent_msgs::keys::{NodeName, Topic};
-use ascent_msgs::node::{self, Joined, LivelinessToken};
-use ascent_msgs::{
-    Bus, Estimate, EstimatorStatus, Header, ModelFactors, NodeStatus, Sensors, SessionControl,
-    TypedPublisher, TypedSubscriber,
+mod config;
+mod messages;
+
+pub use config::{load_config, EstimatorConfig};
+pub use messages::{
+    applied_command, initialising_estimate, measurement, messages, path_angle_between,
 };
-use serde::Deserialize;
-use std::path::PathBuf;
-use std::time::{Duration, Instant};
+
+use ascent_model::dynamics::Control;
+use ascent_model::{SettingError, Vehicle};
+use ascent_msgs::keys::Topic;
+use ascent_msgs::{Estimate, ModelFactors, Sensors};
+use ascent_runtime::{
+    Finish, InvalidOutput, NodeArgs, Outbox, Output, Reaction, Resend, StepNode, Wiring,
+};
 
 pub const SENDER: &str = "estimator";
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct EstimatorArgs {
-    #[arg(long)]
-    pub session: String,
-    #[arg(long, required = true)]
-    pub connect: Vec<String>,
-    /// Estimator settings (TOML, the fields of [`EstimatorConfig`]); defaults if omitted.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    #[arg(long)]
-    pub vehicle: Option<PathBuf>,
-    #[arg(long, default_value_t = 60.0)]
-    pub start_timeout_s: f64,
-    /// How long to wait for the next sensor frame [s].
-    #[arg(long, default_value_t = 30.0)]
-    pub step_timeout_s: f64,
+    // Session, router, `--config` (the fields of `EstimatorConfig`), vehicle, timeouts
+    // (`--step-timeout-s`: the wait for the next sensor frame, 30 s), `--rejoin`.
+    #[command(flatten)]
+    pub node: NodeArgs,
     /// Realtime mode: no lockstep retransmission (a frame seen again is not answered again,
     /// and a frame dropped by fault injection is lost in every copy).
     #[arg(long)]
     pub realtime: bool,
-    /// Join a session already flying (a restart): do not wait for `Start`, initialise from
-    /// the frames that arrive from now on.
-    #[arg(long)]
-    pub rejoin: bool,
     /// Rejoining: the frames [s of simulated time] the initial path angle is taken from.
     #[arg(long, default_value_t = 0.3)]
     pub rejoin_window_s: f64,
@@ -92,161 +80,42 @@ pub fn dropped_by_fault(seed: u64, step: u64, share: f64) -> bool {
     (z as f64) < share * (u64::MAX as f64)
 }
 
-/// The path angle [rad] two frames `dt` apart imply: sin θ = Δh / (v̄ dt), clamped.
-pub fn path_angle_between(a: &Sensors, b: &Sensors) -> f64 {
-    let dt = b.header.sim_time_s - a.header.sim_time_s;
-    let v = 0.5 * (a.velocity_mps + b.velocity_mps);
-    if !(dt > 0.0 && v > 0.0) {
-        return 0.0;
-    }
-    ((b.altitude_m - a.altitude_m) / (v * dt))
-        .clamp(-1.0, 1.0)
-        .asin()
-}
-
-/// The launch file's `[estimator]` section: gains of section IV and the switches.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EstimatorConfig {
-    /// β0..β5 of (17) (SI).
-    pub beta: [f64; 6],
-    pub omega_v: f64,
-    pub omega_theta: f64,
-    pub delta0: f64,
-    /// RLS forgetting factor λ ∈ (0, 1].
-    pub forgetting: f64,
-    /// Model modification (RLS factors fed to the observer, tracker and planner).
-    pub model_modification: bool,
-    /// Sensor period [s] (the observer's integration step).
-    pub step_s: f64,
-}
-
-impl Default for EstimatorConfig {
-    fn default() -> Self {
-        let s = EstimatorSettings::default();
-        EstimatorConfig {
-            beta: s.eso.beta,
-            omega_v: s.eso.omega_v,
-            omega_theta: s.eso.omega_theta,
-            delta0: s.eso.delta0,
-            forgetting: s.rls.forgetting,
-            model_modification: s.model_modification,
-            step_s: s.eso.step_s,
-        }
-    }
-}
-
-impl EstimatorConfig {
-    pub fn settings(&self) -> EstimatorSettings {
-        let mut s = EstimatorSettings::default();
-        s.eso.beta = self.beta;
-        s.eso.omega_v = self.omega_v;
-        s.eso.omega_theta = self.omega_theta;
-        s.eso.delta0 = self.delta0;
-        s.eso.step_s = self.step_s;
-        s.rls.forgetting = self.forgetting;
-        s.model_modification = self.model_modification;
-        s
-    }
-}
-
-/// The command a frame reports as held over [t_{k−1}, t_k].
-pub fn applied_command(s: &Sensors) -> Control<f64> {
-    Control {
-        throttle: s.throttle,
-        alpha: s.alpha_rad,
-    }
-}
-
-pub fn measurement(s: &Sensors) -> Measurement {
-    Measurement {
-        altitude_m: s.altitude_m,
-        velocity_mps: s.velocity_mps,
-        mass_kg: s.mass_kg,
-        range_m: s.range_m,
-        overload_x: s.overload_x,
-        overload_y: s.overload_y,
-    }
-}
-
-/// A rejoining estimator's answer to a frame of its initialisation window: the measured
-/// values, the path angle of the window so far, no disturbance, status `Initialising`
-/// (nothing to fly on).
-pub fn initialising_estimate(first: &Sensors, frame: &Sensors) -> Estimate {
-    Estimate {
-        header: Header::new(SENDER, frame.header.sim_time_s),
-        step: frame.step,
-        altitude_m: frame.altitude_m,
-        velocity_mps: frame.velocity_mps,
-        path_angle_rad: path_angle_between(first, frame),
-        range_m: frame.range_m,
-        mass_kg: frame.mass_kg,
-        disturbance_v_mps2: 0.0,
-        disturbance_theta_mps2: 0.0,
-        status: EstimatorStatus::Initialising,
-    }
-}
-
-/// The two messages of one estimator output at step k, time t.
-pub fn messages(k: u64, t: f64, out: &EstimatorOutput) -> (ModelFactors, Estimate) {
-    let f = out.factors;
-    let factors = ModelFactors {
-        header: Header::new(SENDER, t),
-        k_thrust: f.thrust,
-        k_drag: f.drag,
-        k_lift: f.lift,
-        observations: out.rls_frames,
-        converged: out.factors_converged,
-    };
-    let z = out.estimate;
-    let estimate = Estimate {
-        header: Header::new(SENDER, t),
-        step: k,
-        altitude_m: z.h_m,
-        velocity_mps: z.v_mps,
-        path_angle_rad: z.theta_rad,
-        range_m: out.range_m,
-        mass_kg: out.mass_kg,
-        disturbance_v_mps2: z.dist_v_mps2,
-        disturbance_theta_mps2: z.dist_theta_mps2,
-        status: match out.health {
-            EstimatorHealth::Ok => EstimatorStatus::Ok,
-            EstimatorHealth::Initialising => EstimatorStatus::Initialising,
-            EstimatorHealth::Coasting { .. } => EstimatorStatus::Coasting,
-        },
-    };
-    (factors, estimate)
-}
-
-pub fn load_config(path: &std::path::Path) -> anyhow::Result<EstimatorConfig> {
-    Ok(node::load_toml(path)?)
-}
-
-/// The node (`msgs/PROTOCOL.md`): load the settings and the vehicle, connect and declare,
-/// join the session (wait for `Start`, or rejoin), answer every frame until the launcher's
-/// `Stop`, then publish the final `NodeStatus`.
+/// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
+/// vehicle, then answer every frame from `Start` (or a rejoin) until the launcher's `Stop`.
 pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     let (cfg, vehicle) = load(args)?;
     let est = crate::Estimator::new(cfg.settings())?;
-    let name = NodeName::new(SENDER)?;
-    let bus = node::connect(&args.session, &args.connect)?;
-    let mut node = EstimatorNode::declare(&bus, &name, args, cfg, vehicle, est)?;
-    let Some(_alive) = node.join(&bus, &name)? else {
-        return Ok(());
+    let mut wiring = Wiring::new(&args.node, SENDER)?;
+    wiring.input(Topic::PlantSensors, |s: Sensors| s)?;
+    let node = EstimatorNode {
+        // Factors before the estimate: the order the tracker pairs them in, and resends.
+        factors: wiring.output(Topic::EstimatorFactors, Resend::WithStep)?,
+        estimates: wiring.output(Topic::EstimatorEstimate, Resend::WithStep)?,
+        realtime: args.realtime,
+        rejoin_window_s: args.rejoin_window_s,
+        drop_sensors: args.drop_sensors,
+        fault_seed: args.fault_seed,
+        cfg,
+        vehicle,
+        est,
+        initialising: args.node.rejoin,
+        window_start: None,
+        next_k: 0,
+        last_u: None,
+        coasted: 0,
+        dropped: 0,
+        lost_once: None,
     };
-    while let Some(frame) = node.next_frame()? {
-        node.answer(&frame)?;
+    if args.node.rejoin {
+        tracing::warn!("rejoining a session in flight: initialising from the next frames");
     }
-    node.finish()
+    Ok(ascent_runtime::run(&args.node, wiring, node)?)
 }
 
 /// The settings (`--config`, or the defaults), the vehicle, and the checks of the options.
 fn load(args: &EstimatorArgs) -> anyhow::Result<(EstimatorConfig, Vehicle)> {
-    let cfg = match &args.config {
-        Some(p) => load_config(p)?,
-        None => EstimatorConfig::default(),
-    };
-    let vehicle = match &args.vehicle {
+    let cfg: EstimatorConfig = args.node.load_config()?;
+    let vehicle = match &args.node.vehicle {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     };
@@ -263,17 +132,27 @@ fn load(args: &EstimatorArgs) -> anyhow::Result<(EstimatorConfig, Vehicle)> {
     Ok((cfg, vehicle))
 }
 
-/// The estimator on the bus: its publishers and subscribers, and where the loop is.
-struct EstimatorNode<'a> {
-    args: &'a EstimatorArgs,
+/// What can end the estimator's step.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    #[error(transparent)]
+    Publish(#[from] InvalidOutput),
+    /// The observer, restarted at the end of a rejoin window.
+    #[error("restarting the observer: {0}")]
+    Settings(#[from] SettingError),
+}
+
+/// The estimator's state between frames, and its outputs.
+struct EstimatorNode {
+    factors: Output<ModelFactors>,
+    estimates: Output<Estimate>,
+    realtime: bool,
+    rejoin_window_s: f64,
+    drop_sensors: f64,
+    fault_seed: u64,
     cfg: EstimatorConfig,
     vehicle: Vehicle,
     est: crate::Estimator,
-    estimates: TypedPublisher<Estimate>,
-    factors: TypedPublisher<ModelFactors>,
-    health: TypedPublisher<NodeStatus>,
-    sensors: TypedSubscriber<Sensors>,
-    control: TypedSubscriber<SessionControl>,
     /// Rejoining: the observer has not started yet, and the first frame of the
     /// initialisation window.
     initialising: bool,
@@ -286,97 +165,58 @@ struct EstimatorNode<'a> {
     coasted: u64,
     dropped: u64,
     lost_once: Option<u64>,
-    /// Answers sent again (lockstep retransmission).
-    resent: u64,
 }
 
-impl<'a> EstimatorNode<'a> {
-    /// Start, step 1: the publishers and the subscribers.
-    fn declare(
-        bus: &Bus,
-        name: &NodeName,
-        args: &'a EstimatorArgs,
-        cfg: EstimatorConfig,
-        vehicle: Vehicle,
-        est: crate::Estimator,
-    ) -> anyhow::Result<Self> {
-        Ok(EstimatorNode {
-            args,
-            cfg,
-            vehicle,
-            est,
-            estimates: bus.publisher(Topic::EstimatorEstimate)?,
-            factors: bus.publisher(Topic::EstimatorFactors)?,
-            health: bus.publisher(Topic::NodeStatus(name.clone()))?,
-            sensors: bus.subscriber::<Sensors>(Topic::PlantSensors)?,
-            control: bus.subscriber::<SessionControl>(Topic::SessionControl)?,
-            initialising: args.rejoin,
-            window_start: None,
-            next_k: 0,
-            last_u: None,
-            coasted: 0,
-            dropped: 0,
-            lost_once: None,
-            resent: 0,
-        })
-    }
+impl StepNode for EstimatorNode {
+    type Input = Sensors;
+    type Error = StepError;
+    const START_TIMEOUT_S: f64 = 60.0;
+    const STEP_TIMEOUT_S: f64 = 30.0;
 
-    /// Start, steps 2 and 3: the liveliness token, then `Start` (`None`: stopped before it).
-    /// Rejoining, the frames queued before the token are dropped and `Start` is not awaited.
-    fn join(&self, bus: &Bus, name: &NodeName) -> anyhow::Result<Option<LivelinessToken>> {
-        if self.args.rejoin {
-            tracing::warn!("rejoining a session in flight: initialising from the next frames");
-            return Ok(Some(node::rejoin(bus, name, &self.sensors)?));
-        }
-        let timeout = Duration::from_secs_f64(self.args.start_timeout_s);
-        Ok(match node::join(bus, name, &self.control, timeout)? {
-            Joined::Started(alive) => Some(alive),
-            Joined::Stopped(_) => None,
-        })
-    }
-
-    /// The next frame to answer (`None`: the launcher's `Stop`). Frames dropped by the fault
-    /// injection are skipped; a copy of the frame just answered is answered again.
-    fn next_frame(&mut self) -> anyhow::Result<Option<Sensors>> {
-        let timeout = Duration::from_secs_f64(self.args.step_timeout_s);
-        let deadline = Instant::now() + timeout;
-        loop {
-            if node::stop_received(&self.control)?.is_some() {
-                return Ok(None);
-            }
-            if Instant::now() >= deadline {
-                bail!(
-                    "estimator: no Sensors frame on plant/sensors for {} s (expected step {})",
-                    self.args.step_timeout_s,
-                    self.next_k
-                );
-            }
-            let Some(s) = self.sensors.recv_timeout(Duration::from_millis(20))? else {
-                continue;
-            };
-            if self.lost_by_fault(&s) {
-                continue;
-            }
-            if s.step >= self.next_k {
-                return Ok(Some(s));
-            }
-            // Lockstep retransmission: the plant sent the frame just answered again, so
-            // an answer may have been lost; send it again (byte for byte).
-            if !self.args.realtime && s.step + 1 == self.next_k {
-                self.factors.put_again()?;
-                if self.estimates.put_again()? {
-                    self.resent += 1;
-                }
-            }
+    /// A new frame is answered; a copy of the frame just answered is answered again in
+    /// lockstep (the plant sent it again, so an answer may have been lost).
+    fn on_input(&mut self, s: Sensors, out: &mut Outbox) -> Result<Reaction, StepError> {
+        if self.lost_by_fault(&s) {
+            Ok(Reaction::Ignored)
+        } else if s.step >= self.next_k {
+            self.answer(&s, out)?;
+            Ok(Reaction::Stepped)
+        } else if !self.realtime && s.step + 1 == self.next_k {
+            Ok(Reaction::Repeat)
+        } else {
+            Ok(Reaction::Ignored)
         }
     }
 
+    fn awaiting(&self) -> String {
+        format!(
+            "Sensors frame on plant/sensors (expected step {})",
+            self.next_k
+        )
+    }
+
+    /// The final status says how many frames were coasted through.
+    fn finish(&mut self) -> Finish {
+        let (coasted, dropped) = (self.coasted, self.dropped);
+        Finish {
+            sim_time_s: 0.0,
+            last_error: if coasted > 0 {
+                format!(
+                    "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"
+                )
+            } else {
+                String::new()
+            },
+        }
+    }
+}
+
+impl EstimatorNode {
     /// The fault: a frame lost on receipt. In lockstep only its first copy is lost (the
     /// plant sends it again), in realtime every copy.
     fn lost_by_fault(&mut self, s: &Sensors) -> bool {
-        let args = self.args;
-        if dropped_by_fault(args.fault_seed, s.step, args.drop_sensors)
-            && (args.realtime || self.lost_once != Some(s.step))
+        if dropped_by_fault(self.fault_seed, s.step, self.drop_sensors)
+            && (self.realtime || self.lost_once != Some(s.step))
         {
             self.lost_once = Some(s.step);
             self.dropped += 1;
@@ -387,8 +227,8 @@ impl<'a> EstimatorNode<'a> {
 
     /// Answer frame k: rejoining, within the initialisation window; otherwise the observer's
     /// update and its `ModelFactors` and `Estimate`.
-    fn answer(&mut self, frame: &Sensors) -> anyhow::Result<()> {
-        if self.initialising && !self.initialise(frame)? {
+    fn answer(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<(), StepError> {
+        if self.initialising && !self.initialise(frame, out)? {
             return Ok(());
         }
         let k = frame.step;
@@ -403,10 +243,10 @@ impl<'a> EstimatorNode<'a> {
         }
         self.last_u = u;
         let y = measurement(frame);
-        if let Some(out) = self.est.update(&self.vehicle, Some(&y), u.as_ref()) {
-            let (f, e) = messages(k, frame.header.sim_time_s, &out);
-            self.factors.put(f)?;
-            self.estimates.put(e)?;
+        if let Some(o) = self.est.update(&self.vehicle, Some(&y), u.as_ref()) {
+            let (f, e) = messages(k, frame.header.sim_time_s, &o);
+            out.put(&self.factors, f)?;
+            out.put(&self.estimates, e)?;
         } else {
             tracing::warn!(k, "no valid frame yet; nothing published");
         }
@@ -416,13 +256,13 @@ impl<'a> EstimatorNode<'a> {
 
     /// Rejoining: collect the window, then start the observer at its last frame. Whether the
     /// observer has started (and so `frame` is to be estimated).
-    fn initialise(&mut self, frame: &Sensors) -> anyhow::Result<bool> {
+    fn initialise(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<bool, StepError> {
         let k = frame.step;
         let first = self.window_start.get_or_insert_with(|| frame.clone());
-        if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < self.args.rejoin_window_s {
+        if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < self.rejoin_window_s {
             // Each frame of the window is answered, marked `Initialising`: the tracker
             // holds these steps and knows the estimator is back (no factors yet).
-            self.estimates.put(initialising_estimate(first, frame))?;
+            out.put(&self.estimates, initialising_estimate(first, frame))?;
             self.next_k = k + 1;
             return Ok(false);
         }
@@ -439,29 +279,5 @@ impl<'a> EstimatorNode<'a> {
         self.initialising = false;
         self.next_k = k;
         Ok(true)
-    }
-
-    /// Stop: the final `NodeStatus`, saying how many frames were coasted through.
-    fn finish(mut self) -> anyhow::Result<()> {
-        let resent = self.resent;
-        if resent > 0 {
-            tracing::info!(resent, "estimates sent again (lockstep retransmission)");
-        }
-        let (coasted, dropped) = (self.coasted, self.dropped);
-        let last_error = if coasted > 0 {
-            format!(
-                "coasted through {coasted} missing frames ({dropped} dropped by fault injection)"
-            )
-        } else {
-            String::new()
-        };
-        let dropped_messages = self.sensors.dropped() + self.control.dropped();
-        self.health.put(NodeStatus::finished(
-            SENDER,
-            0.0,
-            dropped_messages,
-            last_error,
-        ))?;
-        Ok(())
     }
 }
