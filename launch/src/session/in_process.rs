@@ -285,21 +285,7 @@ pub fn run_observed(
         ..cfg.tracker
     })?;
     let mut planner = RecedingPlanner::new(vehicle.clone(), cfg.planner);
-    let mut regenerations = Vec::new();
-    {
-        let plan = planner
-            .cold_start(cfg.estimator.rls.initial)
-            .map_err(|e| anyhow::anyhow!("the off-board solve failed: {e}"))?;
-        let rec = regen_record(
-            0,
-            0.0,
-            &Regeneration::Updated(plan.stats.clone()),
-            Some(plan),
-            Vec::new(),
-        );
-        regenerations.push(rec);
-        tracker.offer(reference_of(plan, 0, 0.0));
-    }
+    let mut regenerations = vec![off_board(&mut planner, &mut tracker, cfg)?];
     let mut next_regen = cfg.regeneration.map(|r| r.next_after(None));
     let mut request = 0u64;
     let mut rows: Vec<StepRow> = Vec::new();
@@ -349,14 +335,7 @@ pub fn run_observed(
         let Some(est) = estimator.update(veh, Some(&y), u_prev.as_ref()) else {
             anyhow::bail!("estimator: no valid first frame at t = {t} s: {y:?}");
         };
-        // Every estimate counts in the deviation window, as the planner node's do.
-        if matches!(
-            est.health,
-            EstimatorHealth::Ok | EstimatorHealth::Coasting { .. }
-        ) {
-            let z = &est.estimate;
-            planner.observe(t, z.h_m, z.v_mps, z.theta_rad);
-        }
+        observe(&mut planner, t, &est);
         // Regeneration from the estimate at t_r.
         if let (Some(r), Some(tn)) = (cfg.regeneration, next_regen) {
             if Regen::is_due(t, tn) {
@@ -376,18 +355,7 @@ pub fn run_observed(
                     .then(|| planner.current())
                     .flatten();
                 if let (Some(p), true) = (plan, tracing::enabled!(tracing::Level::DEBUG)) {
-                    // The new plan's re-integration error, interval by interval.
-                    let e = interval_errors(&p.transcription, &p.trajectory, 40);
-                    let worst = e.iter().cloned().fold(0.0, f64::max);
-                    let k = e.iter().position(|&x| x == worst).unwrap_or(0);
-                    let (mesh, ts) = (&p.transcription.mesh, &p.trajectory.t_s);
-                    let (a, n) = (mesh.offset(k), mesh.degrees()[k]);
-                    tracing::debug!(
-                        "plan {request}: worst interval error {worst:.1e} in #{k} [{:.1}, {:.1}] s, N = {n}; θ − θ_max up to {:+.3}°; {}",
-                        ts[a], ts[a + n],
-                        p.transcription.path_angle_excess(&p.w).to_degrees(),
-                        p.stats.message
-                    );
+                    trace_interval_errors(request, p);
                 }
                 let mut record = regen_record(request, t, &out, plan, planner.attempts());
                 match &out {
@@ -442,6 +410,52 @@ pub fn run_observed(
         alpha_rate_limited_share: rate_limited as f64 / n,
         throttle_saturated_share: throttle_sat as f64 / n,
     })
+}
+
+/// The off-board solve (request 0), offered to the tracker from t = 0, and its record.
+fn off_board(
+    planner: &mut RecedingPlanner,
+    tracker: &mut Tracker,
+    cfg: &LoopConfig,
+) -> anyhow::Result<RegenRecord> {
+    let plan = planner
+        .cold_start(cfg.estimator.rls.initial)
+        .map_err(|e| anyhow::anyhow!("the off-board solve failed: {e}"))?;
+    let rec = regen_record(
+        0,
+        0.0,
+        &Regeneration::Updated(plan.stats.clone()),
+        Some(plan),
+        Vec::new(),
+    );
+    tracker.offer(reference_of(plan, 0, 0.0));
+    Ok(rec)
+}
+
+/// Every estimate counts in the planner's deviation window, as the planner node's do.
+fn observe(planner: &mut RecedingPlanner, t: f64, est: &EstimatorOutput) {
+    if matches!(
+        est.health,
+        EstimatorHealth::Ok | EstimatorHealth::Coasting { .. }
+    ) {
+        let z = &est.estimate;
+        planner.observe(t, z.h_m, z.v_mps, z.theta_rad);
+    }
+}
+
+/// A debug trace of a new plan's re-integration error, interval by interval.
+fn trace_interval_errors(request: u64, p: &Plan) {
+    let e = interval_errors(&p.transcription, &p.trajectory, 40);
+    let worst = e.iter().cloned().fold(0.0, f64::max);
+    let k = e.iter().position(|&x| x == worst).unwrap_or(0);
+    let (mesh, ts) = (&p.transcription.mesh, &p.trajectory.t_s);
+    let (a, n) = (mesh.offset(k), mesh.degrees()[k]);
+    tracing::debug!(
+        "plan {request}: worst interval error {worst:.1e} in #{k} [{:.1}, {:.1}] s, N = {n}; θ − θ_max up to {:+.3}°; {}",
+        ts[a], ts[a + n],
+        p.transcription.path_angle_excess(&p.w).to_degrees(),
+        p.stats.message
+    );
 }
 
 /// The planner's initial state from the estimate at t, with the command in force.

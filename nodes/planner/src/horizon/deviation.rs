@@ -38,21 +38,20 @@ impl DeviationWindow {
 
     /// The mean deviation over the window ending at `t`.
     fn mean(&self, t: f64, window_s: f64) -> Option<[f64; 3]> {
-        let inside: Vec<&[f64; 3]> = self
-            .samples
-            .iter()
-            .filter(|(ti, _)| *ti >= t - window_s - 1e-9 && *ti <= t + 1e-9)
-            .map(|(_, d)| d)
-            .collect();
-        if inside.len() < MIN_SAMPLES {
+        let inside = || {
+            self.samples
+                .iter()
+                .filter(move |(ti, _)| *ti >= t - window_s - 1e-9 && *ti <= t + 1e-9)
+        };
+        let n = inside().count();
+        if n < MIN_SAMPLES {
             return None;
         }
-        let n = inside.len() as f64;
         let mut m = [0.0; 3];
-        for d in inside {
-            for (mi, di) in m.iter_mut().zip(d) {
-                *mi += di / n;
-            }
+        for (_, d) in inside() {
+            m.iter_mut()
+                .zip(d)
+                .for_each(|(mi, di)| *mi += di / n as f64);
         }
         Some(m)
     }
@@ -99,12 +98,10 @@ impl RecedingPlanner {
     }
 }
 
-/// The plan's h, v, θ at `t` (interpolated on its mesh).
+/// The plan's h, v, θ at `t`.
 fn plan_at(plan: &Plan, t: f64) -> [f64; 3] {
-    let s = ((t - plan.t0_s()) / (plan.tf_s() - plan.t0_s())).clamp(0.0, 1.0);
     let x = &plan.trajectory;
-    let at = |v: &[f64]| plan.mesh().interpolate(v, s);
-    [at(&x.h_m), at(&x.v_mps), at(&x.theta_rad)]
+    [x.h_m.as_slice(), &x.v_mps, &x.theta_rad].map(|v| plan.value_at(v, t))
 }
 
 #[cfg(test)]

@@ -464,9 +464,8 @@ fn off_branch_if_failed(
 /// `p`'s state and command at `state.t0_s` (interpolated), with the command fixed where
 /// `state` fixes it.
 fn predicted_state(p: &Plan, state: InitialState) -> InitialState {
-    let s = ((state.t0_s - p.t0_s()) / (p.tf_s() - p.t0_s())).clamp(0.0, 1.0);
     let x = &p.trajectory;
-    let at = |v: &[f64]| p.mesh().interpolate(v, s);
+    let at = |v: &[f64]| p.value_at(v, state.t0_s);
     InitialState {
         t0_s: state.t0_s,
         h_m: at(&x.h_m),

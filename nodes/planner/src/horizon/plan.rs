@@ -61,6 +61,13 @@ impl Plan {
     pub fn mesh(&self) -> &Mesh {
         &self.transcription.mesh
     }
+
+    /// One of the trajectory's node values (`values`, e.g. `&self.trajectory.h_m`) at time
+    /// `t`, interpolated on the mesh (clamped to [t0, t_f]).
+    pub fn value_at(&self, values: &[f64], t: f64) -> f64 {
+        let s = ((t - self.t0_s()) / (self.tf_s() - self.t0_s())).clamp(0.0, 1.0);
+        self.mesh().interpolate(values, s)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -92,11 +92,7 @@ impl RecedingPlanner {
     /// Whether a solve cut short by its share of the budget is close enough to a plan to
     /// go on with the rest: nearly feasible (`carry_violation`), and budget left.
     fn on_its_way(&self, r: &crate::sqp::SqpResult) -> bool {
-        r.stats.status == SolveStatus::TimeBudget
-            && r.stats.iterations > 0
-            && r.stats.max_violation <= self.settings.continuation.carry_violation
-            && r.w.iter().all(|v| v.is_finite())
-            && !self.out_of_time()
+        self.on_its_way_when_spent(r) && !self.out_of_time()
     }
 
     /// P_k after a factor jump, solved at once: the plan in force on a fresh uniform mesh,
