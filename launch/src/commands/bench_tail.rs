@@ -40,6 +40,8 @@ pub struct Replayed {
     pub t_s: f64,
     pub ms: f64,
     pub ip_iterations: usize,
+    /// The same in reference iterations (what the work budget counts).
+    pub work: f64,
     pub iterations: usize,
     pub outcome: String,
     /// The planner's final mass [kg], where it converged.
@@ -196,8 +198,13 @@ fn read_cases(path: &Path) -> anyhow::Result<Vec<RegenerationCase>> {
         .enumerate()
         .map(|(i, l)| {
             let l = l?;
-            serde_json::from_str(&l)
-                .map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), i + 1))
+            serde_json::from_str(&l).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}:{}: {e} (recorded by another version? delete the file to record anew)",
+                    path.display(),
+                    i + 1
+                )
+            })
         })
         .collect()
 }
@@ -243,6 +250,7 @@ pub fn replay(cases: &[RegenerationCase], deadline_s: f64) -> anyhow::Result<Vec
             t_s: c.state.t0_s,
             ms,
             ip_iterations: stats.as_ref().map_or(0, |s| s.ip_iterations),
+            work: stats.as_ref().map_or(0.0, |s| s.work),
             iterations: stats.as_ref().map_or(0, |s| s.iterations),
             final_mass_kg: matches!(r, Regeneration::Updated(_))
                 .then(|| planner.current().map(|p| p.trajectory.final_mass_kg()))
@@ -341,7 +349,13 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
         solved.len(),
         r.len() - solved.len()
     );
-    for (what, v) in [("wall time ms", &ms), ("QP interior-point iterations", &ip)] {
+    let mut work: Vec<f64> = solved.iter().map(|x| x.work).collect();
+    work.sort_by(f64::total_cmp);
+    for (what, v) in [
+        ("wall time ms", &ms),
+        ("QP interior-point iterations", &ip),
+        ("work, reference QP iterations", &work),
+    ] {
         println!(
             "  {what}: median {:.0}, p90 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}",
             p(v, 0.5),
@@ -353,13 +367,13 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
     }
     // The same share by work, which does not depend on the machine's load: the QP
     // iterations the reference machine does in d.
-    let work_d = (deadline_s * ascent_planner::horizon::REFERENCE_IP_ITERATIONS_PER_S) as usize;
+    let work_d = deadline_s * ascent_planner::horizon::REFERENCE_WORK_PER_S;
     let on_time_work = solved
         .iter()
-        .filter(|x| x.outcome == "converged" && x.ip_iterations <= work_d)
+        .filter(|x| x.outcome == "converged" && x.work <= work_d)
         .count();
     println!(
-        "  on time (converged within d = {deadline_s} s): {on_time} of {} ({:.2} %); by work (≤ {work_d} QP iterations): {on_time_work} ({:.2} %)",
+        "  on time (converged within d = {deadline_s} s): {on_time} of {} ({:.2} %); by work (≤ {work_d:.0} reference QP iterations): {on_time_work} ({:.2} %)",
         solved.len(),
         100.0 * on_time as f64 / solved.len().max(1) as f64,
         100.0 * on_time_work as f64 / solved.len().max(1) as f64
@@ -379,7 +393,7 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
 /// The requests as flights make them, within the work budget of d: the share whose plan
 /// is in force by the deadline, those accepted at the budget, and how far the accepted
 /// plans' final masses are from the unbounded optimum.
-fn print_budgeted(solved: &[&Replayed], work_d: usize) {
+fn print_budgeted(solved: &[&Replayed], work_d: f64) {
     let b: Vec<(&Replayed, &BudgetedReplayed)> = solved
         .iter()
         .filter_map(|x| x.budgeted.as_ref().map(|b| (*x, b)))
@@ -392,7 +406,7 @@ fn print_budgeted(solved: &[&Replayed], work_d: usize) {
         .collect();
     let n_acc = b.iter().filter(|(_, b)| b.acceptable).count();
     println!(
-        "  with the budget of d ({work_d} QP iterations), as in a flight: in force by the deadline {in_force} of {} ({:.2} %); {n_acc} of them acceptable at the budget, final mass within {:.2} kg of the unbounded optimum",
+        "  with the budget of d ({work_d:.0} reference QP iterations), as in a flight: in force by the deadline {in_force} of {} ({:.2} %); {n_acc} of them acceptable at the budget, final mass within {:.2} kg of the unbounded optimum",
         b.len(),
         100.0 * in_force as f64 / b.len().max(1) as f64,
         accepted.iter().cloned().fold(0.0, f64::max)

@@ -395,7 +395,7 @@ impl Launch {
             _ if !g.deadline => Budget::default(),
             Mode::Realtime => Budget {
                 wall_s: Some(b / self.spec.session.speed - BUS_ALLOWANCE_S),
-                ip_iterations: None,
+                work: None,
             },
             Mode::Lockstep | Mode::Inprocess => Budget::work_for(b),
         };

@@ -3,7 +3,9 @@
 //! the same warm start (with `--features ipopt`), and single SQP solves from the plan in
 //! force stretched to the predicted and to fixed horizons, on the shifted or a fresh mesh,
 //! with the continuation's and the cold solve's settings.
-//! `cargo run --release -p ascent-planner [--features ipopt] --example jump [-- ladder]`
+//! `cargo run --release -p ascent-planner [--features ipopt] --example jump [-- ladder]`;
+//! `LADDER_ONLY=1` stops after the ladder (its solves listed), `COARSE=K,N` sets the jump
+//! solve's first-stage mesh (`0,0`: none), `QP_REFINE=k` Clarabel's refinement steps.
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::cases::{TABLE3_AT_1S, TABLE3_FACTORS, TABLE3_MARGINS};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
@@ -17,10 +19,24 @@ fn main() {
         .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
         .with_writer(std::io::stderr)
         .init();
-    let settings = PlannerSettings {
+    let mut settings = PlannerSettings {
         margins: TABLE3_MARGINS,
         ..Default::default()
     };
+    if let Ok(k) = std::env::var("QP_REFINE") {
+        let k: u32 = k.parse().expect("QP_REFINE=k");
+        settings.continuation.sqp.qp.refinement_max_iter = k;
+        settings.warm.qp.refinement_max_iter = k;
+    }
+    // COARSE=K,N: the jump solve's first-stage mesh (0,0: none).
+    if let Ok(c) = std::env::var("COARSE") {
+        let v: Vec<usize> = c
+            .split(',')
+            .map(|x| x.parse().expect("COARSE=K,N"))
+            .collect();
+        settings.continuation.jump_coarse_intervals = v[0];
+        settings.continuation.jump_coarse_degree = v[1];
+    }
     let (at1, k) = (TABLE3_AT_1S, TABLE3_FACTORS);
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let fresh = || {
@@ -41,6 +57,21 @@ fn main() {
             p.current().unwrap().tf_s()
         ),
         other => println!("ladder: {other:?}"),
+    }
+    for a in p.attempts() {
+        println!(
+            "  {:?} {:?}: it {} ip {} work {:.0} {:.0} ms m_f {:.1}",
+            a.stage,
+            a.status,
+            a.iterations,
+            a.ip_iterations,
+            a.work.unwrap_or(f64::NAN),
+            a.time_s * 1e3,
+            a.final_mass_kg
+        );
+    }
+    if std::env::var("LADDER_ONLY").is_ok() {
+        return;
     }
     #[cfg(feature = "ipopt")]
     {

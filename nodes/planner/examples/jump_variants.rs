@@ -29,6 +29,7 @@ fn main() {
     let values: Vec<f64> = args.map(|a| a.parse().expect("numbers")).collect();
     let base = SqpSettings {
         max_iterations: 200,
+        plain_qp_first: std::env::var("PLAIN").is_ok(),
         ..settings.continuation.sqp
     };
     match mode.as_str() {
@@ -75,11 +76,15 @@ fn jump_problem(
 
 fn line(tr: &Transcription, r: &SqpResult) -> String {
     format!(
-        "{:?} it {} ip {} {:.0} ms m_f {:.1} t_f {:.1}",
+        "{:?} it {} qp {} ip {} {:.0} ms (qp {:.0}, derivatives {:.0}, evaluate {:.0}) m_f {:.1} t_f {:.1}",
         r.stats.status,
         r.stats.iterations,
+        r.stats.qp_solves,
         r.stats.ip_iterations,
         r.stats.times.total_s * 1e3,
+        r.stats.times.qp_s * 1e3,
+        r.stats.times.derivatives_s * 1e3,
+        r.stats.times.evaluate_s * 1e3,
         r.w[tr.x(tr.n_nodes - 1, 4)] * tr.state_units()[4],
         TABLE3_AT_1S.t0_s + r.w[tr.t()] * TIME_UNIT
     )

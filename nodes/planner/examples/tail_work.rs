@@ -37,7 +37,7 @@ fn main() {
         let settings = ascent_planner::horizon::PlannerSettings {
             budget: Budget {
                 wall_s: None,
-                ip_iterations: (budget > 0).then_some(budget),
+                work: (budget > 0).then_some(budget as f64),
             },
             ..c.settings
         };

@@ -80,6 +80,23 @@ pub struct QpWorkspace {
     solver: Option<DefaultSolver<f64>>,
     /// Clarabel interior-point iterations of the last solve.
     pub last_ip_iterations: u32,
+    /// The cost of one of its interior-point iterations in reference iterations
+    /// ([`work_weight`]).
+    work_weight: f64,
+}
+
+/// The KKT dimension of the reference QP iteration, the unit of the planner's work: the
+/// plain (non-elastic) QP of the 16 × 6 planner mesh (97 nodes) has 4 206 rows and columns.
+pub const REFERENCE_KKT_DIMENSION: f64 = 4206.0;
+
+/// The cost of one interior-point iteration of a QP with `core` KKT rows and columns of the
+/// step, its Jacobians and its box, and `slack` more of the elastic slacks and their bounds,
+/// in reference iterations. Fitted to 639 QPs of the Table 3 and (+,−,+) flights and the
+/// Table 3 factor jump on five meshes (AMD EPYC, 2 cores): per iteration 0.45 µs per core
+/// row and 0.23 µs per slack row, within 12 % (mean absolute error); the slack rows are
+/// diagonal and add no fill to the factorisation, so they cost about half.
+pub fn work_weight(core: usize, slack: usize) -> f64 {
+    (core as f64 + 0.5 * slack as f64) / REFERENCE_KKT_DIMENSION
 }
 
 /// What a QP solve returns.
@@ -144,6 +161,7 @@ impl QpWorkspace {
         }
         let rows = r_sl + n_slack;
         let a = PatternMatrix::new(rows, nx, &entries, false);
+        let core = n + r_sl;
         // P: the Hessian's pattern, padded with empty columns for the slacks.
         let mut colptr = hess.csc.colptr.clone();
         let last = *colptr.last().unwrap_or(&0);
@@ -174,7 +192,13 @@ impl QpWorkspace {
             settings,
             solver: None,
             last_ip_iterations: 0,
+            work_weight: work_weight(core, 2 * n_slack),
         }
+    }
+
+    /// The work of the last solve in reference iterations ([`work_weight`]).
+    pub fn last_work(&self) -> f64 {
+        f64::from(self.last_ip_iterations) * self.work_weight
     }
 
     /// Load the matrices: H (upper triangle), J_E, J_I, and the objective gradient g with

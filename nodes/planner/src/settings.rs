@@ -155,7 +155,18 @@ impl ContinuationSettings {
                 "must be at least 1 (`enabled = false` turns the continuation off)",
             ));
         }
-        non_negative("direct_factor_change", self.direct_factor_change)
+        non_negative("direct_factor_change", self.direct_factor_change)?;
+        let coarse = self.jump_coarse_intervals > 0 && self.jump_coarse_degree > 0;
+        if coarse && !(MIN_POINTS..=MAX_POINTS).contains(&self.jump_coarse_degree) {
+            return Err(SettingError::new(
+                "jump_coarse_degree",
+                format!(
+                    "must be 0 (off) or within {MIN_POINTS}..={MAX_POINTS}, found {}",
+                    self.jump_coarse_degree
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -163,6 +174,9 @@ impl Budget {
     pub fn validate(&self) -> Result<(), SettingError> {
         if let Some(w) = self.wall_s {
             positive("wall_s", w)?;
+        }
+        if let Some(w) = self.work {
+            positive("work", w)?;
         }
         Ok(())
     }

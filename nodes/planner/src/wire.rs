@@ -111,6 +111,7 @@ pub fn attempt_of_msg(a: &SolveAttempt) -> Attempt {
         blend: a.blend,
         iterations: a.iterations as usize,
         ip_iterations: a.qp_iterations as usize,
+        work: None,
         max_violation: a.max_defect,
         final_mass_kg: if a.final_mass_kg > 0.0 {
             a.final_mass_kg

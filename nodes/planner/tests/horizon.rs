@@ -473,7 +473,7 @@ fn table3_planner(budget: ascent_planner::horizon::Budget) -> RecedingPlanner {
 #[test]
 fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_work() {
     use ascent_planner::horizon::Budget;
-    const BUDGET: usize = 300;
+    const BUDGET: f64 = 300.0;
     use ascent_planner::sqp::SolveStatus;
     let at1 = TABLE3_AT_1S;
     let planner = table3_planner;
@@ -486,7 +486,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
 
     let mut p = planner(Budget {
         wall_s: None,
-        ip_iterations: Some(BUDGET),
+        work: Some(BUDGET),
     });
     let mut late = 0;
     let stats = loop {
@@ -494,11 +494,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
             Regeneration::Updated(s) => break s,
             Regeneration::Kept(PlanError::NotConverged { status, stats, .. }) => {
                 assert_eq!(status, SolveStatus::TimeBudget, "{}", stats.message);
-                assert!(
-                    stats.ip_iterations <= BUDGET + 100,
-                    "{}",
-                    stats.ip_iterations
-                );
+                assert!(stats.work <= BUDGET + 100.0, "{}", stats.work);
                 assert_eq!(p.current().unwrap().t0_s(), 0.0, "the plan in force stays");
                 assert!(
                     p.carried().is_some(),
@@ -506,6 +502,16 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
                     stats.message
                 );
                 late += 1;
+                for a in p.attempts() {
+                    println!(
+                        "  {late}: {:?} {:?} it {} work {:.0} violation {:.1e}",
+                        a.stage,
+                        a.status,
+                        a.iterations,
+                        a.work.unwrap_or(0.0),
+                        a.max_violation
+                    );
+                }
                 assert!(late < 8, "no regeneration finished the work");
             }
             other => panic!("{other:?}"),
@@ -518,7 +524,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     );
     assert!(
         late >= 1,
-        "{BUDGET} iterations were enough: the test no longer tests the budget"
+        "{BUDGET} reference iterations were enough: the test no longer tests the budget"
     );
     assert!(p.carried().is_none());
     assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
@@ -538,7 +544,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
 fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
     use ascent_planner::horizon::Budget;
     use ascent_planner::sqp::SolveStatus;
-    const BUDGET: usize = 450;
+    const BUDGET: f64 = 450.0;
     let identified = ScaleFactors {
         thrust: 0.9101075047411981,
         drag: 1.088757536035346,
@@ -611,7 +617,7 @@ fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
     let planner = table3_planner;
     let mut p = planner(Budget {
         wall_s: None,
-        ip_iterations: Some(BUDGET),
+        work: Some(BUDGET),
     });
     let mut late = 0;
     let (at, stats) = 'flight: {
@@ -646,7 +652,7 @@ fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
     );
     assert!(
         late >= 1,
-        "{BUDGET} iterations were enough: the test no longer tests the carry"
+        "{BUDGET} reference iterations were enough: the test no longer tests the carry"
     );
     assert!(p.carried().is_none());
     assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
@@ -664,15 +670,15 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
     use ascent_planner::horizon::Budget;
     use ascent_planner::replay::RegenerationCase;
     use ascent_planner::sqp::SolveStatus;
-    const BUDGET: usize = 450;
+    const BUDGET: f64 = 450.0;
     let case: RegenerationCase =
         serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
     let vehicle = Arc::new(Vehicle::default_vehicle());
-    let regenerate = |budget: Option<usize>, acceptable: f64| {
+    let regenerate = |budget: Option<f64>, acceptable: f64| {
         let mut settings = case.settings;
         settings.budget = Budget {
             wall_s: None,
-            ip_iterations: budget,
+            work: budget,
         };
         settings.warm.acceptable_stationarity_tol = acceptable;
         settings.continuation.sqp.acceptable_stationarity_tol = acceptable;
@@ -687,9 +693,9 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
     };
     assert_eq!(free.status, SolveStatus::Converged);
     assert!(
-        free.ip_iterations > BUDGET,
-        "{} iterations: the budget no longer cuts this solve",
-        free.ip_iterations
+        free.work > BUDGET,
+        "{} reference iterations: the budget no longer cuts this solve",
+        free.work
     );
     let (r, m) = regenerate(Some(BUDGET), 1e-4);
     let Regeneration::Updated(s) = r else {
@@ -698,7 +704,7 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
     println!("{}: {m:.2} kg (unbounded {optimum:.2} kg)", s.message);
     assert_eq!(s.status, SolveStatus::Acceptable, "{}", s.message);
     assert!(s.max_violation <= case.settings.warm.feasibility_tol);
-    assert!(s.ip_iterations <= BUDGET + 50, "{}", s.ip_iterations);
+    assert!(s.work <= BUDGET + 50.0, "{}", s.work);
     assert!((m - optimum).abs() < 0.5, "{m} vs {optimum} kg");
     let (r, _) = regenerate(Some(BUDGET), 0.0);
     assert!(
@@ -722,11 +728,11 @@ fn the_report_of_a_regeneration_lists_every_solve_it_ran() {
     let case: RegenerationCase =
         serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
     let vehicle = Arc::new(Vehicle::default_vehicle());
-    for budget in [None, Some(450)] {
+    for budget in [None, Some(450.0)] {
         let mut settings = case.settings;
         settings.budget = Budget {
             wall_s: None,
-            ip_iterations: budget,
+            work: budget,
         };
         let mut p = RecedingPlanner::new(vehicle.clone(), settings);
         p.restore(&case.plan).unwrap();
@@ -768,6 +774,12 @@ fn the_report_of_a_regeneration_lists_every_solve_it_ran() {
             attempts.iter().map(|a| a.ip_iterations).sum::<usize>(),
             s.ip_iterations,
             "{attempts:?}"
+        );
+        let work: f64 = attempts.iter().filter_map(|a| a.work).sum();
+        assert!(
+            (work - s.work).abs() < 1e-9 * s.work,
+            "{work} vs {}",
+            s.work
         );
         assert_eq!(
             attempts.iter().map(|a| a.iterations).sum::<usize>(),

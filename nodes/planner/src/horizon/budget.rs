@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 /// the plan in force kept (the paper's rule) and its progress carried into the next one
 /// ([`RecedingPlanner::carried`]). Sessions set it to the regeneration period T_r, by
 /// which the next one is due: realtime ones as wall time, lockstep and in-process ones as
-/// the work T_r buys on the reference machine ([`Budget::work_for`]), which keeps them
+/// the work it buys on the reference machine ([`Budget::work_for`]), which keeps them
 /// deterministic. A plan that needs more than the delay d is late but still flown; a
 /// lockstep session puts it in force when realtime would have it ([`in_force_from`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -19,22 +19,24 @@ use serde::{Deserialize, Serialize};
 pub struct Budget {
     /// Wall time from the start of the regeneration [s].
     pub wall_s: Option<f64>,
-    /// Clarabel interior-point iterations of all the regeneration's QPs.
-    pub ip_iterations: Option<usize>,
+    /// QP work of all the regeneration's solves, in reference iterations
+    /// ([`crate::qp::work_weight`]).
+    pub work: Option<f64>,
 }
 
-/// QP interior-point iterations per second of a whole regeneration on the reference
-/// machine (2-core Xeon VM): 550 in 1.07-1.22 s in the Table 3 closed loop's late
-/// regenerations (97-99 nodes, the QPs about 90 % of the time), rounded down, so that a
-/// lockstep session is if anything later than realtime on that machine.
-pub const REFERENCE_IP_ITERATIONS_PER_S: f64 = 450.0;
+/// Reference QP iterations per second of a whole regeneration on the reference machine.
+/// First calibrated on a 2-core Xeon VM (550 iterations of 97-99-node plain QPs in
+/// 1.07-1.22 s, the QPs about 90 % of the time); on the 2-core AMD EPYC the project now runs
+/// on, a reference iteration costs 1.7-1.9 ms with another build at low priority (530-600
+/// per second). Rounded down, so that a lockstep session is if anything later than realtime.
+pub const REFERENCE_WORK_PER_S: f64 = 450.0;
 
 /// When a regeneration planned from `t_r` with `delay_s` comes into force: t_r + d, or in a
 /// session with a work budget (lockstep, in-process) later if its work would take longer
 /// than d on the reference machine — the time realtime would have it.
 pub fn in_force_from(settings: &PlannerSettings, t_r: f64, delay_s: f64, work: &SolveStats) -> f64 {
-    let latency = match settings.budget.ip_iterations {
-        Some(_) => work.ip_iterations as f64 / REFERENCE_IP_ITERATIONS_PER_S,
+    let latency = match settings.budget.work {
+        Some(_) => work.work / REFERENCE_WORK_PER_S,
         None => 0.0,
     };
     t_r + delay_s.max(latency)
@@ -45,7 +47,7 @@ impl Budget {
     pub fn work_for(seconds: f64) -> Budget {
         Budget {
             wall_s: None,
-            ip_iterations: Some((seconds.max(0.0) * REFERENCE_IP_ITERATIONS_PER_S) as usize),
+            work: Some(seconds.max(0.0) * REFERENCE_WORK_PER_S),
         }
     }
 }
@@ -58,7 +60,7 @@ impl RecedingPlanner {
             (Some(w), Some(t0)) => t0.elapsed().as_secs_f64() >= w,
             _ => false,
         };
-        wall || d.ip_iterations.is_some_and(|m| self.spent_ip.get() >= m)
+        wall || d.work.is_some_and(|m| self.spent_work.get() >= m)
     }
 
     /// One SQP solve, the `stage` rung of the ladder (at blend a, 1 outside the
@@ -79,9 +81,9 @@ impl RecedingPlanner {
             let left = w - t0.elapsed().as_secs_f64();
             s.time_budget_s = Some(s.time_budget_s.map_or(left, |b| b.min(left)).max(0.0));
         }
-        if let Some(m) = d.ip_iterations {
-            let left = m.saturating_sub(self.spent_ip.get());
-            s.max_ip_iterations = Some(s.max_ip_iterations.map_or(left, |b| b.min(left)));
+        if let Some(m) = d.work {
+            let left = (m - self.spent_work.get()).max(0.0);
+            s.max_work = Some(s.max_work.map_or(left, |b| b.min(left)));
         }
         let r = if self.out_of_time() || !self.room_for_an_iteration() {
             let mut stats = SolveStats::not_run(SolveStatus::TimeBudget, "deadline passed");
@@ -102,8 +104,7 @@ impl RecedingPlanner {
         } else {
             solve(tr, w0, multipliers, &s)
         };
-        self.spent_ip
-            .set(self.spent_ip.get() + r.stats.ip_iterations);
+        self.spent_work.set(self.spent_work.get() + r.stats.work);
         let final_mass_kg = final_mass_kg(tr, &r.w);
         self.attempts
             .borrow_mut()
@@ -131,14 +132,14 @@ impl RecedingPlanner {
     /// solves): a solve that could not finish its first iteration would only overrun.
     fn room_for_an_iteration(&self) -> bool {
         let attempts = self.attempts.borrow();
-        let Some(last) = attempts.last().filter(|a| a.iterations > 0) else {
+        let Some(last) = attempts.iter().rev().find(|a| a.iterations > 0) else {
             return true;
         };
         let d = self.settings.budget;
         let per_iteration = |total: f64| total / last.iterations as f64;
-        let work_left = d.ip_iterations.is_none_or(|m| {
-            m.saturating_sub(self.spent_ip.get()) as f64 >= per_iteration(last.ip_iterations as f64)
-        });
+        let work_left = d
+            .work
+            .is_none_or(|m| m - self.spent_work.get() >= per_iteration(last.work.unwrap_or(0.0)));
         let time_left = match (d.wall_s, self.started.get()) {
             (Some(w), Some(t0)) => w - t0.elapsed().as_secs_f64() >= per_iteration(last.time_s),
             _ => true,
@@ -148,12 +149,12 @@ impl RecedingPlanner {
 
     pub(super) fn budget_words(&self) -> String {
         let d = self.settings.budget;
-        match (d.wall_s, d.ip_iterations) {
+        match (d.wall_s, d.work) {
             (Some(w), Some(m)) => {
-                format!("{w:.3} s of wall time or {m} QP interior-point iterations")
+                format!("{w:.3} s of wall time or {m:.0} reference QP iterations")
             }
             (Some(w), None) => format!("{w:.3} s of wall time"),
-            (None, Some(m)) => format!("{m} QP interior-point iterations"),
+            (None, Some(m)) => format!("{m:.0} reference QP iterations"),
             (None, None) => "none".into(),
         }
     }
@@ -171,6 +172,7 @@ pub(super) fn set_work(stats: &mut SolveStats, work: &SolveStats) {
     stats.iterations = work.iterations;
     stats.qp_solves = work.qp_solves;
     stats.ip_iterations = work.ip_iterations;
+    stats.work = work.work;
     stats.second_order_corrections = work.second_order_corrections;
     stats.rejected_steps = work.rejected_steps;
     stats.hessian_fallbacks = work.hessian_fallbacks;
@@ -181,6 +183,7 @@ pub(super) fn add_work(total: &mut SolveStats, s: &SolveStats) {
     total.iterations += s.iterations;
     total.qp_solves += s.qp_solves;
     total.ip_iterations += s.ip_iterations;
+    total.work += s.work;
     total.second_order_corrections += s.second_order_corrections;
     total.rejected_steps += s.rejected_steps;
     total.hessian_fallbacks += s.hessian_fallbacks;

@@ -39,7 +39,7 @@ mod settings;
 mod terminal;
 mod warm;
 
-pub use budget::{in_force_from, Budget, REFERENCE_IP_ITERATIONS_PER_S};
+pub use budget::{in_force_from, Budget, REFERENCE_WORK_PER_S};
 pub use plan::{Plan, PlanError, Regeneration, Skip};
 pub use report::{Attempt, AttemptStage};
 pub use settings::{ContinuationSettings, PlannerSettings};
@@ -56,8 +56,11 @@ use std::sync::Arc;
 /// The stage of a regeneration that carried work stopped in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stage {
-    /// The jump solve: the next regeneration resumes it.
+    /// The jump solve on the planner's mesh: the next regeneration resumes it.
     Jump,
+    /// The jump solve's first stage, on its coarse mesh: the next regeneration resumes it,
+    /// then moves on to the planner's mesh.
+    JumpCoarse,
     /// A warm solve or a continuation step: the next regeneration warm-starts from it.
     Continuation,
 }
@@ -85,7 +88,7 @@ pub struct RecedingPlanner {
     carry: std::cell::RefCell<Option<Carry>>,
     /// The running regeneration's start and the QP work it has spent.
     started: std::cell::Cell<Option<std::time::Instant>>,
-    spent_ip: std::cell::Cell<usize>,
+    spent_work: std::cell::Cell<f64>,
     /// The solves of the running regeneration, in order; then those of the last one.
     attempts: std::cell::RefCell<Vec<Attempt>>,
     /// The estimates' deviations from the plan in force (`observe`, `request_state`).
@@ -101,7 +104,7 @@ impl RecedingPlanner {
             carried: None,
             carry: std::cell::RefCell::new(None),
             started: std::cell::Cell::new(None),
-            spent_ip: std::cell::Cell::new(0),
+            spent_work: std::cell::Cell::new(0.0),
             attempts: std::cell::RefCell::new(Vec::new()),
             deviations: deviation::DeviationWindow::default(),
         }
@@ -155,7 +158,7 @@ impl RecedingPlanner {
     /// carried into the next regeneration, which starts from it.
     pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
         self.started.set(Some(std::time::Instant::now()));
-        self.spent_ip.set(0);
+        self.spent_work.set(0.0);
         self.attempts.borrow_mut().clear();
         self.carry.replace(None);
         let r = self.regenerate_inner(state, factors);
@@ -206,12 +209,9 @@ impl RecedingPlanner {
         }
         self.trace_offset(state);
         let (first, direct) = self.first_rung(state, factors);
-        let jump_cut_short = self
-            .carry
-            .borrow()
-            .as_ref()
-            .is_some_and(|c| c.stage == Stage::Jump);
-        if direct && jump_cut_short {
+        // Only a jump solve cut short offers work during a direct first rung.
+        let jump_cut_short = direct && self.carry.borrow().is_some();
+        if jump_cut_short {
             // The budget cut the jump solve short: its iterate is carried into the next
             // regeneration, and the rest of this one's budget is too small for anything else.
             return match first {
@@ -291,7 +291,7 @@ impl RecedingPlanner {
         let jump = self
             .source()
             .map_or(0.0, |p| factor_change(p.factors, factors));
-        let resume_jump = matches!(self.carried, Some((_, Stage::Jump)));
+        let resume_jump = matches!(self.carried, Some((_, Stage::Jump | Stage::JumpCoarse)));
         let c = &self.settings.continuation;
         let direct = c.enabled
             && (resume_jump || c.direct_factor_change > 0.0 && jump > c.direct_factor_change);

@@ -22,11 +22,14 @@ impl RecedingPlanner {
         if tol <= 0.0 {
             return plan;
         }
-        // A large error splits the interval (degree ≤ 8): across the pull-up raising the
-        // degree 6 → 9 left 3e-2 of the 0.1 above.
+        // An interval over the tolerance is split, its pieces at the mesh's degree: across
+        // the pull-up the error is a kink's, which more points barely reduce (Table 3 at
+        // t = 1 s: 1.8e-2 at N = 6 and at N = 7; halved at N = 6, within 5e-3 in one pass).
+        let n = self.settings.mesh_degree;
         let rs = crate::refine::RefineSettings {
             tolerance: tol,
-            max_degree: 8,
+            min_degree: n,
+            max_degree: n,
             ..Default::default()
         };
         let n0 = plan.transcription.n_nodes;

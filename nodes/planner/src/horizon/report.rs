@@ -33,8 +33,12 @@ pub struct Attempt {
     /// The continuation's parameter a ∈ (0, 1]; 1 for the other stages.
     pub blend: f64,
     pub iterations: usize,
-    /// QP interior-point iterations (the work, independent of the machine's load).
+    /// QP interior-point iterations.
     pub ip_iterations: usize,
+    /// Their work in reference iterations (what the budget counts, independent of the
+    /// machine's load); the wire does not carry it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub work: Option<f64>,
     /// Max scaled constraint violation of the solve's last iterate (+∞ if none).
     pub max_violation: f64,
     /// m(t_f) of its last iterate [kg] (NaN if none).
@@ -56,6 +60,7 @@ impl Attempt {
             blend,
             iterations: stats.iterations,
             ip_iterations: stats.ip_iterations,
+            work: Some(stats.work),
             max_violation: stats.max_violation,
             final_mass_kg,
             time_s: stats.times.total_s,

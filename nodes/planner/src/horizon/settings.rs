@@ -99,6 +99,12 @@ pub struct ContinuationSettings {
     /// the jump solve replaces the plain warm solve, which fails on such a jump. 0 never
     /// skips the warm solve.
     pub direct_factor_change: f64,
+    /// The jump solve runs first on a uniform mesh of this many intervals × points, then
+    /// from its optimum on the planner's mesh: a coarse QP iteration costs less than half
+    /// a fine one and the fine solve starts near its optimum (docs/numerics.md). 0 (either)
+    /// solves the jump on the planner's mesh alone.
+    pub jump_coarse_intervals: usize,
+    pub jump_coarse_degree: usize,
 }
 
 impl Default for ContinuationSettings {
@@ -124,6 +130,8 @@ impl Default for ContinuationSettings {
             },
             max_total_iterations: 1500,
             direct_factor_change: 0.1,
+            jump_coarse_intervals: 12,
+            jump_coarse_degree: 4,
         }
     }
 }

@@ -42,9 +42,7 @@ impl RecedingPlanner {
         // continuation then needs the rest.
         let b = self.settings.budget;
         let warm = SqpSettings {
-            max_ip_iterations: b
-                .ip_iterations
-                .map(|m| (m as f64 * WARM_BUDGET_SHARE) as usize),
+            max_work: b.work.map(|m| m * WARM_BUDGET_SHARE),
             time_budget_s: b.wall_s.map(|w| w * WARM_BUDGET_SHARE),
             ..self.settings.warm
         };
@@ -97,17 +95,23 @@ impl RecedingPlanner {
 
     /// P_k after a factor jump, solved at once: the plan in force on a fresh uniform mesh,
     /// stretched to the horizon [`crate::jump::energy_rate_horizon`] predicts, with the
-    /// continuation's SQP settings (made for starts far from the optimum). A jump solve
-    /// carried from the last regeneration resumes from its iterate and multipliers, shifted
-    /// to the new state, with its own horizon.
+    /// continuation's SQP settings (made for starts far from the optimum). It is solved
+    /// first on the coarse mesh of `jump_coarse_*`, then from that optimum (with its
+    /// multipliers) on the planner's mesh. A jump solve carried from the last regeneration
+    /// resumes its stage from its iterate and multipliers, shifted to the new state, with
+    /// its own horizon.
     pub(super) fn jump_solve(
         &self,
         state: InitialState,
         factors: ScaleFactors,
     ) -> Result<Plan, PlanError> {
         let prev = self.source().ok_or(PlanError::NoPlan)?;
-        let resume = matches!(self.carried, Some((_, Stage::Jump)));
-        let (mut tr, mut w0, lambda0, mu0) = self.warm_start(state, factors, !resume, false)?;
+        let resumed = match self.carried {
+            Some((_, s @ (Stage::Jump | Stage::JumpCoarse))) => Some(s),
+            _ => None,
+        };
+        let (fine, mut w0, lambda0, mu0) =
+            self.warm_start(state, factors, resumed.is_none(), false)?;
         let horizon = crate::jump::energy_rate_horizon(
             &self.vehicle,
             &prev.trajectory,
@@ -115,15 +119,52 @@ impl RecedingPlanner {
             prev.factors,
             factors,
         );
-        if let (Some(h), false) = (horizon, resume) {
-            let l = &tr.ocp.limits;
-            w0[tr.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
+        if let (Some(h), None) = (horizon, resumed) {
+            let l = &fine.ocp.limits;
+            w0[fine.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
         }
-        let multipliers = resume.then_some((&lambda0[..], &mu0[..]));
+        let coarse_mesh = self.jump_coarse_mesh()?;
+        // The first stage: resumed as carried, else on the coarse mesh (if set).
+        let (stage, mut tr, w, multipliers) = match (resumed, coarse_mesh) {
+            (Some(stage), _) => (stage, fine, w0, Some((lambda0, mu0))),
+            (None, Some(mesh)) => {
+                let coarse = Transcription::new(fine.ocp.clone(), mesh);
+                let w = crate::refine::transfer(&fine, &w0, &coarse);
+                (Stage::JumpCoarse, coarse, w, None)
+            }
+            (None, None) => (Stage::Jump, fine, w0, None),
+        };
+        let multipliers = multipliers.as_ref().map(|(l, m)| (&l[..], &m[..]));
+        let r = self.jump_stage(stage, &mut tr, &w, multipliers, factors)?;
+        if stage == Stage::Jump || !r.stats.status.is_plan() {
+            return Plan::from_solve(tr, r, factors);
+        }
+        // The second stage: the coarse optimum moved onto the planner's mesh.
+        let mesh = Mesh::uniform(self.settings.mesh_intervals, self.settings.mesh_degree)?;
+        let mut fine = Transcription::new(tr.ocp.clone(), mesh);
+        let w = crate::refine::transfer(&tr, &r.w, &fine);
+        let (l, m) = crate::refine::transfer_multipliers(&tr, &r.lambda, &r.mu, &fine);
+        let mut r2 = self.jump_stage(Stage::Jump, &mut fine, &w, Some((&l, &m)), factors)?;
+        let mut total = r.stats;
+        add_work(&mut total, &r2.stats);
+        set_work(&mut r2.stats, &total);
+        Plan::from_solve(fine, r2, factors)
+    }
+
+    /// One stage of the jump solve; cut short by the budget, its iterate is offered for
+    /// the next regeneration to resume and the stage ends in an error.
+    fn jump_stage(
+        &self,
+        stage: Stage,
+        tr: &mut Transcription,
+        w0: &[f64],
+        multipliers: Option<(&[f64], &[f64])>,
+        factors: ScaleFactors,
+    ) -> Result<crate::sqp::SqpResult, PlanError> {
         let r = self.solve_within(
             (AttemptStage::Jump, 1.0),
-            &mut tr,
-            &w0,
+            tr,
+            w0,
             multipliers,
             &self.settings.continuation.sqp,
         );
@@ -131,12 +172,29 @@ impl RecedingPlanner {
             && r.stats.iterations > 0
             && r.w.iter().all(|v| v.is_finite());
         if cut_short {
-            // The next regeneration resumes this solve from its iterate.
+            // Nearly feasible on the planner's mesh, it is as good as a plan cut short: the
+            // next regeneration goes on with the warm solve (a resumed jump solve restarts
+            // the continuation's globalisation, and stalled at 7e-9 under Table 3 at 1 s).
+            let near = stage == Stage::Jump
+                && r.stats.max_violation <= self.settings.continuation.carry_violation;
+            let carried = if near { Stage::Continuation } else { stage };
             let stats = r.stats.clone();
-            self.offer_carry(Plan::iterate(tr, r, factors), Stage::Jump, 1.0);
+            self.offer_carry(Plan::iterate(tr.clone(), r, factors), carried, 1.0);
             return Err(PlanError::not_converged(stats));
         }
-        Plan::from_solve(tr, r, factors)
+        Ok(r)
+    }
+
+    /// The first stage's mesh of the jump solve (`jump_coarse_*`), if set.
+    fn jump_coarse_mesh(&self) -> Result<Option<Mesh>, PlanError> {
+        let c = &self.settings.continuation;
+        if c.jump_coarse_intervals == 0 || c.jump_coarse_degree == 0 {
+            return Ok(None);
+        }
+        Ok(Some(Mesh::uniform(
+            c.jump_coarse_intervals,
+            c.jump_coarse_degree,
+        )?))
     }
 
     /// The problem a warm regeneration from `state` with `factors` solves — P_k on the

@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 pub(super) struct Clock {
     start: Instant,
     wall: Option<Duration>,
-    /// IP iterations and instant at the start of the last iteration: the next one is not
-    /// started unless as much again is left, so that the solve ends by its budget rather
-    /// than one QP past it.
-    mark: (usize, Instant),
+    /// Work and instant at the start of the last iteration: the next one is not started
+    /// unless as much again is left, so that the solve ends by its budget rather than one
+    /// QP past it.
+    mark: (f64, Instant),
     pub(super) times: PhaseTimes,
 }
 
@@ -22,26 +22,22 @@ impl Clock {
         Clock {
             start: now,
             wall: settings.time_budget_s.map(Duration::from_secs_f64),
-            mark: (0, now),
+            mark: (0.0, now),
             times: PhaseTimes::default(),
         }
     }
 
     /// The iterations start now.
     pub(super) fn begin_iterations(&mut self) {
-        self.mark = (0, Instant::now());
+        self.mark = (0.0, Instant::now());
     }
 
-    /// At the start of an iteration, with `ip_iterations` spent so far: why the budget is
-    /// spent, if it is ([`budget_spent`] with the last iteration as the step).
-    pub(super) fn budget_spent(
-        &mut self,
-        settings: &SqpSettings,
-        ip_iterations: usize,
-    ) -> Option<String> {
-        let step = (ip_iterations - self.mark.0, self.mark.1.elapsed());
-        self.mark = (ip_iterations, Instant::now());
-        budget_spent(settings, self.wall, self.start, ip_iterations, step)
+    /// At the start of an iteration, with `work` spent so far: why the budget is spent, if
+    /// it is ([`budget_spent`] with the last iteration as the step).
+    pub(super) fn budget_spent(&mut self, settings: &SqpSettings, work: f64) -> Option<String> {
+        let step = (work - self.mark.0, self.mark.1.elapsed());
+        self.mark = (work, Instant::now());
+        budget_spent(settings, self.wall, self.start, work, step)
     }
 
     /// The problem's functions at w, timed.
@@ -61,23 +57,44 @@ impl Clock {
     }
 }
 
-/// Why the solve's budget is spent, if it is: wall time or QP interior-point iterations,
-/// where another iteration like the last (`step`: its QP iterations and time) would
-/// overrun it.
+/// Why the solve's budget is spent, if it is: wall time or QP work, where another
+/// iteration like the last (`step`: its work and time) would overrun it.
 fn budget_spent(
     settings: &SqpSettings,
     wall: Option<Duration>,
     start: Instant,
-    ip_iterations: usize,
-    step: (usize, Duration),
+    work: f64,
+    step: (f64, Duration),
 ) -> Option<String> {
     if let Some(b) = wall.filter(|b| start.elapsed() + step.1 > *b) {
         return Some(format!("time budget of {:.3} s exhausted", b.as_secs_f64()));
     }
     settings
-        .max_ip_iterations
-        .filter(|&m| ip_iterations + step.0.max(1) > m)
-        .map(|m| format!("work budget of {m} QP interior-point iterations exhausted"))
+        .max_work
+        .filter(|&m| work + step.0.max(MIN_STEP_WORK) > m)
+        .map(|m| format!("work budget of {m:.0} reference QP iterations exhausted"))
+}
+
+/// The least work an iteration is taken to need (one QP interior-point iteration of the
+/// smallest meshes), so that a solve whose budget is spent does not start one.
+const MIN_STEP_WORK: f64 = 0.05;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_next_iteration_starts_only_if_as_much_work_again_is_left() {
+        let s = SqpSettings {
+            max_work: Some(100.0),
+            ..Default::default()
+        };
+        let (now, long) = (Instant::now(), Duration::from_secs(1));
+        assert_eq!(budget_spent(&s, None, now, 60.0, (30.0, long)), None);
+        let spent = budget_spent(&s, None, now, 80.0, (30.0, long)).expect("spent");
+        assert!(spent.contains("100 reference QP iterations"), "{spent}");
+        assert!(budget_spent(&s, None, now, 100.0, (0.0, long)).is_some());
+    }
 }
 
 /// The end of a solve stopped by its budget (`spent` says which) at an iterate with `stats`'

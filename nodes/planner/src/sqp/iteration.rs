@@ -86,9 +86,7 @@ impl Sqp<'_> {
     /// penalty; the solve's end otherwise.
     pub(super) fn iteration(&mut self, iter: usize) -> Result<(), Stop> {
         self.stats.iterations = iter + 1;
-        let spent = self
-            .clock
-            .budget_spent(self.settings, self.stats.ip_iterations);
+        let spent = self.clock.budget_spent(self.settings, self.stats.work);
         if self.need_derivatives {
             self.linearise(iter, spent)?;
         } else if let Some(spent) = spent {
@@ -215,6 +213,7 @@ impl Sqp<'_> {
             wp.set_rhs(&self.ev.c_eq, &self.ev.c_ineq, &self.lo, &self.hi);
             sol = wp.solve();
             self.stats.ip_iterations += wp.last_ip_iterations as usize;
+            self.stats.work += wp.last_work();
             self.stats.qp_solves += usize::from(sol.is_err());
         }
         let elastic = sol.is_err();
@@ -226,6 +225,7 @@ impl Sqp<'_> {
             ws.set_rhs(&self.ev.c_eq, &self.ev.c_ineq, &self.lo, &self.hi);
             sol = ws.solve();
             self.stats.ip_iterations += ws.last_ip_iterations as usize;
+            self.stats.work += ws.last_work();
         }
         self.clock.times.qp_s += t.elapsed().as_secs_f64();
         self.stats.qp_solves += 1;
@@ -489,6 +489,7 @@ impl Sqp<'_> {
         let t = Instant::now();
         let soc = ws.solve();
         self.stats.ip_iterations += ws.last_ip_iterations as usize;
+        self.stats.work += ws.last_work();
         ws.set_gradient(&self.g_aug, self.rho);
         self.clock.times.qp_s += t.elapsed().as_secs_f64();
         self.stats.qp_solves += 1;

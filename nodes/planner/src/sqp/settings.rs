@@ -36,10 +36,11 @@ pub struct SqpSettings {
     pub second_order_correction: bool,
     /// Wall-time budget; running out of it is a status (`TimeBudget`), not an error.
     pub time_budget_s: Option<f64>,
-    /// Work budget: Clarabel interior-point iterations of all the solve's QPs. Running out
-    /// of it is the same status; unlike wall time it does not depend on the machine or its
+    /// Work budget: the interior-point iterations of all the solve's QPs, each weighted by
+    /// its QP's size, in reference iterations ([`crate::qp::work_weight`]). Running out of
+    /// it is the same status; unlike wall time it does not depend on the machine or its
     /// load, so a lockstep session with a deadline stays deterministic.
-    pub max_ip_iterations: Option<usize>,
+    pub max_work: Option<f64>,
     /// When no σ makes the augmented Hessian positive definite, shift its diagonal by
     /// τ = 1e-4, 1e-3, … (inertia correction) before falling back to clipped blocks. On.
     pub inertia_shift: bool,
@@ -81,7 +82,7 @@ impl Default for SqpSettings {
             eigen_floor: 1e-6,
             second_order_correction: true,
             time_budget_s: None,
-            max_ip_iterations: None,
+            max_work: None,
             plain_qp_first: false,
             inertia_shift: true,
             nonmonotone_memory: 5,
@@ -126,6 +127,9 @@ impl SqpSettings {
         }
         if let Some(t) = self.time_budget_s {
             pos("time_budget_s", t)?;
+        }
+        if let Some(w) = self.max_work {
+            pos("max_work", w)?;
         }
         Ok(())
     }

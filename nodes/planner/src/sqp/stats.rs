@@ -49,6 +49,10 @@ pub struct SolveStats {
     /// depend on the machine's load).
     #[serde(default)]
     pub ip_iterations: usize,
+    /// The same iterations weighted by their QP's size, in reference iterations
+    /// ([`crate::qp::work_weight`]): what the work budgets count.
+    #[serde(default)]
+    pub work: f64,
     pub second_order_corrections: usize,
     pub rejected_steps: usize,
     /// Iterations whose augmented Hessian was not positive definite for any σ (blocks clipped).
@@ -72,6 +76,7 @@ impl SolveStats {
             iterations: 0,
             qp_solves: 0,
             ip_iterations: 0,
+            work: 0.0,
             second_order_corrections: 0,
             rejected_steps: 0,
             hessian_fallbacks: 0,
