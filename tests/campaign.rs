@@ -419,6 +419,16 @@ fn bad_campaign_files_are_refused_naming_file_line_and_key() {
             head.replace("cases = 3", "cases = 0"),
             ":4: key `campaign.cases`",
         ),
+        (
+            "change_without_time",
+            format!("{head}[bias_change]\ndrag = {{ dist = \"fixed\", value = 0.1 }}\n"),
+            "key `bias_change.at_s`: a change of the biases needs its time",
+        ),
+        (
+            "envelope_family",
+            format!("{head}[envelope]\nfamily = \"a b\"\naxis = \"x\"\nlevel = 1\n"),
+            ":6: key `envelope.family`",
+        ),
     ];
     for (name, text, want) in cases {
         let f = dir.join(format!("{name}.toml"));
@@ -515,4 +525,88 @@ fn multi_process_cases_on_one_bus_give_the_in_process_results() {
         assert_eq!(r["outcome"], "completed", "{r:#}");
     }
     assert_eq!(numbers(&bus), numbers(&inprocess));
+}
+
+/// `ascent envelope` over two tiny levels around the nominal case: the second changes the
+/// biases in flight (drawn by `[bias_change]`) and asks for a bound no flight meets, so its
+/// cases fail. The table orders the levels, gives their success rates and names each failure
+/// by the error that missed; the figure is written; `--resume` re-tabulates without flying.
+#[test]
+fn an_envelope_tabulates_its_levels_and_names_how_the_cases_failed() {
+    let dir = scratch_dir("campaign_envelope");
+    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    let level = |name: &str, level: f64, extra: &str| {
+        let text = format!(
+            r#"[campaign]
+name = "{name}"
+base = "{base}"
+cases = 2
+seed = 12
+time_limit_s = 300.0
+
+[bias]
+density = {{ dist = "uniform", min = -0.01, max = 0.01 }}
+
+[envelope]
+family = "test"
+axis = "level [-]"
+level = {level}
+{extra}"#
+        );
+        let f = dir.join(format!("{name}.toml"));
+        std::fs::write(&f, text).unwrap();
+        f
+    };
+    let change = r#"
+[bias_change]
+at_s = { dist = "fixed", value = 60.0 }
+drag = { dist = "uniform", min = 0.01, max = 0.02 }
+
+[success]
+altitude_m = 1e-9
+"#;
+    // Given in the reverse order: the table sorts by level.
+    let files = [level("env-b", 2.0, change), level("env-a", 1.0, "")];
+    let out = dir.join("run");
+    let envelope = |resume: bool| {
+        let mut c = Command::new(ascent_exe());
+        c.arg("envelope")
+            .args(&files)
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet");
+        if resume {
+            c.arg("--resume");
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let printed = envelope(false);
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("envelope.json")).unwrap()).unwrap();
+    let levels = table.as_array().unwrap();
+    assert_eq!(levels.len(), 2, "{table}");
+    assert_eq!(levels[0]["campaign"], "env-a");
+    assert_eq!(levels[0]["success_rate"], 1.0, "{table}");
+    assert_eq!(levels[1]["success_rate"], 0.0, "{table}");
+    let failures = levels[1]["failures"].as_array().unwrap();
+    assert_eq!(failures.len(), 2);
+    for f in failures {
+        assert!(f["mode"].as_str().unwrap().starts_with("missed: Δh"), "{f}");
+        assert!(
+            f["drawn"]["bias_change.drag"].as_f64().unwrap() >= 0.01,
+            "{f}"
+        );
+    }
+    let case = std::fs::read_to_string(out.join("env-b/cases/case-0000.toml")).unwrap();
+    assert!(case.contains("bias_change"), "{case}");
+    assert!(
+        printed.contains("The first failures, at level 2"),
+        "{printed}"
+    );
+    assert!(out.join("envelope-test.svg").is_file());
+    // Every case has its result: resuming flies none and tabulates the same.
+    let again = envelope(true);
+    assert_eq!(again, printed);
 }

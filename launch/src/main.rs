@@ -29,6 +29,9 @@ enum Command {
     Report(ascent_launch::commands::report::ReportArgs),
     /// A dispersion campaign: N dispersed cases flown by worker processes over the bus.
     Campaign(ascent_launch::campaign::CampaignArgs),
+    /// The robustness envelope: campaigns that widen one dispersion each (their
+    /// `[envelope]` section), flown, tabulated and plotted against the dispersion's size.
+    Envelope(ascent_launch::campaign::envelope::EnvelopeArgs),
     /// Take campaign cases from the bus, fly them, return the results on the bus.
     Worker(ascent_launch::campaign::worker::WorkerArgs),
     /// Fly a realtime launch file under each combination of message faults (dropped sensor
@@ -143,6 +146,7 @@ fn main() -> std::process::ExitCode {
             .map_err(anyhow::Error::from),
         Command::Campaign(args) => ascent_launch::campaign::run(&args).map(|_| ()),
         Command::Worker(args) => ascent_launch::campaign::worker::run(&args),
+        Command::Envelope(args) => ascent_launch::campaign::envelope::run(&args).map(|_| ()),
         Command::Report(args) => ascent_launch::commands::report::run_report(&args),
         Command::Faults(args) => ascent_launch::commands::faults::run(&args),
         Command::Bench(args) => ascent_launch::commands::bench::run(&args),

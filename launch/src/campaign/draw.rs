@@ -104,7 +104,7 @@ pub fn draw_case(c: &Campaign, id: u64) -> anyhow::Result<Case> {
 }
 
 /// Every parameter a campaign can disperse, in a fixed order (its generator index).
-const PARAMS: [&str; 13] = [
+const PARAMS: [&str; 18] = [
     "bias.density",
     "bias.lift",
     "bias.drag",
@@ -118,6 +118,11 @@ const PARAMS: [&str; 13] = [
     "gains.kappa_theta1",
     "gains.kappa_theta2",
     "gains.beta",
+    "bias_change.at_s",
+    "bias_change.density",
+    "bias_change.lift",
+    "bias_change.drag",
+    "bias_change.isp",
 ];
 
 fn table<'a>(root: &'a mut toml::Table, path: &[&str]) -> anyhow::Result<&'a mut toml::Table> {
@@ -189,6 +194,9 @@ fn case_launch_toml(
             "initial" => {
                 table(&mut root, &["plant", "initial_offset"])?
                     .insert(key.into(), Value::Float(*v));
+            }
+            "bias_change" => {
+                table(&mut root, &["plant", "bias_change"])?.insert(key.into(), Value::Float(*v));
             }
             _ if key == "beta" => {
                 let b: Vec<Value> = beta.iter().map(|b| Value::Float(b * v)).collect();

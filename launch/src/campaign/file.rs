@@ -15,6 +15,10 @@
 //! drag    = { dist = "uniform" }                       # Table 4's bounds
 //! isp     = { dist = "fixed", value = -0.05 }
 //!
+//! [bias_change]                    # optional: the biases change in flight, at at_s, to
+//! at_s = { dist = "uniform", min = 60.0, max = 120.0 }  # these (Table 4's bounds by
+//! density = { dist = "uniform" }                        # default; at_s is required)
+//!
 //! [noise]                          # sensor noise std devs of every case (a fresh seed per case)
 //! altitude_m = 1.0
 //! velocity_mps = 0.05
@@ -121,6 +125,18 @@ pub struct BiasSection {
     pub isp: Option<Dist>,
 }
 
+/// The in-flight change of the biases ([`ascent_plant::BiasChange`]): its time and the
+/// biases after it.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BiasChangeSection {
+    pub at_s: Option<Dist>,
+    pub density: Option<Dist>,
+    pub lift: Option<Dist>,
+    pub drag: Option<Dist>,
+    pub isp: Option<Dist>,
+}
+
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InitialSection {
@@ -138,6 +154,17 @@ pub struct GainsSection {
     pub kappa_theta1: Option<Dist>,
     pub kappa_theta2: Option<Dist>,
     pub beta: Option<Dist>,
+}
+
+/// Where a campaign stands in a robustness envelope (`ascent envelope`): the family of
+/// campaigns it belongs to, the family's axis (what is widened, with its unit) and its
+/// level on that axis.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvelopeSection {
+    pub family: String,
+    pub axis: String,
+    pub level: f64,
 }
 
 /// |Terminal error| bounds of a successful case.
@@ -178,6 +205,8 @@ pub struct CampaignSpec {
     pub campaign: CampaignSection,
     #[serde(default)]
     pub bias: BiasSection,
+    #[serde(default)]
+    pub bias_change: BiasChangeSection,
     pub noise: Option<SensorNoise>,
     #[serde(default)]
     pub initial: InitialSection,
@@ -185,6 +214,7 @@ pub struct CampaignSpec {
     pub gains: GainsSection,
     #[serde(default)]
     pub success: SuccessSection,
+    pub envelope: Option<EnvelopeSection>,
 }
 
 /// A validated campaign file with its base launch file.
@@ -234,6 +264,10 @@ impl Campaign {
         // Every dispersion resolves (bounds ordered, sigma > 0, biases above -1, factors > 0).
         for (section, key, d) in spec.dispersions() {
             validate_dispersion(section, key, &d, &invalid)?;
+        }
+        validate_bias_change(&spec.bias_change, &invalid)?;
+        if let Some(e) = &spec.envelope {
+            validate_envelope(e, &invalid)?;
         }
         // The base launch file (relative to the campaign file), read and validated.
         let base_file = file
@@ -363,7 +397,7 @@ fn validate_dispersion(
 ) -> Result<(), ConfigError> {
     let r = resolve(section, key, d).map_err(|e| invalid(section, key, e.to_string()))?;
     let (lo, hi) = r.bounds();
-    if section == "bias" && lo <= -1.0 {
+    if matches!(section, "bias" | "bias_change") && key != "at_s" && lo <= -1.0 {
         return Err(invalid(
             section,
             key,
@@ -392,6 +426,67 @@ fn validate_dispersion(
         ));
     }
     Ok(())
+}
+
+/// `[envelope]`: a family usable in a file name, and a finite level.
+fn validate_envelope(
+    e: &EnvelopeSection,
+    invalid: &dyn Fn(&str, &str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    let name_ok = !e.family.is_empty()
+        && e.family.len() <= MAX_NAME_LEN
+        && e.family
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
+    if !name_ok {
+        return Err(invalid(
+            "envelope",
+            "family",
+            format!(
+                "`{}`: use 1 to {MAX_NAME_LEN} letters, digits, `-` and `_`",
+                e.family
+            ),
+        ));
+    }
+    if !e.level.is_finite() {
+        return Err(invalid(
+            "envelope",
+            "level",
+            format!("must be finite, found {}", e.level),
+        ));
+    }
+    Ok(())
+}
+
+/// `[bias_change]`: a change needs its time, within the flight.
+fn validate_bias_change(
+    c: &BiasChangeSection,
+    invalid: &dyn Fn(&str, &str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    let any = [c.density, c.lift, c.drag, c.isp]
+        .iter()
+        .any(Option::is_some);
+    match c.at_s {
+        None if any => Err(invalid(
+            "bias_change",
+            "at_s",
+            "a change of the biases needs its time `at_s`".into(),
+        )),
+        Some(d) => {
+            let (lo, hi) = resolve("bias_change", "at_s", &d)
+                .map_err(|e| invalid("bias_change", "at_s", e.to_string()))?
+                .bounds();
+            if lo < 0.0 || !hi.is_finite() {
+                return Err(invalid(
+                    "bias_change",
+                    "at_s",
+                    format!("must be a flight time within [0, ∞) s, the range is [{lo}, {hi}]"),
+                ));
+            }
+            Ok(())
+        }
+        None => Ok(()),
+    }
 }
 
 /// `[initial]` offsets: the true initial state must stay physical.
@@ -441,6 +536,7 @@ impl CampaignSpec {
     /// Every dispersion given: (section, key, dispersion), in the order cases draw them.
     pub fn dispersions(&self) -> Vec<(&'static str, &'static str, Dist)> {
         let b = &self.bias;
+        let c = &self.bias_change;
         let i = &self.initial;
         let g = &self.gains;
         [
@@ -457,6 +553,11 @@ impl CampaignSpec {
             ("gains", "kappa_theta1", g.kappa_theta1),
             ("gains", "kappa_theta2", g.kappa_theta2),
             ("gains", "beta", g.beta),
+            ("bias_change", "at_s", c.at_s),
+            ("bias_change", "density", c.density),
+            ("bias_change", "lift", c.lift),
+            ("bias_change", "drag", c.drag),
+            ("bias_change", "isp", c.isp),
         ]
         .into_iter()
         .filter_map(|(s, k, d)| d.map(|d| (s, k, d)))
@@ -477,7 +578,7 @@ impl Resolved {
 /// The bounds a dispersion draws within: its own, or for biases Table 4's. The error's key
 /// is the dispersion's own field (`min`, `sigma`, ...; `dist` for a missing pair).
 pub fn resolve(section: &str, key: &str, d: &Dist) -> Result<Resolved, SettingError> {
-    let table4 = (section == "bias")
+    let table4 = matches!(section, "bias" | "bias_change")
         .then(|| TABLE4.iter().find(|(k, _)| *k == key).map(|(_, b)| *b))
         .flatten();
     let bound = |v: Option<f64>, sign: f64, what: &'static str| -> Result<f64, SettingError> {

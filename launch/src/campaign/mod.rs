@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod coordinator;
 pub mod draw;
+pub mod envelope;
 pub mod file;
 pub mod report;
 pub mod resume;

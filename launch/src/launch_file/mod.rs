@@ -287,6 +287,9 @@ pub struct PlantSection {
     pub substeps: u32,
     #[serde(default)]
     pub bias: Bias,
+    /// A change of the biases in flight (`ascent_plant::BiasChange`).
+    #[serde(default)]
+    pub bias_change: Option<ascent_plant::BiasChange>,
     #[serde(default)]
     pub noise: SensorNoise,
     #[serde(default)]
@@ -311,6 +314,7 @@ impl Default for PlantSection {
         PlantSection {
             substeps: 1,
             bias: Bias::default(),
+            bias_change: None,
             noise: SensorNoise::default(),
             initial_offset: InitialOffset::default(),
             tracker_loss_hold_s: default_tracker_loss_hold(),
@@ -377,6 +381,7 @@ impl Launch {
             substeps: self.spec.plant.substeps,
             duration_s: s.duration_s,
             bias: self.spec.plant.bias,
+            bias_change: self.spec.plant.bias_change,
             noise: self.spec.plant.noise,
             seed: s.seed,
             initial_throttle: phi0,
@@ -496,6 +501,7 @@ fn validate_plant(spec: &LaunchFile, file: &Path, text: &str) -> Result<(), Laun
         substeps: spec.plant.substeps,
         duration_s: s.duration_s,
         bias: spec.plant.bias,
+        bias_change: spec.plant.bias_change,
         noise: spec.plant.noise,
         seed: s.seed,
         initial_throttle: 0.0,

@@ -27,6 +27,31 @@ pub struct InitialOffset {
     pub mass_kg: f64,
 }
 
+/// A change of the true model in flight: from `at_s` on, the biases are these (relative to
+/// the nominal model, as `bias`), so that the estimator must learn the model twice.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BiasChange {
+    /// Flight time of the change [s].
+    pub at_s: f64,
+    pub density: f64,
+    pub lift: f64,
+    pub drag: f64,
+    pub isp: f64,
+}
+
+impl BiasChange {
+    /// The biases in force after the change.
+    pub fn bias(&self) -> Bias {
+        Bias {
+            density: self.density,
+            lift: self.lift,
+            drag: self.drag,
+            isp: self.isp,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
@@ -38,6 +63,9 @@ pub struct PlantConfig {
     pub duration_s: f64,
     /// True-model biases (Tables 3/4).
     pub bias: Bias,
+    /// A change of the biases in flight (none by default).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bias_change: Option<BiasChange>,
     pub noise: SensorNoise,
     /// Seed of the sensor noise generator (ChaCha8: same seed, same noise on any machine).
     pub seed: u64,
@@ -55,6 +83,7 @@ impl Default for PlantConfig {
             substeps: 1,
             duration_s: 600.0,
             bias: Bias::default(),
+            bias_change: None,
             noise: SensorNoise::default(),
             seed: 0,
             initial_throttle: 0.0,
@@ -82,11 +111,22 @@ impl PlantConfig {
         if self.substeps == 0 {
             return Err(SettingError::new("substeps", "must be at least 1"));
         }
+        let change = self.bias_change.unwrap_or_default();
+        if !(change.at_s.is_finite() && change.at_s >= 0.0) {
+            return Err(SettingError::new(
+                "bias_change.at_s",
+                format!("must be a flight time >= 0 s, found {}", change.at_s),
+            ));
+        }
         for (key, v) in [
             ("bias.density", self.bias.density),
             ("bias.lift", self.bias.lift),
             ("bias.drag", self.bias.drag),
             ("bias.isp", self.bias.isp),
+            ("bias_change.density", change.density),
+            ("bias_change.lift", change.lift),
+            ("bias_change.drag", change.drag),
+            ("bias_change.isp", change.isp),
         ] {
             if !(v.is_finite() && v > -1.0) {
                 return Err(SettingError::new(
@@ -151,5 +191,14 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(c.validate().unwrap_err().key, "initial_alpha_deg");
+        let c = PlantConfig {
+            bias_change: Some(BiasChange {
+                at_s: 100.0,
+                drag: -1.2,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().key, "bias_change.drag");
     }
 }

@@ -16,5 +16,5 @@ pub mod sim;
 #[cfg(feature = "node")]
 pub mod wire;
 
-pub use config::{InitialOffset, PlantConfig, SensorNoise};
+pub use config::{BiasChange, InitialOffset, PlantConfig, SensorNoise};
 pub use sim::{Plant, PlantError, SensorFrame, TruthFrame};

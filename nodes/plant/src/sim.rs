@@ -66,6 +66,8 @@ pub struct Plant {
     command: Control<f64>,
     step: u64,
     rng: ChaCha8Rng,
+    /// Whether `bias_change` is in force.
+    bias_changed: bool,
 }
 
 impl Plant {
@@ -97,7 +99,7 @@ impl Plant {
             throttle: cfg.initial_throttle,
             alpha: cfg.initial_alpha_deg.to_radians(),
         };
-        Ok(Plant {
+        let mut plant = Plant {
             params: ModelParams::truth(cfg.bias),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             vehicle,
@@ -105,7 +107,10 @@ impl Plant {
             state: x0,
             command,
             step: 0,
-        })
+            bias_changed: false,
+        };
+        plant.change_bias_when_due();
+        Ok(plant)
     }
 
     pub fn step(&self) -> u64 {
@@ -234,6 +239,19 @@ impl Plant {
         }
         self.state = x;
         self.step += 1;
+        self.change_bias_when_due();
         Ok(())
+    }
+
+    /// From the step at `bias_change.at_s` on, the true model has the changed biases.
+    fn change_bias_when_due(&mut self) {
+        if let Some(c) = self.cfg.bias_change {
+            let due = self.time_s() >= c.at_s - 1e-9 * self.cfg.step_s;
+            if due && !self.bias_changed {
+                self.bias_changed = true;
+                tracing::debug!("t = {:.2} s: the true model's biases change", self.time_s());
+                self.params = ModelParams::truth(c.bias());
+            }
+        }
     }
 }

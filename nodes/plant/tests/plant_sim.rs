@@ -213,3 +213,53 @@ fn the_initial_offset_moves_the_true_initial_state_and_must_be_finite() {
         matches!(Plant::new(veh, bad), Err(PlantError::Config(e)) if e.key == "initial_offset.mass_kg")
     );
 }
+
+/// A bias change at t_c: until then the plant flies as with the first biases, from then
+/// on its forces are those of the changed ones (the overload sensor shows it at once).
+#[test]
+fn a_bias_change_switches_the_true_model_at_its_time() {
+    use ascent_plant::BiasChange;
+    let veh = Arc::new(Vehicle::default_vehicle());
+    let first = Bias {
+        density: -0.2,
+        ..Default::default()
+    };
+    let change = BiasChange {
+        at_s: 2.0,
+        density: 0.2,
+        drag: 0.3,
+        ..Default::default()
+    };
+    let plant = |bias_change| {
+        let cfg = PlantConfig {
+            bias: first,
+            bias_change,
+            duration_s: 4.0,
+            ..Default::default()
+        };
+        Plant::new(veh.clone(), cfg).unwrap()
+    };
+    let (mut changed, mut unchanged) = (plant(Some(change)), plant(None));
+    for p in [&mut changed, &mut unchanged] {
+        while p.time_s() < 2.0 - 1e-9 {
+            let (phi, alpha) = scripted(p.time_s());
+            p.apply(phi, alpha);
+            p.advance().unwrap();
+        }
+    }
+    assert_eq!(
+        changed.state(),
+        unchanged.state(),
+        "the same flight until t_c"
+    );
+    let x = changed.state();
+    let u = changed.command();
+    let expected = |bias| {
+        let f = forces(&veh, &ModelParams::truth(bias), x.h, x.v, &u);
+        overloads(&veh, &f, x.m, u.alpha).0
+    };
+    let (after, before) = (changed.sensors().overload_x, unchanged.sensors().overload_x);
+    assert_eq!(after, expected(change.bias()), "from t_c the changed model");
+    assert_eq!(before, expected(first));
+    assert_ne!(after, before);
+}
