@@ -121,11 +121,14 @@ impl Default for ContinuationSettings {
             // Steps far from an optimum crawl along a flat valley and pass only the
             // nonmonotone test: a 15-iterate memory lets them; ρ = 4 because the warm
             // multipliers belong to the previous problem (docs/history.md, "the continuation").
+            // Each step starts from the last one's optimum, where the plain QP is feasible
+            // and an iteration costs about 0.7 of the elastic one's (`qp::work_weight`).
             sqp: SqpSettings {
                 max_iterations: 150,
                 inertia_shift: false,
                 nonmonotone_memory: 15,
                 penalty: 4.0,
+                plain_qp_first: true,
                 ..SqpSettings::default()
             },
             max_total_iterations: 1500,

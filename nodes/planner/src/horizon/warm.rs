@@ -161,13 +161,13 @@ impl RecedingPlanner {
         multipliers: Option<(&[f64], &[f64])>,
         factors: ScaleFactors,
     ) -> Result<crate::sqp::SqpResult, PlanError> {
-        let r = self.solve_within(
-            (AttemptStage::Jump, 1.0),
-            tr,
-            w0,
-            multipliers,
-            &self.settings.continuation.sqp,
-        );
+        // Far from any optimum the plain QP is infeasible and trying it first wastes the
+        // iteration (the Table 3 jump's coarse stage: 41 iterations against 25).
+        let settings = SqpSettings {
+            plain_qp_first: false,
+            ..self.settings.continuation.sqp
+        };
+        let r = self.solve_within((AttemptStage::Jump, 1.0), tr, w0, multipliers, &settings);
         let cut_short = r.stats.status == SolveStatus::TimeBudget
             && r.stats.iterations > 0
             && r.w.iter().all(|v| v.is_finite());
