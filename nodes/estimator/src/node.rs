@@ -188,11 +188,11 @@ impl StepNode for EstimatorNode {
         }
     }
 
-    fn awaiting(&self) -> String {
-        format!(
+    fn awaiting(&self) -> Option<String> {
+        Some(format!(
             "Sensors frame on plant/sensors (expected step {})",
             self.next_k
-        )
+        ))
     }
 
     /// The final status says how many frames were coasted through.
@@ -207,6 +207,7 @@ impl StepNode for EstimatorNode {
             } else {
                 String::new()
             },
+            refused: 0,
         }
     }
 }

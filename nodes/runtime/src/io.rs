@@ -4,19 +4,19 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use ascent_msgs::bus::{BusConfig, BusError, SampleFilter, PEER_MESH_TIMEOUT};
-use ascent_msgs::keys::{self, Topic};
+use ascent_msgs::bus::{AliveEvent, BusConfig, BusError, SampleFilter, PEER_MESH_TIMEOUT};
+use ascent_msgs::keys::{self, SessionName, Topic};
 use ascent_msgs::{NodeStatus, SessionControl};
-use tokio::sync::mpsc::{self, UnboundedReceiver};
+use tokio::sync::mpsc::{self, UnboundedReceiver, UnboundedSender};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
-use zenoh::sample::Sample;
+use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::args::NodeArgs;
 use crate::error::{zenoh_err, RuntimeError};
-use crate::wiring::{Outbox, Resend, Wiring};
+use crate::wiring::{AliveWrap, Outbox, Resend, Wiring};
 
 /// Start, step 1: a client of the router(s) of `--connect` ([`BusConfig::client`]:
 /// credentials, TLS and peer links from the environment, as every node).
@@ -68,6 +68,7 @@ pub(crate) struct NodeIo<I> {
     publishers: Vec<Publisher<'static>>,
     filters: Vec<Arc<SampleFilter>>,
     _subscribers: Vec<Subscriber<()>>,
+    _liveliness: Option<Subscriber<()>>,
 }
 
 impl<I: Send + 'static> NodeIo<I> {
@@ -81,8 +82,10 @@ impl<I: Send + 'static> NodeIo<I> {
             session,
             node,
             inputs,
+            alive,
             outputs,
             outbox,
+            stream: (tx, inputs_rx),
         } = wiring;
         let mut publishers = Vec::with_capacity(outputs.len());
         for o in outputs {
@@ -98,7 +101,6 @@ impl<I: Send + 'static> NodeIo<I> {
                     )))?,
             );
         }
-        let (tx, inputs_rx) = mpsc::unbounded_channel();
         let mut subscribers = Vec::new();
         let mut filters = Vec::new();
         let mut input_keys = Vec::new();
@@ -115,6 +117,11 @@ impl<I: Send + 'static> NodeIo<I> {
             );
             filters.push(input.filter);
             input_keys.push(input.key_expr);
+        }
+        let mut liveliness = None;
+        if let Some(wrap) = alive {
+            liveliness = Some(watch_alive(zenoh, &session, wrap, tx.clone()).await?);
+            input_keys.push(keys::alive_wildcard(&session));
         }
         let control_key = Topic::SessionControl.key_expr(&session);
         let control_filter = Arc::new(SampleFilter::for_topic::<SessionControl>(
@@ -143,6 +150,7 @@ impl<I: Send + 'static> NodeIo<I> {
             publishers,
             filters,
             _subscribers: subscribers,
+            _liveliness: liveliness,
         })
     }
 
@@ -226,4 +234,30 @@ async fn subscribe(
         .callback(deliver)
         .await
         .map_err(zenoh_err(format!("declaring a subscriber on {key_expr}")))
+}
+
+/// The session's liveliness tokens as inputs, those alive now first (history); keys that are
+/// not `alive/<valid node name>` are not ours.
+async fn watch_alive<I: Send + 'static>(
+    zenoh: &Session,
+    session: &SessionName,
+    wrap: AliveWrap<I>,
+    tx: UnboundedSender<I>,
+) -> Result<Subscriber<()>, RuntimeError> {
+    let key_expr = keys::alive_wildcard(session);
+    let session = session.clone();
+    zenoh
+        .liveliness()
+        .declare_subscriber(key_expr.clone())
+        .history(true)
+        .callback(move |s: Sample| {
+            if let Some(node) = keys::parse_alive_key(&session, s.key_expr().as_str()) {
+                let _ = tx.send(wrap(match s.kind() {
+                    SampleKind::Put => AliveEvent::Alive(node),
+                    SampleKind::Delete => AliveEvent::Gone(node),
+                }));
+            }
+        })
+        .await
+        .map_err(zenoh_err(format!("subscribing to liveliness {key_expr}")))
 }

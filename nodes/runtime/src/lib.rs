@@ -10,7 +10,8 @@
 //! 2. declare the liveliness token, after the subscribers;
 //! 3. wait for `Start` (bounded by `--start-timeout-s`; a `Stop` first ends the node
 //!    cleanly), or, with `--rejoin`, drop what was queued and go on at once;
-//! 4. hand each input to [`StepNode::on_input`] and publish what it put in the [`Outbox`];
+//! 4. hand each input to [`StepNode::on_input`] (and each wake-up the node asked for to
+//!    [`StepNode::on_wake`]) and publish what it put in the [`Outbox`];
 //!    answer a repeated input with the last answers byte for byte ([`Reaction::Repeat`]);
 //!    fail with an error naming what was awaited once `--step-timeout-s` passes without
 //!    a step;
@@ -30,7 +31,7 @@ pub use args::NodeArgs;
 pub use error::{InvalidOutput, RuntimeError};
 pub use run::{run, run_async};
 pub use step::{Finish, Reaction, StepNode};
-pub use wiring::{Outbox, Output, Resend, Wiring};
+pub use wiring::{InputSender, Outbox, Output, Resend, Wiring};
 
 /// Lockstep retransmission period (re-exported from `ascent-msgs`).
 pub use ascent_msgs::bus::RESEND_AFTER;

@@ -93,8 +93,9 @@ async fn join<I: Send + 'static>(
 
 /// The loop: each input to the step, in arrival order, until `Stop`. `Stop` is looked at
 /// first, so that nothing is answered once it has come. The step timeout runs from the
-/// last step answered; a node that resends while waiting sends its answers again every
-/// `RESEND_AFTER` without a step.
+/// last step answered while the node awaits something ([`StepNode::awaiting`]); a node that
+/// resends while waiting sends its answers again every `RESEND_AFTER` without a step; a node
+/// that asks to be woken ([`StepNode::wake_at`]) is, at that time.
 async fn fly<N: StepNode>(
     io: &mut NodeIo<N::Input>,
     node: &mut N,
@@ -103,10 +104,11 @@ async fn fly<N: StepNode>(
     node.on_start(&mut io.outbox)
         .map_err(|e| step_error(io, e))?;
     io.publish_queued().await?;
-    let mut deadline = Instant::now() + step_timeout;
-    let mut resend_at = Instant::now() + RESEND_AFTER;
+    let mut clock = Clock::new(step_timeout);
     loop {
-        tokio::select! {
+        let wake = node.wake_at().map(Instant::from_std);
+        let waiting = node.awaiting().is_some();
+        let reaction = tokio::select! {
             biased;
             control = io.control.recv() => {
                 let control = control.ok_or_else(|| io.control_closed())?;
@@ -114,32 +116,55 @@ async fn fly<N: StepNode>(
                     tracing::info!(node = io.node, reason, "Stop");
                     return Ok(());
                 }
+                Reaction::Ignored
             }
             input = io.inputs.recv() => {
                 let input = input.ok_or_else(|| io.inputs_closed())?;
-                let reaction = node.on_input(input, &mut io.outbox).map_err(|e| step_error(io, e))?;
-                io.publish_queued().await?;
-                match reaction {
-                    Reaction::Stepped => {
-                        deadline = Instant::now() + step_timeout;
-                        resend_at = Instant::now() + RESEND_AFTER;
-                    }
-                    Reaction::Repeat => io.resend().await?,
-                    Reaction::Ignored => {}
-                }
+                node.on_input(input, &mut io.outbox).map_err(|e| step_error(io, e))?
             }
-            _ = sleep_until(resend_at), if N::RESEND_WHILE_WAITING => {
-                io.resend().await?;
-                resend_at = Instant::now() + RESEND_AFTER;
+            _ = sleep_until(wake.unwrap_or(clock.deadline)), if wake.is_some() => {
+                node.on_wake(&mut io.outbox).map_err(|e| step_error(io, e))?
             }
-            _ = sleep_until(deadline) => {
+            _ = sleep_until(clock.resend_at), if N::RESEND_WHILE_WAITING => {
+                clock.resend_at = Instant::now() + RESEND_AFTER;
+                Reaction::Repeat
+            }
+            _ = sleep_until(clock.deadline), if waiting => {
                 return Err(RuntimeError::Timeout {
                     node: io.node.clone(),
-                    what: node.awaiting(),
+                    what: node.awaiting().unwrap_or_default(),
                     waited: step_timeout,
                 });
             }
+        };
+        io.publish_queued().await?;
+        match reaction {
+            Reaction::Stepped => clock.stepped(),
+            Reaction::Repeat => io.resend().await?,
+            Reaction::Ignored => {}
         }
+    }
+}
+
+/// The step deadline and the resend timer, both from the last step answered.
+struct Clock {
+    step_timeout: Duration,
+    deadline: Instant,
+    resend_at: Instant,
+}
+
+impl Clock {
+    fn new(step_timeout: Duration) -> Self {
+        let now = Instant::now();
+        Clock {
+            step_timeout,
+            deadline: now + step_timeout,
+            resend_at: now + RESEND_AFTER,
+        }
+    }
+
+    fn stepped(&mut self) {
+        *self = Clock::new(self.step_timeout);
     }
 }
 
@@ -154,7 +179,8 @@ async fn finish<N: StepNode>(io: &mut NodeIo<N::Input>, node: &mut N) -> Result<
             "answers sent again (lockstep retransmission)"
         );
     }
-    let status = NodeStatus::finished(&io.node, finish.sim_time_s, io.dropped(), finish.last_error);
+    let dropped = io.dropped() + finish.refused;
+    let status = NodeStatus::finished(&io.node, finish.sim_time_s, dropped, finish.last_error);
     io.outbox.status(status).map_err(|e| step_error(io, e))?;
     io.publish_queued().await
 }

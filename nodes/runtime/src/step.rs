@@ -1,5 +1,7 @@
 //! A node's own logic, as the runtime drives it.
 
+use std::time::Instant;
+
 use crate::wiring::Outbox;
 
 /// What a step made of one input; the runtime acts on it after publishing the outbox.
@@ -26,6 +28,9 @@ pub struct Finish {
     pub sim_time_s: f64,
     /// What the node had to work around (empty if nothing).
     pub last_error: String,
+    /// Messages that passed the subscribers' checks but the node refused (the tracker's
+    /// unusable references): counted with the dropped samples.
+    pub refused: u64,
 }
 
 /// A node's logic behind the runtime. The runtime owns the protocol (joining, `Start` and
@@ -33,8 +38,9 @@ pub struct Finish {
 /// time, in arrival order, and puts its answers in the [`Outbox`].
 ///
 /// Steps run on the reactor's thread and must not block for long: a node whose step solves
-/// (the planner) would hand the work to `tokio::task::spawn_blocking` and answer when it is
-/// done (not yet needed: the estimator's step is microseconds).
+/// (the planner) hands the work to a thread of its own and answers when its result comes
+/// back as an input ([`Wiring::sender`](crate::Wiring::sender)). A node that waits on the
+/// wall clock (a grace, a pace) says until when with [`StepNode::wake_at`].
 pub trait StepNode {
     /// The node's inputs as one type (an enum for a node of several topics), built by the
     /// `wrap` of each [`Wiring::input`](crate::Wiring::input).
@@ -62,8 +68,21 @@ pub trait StepNode {
     fn on_input(&mut self, input: Self::Input, out: &mut Outbox) -> Result<Reaction, Self::Error>;
 
     /// What the node waits for now, for the step timeout's error, with the key: e.g.
-    /// "Sensors frame on plant/sensors (expected step 12)".
-    fn awaiting(&self) -> String;
+    /// "Sensors frame on plant/sensors (expected step 12)". `None`: nothing the runtime
+    /// should time out (a node idle between regenerations, or a wait the node bounds itself
+    /// with [`StepNode::wake_at`]); the deadline still runs from the last step answered.
+    fn awaiting(&self) -> Option<String>;
+
+    /// When the node is to be woken without an input ([`StepNode::on_wake`]); `None`: only
+    /// inputs wake it. Asked again after every input and wake.
+    fn wake_at(&self) -> Option<Instant> {
+        None
+    }
+
+    /// [`StepNode::wake_at`] has passed.
+    fn on_wake(&mut self, _out: &mut Outbox) -> Result<Reaction, Self::Error> {
+        Ok(Reaction::Ignored)
+    }
 
     /// The launcher's `Stop` came: what the final status says.
     fn finish(&mut self) -> Finish {

@@ -4,9 +4,10 @@
 use std::marker::PhantomData;
 use std::sync::Arc;
 
-use ascent_msgs::bus::{topic_key_expr, SampleFilter};
+use ascent_msgs::bus::{topic_key_expr, AliveEvent, SampleFilter};
 use ascent_msgs::keys::{NodeName, SessionName, Topic};
 use ascent_msgs::{codec, Message, NodeStatus};
+use tokio::sync::mpsc::{self, UnboundedReceiver, UnboundedSender};
 use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::sample::Sample;
 
@@ -55,14 +56,38 @@ pub(crate) struct OutputDecl {
     pub encoding: Encoding,
 }
 
+/// How a liveliness change becomes the node's `Input`.
+pub(crate) type AliveWrap<I> = Box<dyn Fn(AliveEvent) -> I + Send + Sync>;
+
 /// A node's inputs and outputs, declared on the bus in this order by the runtime; the
 /// node's status output (`status/<node>`) is added last.
 pub struct Wiring<I> {
     pub(crate) session: SessionName,
     pub(crate) node: NodeName,
     pub(crate) inputs: Vec<InputDecl<I>>,
+    pub(crate) alive: Option<AliveWrap<I>>,
     pub(crate) outputs: Vec<OutputDecl>,
     pub(crate) outbox: Outbox,
+    /// The one stream every input is merged into.
+    pub(crate) stream: (UnboundedSender<I>, UnboundedReceiver<I>),
+}
+
+/// Puts an input of the node's own making (a solve's result from its thread) on the node's
+/// input stream, after those already queued.
+#[derive(Debug)]
+pub struct InputSender<I>(UnboundedSender<I>);
+
+impl<I> Clone for InputSender<I> {
+    fn clone(&self) -> Self {
+        InputSender(self.0.clone())
+    }
+}
+
+impl<I> InputSender<I> {
+    /// `false` once the node has ended (the input is dropped).
+    pub fn send(&self, input: I) -> bool {
+        self.0.send(input).is_ok()
+    }
 }
 
 impl<I: Send + 'static> Wiring<I> {
@@ -74,8 +99,22 @@ impl<I: Send + 'static> Wiring<I> {
             outbox: Outbox::new(node.as_str()),
             node,
             inputs: Vec::new(),
+            alive: None,
             outputs: Vec::new(),
+            stream: mpsc::unbounded_channel(),
         })
+    }
+
+    /// The session's liveliness tokens (`alive/*`, those alive at the start first), each
+    /// change as `wrap(event)` on the input stream; declared after the topic inputs.
+    pub fn liveliness(&mut self, wrap: impl Fn(AliveEvent) -> I + Send + Sync + 'static) {
+        self.alive = Some(Box::new(wrap));
+    }
+
+    /// A handle that puts inputs of the node's own on its stream: a background task's result
+    /// is then one more input, taken in order with the bus's.
+    pub fn sender(&self) -> InputSender<I> {
+        InputSender(self.stream.0.clone())
     }
 
     /// Subscribes to `topic` (messages of its one publisher only); each message becomes

@@ -62,14 +62,15 @@ impl StepNode for Echo {
         self.answer(s, out)
     }
 
-    fn awaiting(&self) -> String {
-        format!("Sensors frame (expected step {})", self.next_k)
+    fn awaiting(&self) -> Option<String> {
+        Some(format!("Sensors frame (expected step {})", self.next_k))
     }
 
     fn finish(&mut self) -> Finish {
         Finish {
             sim_time_s: 0.0,
             last_error: format!("answered {}", self.answered),
+            refused: 0,
         }
     }
 }
@@ -92,7 +93,7 @@ impl StepNode for Pacer {
         self.0.answer(s, out)
     }
 
-    fn awaiting(&self) -> String {
+    fn awaiting(&self) -> Option<String> {
         self.0.awaiting()
     }
 }
@@ -397,4 +398,149 @@ fn a_node_that_reports_failure_publishes_failed_naming_the_error() {
     let status = h.final_status();
     assert_eq!(status.state, NodeState::Failed);
     assert_eq!(status.last_error, "estimator: refusing step 1");
+}
+
+/// The inputs of a node that works off the reactor and watches the tokens.
+enum Event {
+    Frame(Sensors),
+    Alive(ascent_msgs::bus::AliveEvent),
+    /// A background task's result: the frame it worked on.
+    Worked(Sensors),
+}
+
+/// Answers each frame once a thread of its own has worked on it for `work`; answers the
+/// plant's token `delay` after it appeared, on a wake-up.
+struct Worker {
+    estimates: Output<Estimate>,
+    results: ascent_runtime::InputSender<Event>,
+    work: Duration,
+    busy: bool,
+    wake: Option<Instant>,
+}
+
+impl StepNode for Worker {
+    type Input = Event;
+    type Error = InvalidOutput;
+
+    fn on_input(&mut self, e: Event, out: &mut Outbox) -> Result<Reaction, InvalidOutput> {
+        match e {
+            Event::Frame(s) => {
+                self.busy = true;
+                let (results, work) = (self.results.clone(), self.work);
+                std::thread::spawn(move || {
+                    std::thread::sleep(work);
+                    results.send(Event::Worked(s));
+                });
+                Ok(Reaction::Ignored)
+            }
+            Event::Worked(s) => {
+                self.busy = false;
+                out.put(&self.estimates, estimate_of(&s))?;
+                Ok(Reaction::Stepped)
+            }
+            Event::Alive(ascent_msgs::bus::AliveEvent::Alive(n)) if n.as_str() == "plant" => {
+                self.wake = Some(Instant::now() + Duration::from_millis(200));
+                Ok(Reaction::Ignored)
+            }
+            Event::Alive(_) => Ok(Reaction::Ignored),
+        }
+    }
+
+    fn awaiting(&self) -> Option<String> {
+        (!self.busy).then(|| "Sensors frame".to_string())
+    }
+
+    fn wake_at(&self) -> Option<Instant> {
+        self.wake
+    }
+
+    fn on_wake(&mut self, out: &mut Outbox) -> Result<Reaction, InvalidOutput> {
+        self.wake = None;
+        out.put(&self.estimates, estimate_of(&frame(99)))?;
+        Ok(Reaction::Stepped)
+    }
+}
+
+fn spawn_worker(h: &Harness, args: NodeArgs) -> JoinHandle<Result<(), RuntimeError>> {
+    let node = std::thread::spawn(move || {
+        let mut wiring = Wiring::new(&args, "estimator")?;
+        wiring.input(Topic::PlantSensors, Event::Frame)?;
+        wiring.liveliness(Event::Alive);
+        let node = Worker {
+            estimates: wiring.output(Topic::EstimatorEstimate, Resend::WithStep)?,
+            results: wiring.sender(),
+            work: Duration::from_millis(400),
+            busy: false,
+            wake: None,
+        };
+        ascent_runtime::run(&args, wiring, node)
+    });
+    h.bus
+        .wait_for_alive(&[NodeName::new("estimator").unwrap()], WAIT)
+        .expect("the node's token");
+    node
+}
+
+#[test]
+fn a_background_result_is_an_input_and_stop_is_answered_while_the_work_runs() {
+    let mut h = Harness::new("rt-worker");
+    let mut args = h.args();
+    // Shorter than the work: no step timeout while the node is busy.
+    args.step_timeout_s = Some(0.3);
+    let node = spawn_worker(&h, args);
+    h.control.put(control(SessionAction::Start)).unwrap();
+    let t0 = Instant::now();
+    h.sensors.put(frame(3)).unwrap();
+    assert_eq!(h.estimate().step, 3);
+    assert!(t0.elapsed() >= Duration::from_millis(400));
+    // Stop in the middle of the next piece of work ends the node at once.
+    h.sensors.put(frame(4)).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let t1 = Instant::now();
+    h.control
+        .put(control(SessionAction::Stop {
+            reason: "done".into(),
+        }))
+        .unwrap();
+    node.join().unwrap().expect("a clean end");
+    assert!(
+        t1.elapsed() < Duration::from_millis(300),
+        "{:?}",
+        t1.elapsed()
+    );
+    assert_eq!(h.final_status().state, NodeState::Finished);
+    assert_eq!(
+        h.estimates
+            .recv_timeout(Duration::from_millis(500))
+            .unwrap(),
+        None,
+        "the interrupted work is not answered"
+    );
+}
+
+#[test]
+fn liveliness_changes_are_inputs_and_a_node_is_woken_when_it_asks() {
+    let mut h = Harness::new("rt-wake");
+    let node = spawn_worker(&h, h.args());
+    h.control.put(control(SessionAction::Start)).unwrap();
+    let t0 = Instant::now();
+    let token = h
+        .bus
+        .declare_alive(&NodeName::new("plant").unwrap())
+        .unwrap();
+    let e = h.estimate();
+    assert_eq!(e.step, 99);
+    assert!(
+        t0.elapsed() >= Duration::from_millis(200),
+        "{:?}",
+        t0.elapsed()
+    );
+    drop(token);
+    h.control
+        .put(control(SessionAction::Stop {
+            reason: "done".into(),
+        }))
+        .unwrap();
+    node.join().unwrap().expect("a clean end");
+    assert_eq!(h.final_status().state, NodeState::Finished);
 }
