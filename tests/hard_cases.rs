@@ -31,5 +31,8 @@ fn case_353_of_seed_2022_flies_to_the_target() {
         printed,
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(printed.contains("verdict              SUCCESS"), "{printed}");
+    assert!(
+        printed.contains("verdict              SUCCESS"),
+        "{printed}"
+    );
 }
