@@ -15,8 +15,11 @@
 //!    answer a repeated input with the last answers byte for byte ([`Reaction::Repeat`]);
 //!    fail with an error naming what was awaited once `--step-timeout-s` passes without
 //!    a step;
-//! 5. on the launcher's `Stop`, publish `NodeStatus { state: Finished }` with the dropped
-//!    samples of every subscriber, and return.
+//! 5. on the launcher's `Stop`, publish the node's closing messages
+//!    ([`StepNode::on_stop`]) and `NodeStatus { state: Finished }` with the dropped samples
+//!    of every subscriber, and return; a node that ends the flight itself
+//!    ([`Reaction::Finished`]: the plant) publishes them at once, then waits (at most
+//!    [`STOP_WAIT`]) for `Stop`.
 //!
 //! Errors are [`RuntimeError`]s; logs go through `tracing`.
 
@@ -29,7 +32,7 @@ mod wiring;
 
 pub use args::NodeArgs;
 pub use error::{InvalidOutput, RuntimeError};
-pub use run::{run, run_async};
+pub use run::{run, run_async, STOP_WAIT};
 pub use step::{Finish, Reaction, StepNode};
 pub use wiring::{InputSender, Outbox, Output, Resend, Wiring};
 

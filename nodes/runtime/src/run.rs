@@ -1,5 +1,6 @@
 //! A node's life (`msgs/PROTOCOL.md`): connect and declare, join (wait for `Start`, or
-//! rejoin), step until the launcher's `Stop`, publish the final status.
+//! rejoin), step until the launcher's `Stop` (or the node's own end of the flight), publish
+//! the final status.
 
 use std::time::Duration;
 
@@ -15,8 +16,21 @@ use crate::io::{connect, NodeIo};
 use crate::step::{Reaction, StepNode};
 use crate::wiring::Wiring;
 
+/// How long a node that ended the flight itself ([`Reaction::Finished`]) waits for the
+/// launcher's `Stop` before it exits all the same (`msgs/PROTOCOL.md`, "Stop").
+pub const STOP_WAIT: Duration = Duration::from_secs(5);
+
+/// How the flight ended for the node.
+enum End {
+    /// The launcher's `Stop`, with its reason.
+    Stop(String),
+    /// The node's own [`Reaction::Finished`].
+    Finished,
+}
+
 /// Runs `node` with its `wiring` on a tokio runtime of its own until it ends: `Ok` after
-/// the launcher's `Stop` (or a `Stop` before `Start`), else the error that ended it.
+/// the launcher's `Stop` (or a `Stop` before `Start`, or [`STOP_WAIT`] after the node ended
+/// the flight itself), else the error that ended it.
 pub fn run<N: StepNode>(
     args: &NodeArgs,
     wiring: Wiring<N::Input>,
@@ -43,12 +57,15 @@ pub async fn run_async<N: StepNode>(
     let zenoh = connect(args).await?;
     let mut io = NodeIo::declare(&zenoh, wiring).await?;
     let flown = match join(&zenoh, &mut io, args.rejoin, start_timeout).await {
-        Ok(Some(alive)) => fly(&mut io, &mut node, step_timeout).await.map(|()| alive),
+        Ok(Some(alive)) => fly(&mut io, &mut node, step_timeout)
+            .await
+            .map(|end| (alive, end)),
         Ok(None) => return close(zenoh, Ok(())).await,
         Err(e) => Err(e),
     };
     let ended = match flown {
-        Ok(_alive) => finish(&mut io, &mut node).await,
+        // The token stays until the node is done: the launcher watches it.
+        Ok((_alive, end)) => end_flight(&mut io, &mut node, end).await,
         Err(e) if N::REPORTS_FAILURE => report_failure(&mut io, e).await,
         Err(e) => Err(e),
     };
@@ -91,16 +108,17 @@ async fn join<I: Send + 'static>(
     }
 }
 
-/// The loop: each input to the step, in arrival order, until `Stop`. `Stop` is looked at
-/// first, so that nothing is answered once it has come. The step timeout runs from the
-/// last step answered while the node awaits something ([`StepNode::awaiting`]); a node that
-/// resends while waiting sends its answers again every `RESEND_AFTER` without a step; a node
-/// that asks to be woken ([`StepNode::wake_at`]) is, at that time.
+/// The loop: each input to the step, in arrival order, until `Stop` or the node's
+/// [`Reaction::Finished`]. `Stop` is looked at first, so that nothing is answered once it
+/// has come. The step timeout runs from the last step answered while the node awaits
+/// something ([`StepNode::awaiting`]); a node that resends while waiting sends its answers
+/// again every `RESEND_AFTER` without a step, while it awaits something; a node that asks to
+/// be woken ([`StepNode::wake_at`]) is, at that time.
 async fn fly<N: StepNode>(
     io: &mut NodeIo<N::Input>,
     node: &mut N,
     step_timeout: Duration,
-) -> Result<(), RuntimeError> {
+) -> Result<End, RuntimeError> {
     node.on_start(&mut io.outbox)
         .map_err(|e| step_error(io, e))?;
     io.publish_queued().await?;
@@ -114,7 +132,7 @@ async fn fly<N: StepNode>(
                 let control = control.ok_or_else(|| io.control_closed())?;
                 if let Some(reason) = stop_reason(control) {
                     tracing::info!(node = io.node, reason, "Stop");
-                    return Ok(());
+                    return Ok(End::Stop(reason));
                 }
                 Reaction::Ignored
             }
@@ -125,7 +143,7 @@ async fn fly<N: StepNode>(
             _ = sleep_until(wake.unwrap_or(clock.deadline)), if wake.is_some() => {
                 node.on_wake(&mut io.outbox).map_err(|e| step_error(io, e))?
             }
-            _ = sleep_until(clock.resend_at), if N::RESEND_WHILE_WAITING => {
+            _ = sleep_until(clock.resend_at), if N::RESEND_WHILE_WAITING && waiting => {
                 clock.resend_at = Instant::now() + RESEND_AFTER;
                 Reaction::Repeat
             }
@@ -142,6 +160,7 @@ async fn fly<N: StepNode>(
             Reaction::Stepped => clock.stepped(),
             Reaction::Repeat => io.resend().await?,
             Reaction::Ignored => {}
+            Reaction::Finished => return Ok(End::Finished),
         }
     }
 }
@@ -168,8 +187,54 @@ impl Clock {
     }
 }
 
-/// Stop: the final `NodeStatus { state: Finished }`, with the samples the subscribers
-/// dropped and what the node says it worked around.
+/// The end of the flight. On `Stop`: the node's closing messages, then the final status. On
+/// the node's own end (its closing messages sent): the final status at once, then the wait
+/// for `Stop`.
+async fn end_flight<N: StepNode>(
+    io: &mut NodeIo<N::Input>,
+    node: &mut N,
+    end: End,
+) -> Result<(), RuntimeError> {
+    match end {
+        End::Stop(reason) => {
+            node.on_stop(&reason, &mut io.outbox)
+                .map_err(|e| step_error(io, e))?;
+            finish(io, node).await
+        }
+        End::Finished => {
+            finish(io, node).await?;
+            await_stop(io).await
+        }
+    }
+}
+
+/// After the node's own end: `Stop` within [`STOP_WAIT`] (inputs are left unanswered); the
+/// node ends cleanly without it too, as it has said all it had to.
+async fn await_stop<I: Send + 'static>(io: &mut NodeIo<I>) -> Result<(), RuntimeError> {
+    let deadline = Instant::now() + STOP_WAIT;
+    loop {
+        match tokio::time::timeout_at(deadline, io.control.recv()).await {
+            Err(_) => {
+                tracing::warn!(
+                    node = io.node,
+                    waited = ?STOP_WAIT,
+                    "no Stop after the end of the flight"
+                );
+                return Ok(());
+            }
+            Ok(None) => return Err(io.control_closed()),
+            Ok(Some(c)) => {
+                if let Some(reason) = stop_reason(c) {
+                    tracing::info!(node = io.node, reason, "Stop");
+                    return Ok(());
+                }
+            }
+        }
+    }
+}
+
+/// The final `NodeStatus { state: Finished }`, with the samples the subscribers dropped and
+/// what the node says it worked around.
 async fn finish<N: StepNode>(io: &mut NodeIo<N::Input>, node: &mut N) -> Result<(), RuntimeError> {
     let finish = node.finish();
     if io.resent > 0 {

@@ -18,6 +18,14 @@ pub enum Reaction {
     /// Nothing to do (an old step, a frame lost by fault injection, an input the node only
     /// keeps): the wait for the next step goes on.
     Ignored,
+    /// The node ended the flight itself (the plant: its duration flown, the envelope left,
+    /// the tracker lost), its closing messages in the outbox (`PlantDone`). The runtime sends
+    /// them, then the final status ([`StepNode::finish`]) at once, before the launcher's
+    /// `Stop`; it then takes no more inputs and waits at most [`STOP_WAIT`] for `Stop`
+    /// (the launcher may still need the node's token), and the node ends cleanly either way.
+    ///
+    /// [`STOP_WAIT`]: crate::STOP_WAIT
+    Finished,
 }
 
 /// What the final `NodeStatus { state: Finished }` says besides the dropped samples (which
@@ -50,9 +58,10 @@ pub trait StepNode {
     /// `--start-timeout-s` and `--step-timeout-s` when not given [s].
     const START_TIMEOUT_S: f64 = 60.0;
     const STEP_TIMEOUT_S: f64 = 30.0;
-    /// Waiting for the next step's input, send the last answers again every `RESEND_AFTER`
-    /// (the plant, waiting for `Command(k)`, sends `Sensors(k)` again). Off: answers are
-    /// sent again only on [`Reaction::Repeat`].
+    /// Waiting for the next step's input ([`StepNode::awaiting`] is `Some`), send the last
+    /// answers again every `RESEND_AFTER` (the plant, waiting for `Command(k)`, sends
+    /// `Sensors(k)` again; not at a fault barrier, nor in realtime). Off: answers are sent
+    /// again only on [`Reaction::Repeat`].
     const RESEND_WHILE_WAITING: bool = false;
     /// When the node fails after `Start`, publish `NodeStatus { state: Failed }` naming the
     /// error before exiting.
@@ -84,7 +93,15 @@ pub trait StepNode {
         Ok(Reaction::Ignored)
     }
 
-    /// The launcher's `Stop` came: what the final status says.
+    /// The launcher's `Stop` came while the node was still flying (not after
+    /// [`Reaction::Finished`]): its closing messages, sent before its final status (the
+    /// plant's `PlantDone`).
+    fn on_stop(&mut self, _reason: &str, _out: &mut Outbox) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    /// The flight is over (the launcher's `Stop`, or [`Reaction::Finished`]): what the final
+    /// status says.
     fn finish(&mut self) -> Finish {
         Finish::default()
     }

@@ -544,3 +544,122 @@ fn liveliness_changes_are_inputs_and_a_node_is_woken_when_it_asks() {
     node.join().unwrap().expect("a clean end");
     assert_eq!(h.final_status().state, NodeState::Finished);
 }
+
+/// Echo until step `last`, whose answer ends the flight (as the plant ends it itself);
+/// stopped before, it closes with an estimate of step 999 before its final status.
+struct Ender {
+    echo: Echo,
+    last: u64,
+}
+
+impl StepNode for Ender {
+    type Input = Sensors;
+    type Error = EchoError;
+    const RESEND_WHILE_WAITING: bool = true;
+
+    fn on_input(&mut self, s: Sensors, out: &mut Outbox) -> Result<Reaction, EchoError> {
+        let step = s.step;
+        match self.echo.answer(s, out)? {
+            Reaction::Stepped if step == self.last => Ok(Reaction::Finished),
+            r => Ok(r),
+        }
+    }
+
+    fn awaiting(&self) -> Option<String> {
+        self.echo.awaiting()
+    }
+
+    fn on_stop(&mut self, _reason: &str, out: &mut Outbox) -> Result<(), EchoError> {
+        out.put(&self.echo.estimates, estimate_of(&frame(999)))?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Finish {
+        self.echo.finish()
+    }
+}
+
+#[test]
+fn a_node_that_ends_the_flight_itself_reports_before_stop_then_waits_for_it() {
+    let mut h = Harness::new("rt-finished");
+    let node = h.spawn(h.args(), |w| Ender {
+        echo: echo(w),
+        last: 1,
+    });
+    h.control.put(control(SessionAction::Start)).unwrap();
+    h.sensors.put(frame(0)).unwrap();
+    assert_eq!(h.estimate().step, 0);
+    h.sensors.put(frame(1)).unwrap();
+    assert_eq!(h.estimate().step, 1);
+    // The final status comes without a Stop.
+    let status = h.final_status();
+    assert_eq!(status.state, NodeState::Finished);
+    assert_eq!(status.last_error, "answered 2");
+    // Then nothing more: no resend of the last answer, no answer to a new frame; the node
+    // waits for Stop.
+    h.sensors.put(frame(2)).unwrap();
+    assert_eq!(
+        h.estimates
+            .recv_timeout(Duration::from_millis(300))
+            .unwrap(),
+        None
+    );
+    assert!(!node.is_finished(), "the node waits for Stop");
+    assert!(ascent_runtime::STOP_WAIT > Duration::from_millis(300));
+    let t0 = Instant::now();
+    h.control
+        .put(control(SessionAction::Stop {
+            reason: "done".into(),
+        }))
+        .unwrap();
+    node.join().unwrap().expect("a clean end");
+    assert!(t0.elapsed() < WAIT);
+    assert_eq!(
+        h.status.recv_timeout(Duration::from_millis(300)).unwrap(),
+        None,
+        "one final status"
+    );
+}
+
+#[test]
+fn a_stop_in_flight_sends_the_nodes_closing_messages_before_its_final_status() {
+    let mut h = Harness::new("rt-stop-close");
+    let prefix = format!("ascent/{}/", h.bus.session_name());
+    let raw = h
+        .bus
+        .zenoh()
+        .declare_subscriber(format!("{prefix}**"))
+        .wait()
+        .unwrap();
+    let node = h.spawn(h.args(), |w| Ender {
+        echo: echo(w),
+        last: 100,
+    });
+    h.control.put(control(SessionAction::Start)).unwrap();
+    h.sensors.put(frame(0)).unwrap();
+    assert_eq!(h.estimate().step, 0);
+    h.control
+        .put(control(SessionAction::Stop {
+            reason: "done".into(),
+        }))
+        .unwrap();
+    node.join().unwrap().expect("a clean end");
+    let closing = h.estimate();
+    assert_eq!((closing.step, closing.header.sequence), (999, 2));
+    assert_eq!(h.final_status().state, NodeState::Finished);
+    // On the bus, the closing estimate before the status.
+    let mut keys = Vec::new();
+    while let Ok(Some(s)) = raw.recv_timeout(Duration::from_millis(300)) {
+        keys.push(
+            s.key_expr()
+                .as_str()
+                .trim_start_matches(&prefix)
+                .to_string(),
+        );
+    }
+    let last = |k: &str| keys.iter().rposition(|x| x == k).expect(k);
+    assert!(
+        last("estimator/estimate") < last("status/estimator"),
+        "{keys:?}"
+    );
+}
