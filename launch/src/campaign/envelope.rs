@@ -49,9 +49,12 @@ pub struct Level {
     pub cases: usize,
     pub succeeded: usize,
     pub success_rate: f64,
-    /// p99 and max of |Δh| [m], |Δv| [m/s], |Δθ| [°] over the completed cases.
+    /// p50, p99 and max of |Δh| [m], |Δv| [m/s], |Δθ| [°] over the completed cases.
+    pub p50: [f64; 3],
     pub p99: [f64; 3],
     pub max: [f64; 3],
+    /// The success bounds on |Δh|, |Δv|, |Δθ| (the campaign's `[success]`).
+    pub bounds: [f64; 3],
     /// Share of the regenerations that were not in force by their deadline.
     pub failed_regeneration_share: f64,
     pub failures: Vec<Failure>,
@@ -153,8 +156,10 @@ fn level(c: &Campaign, s: &Summary, records: &[ResultRecord]) -> Level {
         cases: s.cases,
         succeeded: s.succeeded,
         success_rate: s.success_rate,
+        p50: [0, 1, 2].map(|i| s.abs_error_quantiles[i][0]),
         p99: [0, 1, 2].map(|i| s.abs_error_quantiles[i][3]),
         max: [0, 1, 2].map(|i| s.abs_error_quantiles[i][4]),
+        bounds: s.success_bounds,
         failed_regeneration_share: s.failed_regenerations as f64 / s.regenerations.max(1) as f64,
         failures,
     }
@@ -199,40 +204,29 @@ fn families(levels: &[Level]) -> BTreeMap<&str, Vec<&Level>> {
     f
 }
 
-/// One figure per family: success rate and the three p99 errors against the level.
+/// One figure per family: the success rate, and the p50 and p99 of each terminal error
+/// beside its success bound, against the level.
 fn figure(path: &Path, rows: &[&Level]) -> anyhow::Result<()> {
     use crate::outputs::figures::{write_panels, Panel};
     let series = |f: &dyn Fn(&Level) -> f64| rows.iter().map(|l| (l.level, f(l))).collect();
+    let errors = |i: usize, title, y_label| Panel {
+        title,
+        y_label,
+        series: vec![
+            ("p50", series(&|l| l.p50[i])),
+            ("p99", series(&|l| l.p99[i])),
+            ("success bound", series(&|l| l.bounds[i])),
+        ],
+    };
     let panels = [
         Panel {
             title: "success",
             y_label: "share of cases [%]",
             series: vec![("success", series(&|l| 100.0 * l.success_rate))],
         },
-        Panel {
-            title: "altitude error",
-            y_label: "|Δh| [m]",
-            series: vec![
-                ("p99", series(&|l| l.p99[0])),
-                ("max", series(&|l| l.max[0])),
-            ],
-        },
-        Panel {
-            title: "velocity error",
-            y_label: "|Δv| [m/s]",
-            series: vec![
-                ("p99", series(&|l| l.p99[1])),
-                ("max", series(&|l| l.max[1])),
-            ],
-        },
-        Panel {
-            title: "path-angle error",
-            y_label: "|Δθ| [°]",
-            series: vec![
-                ("p99", series(&|l| l.p99[2])),
-                ("max", series(&|l| l.max[2])),
-            ],
-        },
+        errors(0, "altitude error", "|Δh| [m]"),
+        errors(1, "velocity error", "|Δv| [m/s]"),
+        errors(2, "path-angle error", "|Δθ| [°]"),
     ];
     write_panels(path, &rows[0].axis, &panels, 2)
 }
