@@ -135,13 +135,12 @@ fn main() {
                         let mut tr = Transcription::new(o, sh.mesh.clone());
                         let w0 = ascent_planner::horizon::warm_vector(prev, &sh, &tr);
                         let (l0, m0) = ascent_planner::horizon::warm_multipliers(prev, &sh, &tr);
-                        for chunk in 0..more.parse::<usize>().unwrap() {
+                        if more.parse::<usize>().unwrap() > 0 {
                             let st = SqpSettings {
                                 max_iterations: 100,
                                 ..p.settings.warm
                             };
                             let r = solve(&mut tr, &w0, Some((&l0, &m0)), &st);
-                            let _ = chunk;
                             println!(
                                 "   {:?} it {} t_f {:.1} m_f {:.1} viol {:.1e} stat {:.1e}",
                                 r.stats.status,
@@ -151,7 +150,6 @@ fn main() {
                                 r.stats.max_violation,
                                 r.stats.stationarity
                             );
-                            break;
                         }
                     }
                 }
