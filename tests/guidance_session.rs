@@ -2,8 +2,9 @@
 //! tracker and planner each their own process, lockstep with the planning gate. Checks:
 //! the flight completes within the terminal tolerances; two lockstep runs — one on the
 //! embedded router, one whose nodes attach to a separately started router (as from other
-//! hosts) — write byte-identical records; and in-process stepping of the same libraries
-//! writes the same records too.
+//! hosts) — write byte-identical records, and so does a third with the four nodes as tasks of
+//! one process (`--one-process`); and in-process stepping of the same libraries writes the
+//! same `run.csv` too.
 mod common;
 
 use common::{ascent_exe, scratch_dir, start_router};
@@ -49,7 +50,8 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
     let (_router, endpoint) = start_router();
     let b = run(&[file, "--connect", &endpoint], &dir.join("external"));
     let c = run(&[file, "--in-process"], &dir.join("inprocess"));
-    for s in [&a, &b, &c] {
+    let d = run(&[file, "--one-process"], &dir.join("oneprocess"));
+    for s in [&a, &b, &c, &d] {
         assert_eq!(s["completed"], true, "{s:#}");
         let e = &s["terminal_error"];
         let (dh, dv, dt) = (
@@ -80,6 +82,16 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
             assert!(!text.contains('\u{1b}'), "{d}/{node}.log has colour codes");
         }
     }
+    // One process: one log, each line naming its node.
+    let nodes_log = std::fs::read_to_string(dir.join("oneprocess/nodes.log")).expect("nodes.log");
+    assert!(
+        !nodes_log
+            .lines()
+            .any(|l| l.contains("WARN") && l.contains("role=tracker")),
+        "oneprocess/nodes.log:\n{nodes_log}"
+    );
+    assert!(nodes_log.contains("node{role=plant}"), "{nodes_log}");
+    assert!(!nodes_log.contains('\u{1b}'), "nodes.log has colour codes");
     let csv = |d: &str| std::fs::read(dir.join(d).join("run.csv")).unwrap();
     assert!(csv("embedded").len() > 100_000);
     assert!(
@@ -90,57 +102,27 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         csv("embedded") == csv("inprocess"),
         "lockstep and in-process differ"
     );
+    assert!(
+        csv("embedded") == csv("oneprocess"),
+        "four processes and one differ"
+    );
     // The MCAP records: the same messages in the same order, byte for byte, except the
     // fields the record's module doc lists: the planner's wall-clock solve times (of the
     // regeneration and of each of its solves), and in the plant's closing messages the steps
     // it flew before Stop reached it.
     let ra = record(&dir.join("embedded"));
     let rb = record(&dir.join("external"));
+    let rd = record(&dir.join("oneprocess"));
     assert!(ra.len() > 50_000, "{} messages", ra.len());
-    assert_eq!(ra.len(), rb.len());
-    use ascent_msgs::codec::decode;
-    use ascent_msgs::{NodeState, NodeStatus, PlannerStatus, PlantDone};
-    for (i, (a, b)) in ra.iter().zip(&rb).enumerate() {
-        assert_eq!(a.0, b.0, "message {i}: topic");
-        assert_eq!(a.1, b.1, "message {i} on {}: log time", a.0);
-        if a.0.ends_with("planner/status") {
-            let mut x = decode::<PlannerStatus>(&a.2).unwrap();
-            let mut y = decode::<PlannerStatus>(&b.2).unwrap();
-            for s in [&mut x, &mut y] {
-                s.solve_time_ms = 0.0;
-                s.attempts.iter_mut().for_each(|a| a.solve_time_ms = 0.0);
-            }
-            assert_eq!(x, y, "message {i}");
-        } else if a.0.ends_with("plant/done") {
-            let mut x = decode::<PlantDone>(&a.2).unwrap();
-            let mut y = decode::<PlantDone>(&b.2).unwrap();
-            assert!(x.steps.abs_diff(y.steps) <= 1, "{x:?}\n{y:?}");
-            for m in [&mut x, &mut y] {
-                m.steps = 0;
-                m.final_time_s = 0.0;
-                m.header.sim_time_s = 0.0;
-            }
-            assert_eq!(x, y, "message {i}");
-        } else if a.0.ends_with("status/plant") {
-            let mut x = decode::<NodeStatus>(&a.2).unwrap();
-            let mut y = decode::<NodeStatus>(&b.2).unwrap();
-            x.header.sim_time_s = 0.0;
-            y.header.sim_time_s = 0.0;
-            assert_eq!(x, y, "message {i}");
-        } else {
-            assert!(
-                a.2 == b.2,
-                "message {i} on {} at {} differs:\n{:02x?}\n{:02x?}",
-                a.0,
-                a.1,
-                a.2,
-                b.2
-            );
-        }
-    }
+    same_messages(&ra, &rb, Some(1));
+    // One process runs the loop faster than the launcher takes the samples: its plant flies
+    // more steps before the Stop reaches it.
+    same_messages(&ra, &rd, None);
     // The record is complete: the plant's PlantDone (the Stop's reason) and each node's
     // final status, logged no later than the flight's end (the Stop's log time).
-    for (d, r) in [("embedded", &ra), ("external", &rb)] {
+    use ascent_msgs::codec::decode;
+    use ascent_msgs::{NodeState, NodeStatus, PlantDone};
+    for (d, r) in [("embedded", &ra), ("external", &rb), ("oneprocess", &rd)] {
         let on = |suffix: &str| -> Vec<&(String, u64, Vec<u8>)> {
             r.iter().filter(|m| m.0.ends_with(suffix)).collect()
         };
@@ -190,6 +172,60 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
         let png = dir.join("embedded").join(fig).with_extension("png");
         let (w, h) = common::png_size(&png);
         assert!(w >= 500 && h >= 300, "{}: {w} x {h}", png.display());
+    }
+}
+
+/// Two records hold the same messages in the same order, byte for byte, except the fields
+/// the record's module doc lists: the planner's wall-clock solve times (of the regeneration
+/// and of each of its solves), and in the plant's closing messages the steps it flew before
+/// Stop reached it (at most `step_gap` apart; `None`: not compared).
+fn same_messages(
+    ra: &[(String, u64, Vec<u8>)],
+    rb: &[(String, u64, Vec<u8>)],
+    step_gap: Option<u64>,
+) {
+    assert_eq!(ra.len(), rb.len());
+    use ascent_msgs::codec::decode;
+    use ascent_msgs::{NodeStatus, PlannerStatus, PlantDone};
+    for (i, (a, b)) in ra.iter().zip(rb).enumerate() {
+        assert_eq!(a.0, b.0, "message {i}: topic");
+        assert_eq!(a.1, b.1, "message {i} on {}: log time", a.0);
+        if a.0.ends_with("planner/status") {
+            let mut x = decode::<PlannerStatus>(&a.2).unwrap();
+            let mut y = decode::<PlannerStatus>(&b.2).unwrap();
+            for s in [&mut x, &mut y] {
+                s.solve_time_ms = 0.0;
+                s.attempts.iter_mut().for_each(|a| a.solve_time_ms = 0.0);
+            }
+            assert_eq!(x, y, "message {i}");
+        } else if a.0.ends_with("plant/done") {
+            let mut x = decode::<PlantDone>(&a.2).unwrap();
+            let mut y = decode::<PlantDone>(&b.2).unwrap();
+            if let Some(gap) = step_gap {
+                assert!(x.steps.abs_diff(y.steps) <= gap, "{x:?}\n{y:?}");
+            }
+            for m in [&mut x, &mut y] {
+                m.steps = 0;
+                m.final_time_s = 0.0;
+                m.header.sim_time_s = 0.0;
+            }
+            assert_eq!(x, y, "message {i}");
+        } else if a.0.ends_with("status/plant") {
+            let mut x = decode::<NodeStatus>(&a.2).unwrap();
+            let mut y = decode::<NodeStatus>(&b.2).unwrap();
+            x.header.sim_time_s = 0.0;
+            y.header.sim_time_s = 0.0;
+            assert_eq!(x, y, "message {i}");
+        } else {
+            assert!(
+                a.2 == b.2,
+                "message {i} on {} at {} differs:\n{:02x?}\n{:02x?}",
+                a.0,
+                a.1,
+                a.2,
+                b.2
+            );
+        }
     }
 }
 

@@ -117,6 +117,20 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             7,
         ),
         (
+            // The nodes of one process share one session: no credentials of their own.
+            "one_process_with_access_control",
+            format!("{BASE}one_process = true\n[bus]\naccess_control = true\n"),
+            vec!["session.one_process".into(), "access_control".into()],
+            4,
+        ),
+        (
+            // ... and no process of their own to kill.
+            "one_process_with_a_kill",
+            format!("{BASE}one_process = true\n[[faults.kill]]\nnode = \"planner\"\nat_s = 3.0\n"),
+            vec!["session.one_process".into(), "kill `planner`".into()],
+            4,
+        ),
+        (
             // A solve budget past the next regeneration's due time.
             "budget_beyond_period",
             format!("{BASE}[guidance]\nperiod_s = 5.0\nbudget_s = 6.0\n"),

@@ -1,3 +1,4 @@
+use ascent_launch::commands::node::NodeCommand;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -24,6 +25,10 @@ enum Command {
         /// Step the same libraries in this process, without the bus.
         #[arg(long)]
         in_process: bool,
+        /// The built-in nodes as tasks of one process, on one Zenoh session, still over the
+        /// bus (as `[session] one_process = true`).
+        #[arg(long, conflicts_with = "in_process")]
+        one_process: bool,
     },
     /// Fly a set of launch files and print their terminal errors beside the paper's Tables 5-6.
     Report(ascent_launch::commands::report::ReportArgs),
@@ -57,7 +62,10 @@ enum Command {
     Record(Record),
     /// Run one node of a session (the launcher spawns these).
     #[command(subcommand)]
-    Node(Node),
+    Node(NodeCommand),
+    /// Run several built-in nodes as tasks of this one process, on one Zenoh session, over
+    /// the bus (the launcher spawns this for `[session] one_process = true`).
+    Nodes(ascent_launch::commands::node::NodesArgs),
     /// Run a standalone Zenoh router (for sessions whose nodes live on several hosts).
     Router {
         /// Endpoint(s) to listen on, e.g. tcp/127.0.0.1:7447.
@@ -79,18 +87,6 @@ enum Record {
     },
 }
 
-#[derive(Subcommand, Debug)]
-enum Node {
-    /// The truth simulator and sensors.
-    Plant(ascent_plant::node::PlantArgs),
-    /// The onboard planner (off-board solve, then regeneration every T_r).
-    Planner(ascent_planner::node::PlannerArgs),
-    /// The extended state observer and RLS on the scale factors.
-    Estimator(ascent_estimator::node::EstimatorArgs),
-    /// The ADRC tracker (with the lockstep planning gate).
-    Tracker(ascent_tracker::node::TrackerArgs),
-}
-
 /// Zenoh's runtime for a node process: its five runtimes (rx, tx, acceptor, net, app)
 /// handed over to one with a single worker thread. A lockstep step is three hops in a row,
 /// each a handful of thread wake-ups on a machine of two cores; on one thread a node's
@@ -101,7 +97,8 @@ const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), tx: (handover: app), acc
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    if matches!(cli.command, Command::Node(_)) && std::env::var_os("ZENOH_RUNTIME").is_none() {
+    let runs_nodes = matches!(cli.command, Command::Node(_) | Command::Nodes(_));
+    if runs_nodes && std::env::var_os("ZENOH_RUNTIME").is_none() {
         // Before any thread exists, so before Zenoh reads it.
         std::env::set_var("ZENOH_RUNTIME", NODE_ZENOH_RUNTIME);
     }
@@ -120,11 +117,13 @@ fn main() -> std::process::ExitCode {
             out,
             connect,
             in_process,
+            one_process,
         } => match ascent_launch::commands::run::run(&ascent_launch::commands::run::RunRequest {
             launch_file,
             out,
             connect,
             in_process,
+            one_process,
             quiet: false,
         }) {
             // The flight ran but missed its mission: a code of its own (scripts and CI).
@@ -173,10 +172,8 @@ fn main() -> std::process::ExitCode {
             }
             r => r.map(|_| ()).map_err(anyhow::Error::from),
         },
-        Command::Node(Node::Plant(args)) => ascent_plant::node::run(&args),
-        Command::Node(Node::Planner(args)) => ascent_planner::node::run(&args),
-        Command::Node(Node::Estimator(args)) => ascent_estimator::node::run(&args),
-        Command::Node(Node::Tracker(args)) => ascent_tracker::node::run(&args),
+        Command::Node(node) => node.run(),
+        Command::Nodes(args) => ascent_launch::commands::node::run_nodes(&args),
         Command::Router { listen } => ascent_launch::session::router::run_forever(listen),
     };
     match result {

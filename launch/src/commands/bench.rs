@@ -7,6 +7,7 @@
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner};
 use ascent_planner::sweep::{self, Case};
+use std::path::Path;
 use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
@@ -50,6 +51,28 @@ pub struct BenchArgs {
     pub cases: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+/// The plant's round trips as its log states them (`plant.log`, or `nodes.log` of one
+/// process): `, round trip p50 … µs`.
+fn round_trip_line(run_dir: &Path) -> Option<String> {
+    let text = ["plant.log", "nodes.log"]
+        .iter()
+        .find_map(|f| std::fs::read_to_string(run_dir.join(f)).ok())?;
+    let line = text
+        .lines()
+        .find(|l| l.contains("Sensors → Command round trips"))?;
+    let field = |key: &str| {
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix(key))
+            .map(str::to_string)
+    };
+    Some(format!(
+        ", round trip p50 {} µs, p90 {} µs, p99 {} µs",
+        field("p50_us=")?,
+        field("p90_us=")?,
+        field("p99_us=")?
+    ))
 }
 
 pub fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -173,20 +196,55 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Wall time and real-time factor of whole sessions, over the bus (lockstep, four node
-/// processes, the embedded router) and in process.
+/// How `bench session` flies the launch file.
+#[derive(Clone, Copy)]
+enum SessionMode {
+    /// Over the bus, every node its own process.
+    Processes,
+    /// Over the bus, the nodes tasks of one process (`[session] one_process`).
+    OneProcess,
+    /// The libraries stepped in the launcher, no bus.
+    InProcess,
+}
+
+impl SessionMode {
+    fn label(self) -> &'static str {
+        match self {
+            SessionMode::Processes => "lockstep, 4 processes",
+            SessionMode::OneProcess => "lockstep, 1 process",
+            SessionMode::InProcess => "in process",
+        }
+    }
+}
+
+/// Wall time and real-time factor of whole sessions: over the bus (lockstep, the embedded
+/// router) with the nodes in four processes and in one, and in process; with the plant's
+/// Sensors → Command round trip of the bus sessions.
 fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
     let launch = crate::launch_file::Launch::load(&args.launch)?;
     let out = std::env::temp_dir().join(format!("ascent-bench-{}", std::process::id()));
-    for (mode, in_process) in [("lockstep, 4 processes", false), ("in process", true)] {
+    let modes = [
+        SessionMode::Processes,
+        SessionMode::OneProcess,
+        SessionMode::InProcess,
+    ];
+    for mode in modes {
         let mut wall = Vec::new();
         let mut line = String::new();
         for i in 0..args.runs {
             let dir = out.join(format!("{i}"));
-            let s = if in_process {
-                crate::commands::run::run_in_process(&launch, &dir, true)?
-            } else {
-                crate::session::bus::run_over_bus(&launch, &dir, None, true)?
+            let s = match mode {
+                SessionMode::InProcess => {
+                    crate::commands::run::run_in_process(&launch, &dir, true)?
+                }
+                SessionMode::Processes => {
+                    crate::session::bus::run_over_bus(&launch, &dir, None, true)?
+                }
+                SessionMode::OneProcess => {
+                    let mut shared = launch.clone();
+                    shared.share_one_process()?;
+                    crate::session::bus::run_over_bus(&shared, &dir, None, true)?
+                }
             };
             wall.push(s.wall_time_s);
             line = format!(
@@ -199,15 +257,18 @@ fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
                 s.completed
             );
             let rtf = s.final_time_s / s.wall_time_s;
+            let round_trip = round_trip_line(&dir).unwrap_or_default();
             println!(
-                "  {mode} run {i}: {:.2} s wall ({rtf:.1}x real time)",
+                "  {} run {i}: {:.2} s wall ({rtf:.1}x real time){round_trip}",
+                mode.label(),
                 s.wall_time_s
             );
         }
         wall.sort_by(f64::total_cmp);
         println!(
-            "{} — {mode}: wall time median {:.2} s, min {:.2} s, max {:.2} s over {} runs; {line}",
+            "{} — {}: wall time median {:.2} s, min {:.2} s, max {:.2} s over {} runs; {line}",
             launch.spec.session.name,
+            mode.label(),
             percentile(&wall, 0.5),
             wall[0],
             wall[wall.len() - 1],

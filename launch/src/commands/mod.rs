@@ -5,6 +5,7 @@ pub mod bench;
 pub mod bench_tail;
 pub mod conformance;
 pub mod faults;
+pub mod node;
 pub mod plan;
 pub mod replay;
 pub mod report;

@@ -62,6 +62,7 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<()> {
             out: Some(args.out.join(&name)),
             connect: None,
             in_process: !args.bus,
+            one_process: false,
             quiet: true,
         });
         let line = match res {

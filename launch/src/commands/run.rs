@@ -14,11 +14,16 @@ pub struct RunRequest {
     pub connect: Option<String>,
     /// Override the launch file's mode with in-process stepping.
     pub in_process: bool,
+    /// The built-in nodes as tasks of one process (`[session] one_process`).
+    pub one_process: bool,
     pub quiet: bool,
 }
 
 pub fn run(req: &RunRequest) -> anyhow::Result<Option<Summary>> {
-    let launch = Launch::load(&req.launch_file)?;
+    let mut launch = Launch::load(&req.launch_file)?;
+    if req.one_process {
+        launch.share_one_process()?;
+    }
     if launch.spec.script.is_some() {
         let opts = crate::session::scripted::RunOptions {
             out_dir: req.out.clone(),

@@ -262,6 +262,10 @@ pub struct SessionSection {
     /// Realtime mode: simulated seconds per wall-clock second.
     #[serde(default = "one_f")]
     pub speed: f64,
+    /// Bus sessions: the built-in nodes as tasks of one process on one Zenoh session
+    /// (`ascent nodes`), rather than a process each. Over the bus all the same.
+    #[serde(default)]
+    pub one_process: bool,
 }
 
 fn default_mode() -> Mode {
@@ -361,6 +365,7 @@ impl Launch {
         validate_tracker_loss_hold(&spec, &invalid)?;
         validate_faults(&spec, &invalid)?;
         validate_success_and_bus(&spec, &invalid)?;
+        validate_one_process(&spec, &invalid)?;
         validate_guidance(&spec, file, text, &invalid)?;
         validate_node_settings(&spec, file, text)?;
         let (vehicle_path, vehicle) = load_vehicle(&spec, file)?;
@@ -370,6 +375,16 @@ impl Launch {
             vehicle_path,
             vehicle,
         })
+    }
+
+    /// `ascent run --one-process`: `[session] one_process` set from the command line, refused
+    /// as the key would be.
+    pub fn share_one_process(&mut self) -> anyhow::Result<()> {
+        if let Some(why) = one_process_conflict(&self.spec) {
+            anyhow::bail!("--one-process with {}: {why}", self.file.display());
+        }
+        self.spec.session.one_process = true;
+        Ok(())
     }
 
     /// The plant's settings for this launch.
@@ -659,6 +674,52 @@ fn validate_success_and_bus(
         ));
     }
     Ok(())
+}
+
+/// `[session] one_process`: a bus session whose built-in nodes need no process or identity
+/// of their own (no kill, no restart, no per-node credentials).
+fn validate_one_process(
+    spec: &LaunchFile,
+    invalid: &dyn Fn(&str, &str, String) -> LaunchError,
+) -> Result<(), LaunchError> {
+    match spec
+        .session
+        .one_process
+        .then(|| one_process_conflict(spec))
+        .flatten()
+    {
+        Some(why) => Err(invalid("session", "one_process", why)),
+        None => Ok(()),
+    }
+}
+
+/// Why the built-in nodes of `spec` cannot share one process, if they cannot.
+fn one_process_conflict(spec: &LaunchFile) -> Option<String> {
+    let builtin = |name: &str| {
+        spec.nodes
+            .get(name)
+            .is_none_or(|n| !n.external && n.command.is_none())
+    };
+    if spec.session.mode == Mode::Inprocess {
+        return Some(
+            "mode = \"inprocess\" has no nodes: it steps the libraries without the bus".into(),
+        );
+    }
+    if spec.bus.access_control {
+        return Some("[bus] access_control gives each node credentials of its own, and the nodes of one process share one session".into());
+    }
+    if let Some(k) = spec.faults.kill.iter().find(|k| builtin(&k.node)) {
+        return Some(format!(
+            "[faults] kill `{}`: a node of the shared process has no process of its own to kill",
+            k.node
+        ));
+    }
+    spec.nodes
+        .iter()
+        .find(|(name, n)| builtin(name) && n.restart_policy() == RestartPolicy::OnFailure)
+        .map(|(name, _)| {
+            format!("[nodes.{name}] restart: a node of the shared process has no process of its own to restart")
+        })
 }
 
 /// `[guidance]` of a closed loop that regenerates: the schedule, and a budget that leaves

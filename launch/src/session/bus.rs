@@ -18,7 +18,7 @@
 //! iteration per `Truth`), stop, collect the rows and write the run folder.
 
 use crate::launch_file::role::NodeRole;
-use crate::launch_file::{Launch, NodeSpec};
+use crate::launch_file::{Launch, NodeSpec, RestartPolicy};
 use crate::outputs::record::{NodeLaunch, Recorder};
 use crate::outputs::summary::Summary;
 use crate::session::faults::{FaultEvent, KillSchedule};
@@ -240,7 +240,7 @@ impl Security {
         }
         // Peer links between the nodes of this host (`ENV_PEER_LISTEN`): only on the embedded
         // router of a session without access control or TLS, which the router enforces.
-        if connect.is_none() && !secure && !spec.bus.tls {
+        if connect.is_none() && !secure && !spec.bus.tls && !spec.session.one_process {
             peer_links(&mut node_env, launch);
         }
         Ok(Security {
@@ -376,6 +376,8 @@ impl Nodes {
         let spec = &launch.spec;
         let exe = std::env::current_exe().context("cannot locate the ascent executable")?;
         let mut procs: Vec<Supervised> = Vec::new();
+        // `[session] one_process`: the built-in nodes' command lines, for one `ascent nodes`.
+        let mut shared: Vec<String> = Vec::new();
         for role in NodeRole::ALL {
             let node = role.as_str();
             let args = node_options(launch, role, endpoint, configs, realtime);
@@ -395,6 +397,13 @@ impl Nodes {
                     full.extend(args[2..].iter().cloned());
                     (PathBuf::from(&cmd[0]), full)
                 }
+                _ if spec.session.one_process => {
+                    if !shared.is_empty() {
+                        shared.push(crate::commands::node::LINE_SEPARATOR.to_string());
+                    }
+                    shared.extend(args[1..].iter().cloned());
+                    continue;
+                }
                 _ => (exe.clone(), args),
             };
             procs.push(Supervised::start(
@@ -409,11 +418,38 @@ impl Nodes {
                 n.map_or(1, |n| n.max_restarts),
             )?);
         }
+        if !shared.is_empty() {
+            procs.push(Self::one_process(run_dir, &exe, shared, node_env)?);
+        }
         Ok(Nodes {
             procs,
             faults: Vec::new(),
             kills: KillSchedule::new(&spec.faults),
         })
+    }
+
+    /// The built-in nodes as tasks of one process (`ascent nodes <line> :: <line>…`), its
+    /// log `nodes.log`. The nodes share its environment: only a TLS CA can be in it, the
+    /// same for all (no credentials, no peer links: see `validate_one_process`).
+    fn one_process(
+        run_dir: &Path,
+        exe: &Path,
+        lines: Vec<String>,
+        node_env: &NodeEnv,
+    ) -> anyhow::Result<Supervised> {
+        let env = node_env.values().next().cloned().unwrap_or_default();
+        let args = std::iter::once("nodes".to_string()).chain(lines).collect();
+        Supervised::start(
+            SpawnSpec {
+                name: "nodes".to_string(),
+                program: exe.to_path_buf(),
+                args,
+                env,
+                log: run_dir.join("nodes.log"),
+            },
+            RestartPolicy::Never,
+            1,
+        )
     }
 
     /// Every node's liveliness token (external nodes get 300 s to come, the others 60 s).

@@ -83,6 +83,15 @@ pub fn dropped_by_fault(seed: u64, step: u64, share: f64) -> bool {
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle, then answer every frame from `Start` (or a rejoin) until the launcher's `Stop`.
 pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
+    let (wiring, node) = build(args)?;
+    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+}
+
+/// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
+/// of a process that runs several, `ascent_runtime::run_shared`).
+pub fn build(
+    args: &EstimatorArgs,
+) -> anyhow::Result<(Wiring<Sensors>, impl StepNode<Input = Sensors>)> {
     let (cfg, vehicle) = load(args)?;
     let est = crate::Estimator::new(cfg.settings())?;
     let mut wiring = Wiring::new(&args.node, SENDER)?;
@@ -109,7 +118,7 @@ pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
     if args.node.rejoin {
         tracing::warn!("rejoining a session in flight: initialising from the next frames");
     }
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    Ok((wiring, node))
 }
 
 /// The settings (`--config`, or the defaults), the vehicle, and the checks of the options.

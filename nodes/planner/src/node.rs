@@ -91,6 +91,13 @@ pub enum StepError {
 /// vehicle (rejoining, re-solve the off-board plan as the warm start), publish the off-board
 /// reference (request 0), answer each due estimate with a regeneration until `Stop`.
 pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
+    let (wiring, node) = build(args)?;
+    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+}
+
+/// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
+/// of a process that runs several, `ascent_runtime::run_shared`).
+pub fn build(args: &PlannerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode<Input = Input>)> {
     let (settings, vehicle, schedule) = load(args)?;
     let mut planner = RecedingPlanner::new(vehicle, settings);
     if args.node.rejoin {
@@ -128,7 +135,7 @@ pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
         backlog: VecDeque::new(),
         due: None,
     };
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    Ok((wiring, node))
 }
 
 /// The settings (`--config`, or the defaults), the checks of the options, the vehicle and

@@ -70,6 +70,13 @@ pub enum Input {
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle, then fly from `Start` to the end of the flight and the launcher's `Stop`.
 pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
+    let (wiring, node) = build(args)?;
+    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+}
+
+/// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
+/// of a process that runs several, `ascent_runtime::run_shared`).
+pub fn build(args: &PlantArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode<Input = Input>)> {
     let (plant, mode) = setup::load(args)?;
     let mut wiring = Wiring::new(&args.node, SENDER)?;
     wiring.input(Topic::TrackerCommand, Input::Command)?;
@@ -94,7 +101,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
         args.node.start_timeout(PlantNode::START_TIMEOUT_S)?,
     );
     tracing::info!(session = %args.node.session, "plant ready");
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    Ok((wiring, node))
 }
 
 impl StepNode for PlantNode {

@@ -32,7 +32,7 @@ mod wiring;
 
 pub use args::NodeArgs;
 pub use error::{InvalidOutput, RuntimeError};
-pub use run::{run, run_async, STOP_WAIT};
+pub use run::{run, run_async, run_shared, SharedSession, STOP_WAIT};
 pub use step::{Finish, Reaction, StepNode};
 pub use wiring::{InputSender, Outbox, Output, Resend, Wiring};
 

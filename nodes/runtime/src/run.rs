@@ -46,30 +46,85 @@ pub fn run<N: StepNode>(
         .block_on(run_async(args, wiring, node))
 }
 
-/// [`run`] on the caller's tokio runtime (a multi-thread one).
+/// [`run`] on the caller's tokio runtime (a multi-thread one), on a session of its own.
 pub async fn run_async<N: StepNode>(
     args: &NodeArgs,
     wiring: Wiring<N::Input>,
+    node: N,
+) -> Result<(), RuntimeError> {
+    let timeouts = Timeouts::of::<N>(args)?;
+    let zenoh = connect(args).await?;
+    let ended = run_on(&zenoh, args, timeouts, wiring, node).await;
+    close(zenoh, ended).await
+}
+
+/// One Zenoh session that several nodes of one process share, each a task of that process
+/// ([`run_shared`]): the nodes still talk over the bus, to each other as to any node.
+#[derive(Clone)]
+pub struct SharedSession(Session);
+
+impl SharedSession {
+    /// A client of the router(s) of `args`'s `--connect`, as [`run_async`] opens for one node.
+    pub async fn open(args: &NodeArgs) -> Result<Self, RuntimeError> {
+        connect(args).await.map(SharedSession)
+    }
+
+    /// Closes the session once every node on it is done.
+    pub async fn close(self) -> Result<(), RuntimeError> {
+        close(self.0, Ok(())).await
+    }
+}
+
+/// [`run_async`] on a session that other nodes of the process share: the same protocol;
+/// the session stays open when the node ends (its token and subscribers go).
+pub async fn run_shared<N: StepNode>(
+    session: &SharedSession,
+    args: &NodeArgs,
+    wiring: Wiring<N::Input>,
+    node: N,
+) -> Result<(), RuntimeError> {
+    let timeouts = Timeouts::of::<N>(args)?;
+    run_on(&session.0, args, timeouts, wiring, node).await
+}
+
+/// The node's timeouts, checked before anything is opened.
+#[derive(Clone, Copy)]
+struct Timeouts {
+    start: Duration,
+    step: Duration,
+}
+
+impl Timeouts {
+    fn of<N: StepNode>(args: &NodeArgs) -> Result<Self, RuntimeError> {
+        Ok(Timeouts {
+            start: args.start_timeout(N::START_TIMEOUT_S)?,
+            step: args.step_timeout(N::STEP_TIMEOUT_S)?,
+        })
+    }
+}
+
+/// Declare, join, fly and end on `zenoh`; the liveliness token goes when this returns.
+async fn run_on<N: StepNode>(
+    zenoh: &Session,
+    args: &NodeArgs,
+    timeouts: Timeouts,
+    wiring: Wiring<N::Input>,
     mut node: N,
 ) -> Result<(), RuntimeError> {
-    let start_timeout = args.start_timeout(N::START_TIMEOUT_S)?;
-    let step_timeout = args.step_timeout(N::STEP_TIMEOUT_S)?;
-    let zenoh = connect(args).await?;
-    let mut io = NodeIo::declare(&zenoh, wiring).await?;
-    let flown = match join(&zenoh, &mut io, args.rejoin, start_timeout).await {
-        Ok(Some(alive)) => fly(&mut io, &mut node, step_timeout)
+    let mut io = NodeIo::declare(zenoh, wiring).await?;
+    let flown = match join(zenoh, &mut io, args.rejoin, timeouts.start).await {
+        Ok(Some(alive)) => fly(&mut io, &mut node, timeouts.step)
             .await
             .map(|end| (alive, end)),
-        Ok(None) => return close(zenoh, Ok(())).await,
+        Ok(None) => return Ok(()),
         Err(e) => Err(e),
     };
-    let ended = match flown {
+    match flown {
         // The token stays until the node is done: the launcher watches it.
         Ok((_alive, end)) => end_flight(&mut io, &mut node, end).await,
         Err(e) if N::REPORTS_FAILURE => report_failure(&mut io, e).await,
         Err(e) => Err(e),
-    };
-    close(zenoh, ended).await
+    }
 }
 
 /// Start, steps 2 and 3: the liveliness token, then `Start` within `start_timeout`

@@ -96,6 +96,13 @@ pub enum Input {
 /// vehicle, wait for the off-board reference (the gate of step 0), then answer each step
 /// with a `Command` until the launcher's `Stop`.
 pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
+    let (wiring, node) = build(args)?;
+    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+}
+
+/// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
+/// of a process that runs several, `ascent_runtime::run_shared`).
+pub fn build(args: &TrackerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode<Input = Input>)> {
     let (cfg, schedule, vehicle) = load(args)?;
     let tracker = Tracker::new(cfg.settings())?;
     let mut wiring = Wiring::new(&args.node, SENDER)?;
@@ -108,7 +115,7 @@ pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
     let commands = wiring.output(Topic::TrackerCommand, Resend::WithStep)?;
     let timeout = args.node.step_timeout(TrackerNode::STEP_TIMEOUT_S)?;
     let node = TrackerNode::new(args, commands, timeout, schedule, vehicle, tracker);
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    Ok((wiring, node))
 }
 
 /// The settings (`--config`, or the defaults), the regeneration schedule, the checks of
