@@ -215,6 +215,15 @@ impl SessionMode {
             SessionMode::InProcess => "in process",
         }
     }
+
+    /// Its runs' folder.
+    fn slug(self) -> &'static str {
+        match self {
+            SessionMode::Processes => "processes",
+            SessionMode::OneProcess => "one-process",
+            SessionMode::InProcess => "in-process",
+        }
+    }
 }
 
 /// Wall time and real-time factor of whole sessions: over the bus (lockstep, the embedded
@@ -232,7 +241,7 @@ fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
         let mut wall = Vec::new();
         let mut line = String::new();
         for i in 0..args.runs {
-            let dir = out.join(format!("{i}"));
+            let dir = out.join(mode.slug()).join(format!("{i}"));
             let s = match mode {
                 SessionMode::InProcess => {
                     crate::commands::run::run_in_process(&launch, &dir, true)?
