@@ -23,12 +23,31 @@ pub struct Schedule {
 }
 
 impl Schedule {
+    /// The schedule of a node's `--period-s`, `--delay-s` and `--first-s` (planner and
+    /// tracker alike): `None` for a period of 0 (the off-board reference only), else the
+    /// checked schedule. The error carries the field's key.
+    pub fn from_options(
+        period_s: f64,
+        delay_s: f64,
+        first_s: Option<f64>,
+    ) -> Result<Option<Self>, SettingError> {
+        if period_s == 0.0 {
+            return Ok(None);
+        }
+        let s = Schedule {
+            period_s,
+            delay_s,
+            first_s,
+        };
+        s.validate().map(|()| Some(s))
+    }
+
     /// The error carries the field's key (as in a launch file's `[guidance]`).
     pub fn validate(&self) -> Result<(), SettingError> {
         if !(self.period_s.is_finite() && self.period_s > 0.0) {
             return Err(SettingError::new(
                 "period_s",
-                format!("must be > 0, found {}", self.period_s),
+                format!("must be > 0 (0: no regeneration), found {}", self.period_s),
             ));
         }
         if !(self.delay_s.is_finite() && self.delay_s >= 0.0) {
@@ -143,5 +162,19 @@ mod tests {
             }),
             "first_s"
         );
+    }
+
+    #[test]
+    fn a_nodes_options_give_no_schedule_at_period_zero_and_refuse_the_rest_by_key() {
+        assert_eq!(Schedule::from_options(0.0, 1.0, None), Ok(None));
+        let s = Schedule::from_options(5.0, 1.0, Some(1.0))
+            .unwrap()
+            .unwrap();
+        assert_eq!((s.period_s, s.delay_s, s.first_s), (5.0, 1.0, Some(1.0)));
+        let key = |p: f64, d: f64, f: Option<f64>| Schedule::from_options(p, d, f).unwrap_err().key;
+        assert_eq!(key(-5.0, 1.0, None), "period_s");
+        assert_eq!(key(f64::NAN, 1.0, None), "period_s");
+        assert_eq!(key(5.0, f64::INFINITY, None), "delay_s");
+        assert_eq!(key(5.0, 1.0, Some(5.0)), "first_s");
     }
 }

@@ -145,27 +145,12 @@ fn load(args: &PlannerArgs) -> anyhow::Result<(PlannerSettings, Arc<Vehicle>, Op
     settings
         .validate()
         .map_err(|e| anyhow::anyhow!("planner settings: {e}"))?;
-    anyhow::ensure!(
-        args.period_s >= 0.0 && args.period_s.is_finite(),
-        "--period-s must be >= 0"
-    );
-    anyhow::ensure!(
-        args.delay_s >= 0.0 && args.delay_s.is_finite(),
-        "--delay-s must be >= 0"
-    );
+    let schedule = Schedule::from_options(args.period_s, args.delay_s, args.first_s)
+        .map_err(|e| anyhow::anyhow!("planner: --{}: {}", e.key.replace('_', "-"), e.message))?;
     let vehicle = Arc::new(match &args.node.vehicle {
         Some(p) => Vehicle::load(p)?,
         None => Vehicle::default_vehicle(),
     });
-    let schedule = (args.period_s > 0.0).then_some(Schedule {
-        period_s: args.period_s,
-        delay_s: args.delay_s,
-        first_s: args.first_s,
-    });
-    if let Some(s) = &schedule {
-        s.validate()
-            .map_err(|e| anyhow::anyhow!("planner schedule: {e}"))?;
-    }
     Ok((settings, vehicle, schedule))
 }
 

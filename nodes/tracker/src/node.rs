@@ -61,11 +61,14 @@ pub struct TrackerArgs {
     // (`--step-timeout-s`: the wait for an estimate, its factors, or a gated reference).
     #[command(flatten)]
     pub node: NodeArgs,
-    /// Regeneration period T_r [s] (the gate's schedule); 0 = the off-board reference only.
-    #[arg(long, default_value_t = 0.0)]
+    /// Regeneration period T_r [s] of simulated time (the gate's schedule, the planner's
+    /// too); 0 disables regeneration (the off-board reference only).
+    #[arg(long, default_value_t = 5.0)]
     pub period_s: f64,
+    /// Planning delay d [s]: a reference planned from t_r applies from t_r + d.
     #[arg(long, default_value_t = 1.0)]
     pub delay_s: f64,
+    /// An early first regeneration at this time [s] (see `schedule::Schedule`).
     #[arg(long)]
     pub first_s: Option<f64>,
     /// Realtime mode: no planning gate.
@@ -122,15 +125,8 @@ pub fn build(args: &TrackerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode
 /// the options, and the vehicle.
 fn load(args: &TrackerArgs) -> anyhow::Result<(TrackerConfig, Option<Schedule>, Vehicle)> {
     let cfg: TrackerConfig = args.node.load_config()?;
-    let schedule = (args.period_s > 0.0).then_some(Schedule {
-        period_s: args.period_s,
-        delay_s: args.delay_s,
-        first_s: args.first_s,
-    });
-    if let Some(s) = &schedule {
-        s.validate()
-            .map_err(|e| anyhow::anyhow!("tracker schedule: {e}"))?;
-    }
+    let schedule = Schedule::from_options(args.period_s, args.delay_s, args.first_s)
+        .map_err(|e| anyhow::anyhow!("tracker: --{}: {}", e.key.replace('_', "-"), e.message))?;
     anyhow::ensure!(
         args.reference_delay_s.is_finite() && args.reference_delay_s >= 0.0,
         "--reference-delay-s must be >= 0, found {}",
