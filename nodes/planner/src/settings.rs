@@ -30,6 +30,18 @@ fn non_negative(key: &'static str, v: f64) -> Result<(), SettingError> {
     }
 }
 
+/// A factor on tolerances: 1 (as set) or looser.
+fn at_least_one(key: &'static str, v: f64) -> Result<(), SettingError> {
+    if v.is_finite() && v >= 1.0 {
+        Ok(())
+    } else {
+        Err(SettingError::new(
+            key,
+            format!("must be ≥ 1 (1: the full tolerances), found {v}"),
+        ))
+    }
+}
+
 fn finite(key: &'static str, v: f64) -> Result<(), SettingError> {
     if v.is_finite() {
         Ok(())
@@ -156,6 +168,8 @@ impl ContinuationSettings {
             ));
         }
         non_negative("direct_factor_change", self.direct_factor_change)?;
+        at_least_one("jump_coarse_loosening", self.jump_coarse_loosening)?;
+        at_least_one("jump_fine_loosening", self.jump_fine_loosening)?;
         let coarse = self.jump_coarse_intervals > 0 && self.jump_coarse_degree > 0;
         if coarse && !(MIN_POINTS..=MAX_POINTS).contains(&self.jump_coarse_degree) {
             return Err(SettingError::new(
@@ -214,5 +228,8 @@ mod tests {
         let mut s = d;
         s.budget.wall_s = Some(0.0);
         assert_eq!(key(s), "budget.wall_s");
+        let mut s = d;
+        s.continuation.jump_fine_loosening = 0.5;
+        assert_eq!(key(s), "continuation.jump_fine_loosening");
     }
 }

@@ -2,8 +2,10 @@
 //! re-integration error is too large.
 
 use super::budget::{add_work, set_work};
-use super::{AttemptStage, Plan, RecedingPlanner};
+use super::{AttemptStage, Plan, PlanError, RecedingPlanner};
+use crate::mesh::Mesh;
 use crate::solution::interval_errors;
+use crate::sqp::{SolveStats, SolveStatus};
 use crate::transcription::Transcription;
 
 impl RecedingPlanner {
@@ -44,39 +46,14 @@ impl RecedingPlanner {
             let Ok(Some(mesh)) = crate::refine::next_mesh(plan.mesh(), &errors, &rs) else {
                 break;
             };
-            let mut tr = Transcription::new(plan.transcription.ocp.clone(), mesh);
-            let w0 = crate::refine::transfer(&plan.transcription, &plan.w, &tr);
-            let (l0, m0) = crate::refine::transfer_multipliers(
-                &plan.transcription,
-                &plan.lambda,
-                &plan.mu,
-                &tr,
-            );
-            let r = self.solve_within(
-                (AttemptStage::Refinement, 1.0),
-                &mut tr,
-                &w0,
-                Some((&l0, &m0)),
-                &self.settings.warm,
-            );
-            tracing::debug!(
-                "refinement at {:.1} s: worst interval error {worst:.1e}, {} → {} nodes, re-solve {:?} in {} iterations",
-                plan.t0_s(),
-                plan.transcription.n_nodes,
-                tr.n_nodes,
-                r.stats.status,
-                r.stats.iterations
-            );
-            add_work(&mut stats, &r.stats);
-            if !r.stats.status.is_plan() {
-                break;
-            }
-            let factors = plan.factors;
-            let mut s = r.stats.clone();
-            s.message = first.clone();
-            match Plan::from_solve(tr, crate::sqp::SqpResult { stats: s, ..r }, factors) {
-                Ok(p) => plan = p,
-                Err(_) => break,
+            let (r, solved) = self.resolve_on(&plan, mesh);
+            add_work(&mut stats, &r);
+            match solved {
+                Some(mut p) => {
+                    p.stats.message = first.clone();
+                    plan = p;
+                }
+                None => break,
             }
         }
         if plan.transcription.n_nodes != n0 {
@@ -92,6 +69,82 @@ impl RecedingPlanner {
             plan.stats = stats;
         }
         plan
+    }
+
+    /// A jump plan solved to loosened tolerances (`jump_fine_loosening`) brought to the
+    /// warm solve's: re-solved on the refined mesh where an interval's error needs it (the
+    /// refinement's first pass), else on its own mesh. When that re-solve does not end in a
+    /// plan (the budget), the loose plan stands only if it meets the warm solve's
+    /// feasibility and acceptable stationarity, as an answer at the budget must; else it is
+    /// carried into the next regeneration.
+    pub(super) fn polished(&self, plan: Plan) -> Result<Plan, PlanError> {
+        let tol = self.settings.refine_tolerance;
+        let n = self.settings.mesh_degree;
+        let rs = crate::refine::RefineSettings {
+            tolerance: tol,
+            min_degree: n,
+            max_degree: n,
+            ..Default::default()
+        };
+        let refined_mesh = (tol > 0.0)
+            .then(|| {
+                let errors = interval_errors(&plan.transcription, &plan.trajectory, rs.substeps);
+                crate::refine::next_mesh(plan.mesh(), &errors, &rs)
+                    .ok()
+                    .flatten()
+            })
+            .flatten();
+        let mesh = refined_mesh.unwrap_or_else(|| plan.mesh().clone());
+        let (r, solved) = self.resolve_on(&plan, mesh);
+        let mut stats = plan.stats.clone();
+        add_work(&mut stats, &r);
+        if let Some(mut p) = solved {
+            let work = stats;
+            stats = p.stats.clone();
+            set_work(&mut stats, &work);
+            stats.message = plan.stats.message.clone();
+            p.stats = stats;
+            return Ok(p);
+        }
+        let w = &self.settings.warm;
+        let acceptable = plan.stats.max_violation <= w.feasibility_tol
+            && plan.stats.stationarity <= w.acceptable_stationarity_tol;
+        if !acceptable {
+            // As a fine stage cut short nearly feasible: the next regeneration goes on
+            // from it with the warm solve.
+            self.offer_carry(plan, super::Stage::Continuation, 1.0);
+            return Err(PlanError::not_converged(stats));
+        }
+        let mut plan = plan;
+        stats.status = SolveStatus::Acceptable;
+        plan.stats = stats;
+        Ok(plan)
+    }
+
+    /// `plan` re-solved on `mesh` with the warm solve's settings, from its solution and
+    /// multipliers moved there: the re-solve's statistics, and the new plan if it is one.
+    fn resolve_on(&self, plan: &Plan, mesh: Mesh) -> (SolveStats, Option<Plan>) {
+        let mut tr = Transcription::new(plan.transcription.ocp.clone(), mesh);
+        let w0 = crate::refine::transfer(&plan.transcription, &plan.w, &tr);
+        let (l0, m0) =
+            crate::refine::transfer_multipliers(&plan.transcription, &plan.lambda, &plan.mu, &tr);
+        let r = self.solve_within(
+            (AttemptStage::Refinement, 1.0),
+            &mut tr,
+            &w0,
+            Some((&l0, &m0)),
+            &self.settings.warm,
+        );
+        tracing::debug!(
+            "refinement at {:.1} s: {} → {} nodes, re-solve {:?} in {} iterations",
+            plan.t0_s(),
+            plan.transcription.n_nodes,
+            tr.n_nodes,
+            r.stats.status,
+            r.stats.iterations
+        );
+        let stats = r.stats.clone();
+        (stats, Plan::from_solve(tr, r, plan.factors).ok())
     }
 }
 

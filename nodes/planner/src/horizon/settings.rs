@@ -105,6 +105,13 @@ pub struct ContinuationSettings {
     /// solves the jump on the planner's mesh alone.
     pub jump_coarse_intervals: usize,
     pub jump_coarse_degree: usize,
+    /// The coarse stage ends at this many times the SQP's tolerances (feasibility,
+    /// stationarity, objective gap): its optimum is only the fine stage's start.
+    pub jump_coarse_loosening: f64,
+    /// The fine stage ends at this many times the tolerances; the plan is then re-solved to
+    /// the warm solve's on the refined mesh, or on its own where no interval needs refining
+    /// (`RecedingPlanner::polished`). 1 solves the fine stage to the full tolerances.
+    pub jump_fine_loosening: f64,
 }
 
 impl Default for ContinuationSettings {
@@ -135,6 +142,10 @@ impl Default for ContinuationSettings {
             direct_factor_change: 0.1,
             jump_coarse_intervals: 12,
             jump_coarse_degree: 4,
+            // The Table 3 jump (docs/history.md, session 19): 650 → 522 reference QP
+            // iterations, the final mass unchanged.
+            jump_coarse_loosening: 100.0,
+            jump_fine_loosening: 30.0,
         }
     }
 }

@@ -136,14 +136,31 @@ impl RecedingPlanner {
         };
         let multipliers = multipliers.as_ref().map(|(l, m)| (&l[..], &m[..]));
         let r = self.jump_stage(stage, &mut tr, &w, multipliers, factors)?;
-        if stage == Stage::Jump || !r.stats.status.is_plan() {
-            return Plan::from_solve(tr, r, factors);
+        let fine_plan = if stage == Stage::Jump || !r.stats.status.is_plan() {
+            Plan::from_solve(tr, r, factors)?
+        } else {
+            self.fine_stage(&tr, r, factors)?
+        };
+        // The fine stage ended at loosened tolerances: the full ones before it is a plan.
+        if self.settings.continuation.jump_fine_loosening > 1.0 {
+            self.polished(fine_plan)
+        } else {
+            Ok(fine_plan)
         }
-        // The second stage: the coarse optimum moved onto the planner's mesh.
+    }
+
+    /// The second stage of the jump solve: the coarse optimum `r` (on `coarse`) moved onto
+    /// the planner's mesh and solved there; its work counts both stages.
+    fn fine_stage(
+        &self,
+        coarse: &Transcription,
+        r: crate::sqp::SqpResult,
+        factors: ScaleFactors,
+    ) -> Result<Plan, PlanError> {
         let mesh = Mesh::uniform(self.settings.mesh_intervals, self.settings.mesh_degree)?;
-        let mut fine = Transcription::new(tr.ocp.clone(), mesh);
-        let w = crate::refine::transfer(&tr, &r.w, &fine);
-        let (l, m) = crate::refine::transfer_multipliers(&tr, &r.lambda, &r.mu, &fine);
+        let mut fine = Transcription::new(coarse.ocp.clone(), mesh);
+        let w = crate::refine::transfer(coarse, &r.w, &fine);
+        let (l, m) = crate::refine::transfer_multipliers(coarse, &r.lambda, &r.mu, &fine);
         let mut r2 = self.jump_stage(Stage::Jump, &mut fine, &w, Some((&l, &m)), factors)?;
         let mut total = r.stats;
         add_work(&mut total, &r2.stats);
@@ -163,10 +180,18 @@ impl RecedingPlanner {
     ) -> Result<crate::sqp::SqpResult, PlanError> {
         // Far from any optimum the plain QP is infeasible and trying it first wastes the
         // iteration (the Table 3 jump's coarse stage: 41 iterations against 25).
-        let settings = SqpSettings {
-            plain_qp_first: false,
-            ..self.settings.continuation.sqp
+        let c = &self.settings.continuation;
+        let loosening = match stage {
+            Stage::JumpCoarse => c.jump_coarse_loosening,
+            _ => c.jump_fine_loosening,
         };
+        let settings = loosened(
+            SqpSettings {
+                plain_qp_first: false,
+                ..c.sqp
+            },
+            loosening,
+        );
         let r = self.solve_within((AttemptStage::Jump, 1.0), tr, w0, multipliers, &settings);
         let cut_short = r.stats.status == SolveStatus::TimeBudget
             && r.stats.iterations > 0
@@ -340,4 +365,14 @@ pub fn warm_multipliers(
         lambda[tr.terminal_row(r)] = prev.lambda[old.terminal_row(r)];
     }
     (lambda, mu)
+}
+
+/// `s` with its feasibility, stationarity and objective-gap tolerances `k` times looser.
+fn loosened(s: SqpSettings, k: f64) -> SqpSettings {
+    SqpSettings {
+        feasibility_tol: s.feasibility_tol * k,
+        stationarity_tol: s.stationarity_tol * k,
+        objective_gap_tol: s.objective_gap_tol * k,
+        ..s
+    }
 }
