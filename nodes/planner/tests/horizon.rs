@@ -430,6 +430,10 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
         settings.warm.time_budget_s = None;
         settings.warm.objective_gap_tol = gap;
         settings.continuation.sqp.objective_gap_tol = gap;
+        // The jump's stages at the full tolerances: loosened, they end before the gap test
+        // binds (the next test shows that they reach the same optimum).
+        settings.continuation.jump_coarse_loosening = 1.0;
+        settings.continuation.jump_fine_loosening = 1.0;
         let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
         p.cold_start(ScaleFactors::NOMINAL).unwrap();
         let stats = match p.regenerate(at1, table3) {
@@ -451,6 +455,37 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
         (m_gap - m_stat).abs() < 5e-4 * m_stat,
         "{m_gap} vs {m_stat} kg"
     );
+}
+
+/// The jump solve's stages at loosened tolerances, polished to the full ones afterwards,
+/// reach the optimum of the stages solved to the full tolerances (within 0.05 % of its
+/// final mass; measured: 100 654.2 kg both) with less work (measured: 500 reference QP
+/// iterations against 630).
+#[test]
+fn the_loosened_jump_stages_reach_the_full_tolerance_optimum_with_less_work() {
+    let jump = |coarse: f64, fine: f64| {
+        let mut settings = PlannerSettings {
+            margins: TABLE3_MARGINS,
+            ..PlannerSettings::default()
+        };
+        settings.continuation.jump_coarse_loosening = coarse;
+        settings.continuation.jump_fine_loosening = fine;
+        let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+        p.cold_start(ScaleFactors::NOMINAL).unwrap();
+        let stats = match p.regenerate(TABLE3_AT_1S, TABLE3) {
+            Regeneration::Updated(s) => s,
+            other => panic!("loosening {coarse}, {fine}: {other:?}"),
+        };
+        (p.current().unwrap().trajectory.final_mass_kg(), stats.work)
+    };
+    let (m_loose, work_loose) = jump(100.0, 30.0);
+    let (m_full, work_full) = jump(1.0, 1.0);
+    println!("loosened: {m_loose:.1} kg, work {work_loose:.0}; full: {m_full:.1} kg, work {work_full:.0}");
+    assert!(
+        (m_loose - m_full).abs() < 5e-4 * m_full,
+        "{m_loose} vs {m_full} kg"
+    );
+    assert!(work_loose < work_full, "{work_loose} vs {work_full}");
 }
 
 /// A planner with the paper's margins and `budget`, the nominal off-board plan in force.

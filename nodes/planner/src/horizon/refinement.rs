@@ -24,16 +24,7 @@ impl RecedingPlanner {
         if tol <= 0.0 {
             return plan;
         }
-        // An interval over the tolerance is split, its pieces at the mesh's degree: across
-        // the pull-up the error is a kink's, which more points barely reduce (Table 3 at
-        // t = 1 s: 1.8e-2 at N = 6 and at N = 7; halved at N = 6, within 5e-3 in one pass).
-        let n = self.settings.mesh_degree;
-        let rs = crate::refine::RefineSettings {
-            tolerance: tol,
-            min_degree: n,
-            max_degree: n,
-            ..Default::default()
-        };
+        let rs = self.refine_settings();
         let n0 = plan.transcription.n_nodes;
         let first = plan.stats.message.clone();
         let mut stats = plan.stats.clone();
@@ -78,15 +69,8 @@ impl RecedingPlanner {
     /// feasibility and acceptable stationarity, as an answer at the budget must; else it is
     /// carried into the next regeneration.
     pub(super) fn polished(&self, plan: Plan) -> Result<Plan, PlanError> {
-        let tol = self.settings.refine_tolerance;
-        let n = self.settings.mesh_degree;
-        let rs = crate::refine::RefineSettings {
-            tolerance: tol,
-            min_degree: n,
-            max_degree: n,
-            ..Default::default()
-        };
-        let refined_mesh = (tol > 0.0)
+        let rs = self.refine_settings();
+        let refined_mesh = (rs.tolerance > 0.0)
             .then(|| {
                 let errors = interval_errors(&plan.transcription, &plan.trajectory, rs.substeps);
                 crate::refine::next_mesh(plan.mesh(), &errors, &rs)
@@ -119,6 +103,20 @@ impl RecedingPlanner {
         stats.status = SolveStatus::Acceptable;
         plan.stats = stats;
         Ok(plan)
+    }
+
+    /// How a regenerated plan's mesh is refined. An interval over the tolerance is split,
+    /// its pieces at the mesh's degree: across the pull-up the error is a kink's, which more
+    /// points barely reduce (Table 3 at t = 1 s: 1.8e-2 at N = 6 and at N = 7; halved at
+    /// N = 6, within 5e-3 in one pass).
+    fn refine_settings(&self) -> crate::refine::RefineSettings {
+        let n = self.settings.mesh_degree;
+        crate::refine::RefineSettings {
+            tolerance: self.settings.refine_tolerance,
+            min_degree: n,
+            max_degree: n,
+            ..Default::default()
+        }
     }
 
     /// `plan` re-solved on `mesh` with the warm solve's settings, from its solution and
