@@ -459,8 +459,8 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
 
 /// The jump solve's stages at loosened tolerances, polished to the full ones afterwards,
 /// reach the optimum of the stages solved to the full tolerances (within 0.05 % of its
-/// final mass; measured: 100 654.2 kg both) with less work (measured: 500 reference QP
-/// iterations against 630).
+/// final mass; measured: 100 646.6 kg both) with less work (measured: 558 reference QP
+/// iterations against 802).
 #[test]
 fn the_loosened_jump_stages_reach_the_full_tolerance_optimum_with_less_work() {
     let jump = |coarse: f64, fine: f64| {
