@@ -231,6 +231,8 @@ impl SessionMode {
 /// Sensors → Command round trip of the bus sessions.
 fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
     let launch = crate::launch_file::Launch::load(&args.launch)?;
+    let mut shared = launch.clone();
+    shared.share_one_process()?;
     let out = std::env::temp_dir().join(format!("ascent-bench-{}", std::process::id()));
     let modes = [
         SessionMode::Processes,
@@ -250,8 +252,6 @@ fn bench_session(args: &BenchArgs) -> anyhow::Result<()> {
                     crate::session::bus::run_over_bus(&launch, &dir, None, true)?
                 }
                 SessionMode::OneProcess => {
-                    let mut shared = launch.clone();
-                    shared.share_one_process()?;
                     crate::session::bus::run_over_bus(&shared, &dir, None, true)?
                 }
             };

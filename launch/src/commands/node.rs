@@ -6,7 +6,7 @@
 //! process's shared one (`ascent_runtime::run_shared`).
 
 use anyhow::{bail, Context};
-use ascent_runtime::{NodeArgs, SharedSession};
+use ascent_runtime::{NodeArgs, SharedSession, StepNode, Wiring};
 use clap::{Parser, Subcommand};
 use tokio::task::JoinSet;
 use tracing::Instrument;
@@ -76,28 +76,37 @@ impl NodeCommand {
         }
     }
 
-    /// The node as a task on `session`. Its settings and vehicle are loaded off the reactor
-    /// (a planner rejoining solves there too).
+    /// The node as a task on `session`.
     async fn run_shared(self, session: SharedSession) -> anyhow::Result<()> {
-        macro_rules! shared {
-            ($krate:ident, $args:expr) => {{
-                let args = $args;
-                let loaded = args.clone();
-                let (wiring, node) =
-                    tokio::task::spawn_blocking(move || $krate::node::build(&loaded))
-                        .await
-                        .context("loading the node")??;
-                ascent_runtime::run_shared(&session, &args.node, wiring, node).await?
-            }};
-        }
+        let args = self.node_args().clone();
         match self {
-            NodeCommand::Plant(a) => shared!(ascent_plant, a),
-            NodeCommand::Planner(a) => shared!(ascent_planner, a),
-            NodeCommand::Estimator(a) => shared!(ascent_estimator, a),
-            NodeCommand::Tracker(a) => shared!(ascent_tracker, a),
+            NodeCommand::Plant(a) => {
+                on_session(&session, &args, move || ascent_plant::node::build(&a)).await
+            }
+            NodeCommand::Planner(a) => {
+                on_session(&session, &args, move || ascent_planner::node::build(&a)).await
+            }
+            NodeCommand::Estimator(a) => {
+                on_session(&session, &args, move || ascent_estimator::node::build(&a)).await
+            }
+            NodeCommand::Tracker(a) => {
+                on_session(&session, &args, move || ascent_tracker::node::build(&a)).await
+            }
         }
-        Ok(())
     }
+}
+
+/// Builds a node off the reactor (its settings and vehicle; a planner rejoining solves
+/// there too), then runs it on `session`.
+async fn on_session<N, F>(session: &SharedSession, args: &NodeArgs, build: F) -> anyhow::Result<()>
+where
+    N: StepNode + Send + 'static,
+    F: FnOnce() -> anyhow::Result<(Wiring<N::Input>, N)> + Send + 'static,
+{
+    let (wiring, node) = tokio::task::spawn_blocking(build)
+        .await
+        .context("loading the node")??;
+    Ok(ascent_runtime::run_shared(session, args, wiring, node).await?)
 }
 
 /// Splits `ascent nodes`'s arguments at [`LINE_SEPARATOR`] and parses each line as

@@ -682,12 +682,10 @@ fn validate_one_process(
     spec: &LaunchFile,
     invalid: &dyn Fn(&str, &str, String) -> LaunchError,
 ) -> Result<(), LaunchError> {
-    match spec
-        .session
-        .one_process
-        .then(|| one_process_conflict(spec))
-        .flatten()
-    {
+    if !spec.session.one_process {
+        return Ok(());
+    }
+    match one_process_conflict(spec) {
         Some(why) => Err(invalid("session", "one_process", why)),
         None => Ok(()),
     }

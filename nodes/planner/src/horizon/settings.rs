@@ -142,8 +142,8 @@ impl Default for ContinuationSettings {
             direct_factor_change: 0.1,
             jump_coarse_intervals: 12,
             jump_coarse_degree: 4,
-            // The Table 3 jump (docs/history.md, session 19): 650 → 522 reference QP
-            // iterations, the final mass unchanged.
+            // The Table 3 jump (docs/numerics.md, the factor jump): 630 → 500 reference QP
+            // iterations of work, the final mass unchanged.
             jump_coarse_loosening: 100.0,
             jump_fine_loosening: 30.0,
         }
