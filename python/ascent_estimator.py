@@ -6,6 +6,10 @@ the same algorithm as nodes/estimator/src/{estimator,eso,rls,fal}.rs:
   equations (Cholesky, 1-norm reciprocal condition number >= min_rcond);
 * the extended state observer (17) with fal (18), explicit Euler at the sensor period,
   its model being the reference model (16) with the current factors;
+* the inertial channel (inertial.rs): h and theta integrated from the measured velocity and
+  the accelerometers, corrected by the altimeter at a low bandwidth, and the disturbances
+  z4, z5 measured by the accelerometers; it gives the published state unless
+  `state = "observer"`;
 * the estimator object: advance the observer with the previous frame and command, take in
   frame k (RLS observes (y_k, u_{k-1})), feed the factors once settled (shifting z4, z5 so
   the modelled rates do not jump), coast through missing frames.
@@ -38,9 +42,11 @@ class Settings:
     min_rcond: float = 1e-10
     initial_path_angle_rad: float = 0.0
     settle_frames: int = 50
+    state: str = "inertial"
+    inertial: dict = field(default_factory=lambda: dict(INERTIAL_DEFAULTS))
 
     CONFIG_KEYS = ("beta", "omega_v", "omega_theta", "delta0", "forgetting",
-                   "model_modification", "step_s")
+                   "model_modification", "step_s", "state", "inertial")
 
     @classmethod
     def from_config(cls, cfg):
@@ -50,6 +56,10 @@ class Settings:
             raise ValueError(f"unknown estimator config keys: {sorted(unknown)}")
         s = cls(**{k: cfg[k] for k in cls.CONFIG_KEYS if k in cfg})
         s.beta = tuple(float(b) for b in s.beta)
+        unknown = set(s.inertial) - set(INERTIAL_DEFAULTS)
+        if unknown:
+            raise ValueError(f"unknown estimator.inertial config keys: {sorted(unknown)}")
+        s.inertial = {**INERTIAL_DEFAULTS, **s.inertial}
         s.validate()
         return s
 
@@ -66,6 +76,16 @@ class Settings:
                 raise ValueError(f"eso.{k}: must be a positive number, found {x}")
         if not (0 < self.forgetting <= 1):
             raise ValueError(f"rls.forgetting: must be in (0, 1], found {self.forgetting}")
+        if self.state not in ("inertial", "observer"):
+            raise ValueError(f"state: `inertial` or `observer`, found {self.state!r}")
+        for k in ("omega_rad_s", "zeta", "disturbance_tau_s"):
+            x = self.inertial[k]
+            if not (math.isfinite(x) and x > 0):
+                raise ValueError(f"inertial.{k}: must be a positive number, found {x}")
+
+
+INERTIAL_DEFAULTS = dict(omega_rad_s=0.25, zeta=0.8, measured_disturbances=True,
+                         disturbance_tau_s=0.1)
 
 
 @dataclass
@@ -279,6 +299,70 @@ class Eso:
         return True
 
 
+class Inertial:
+    """The inertial channel (inertial.rs): h, theta and the measured disturbances."""
+
+    def __init__(self, settings, y, theta_rad):
+        c = settings.inertial
+        self.s = settings
+        self.k1 = 2.0 * c["zeta"] * c["omega_rad_s"]
+        self.k2 = c["omega_rad_s"] * c["omega_rad_s"]
+        self.tau = c["disturbance_tau_s"] if c["measured_disturbances"] else None
+        self.h, self.theta = y.altitude_m, theta_rad
+        self.last = None  # (a_theta measured, (throttle, alpha)) of the last step
+        self.dist = None
+
+    def step(self, veh, factors, prev, now, newest, v_mps, u):
+        """t_{k-1} -> t_k under u = (throttle, alpha), by the trapezoid rule: theta with the
+        mean path-normal specific force of the step's ends (the start's measured under
+        u_{k-2}, plus the model's change to u_{k-1}), h with the mean velocity and path
+        angle; then the disturbances at t_k."""
+        throttle, alpha = u
+        m = newest.mass_kg
+
+        def a_model(h, v, throttle, alpha):
+            F = veh.forces(factors, h, v, throttle, alpha)
+            sin_a, cos_a = math.sin(alpha), math.cos(alpha)
+            return ((F["thrust"] * cos_a - F["drag"]) / m,
+                    (F["thrust"] * sin_a + F["lift"]) / m)
+
+        vmin = self.s.v_min_mps
+        v0 = max(prev.velocity_mps if prev is not None else v_mps, vmin)
+        v1 = max(now.velocity_mps if now is not None else v0, vmin)
+        v = 0.5 * (v0 + v1)
+        sin_a, cos_a = math.sin(alpha), math.cos(alpha)
+        nx, ny = newest.overload_x, newest.overload_y
+        measured = (veh.g0 * (nx * cos_a - ny * sin_a), veh.g0 * (nx * sin_a + ny * cos_a))
+        if self.last is None:
+            a_start = measured[1]
+        else:
+            a, u_last = self.last
+            a_start = a
+            if u_last != u:
+                a_start += a_model(self.h, v0, *u)[1] - a_model(self.h, v0, *u_last)[1]
+        a_theta = 0.5 * (a_start + measured[1])
+        e = self.h - prev.altitude_m if prev is not None else 0.0
+        cos_t = math.cos(self.theta)
+        r = self.h + veh.earth_radius
+        g = veh.g0 * (veh.earth_radius / r) ** 2
+        dtheta = a_theta / v - (g / v - v / r) * cos_t - self.k2 * e / (v * cos_t)
+        tmax = self.s.theta_max_rad
+        theta = min(max(self.theta + self.s.step_s * dtheta, -tmax), tmax)
+        h = self.h + self.s.step_s * (v * math.sin(0.5 * (self.theta + theta)) - self.k1 * e)
+        if not all(math.isfinite(x) for x in (h, theta, *measured)):
+            return
+        self.h, self.theta = h, theta
+        self.last = (measured[1], u)
+        if self.tau is not None:
+            av, at = a_model(h, v1, throttle, alpha)
+            d = (measured[0] - av, measured[1] - at)
+            gain = min(self.s.step_s / self.tau, 1.0)
+            if self.dist is None:
+                self.dist = d
+            else:
+                self.dist = tuple(x + gain * (y - x) for x, y in zip(self.dist, d))
+
+
 @dataclass
 class Output:
     z: list
@@ -297,6 +381,7 @@ class Estimator:
         settings.validate()
         self.s = settings
         self.eso = None
+        self.inertial = None
         self.rls = Rls(settings)
         self.pending = None
         self.last_valid = None
@@ -317,12 +402,18 @@ class Estimator:
             else:
                 m = self.last_valid.mass_kg if self.last_valid is not None else 1.0
                 self.eso.coast(veh, m, *u_prev)
+            newest = y if y is not None else self.last_valid
+            if self.inertial is not None and newest is not None:
+                self.inertial.step(veh, self.eso.factors, prev, y, newest, self.eso.z[1],
+                                   tuple(u_prev))
         # 2. Take in frame k.
         if y is not None:
             self.missed = 0
             if self.eso is None:
                 z0 = (y.altitude_m, y.velocity_mps, self.s.initial_path_angle_rad, 0.0, 0.0)
                 self.eso = Eso(self.s, z0, Factors())
+                if self.s.state == "inertial":
+                    self.inertial = Inertial(self.s, y, self.s.initial_path_angle_rad)
             if self.s.model_modification and u_prev is not None:
                 if self.rls.observe(veh, y, *u_prev) in ("updated", "initialised"):
                     self._feed_factors(veh)
@@ -333,7 +424,12 @@ class Estimator:
             self.pending = None
         if self.eso is None or self.last_valid is None:
             return None
-        return Output(list(self.eso.z), self.last_valid.range_m, self.last_valid.mass_kg,
+        z = list(self.eso.z)
+        if self.inertial is not None:
+            z[0], z[2] = self.inertial.h, self.inertial.theta
+            if self.inertial.dist is not None:
+                z[3], z[4] = self.inertial.dist
+        return Output(z, self.last_valid.range_m, self.last_valid.mass_kg,
                       self.eso.factors, self.converged, self.rls.frames,
                       "coasting" if self.missed > 0 else "ok", self.missed, self.guarded)
 

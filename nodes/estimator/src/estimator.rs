@@ -13,8 +13,8 @@
 //! the number of consecutive frames missed. A non-finite frame counts as missing.
 
 use crate::{
-    Eso, EsoError, EsoEstimate, EsoSettings, EsoStatus, Measurement, Rls, RlsError, RlsSettings,
-    RlsStatus,
+    Eso, EsoError, EsoEstimate, EsoSettings, EsoStatus, Frames, Inertial, InertialSettings,
+    Measurement, Rls, RlsError, RlsSettings, RlsStatus,
 };
 use ascent_model::dynamics::Control;
 use ascent_model::{ScaleFactors, SettingError, Vehicle};
@@ -32,6 +32,9 @@ pub struct EstimatorSettings {
     /// Frames of RLS data after its batch initialisation before the factors are called
     /// converged and fed to the observer. Default 50 (0.5 s at 100 Hz).
     pub settle_frames: usize,
+    /// The inertial altitude channel ([`crate::inertial`]) gives the published h and θ;
+    /// `None`: the observer's z1, z3 as in (17).
+    pub inertial: Option<InertialSettings>,
 }
 
 impl Default for EstimatorSettings {
@@ -42,6 +45,7 @@ impl Default for EstimatorSettings {
             model_modification: true,
             initial_path_angle_rad: 0.0,
             settle_frames: 50,
+            inertial: Some(InertialSettings::default()),
         }
     }
 }
@@ -78,6 +82,7 @@ pub struct EstimatorOutput {
 pub struct Estimator {
     settings: EstimatorSettings,
     eso: Option<Eso>,
+    inertial: Option<Inertial>,
     rls: Rls,
     /// The last valid frame, not yet used by the observer (it advances z_{k-1} → z_k).
     pending: Option<Measurement>,
@@ -101,6 +106,9 @@ impl Estimator {
         let rls = Rls::new(settings.rls).map_err(|e| match e {
             RlsError::Settings { field, reason } => SettingError::new(field, reason),
         })?;
+        if let Some(i) = &settings.inertial {
+            i.validate().map_err(|e| e.within("inertial"))?;
+        }
         if !settings.initial_path_angle_rad.is_finite() {
             return Err(SettingError::new(
                 "initial_path_angle_rad",
@@ -110,6 +118,7 @@ impl Estimator {
         Ok(Estimator {
             settings,
             eso: None,
+            inertial: None,
             rls,
             pending: None,
             last_valid: None,
@@ -134,17 +143,30 @@ impl Estimator {
         u_prev: Option<&Control<f64>>,
     ) -> Option<EstimatorOutput> {
         let y = y.filter(|y| y.is_finite() && y.mass_kg > 0.0 && y.velocity_mps > 0.0);
-        // 1. Advance the observer to t_k.
+        // 1. Advance the observer (and the inertial channel) to t_k.
         if let (Some(eso), Some(u)) = (self.eso.as_mut(), u_prev) {
-            match self.pending.take() {
+            let prev = self.pending.take();
+            match &prev {
                 Some(prev) => {
-                    let st = eso.step(veh, &prev, u);
+                    let st = eso.step(veh, prev, u);
                     self.guarded = matches!(st, EsoStatus::Guarded { .. });
                 }
                 None => {
                     let m = self.last_valid.map(|y| y.mass_kg).unwrap_or(1.0);
                     eso.coast(veh, m, u);
                 }
+            }
+            // The overloads over [t_{k−1}, t_k] are y_k's; without y_k, the last ones known.
+            if let (Some(ch), Some(newest)) =
+                (self.inertial.as_mut(), y.or(self.last_valid.as_ref()))
+            {
+                let frames = Frames {
+                    prev: prev.as_ref(),
+                    now: y,
+                    newest,
+                    v_mps: eso.estimate().v_mps,
+                };
+                ch.step(veh, &eso.factors(), &frames, u);
             }
         }
         // 2. Take in frame k.
@@ -157,6 +179,14 @@ impl Estimator {
                         .map_err(|e| e.to_string())
                         .ok()?;
                     self.eso = Some(eso);
+                    self.inertial = self.settings.inertial.map(|s| {
+                        Inertial::new(
+                            &s,
+                            y,
+                            self.settings.initial_path_angle_rad,
+                            &self.settings.eso,
+                        )
+                    });
                 }
                 if self.settings.model_modification {
                     if let Some(u) = u_prev {
@@ -177,8 +207,17 @@ impl Estimator {
         }
         let eso = self.eso.as_ref()?;
         let last = self.last_valid?;
+        let mut estimate = eso.estimate();
+        if let Some(ch) = &self.inertial {
+            estimate.h_m = ch.altitude_m();
+            estimate.theta_rad = ch.path_angle_rad();
+            if let Some([d_v, d_theta]) = ch.disturbances() {
+                estimate.dist_v_mps2 = d_v;
+                estimate.dist_theta_mps2 = d_theta;
+            }
+        }
         Some(EstimatorOutput {
-            estimate: eso.estimate(),
+            estimate,
             range_m: last.range_m,
             mass_kg: last.mass_kg,
             factors: eso.factors(),

@@ -5,6 +5,9 @@
 //!   squares (12)–(15), initialised by batch least squares.
 //! * [`eso`]: the extended state observer (17) with the nonlinear gain `fal` (18), whose
 //!   modelled accelerations come from the reference model (16) with the current factors.
+//! * [`inertial`]: h and θ integrated from the accelerometers and corrected by the altimeter
+//!   at a low bandwidth, and the disturbances as the accelerometers measure them: by
+//!   default the published state in place of the observer's (a quieter altitude).
 //!
 //! Pure libraries: no bus, no clock, no I/O. Both take a [`Measurement`] (what the sensors
 //! give) and the command applied over the step; the physics is `ascent-model`'s.
@@ -12,6 +15,7 @@
 pub mod eso;
 pub mod estimator;
 pub mod fal;
+pub mod inertial;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod rls;
@@ -19,6 +23,7 @@ pub mod rls;
 pub use eso::{Eso, EsoError, EsoEstimate, EsoSettings, EsoStatus};
 pub use estimator::{Estimator, EstimatorHealth, EstimatorOutput, EstimatorSettings};
 pub use fal::fal;
+pub use inertial::{Frames, Inertial, InertialSettings};
 pub use rls::{Rls, RlsError, RlsSettings, RlsStatus};
 
 /// One sensor frame as the estimators use it (SI units; overloads in units of G0).

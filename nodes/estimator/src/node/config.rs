@@ -1,6 +1,6 @@
 //! The launch file's `[estimator]` section (`--config`).
 
-use crate::EstimatorSettings;
+use crate::{EstimatorSettings, InertialSettings};
 use serde::Deserialize;
 
 /// The launch file's `[estimator]` section: gains of section IV and the switches.
@@ -18,6 +18,58 @@ pub struct EstimatorConfig {
     pub model_modification: bool,
     /// Sensor period [s] (the observer's integration step).
     pub step_s: f64,
+    /// Where the published h and θ (and z4, z5) come from.
+    pub state: StateSource,
+    /// `[estimator.inertial]`: the inertial channel's settings (`crate::inertial`).
+    pub inertial: InertialConfig,
+}
+
+/// `[estimator] state`: the source of the published state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StateSource {
+    /// The inertial channel (default).
+    Inertial,
+    /// The observer (17) alone, as in the paper.
+    Observer,
+}
+
+/// `[estimator.inertial]` (`crate::inertial`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InertialConfig {
+    pub omega_rad_s: f64,
+    pub zeta: f64,
+    pub measured_disturbances: bool,
+    pub disturbance_tau_s: f64,
+}
+
+impl From<InertialSettings> for InertialConfig {
+    fn from(s: InertialSettings) -> Self {
+        InertialConfig {
+            omega_rad_s: s.omega_rad_s,
+            zeta: s.zeta,
+            measured_disturbances: s.measured_disturbances,
+            disturbance_tau_s: s.disturbance_tau_s,
+        }
+    }
+}
+
+impl From<InertialConfig> for InertialSettings {
+    fn from(c: InertialConfig) -> Self {
+        InertialSettings {
+            omega_rad_s: c.omega_rad_s,
+            zeta: c.zeta,
+            measured_disturbances: c.measured_disturbances,
+            disturbance_tau_s: c.disturbance_tau_s,
+        }
+    }
+}
+
+impl Default for InertialConfig {
+    fn default() -> Self {
+        InertialSettings::default().into()
+    }
 }
 
 impl Default for EstimatorConfig {
@@ -31,6 +83,11 @@ impl Default for EstimatorConfig {
             forgetting: s.rls.forgetting,
             model_modification: s.model_modification,
             step_s: s.eso.step_s,
+            state: match s.inertial {
+                Some(_) => StateSource::Inertial,
+                None => StateSource::Observer,
+            },
+            inertial: s.inertial.unwrap_or_default().into(),
         }
     }
 }
@@ -45,6 +102,7 @@ impl EstimatorConfig {
         s.eso.step_s = self.step_s;
         s.rls.forgetting = self.forgetting;
         s.model_modification = self.model_modification;
+        s.inertial = (self.state == StateSource::Inertial).then(|| self.inertial.into());
         s
     }
 }
