@@ -65,9 +65,10 @@ impl RecedingPlanner {
     /// A jump plan solved to loosened tolerances (`jump_fine_loosening`) brought to the
     /// warm solve's: re-solved on the refined mesh where an interval's error needs it (the
     /// refinement's first pass), else on its own mesh. When that re-solve does not end in a
-    /// plan (the budget), the loose plan stands only if it meets the warm solve's
-    /// feasibility and acceptable stationarity, as an answer at the budget must; else it is
-    /// carried into the next regeneration.
+    /// plan (the budget), the loose plan stands, `Acceptable`: it is an optimum at the fine
+    /// stage's tolerances, and the plan in force was made for factors the jump has left
+    /// behind (Table 6, T_r = 15 s: carrying it left the nominal plan in force for 16 s
+    /// with the thrust 33 % short, the tracker saturated, and the flight was lost).
     pub(super) fn polished(&self, plan: Plan) -> Result<Plan, PlanError> {
         let rs = self.refine_settings();
         let refined_mesh = (rs.tolerance > 0.0)
@@ -90,17 +91,13 @@ impl RecedingPlanner {
             p.stats = stats;
             return Ok(p);
         }
-        let w = &self.settings.warm;
-        let acceptable = plan.stats.max_violation <= w.feasibility_tol
-            && plan.stats.stationarity <= w.acceptable_stationarity_tol;
-        if !acceptable {
-            // As a fine stage cut short nearly feasible: the next regeneration goes on
-            // from it with the warm solve.
-            self.offer_carry(plan, super::Stage::Continuation, 1.0);
-            return Err(PlanError::not_converged(stats));
-        }
         let mut plan = plan;
         stats.status = SolveStatus::Acceptable;
+        stats.message = format!(
+            "{}{}at the jump's loosened tolerances (the re-solve to the full ones ran out of budget)",
+            plan.stats.message,
+            if plan.stats.message.is_empty() { "" } else { "; " }
+        );
         plan.stats = stats;
         Ok(plan)
     }
