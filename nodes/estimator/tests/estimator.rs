@@ -3,19 +3,10 @@
 use ascent_estimator::{Estimator, EstimatorHealth, EstimatorSettings, Measurement};
 use ascent_model::{Bias, Vehicle};
 use ascent_plant::{Plant, PlantConfig};
-use std::sync::Arc;
+mod common;
 
-fn meas(p: &mut Plant) -> Measurement {
-    let s = p.sensors();
-    Measurement {
-        altitude_m: s.altitude_m,
-        velocity_mps: s.velocity_mps,
-        mass_kg: s.mass_kg,
-        range_m: s.range_m,
-        overload_x: s.overload_x,
-        overload_y: s.overload_y,
-    }
-}
+use common::meas;
+use std::sync::Arc;
 
 #[test]
 fn coasts_through_missing_frames_and_identifies_the_bias() {

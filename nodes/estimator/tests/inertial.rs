@@ -2,11 +2,14 @@
 //! and θ, and its measured disturbances are the true ones; with altimeter noise its
 //! altitude error has the variance that its correction loop's noise bandwidth predicts,
 //! several times below the observer's (17).
-use ascent_estimator::{Estimator, EstimatorSettings, InertialSettings, Measurement};
+use ascent_estimator::{Estimator, EstimatorSettings, InertialSettings};
 use ascent_model::dynamics::{forces, tracking_accelerations};
 use ascent_model::{Bias, ModelParams, ScaleFactors, Vehicle};
 use ascent_plant::config::SensorNoise;
 use ascent_plant::{Plant, PlantConfig};
+mod common;
+
+use common::meas;
 use std::sync::Arc;
 
 /// The Table 3 biases, full throttle, from α = 6° on the runway.
@@ -21,18 +24,6 @@ fn climb(noise: SensorNoise) -> (Arc<Vehicle>, Plant) {
         ..Default::default()
     };
     (veh.clone(), Plant::new(veh, cfg).unwrap())
-}
-
-fn meas(p: &mut Plant) -> Measurement {
-    let s = p.sensors();
-    Measurement {
-        altitude_m: s.altitude_m,
-        velocity_mps: s.velocity_mps,
-        mass_kg: s.mass_kg,
-        range_m: s.range_m,
-        overload_x: s.overload_x,
-        overload_y: s.overload_y,
-    }
 }
 
 /// One step's truth and estimate: (t, h − ĥ, θ − θ̂, true z4, z5 against `factors`, ẑ4, ẑ5).

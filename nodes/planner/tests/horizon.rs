@@ -488,6 +488,58 @@ fn the_loosened_jump_stages_reach_the_full_tolerance_optimum_with_less_work() {
     assert!(work_loose < work_full, "{work_loose} vs {work_full}");
 }
 
+/// The jump's loose plan at the budget: with budget for the jump's two loosened stages but
+/// not for the re-solve to the full tolerances, the loose plan is the plan (`Acceptable`),
+/// not carried: the plan in force was made for factors the jump has left behind.
+#[test]
+fn a_jump_plan_at_its_loosened_tolerances_stands_when_the_polish_runs_out_of_budget() {
+    use ascent_planner::horizon::{AttemptStage, Budget};
+    use ascent_planner::sqp::SolveStatus;
+    let mut free = table3_planner(Budget::default());
+    assert!(matches!(
+        free.regenerate(TABLE3_AT_1S, TABLE3),
+        Regeneration::Updated(_)
+    ));
+    let work = |stage: AttemptStage| -> f64 {
+        free.attempts()
+            .iter()
+            .filter(|a| a.stage == stage)
+            .map(|a| a.work.unwrap_or(0.0))
+            .sum()
+    };
+    let (jump, polish) = (work(AttemptStage::Jump), work(AttemptStage::Refinement));
+    let optimum = free.current().unwrap().trajectory.final_mass_kg();
+    println!("unbounded: the jump's stages {jump:.0}, the polish {polish:.0} reference iterations");
+    assert!(jump > 0.0 && polish > 0.0, "the jump and its polish ran");
+
+    let mut p = table3_planner(Budget {
+        wall_s: None,
+        work: Some(jump + 0.2 * polish),
+    });
+    let stats = match p.regenerate(TABLE3_AT_1S, TABLE3) {
+        Regeneration::Updated(s) => s,
+        other => panic!("{other:?}"),
+    };
+    let m = p.current().unwrap().trajectory.final_mass_kg();
+    println!(
+        "at {:.0}: {:?}, {m:.1} kg (unbounded {optimum:.1} kg): {}",
+        jump + 0.2 * polish,
+        stats.status,
+        stats.message
+    );
+    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
+    assert!(
+        stats.message.contains("loosened tolerances"),
+        "{}",
+        stats.message
+    );
+    assert!(
+        p.current().unwrap().t0_s() > 0.0,
+        "the new plan is in force"
+    );
+    assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
+}
+
 /// A planner with the paper's margins and `budget`, the nominal off-board plan in force.
 fn table3_planner(budget: ascent_planner::horizon::Budget) -> RecedingPlanner {
     let settings = PlannerSettings {
