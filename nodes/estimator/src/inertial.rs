@@ -22,8 +22,8 @@
 //! the same in the truth and the model, so it cancels.
 //!
 //! Timing as in [`crate::Eso::step`]: the step from t_{k−1} uses y_{k−1}'s altitude and
-//! velocity, and the overloads of y_k, which were measured under the command u_{k−1} held
-//! over the step. Explicit Euler at [`InertialSettings::step_s`].
+//! the velocities and overloads of both ends, y_k's measured under the command u_{k−1} held
+//! over the step; trapezoid rule at the observer's period ([`Inertial::step`]).
 
 use crate::Measurement;
 use ascent_model::dynamics::{forces, tracking_accelerations, Control};
