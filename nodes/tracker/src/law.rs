@@ -10,9 +10,21 @@
 //! (docs/numerics.md): here each error has its own δ in its own units, and every ω defaults
 //! to 1, i.e. linear feedback (fal(e, 1, δ) = e). Defaults (notes' prototypes):
 //! κv1 = 0.1 1/s, κv2 = 0, κθ1 = 0.3 1/s, κθ2 = 1e-4 rad/(m·s).
+//!
+//! Linearised about the reference, the altitude error closes through the θ channel as
+//! s² + κθ1 s + κθ2 v cos θ: its damping falls as the vehicle speeds up (ζ = 0.3 at
+//! 2500 m/s). κθ1 is raised where needed to keep ζ ≥ [`LawSettings::altitude_damping`]
+//! ([`LawSettings::kappa_theta1_at`]); below v = (κθ1 / 2ζ)² / (κθ2 cos θ), 225 m/s in level
+//! flight with the defaults, the gain is κθ1.
 
 use ascent_estimator::{fal, EsoEstimate};
 use ascent_model::Vehicle;
+
+/// The default [`LawSettings::altitude_damping`]: critical. On 100 cases of the Table 4
+/// campaign (seed 2022) the RMS of Δh went 0.039 → 0.027 m, with α at its rate limit as
+/// often as before; ζ = 1.4 and 2 gave 0.024 and 0.023 m, but up to three times the rate
+/// limiting in the paper's cases (docs/results.md).
+const ALTITUDE_DAMPING: f64 = 1.0;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LawSettings {
@@ -24,6 +36,9 @@ pub struct LawSettings {
     pub kappa_theta1: f64,
     /// κθ2 [rad/(m·s)]. Default 1e-4.
     pub kappa_theta2: f64,
+    /// The least damping ζ of the altitude loop s² + κθ1 s + κθ2 v cos θ; 0 keeps κθ1
+    /// fixed, as in (22).
+    pub altitude_damping: f64,
     /// ω of the v-error, h-error (v channel), θ-error, h-error (θ channel) terms. Default 1.
     pub omega: [f64; 4],
     /// δ of the v error [m/s], h error [m], θ error [rad]. Defaults 1 m/s, 10 m, 0.01 rad.
@@ -39,6 +54,7 @@ impl Default for LawSettings {
             kappa_v2: 0.0,
             kappa_theta1: 0.3,
             kappa_theta2: 1e-4,
+            altitude_damping: ALTITUDE_DAMPING,
             omega: [1.0; 4],
             delta_v_mps: 1.0,
             delta_h_m: 10.0,
@@ -63,6 +79,7 @@ impl LawSettings {
             ("kappa_v2", self.kappa_v2),
             ("kappa_theta1", self.kappa_theta1),
             ("kappa_theta2", self.kappa_theta2),
+            ("altitude_damping", self.altitude_damping),
         ] {
             if !(k.is_finite() && k >= 0.0) {
                 return bad(field, format!("must be finite and >= 0, found {k}"));
@@ -84,6 +101,15 @@ impl LawSettings {
             }
         }
         Ok(())
+    }
+}
+
+impl LawSettings {
+    /// κθ1 at the reference point `r`: the larger of κθ1 and 2 ζ ωn, ωn² = κθ2 v cos θ.
+    pub fn kappa_theta1_at(&self, r: &ReferencePoint) -> f64 {
+        let wn2 = (self.kappa_theta2 * r.v_mps * r.theta_rad.cos()).max(0.0);
+        self.kappa_theta1
+            .max(2.0 * self.altitude_damping * wn2.sqrt())
     }
 }
 
@@ -126,7 +152,7 @@ pub fn desired_accelerations(
         + s.kappa_v1 * fal(r.v_mps - z.v_mps, s.omega[0], s.delta_v_mps)
         + s.kappa_v2 * fal(eh, s.omega[1], s.delta_h_m);
     let u2 = (r.theta_dot_rad_s
-        + s.kappa_theta1 * fal(r.theta_rad - z.theta_rad, s.omega[2], s.delta_theta_rad)
+        + s.kappa_theta1_at(r) * fal(r.theta_rad - z.theta_rad, s.omega[2], s.delta_theta_rad)
         + s.kappa_theta2 * fal(eh, s.omega[3], s.delta_h_m))
         * z.v_mps;
     let radius = veh.earth_radius + z.h_m;

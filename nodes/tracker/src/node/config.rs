@@ -11,6 +11,7 @@ pub struct TrackerConfig {
     pub kappa_v2: f64,
     pub kappa_theta1: f64,
     pub kappa_theta2: f64,
+    pub altitude_damping: f64,
     pub accel_filter_s: f64,
     pub step_s: f64,
 }
@@ -23,6 +24,7 @@ impl Default for TrackerConfig {
             kappa_v2: s.law.kappa_v2,
             kappa_theta1: s.law.kappa_theta1,
             kappa_theta2: s.law.kappa_theta2,
+            altitude_damping: s.law.altitude_damping,
             accel_filter_s: s.accel_filter_s,
             step_s: s.step_s,
         }
@@ -36,6 +38,7 @@ impl TrackerConfig {
         s.law.kappa_v2 = self.kappa_v2;
         s.law.kappa_theta1 = self.kappa_theta1;
         s.law.kappa_theta2 = self.kappa_theta2;
+        s.law.altitude_damping = self.altitude_damping;
         s.accel_filter_s = self.accel_filter_s;
         s.step_s = self.step_s;
         s
