@@ -26,7 +26,7 @@
 //! over the step; trapezoid rule at the observer's period ([`Inertial::step`]).
 
 use crate::Measurement;
-use ascent_model::dynamics::{forces, tracking_accelerations, Control};
+use ascent_model::dynamics::{forces, specific_forces, tracking_accelerations, Control};
 use ascent_model::{ModelParams, ScaleFactors, SettingError, Vehicle};
 
 /// Settings of the inertial channel.
@@ -159,7 +159,7 @@ impl Inertial {
             .map_or(v0, |y| y.velocity_mps)
             .max(self.v_min_mps);
         let v = 0.5 * (v0 + v1);
-        let measured = specific_forces(veh, frames.newest, u.alpha);
+        let measured = measured_specific_forces(veh, frames.newest, u.alpha);
         let a_start = match self.last {
             Some((a, u_last)) if u_last != *u => {
                 a + a_model(self.h_m, v0, u).1 - a_model(self.h_m, v0, &u_last).1
@@ -171,7 +171,7 @@ impl Inertial {
         let e = frames.prev.map_or(0.0, |y| self.h_m - y.altitude_m);
         let cos_t = self.theta_rad.cos();
         let r = self.h_m + veh.earth_radius;
-        let g = veh.g0 * (veh.earth_radius / r).powi(2);
+        let g = veh.gravity(self.h_m);
         let dtheta = a_theta / v - (g / v - v / r) * cos_t - self.k2 * e / (v * cos_t);
         let theta =
             (self.theta_rad + self.step_s * dtheta).clamp(-self.theta_max_rad, self.theta_max_rad);
@@ -206,14 +206,10 @@ pub struct Frames<'a> {
 }
 
 /// The specific forces (a_v, a_θ) of (19) [m/s²] that a frame's overloads measured under
-/// the angle of attack `alpha`: its body axes turned onto the velocity and its normal.
-fn specific_forces(veh: &Vehicle, y: &Measurement, alpha: f64) -> [f64; 2] {
-    let (sin_a, cos_a) = alpha.sin_cos();
-    let (nx, ny) = (y.overload_x, y.overload_y);
-    [
-        veh.g0 * (nx * cos_a - ny * sin_a),
-        veh.g0 * (nx * sin_a + ny * cos_a),
-    ]
+/// the angle of attack `alpha`.
+fn measured_specific_forces(veh: &Vehicle, y: &Measurement, alpha: f64) -> [f64; 2] {
+    let (a_v, a_theta) = specific_forces(veh, y.overload_x, y.overload_y, alpha);
+    [a_v, a_theta]
 }
 
 #[cfg(test)]

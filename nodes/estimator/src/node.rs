@@ -14,26 +14,22 @@
 //! Corrupt samples are counted and dropped by the subscribers; every wait has a timeout that
 //! names what it waited for.
 //!
-//! Rejoining (`--rejoin`, a restart by the launcher mid-flight): the new estimator starts
-//! from nothing — no observer state, factors back to nominal, RLS re-identifying them. It
-//! ignores the frames queued before its liveliness token, then collects `--rejoin-window-s`
-//! of frames and initialises the observer at the last one with the path angle the altitude
-//! and velocity imply (sin θ = Δh / (v̄ Δt) over the window) instead of the launch value, and
-//! publishes from there on. It answers each frame of the window with an `Initialising`
-//! estimate (the measured values): the tracker holds its last command at those steps, and
-//! knows from them that the estimator is back, so it waits for the first real estimate.
-//!
-//! Fault injection (`--drop-sensors F`): the share F of the Sensors frames is dropped on
-//! receipt, frame k when a hash of (`--fault-seed`, k) falls below F — the same frames in
-//! every run; the observer coasts through them as through frames that never arrived.
+//! Rejoining (`node/rejoin.rs`) and fault injection (`node/faults.rs`) are modules of their
+//! own.
 
 mod config;
+mod faults;
 mod messages;
+mod rejoin;
 
 pub use config::{load_config, EstimatorConfig};
+pub use faults::dropped_by_fault;
 pub use messages::{
     applied_command, initialising_estimate, measurement, messages, path_angle_between,
 };
+
+use faults::SensorFaults;
+use rejoin::{Rejoin, WindowFrame};
 
 use ascent_model::dynamics::Control;
 use ascent_model::{SettingError, Vehicle};
@@ -66,20 +62,6 @@ pub struct EstimatorArgs {
     pub fault_seed: u64,
 }
 
-/// Is frame `step` one of the `share` dropped by the fault injection with `seed`?
-/// (splitmix64 of seed and step, as a fraction of 2^64.)
-pub fn dropped_by_fault(seed: u64, step: u64, share: f64) -> bool {
-    if share <= 0.0 {
-        return false;
-    }
-    let mut z = seed ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z as f64) < share * (u64::MAX as f64)
-}
-
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle, then answer every frame from `Start` (or a rejoin) until the launcher's `Stop`.
 pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
@@ -101,19 +83,14 @@ pub fn build(
         factors: wiring.output(Topic::EstimatorFactors, Resend::WithStep)?,
         estimates: wiring.output(Topic::EstimatorEstimate, Resend::WithStep)?,
         realtime: args.realtime,
-        rejoin_window_s: args.rejoin_window_s,
-        drop_sensors: args.drop_sensors,
-        fault_seed: args.fault_seed,
+        faults: SensorFaults::new(args.drop_sensors, args.fault_seed, args.realtime),
         cfg,
         vehicle,
         est,
-        initialising: args.node.rejoin,
-        window_start: None,
+        rejoin: args.node.rejoin.then(|| Rejoin::new(args.rejoin_window_s)),
         next_k: 0,
         last_u: None,
         coasted: 0,
-        dropped: 0,
-        lost_once: None,
     };
     if args.node.rejoin {
         tracing::warn!("rejoining a session in flight: initialising from the next frames");
@@ -156,24 +133,17 @@ struct EstimatorNode {
     factors: Output<ModelFactors>,
     estimates: Output<Estimate>,
     realtime: bool,
-    rejoin_window_s: f64,
-    drop_sensors: f64,
-    fault_seed: u64,
+    faults: SensorFaults,
     cfg: EstimatorConfig,
     vehicle: Vehicle,
     est: crate::Estimator,
-    /// Rejoining: the observer has not started yet, and the first frame of the
-    /// initialisation window.
-    initialising: bool,
-    window_start: Option<Sensors>,
+    /// Rejoining, until the observer has started.
+    rejoin: Option<Rejoin>,
     /// The next step to answer, and the command held over the last step answered.
     next_k: u64,
     last_u: Option<Control<f64>>,
-    /// Frames coasted through; of them, dropped by the fault injection (and the step of the
-    /// last one, whose copies are not dropped in lockstep).
+    /// Frames coasted through (the dropped ones among them).
     coasted: u64,
-    dropped: u64,
-    lost_once: Option<u64>,
 }
 
 impl StepNode for EstimatorNode {
@@ -185,7 +155,7 @@ impl StepNode for EstimatorNode {
     /// A new frame is answered; a copy of the frame just answered is answered again in
     /// lockstep (the plant sent it again, so an answer may have been lost).
     fn on_input(&mut self, s: Sensors, out: &mut Outbox) -> Result<Reaction, StepError> {
-        if self.lost_by_fault(&s) {
+        if self.faults.lost(&s) {
             Ok(Reaction::Ignored)
         } else if s.step >= self.next_k {
             self.answer(&s, out)?;
@@ -206,7 +176,7 @@ impl StepNode for EstimatorNode {
 
     /// The final status says how many frames were coasted through.
     fn finish(&mut self) -> Finish {
-        let (coasted, dropped) = (self.coasted, self.dropped);
+        let (coasted, dropped) = (self.coasted, self.faults.dropped);
         Finish {
             sim_time_s: 0.0,
             last_error: if coasted > 0 {
@@ -222,23 +192,10 @@ impl StepNode for EstimatorNode {
 }
 
 impl EstimatorNode {
-    /// The fault: a frame lost on receipt. In lockstep only its first copy is lost (the
-    /// plant sends it again), in realtime every copy.
-    fn lost_by_fault(&mut self, s: &Sensors) -> bool {
-        if dropped_by_fault(self.fault_seed, s.step, self.drop_sensors)
-            && (self.realtime || self.lost_once != Some(s.step))
-        {
-            self.lost_once = Some(s.step);
-            self.dropped += 1;
-            return true;
-        }
-        false
-    }
-
     /// Answer frame k: rejoining, within the initialisation window; otherwise the observer's
     /// update and its `ModelFactors` and `Estimate`.
     fn answer(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<(), StepError> {
-        if self.initialising && !self.initialise(frame, out)? {
+        if self.rejoin.is_some() && !self.initialise(frame, out)? {
             return Ok(());
         }
         let k = frame.step;
@@ -264,30 +221,31 @@ impl EstimatorNode {
         Ok(())
     }
 
-    /// Rejoining: collect the window, then start the observer at its last frame. Whether the
-    /// observer has started (and so `frame` is to be estimated).
+    /// Rejoining: answer the window's frames, then start the observer at its last one.
+    /// Whether the observer has started (and so `frame` is to be estimated).
     fn initialise(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<bool, StepError> {
-        let k = frame.step;
-        let first = self.window_start.get_or_insert_with(|| frame.clone());
-        if frame.header.sim_time_s - first.header.sim_time_s + 1e-9 < self.rejoin_window_s {
-            // Each frame of the window is answered, marked `Initialising`: the tracker
-            // holds these steps and knows the estimator is back (no factors yet).
-            out.put(&self.estimates, initialising_estimate(first, frame))?;
-            self.next_k = k + 1;
-            return Ok(false);
+        let Some(rejoin) = self.rejoin.as_mut() else {
+            return Ok(true);
+        };
+        match rejoin.frame(frame) {
+            WindowFrame::Initialising(estimate) => {
+                out.put(&self.estimates, estimate)?;
+                self.next_k = frame.step + 1;
+                Ok(false)
+            }
+            WindowFrame::Complete { theta_rad, since_s } => {
+                tracing::warn!(
+                    t = frame.header.sim_time_s,
+                    theta_deg = theta_rad.to_degrees(),
+                    "rejoined: observer initialised from the frames since t = {since_s:.2} s"
+                );
+                let mut settings = self.cfg.settings();
+                settings.initial_path_angle_rad = theta_rad;
+                self.est = crate::Estimator::new(settings)?;
+                self.rejoin = None;
+                self.next_k = frame.step;
+                Ok(true)
+            }
         }
-        let theta = path_angle_between(first, frame);
-        tracing::warn!(
-            t = frame.header.sim_time_s,
-            theta_deg = theta.to_degrees(),
-            "rejoined: observer initialised from the frames since t = {:.2} s",
-            first.header.sim_time_s
-        );
-        let mut settings = self.cfg.settings();
-        settings.initial_path_angle_rad = theta;
-        self.est = crate::Estimator::new(settings)?;
-        self.initialising = false;
-        self.next_k = k;
-        Ok(true)
     }
 }

@@ -84,8 +84,7 @@ pub fn forces<D: Scalar>(
     let drag = q * cd * (veh.s_ref * p.factors.drag);
     let fuel_flow = u.throttle * rho * v * ca * (veh.k_s * veh.s_c);
     let thrust = fuel_flow * isp * (veh.g0 * p.factors.thrust);
-    let r = (h + veh.earth_radius).recip() * veh.earth_radius;
-    let gravity = r * r * veh.g0;
+    let gravity = veh.gravity(h);
     ForceBreakdown {
         rho,
         speed_of_sound: a,
@@ -154,6 +153,18 @@ pub fn overloads<D: Scalar>(veh: &Vehicle, f: &ForceBreakdown<D>, m: D, alpha: D
     (
         (f.thrust - f.drag * cos_a + f.lift * sin_a) / w,
         (f.drag * sin_a + f.lift * cos_a) / w,
+    )
+}
+
+/// The inverse of [`overloads`]: the specific forces (a_v, a_θ) of (19) [m/s²] along the
+/// velocity and its normal, from overloads (n_x, n_y) measured in body axes under α:
+/// a_v = G0 (n_x cos α − n_y sin α), a_θ = G0 (n_x sin α + n_y cos α).
+#[inline]
+pub fn specific_forces<D: Scalar>(veh: &Vehicle, nx: D, ny: D, alpha: D) -> (D, D) {
+    let (sin_a, cos_a) = alpha.sin_cos();
+    (
+        (nx * cos_a - ny * sin_a) * veh.g0,
+        (nx * sin_a + ny * cos_a) * veh.g0,
     )
 }
 

@@ -161,6 +161,13 @@ pub fn toml_key_line(text: &str, section: &str, key: &str) -> usize {
 }
 
 impl Vehicle {
+    /// Local gravity g = G0 (R_e / (R_e + h))² [m/s²] at altitude h [m], as in (1).
+    #[inline]
+    pub fn gravity<D: crate::Scalar>(&self, h: D) -> D {
+        let r = (h + self.earth_radius).recip() * self.earth_radius;
+        r * r * self.g0
+    }
+
     /// The default vehicle of the paper's case (data compiled into the crate).
     pub fn default_vehicle() -> Self {
         let resolve = |name: &str| -> Result<(PathBuf, String), ModelError> {

@@ -1,6 +1,8 @@
 //! Automatic derivatives of the model equal central finite differences across the envelope.
 
-use ascent_model::dynamics::{extended_derivatives, forces, overloads, Control};
+use ascent_model::dynamics::{
+    extended_derivatives, forces, overloads, specific_forces, tracking_accelerations, Control,
+};
 use ascent_model::num_dual::Dual64;
 use ascent_model::{Bias, ModelParams, ScaleFactors, Vehicle};
 use rand::{Rng, SeedableRng};
@@ -141,5 +143,34 @@ fn overload_derivatives_by_dual_numbers_equal_central_differences() {
                 ny.eps
             );
         }
+    }
+}
+
+/// The accelerometers' overloads (10), turned back onto the velocity and its normal, are
+/// the specific forces of (19), across the envelope.
+#[test]
+fn specific_forces_invert_the_overloads() {
+    let veh = Vehicle::default_vehicle();
+    let p = ModelParams::truth(Bias::TABLE3);
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    for _ in 0..100 {
+        let (x, _) = random_point(&mut rng);
+        let u = Control {
+            throttle: x[5],
+            alpha: x[6],
+        };
+        let f = forces(&veh, &p, x[0], x[2], &u);
+        let (nx, ny) = overloads(&veh, &f, x[4], u.alpha);
+        let (a_v, a_theta) = specific_forces(&veh, nx, ny, u.alpha);
+        let (want_v, want_theta) = tracking_accelerations(&f, x[4], u.alpha);
+        let scale = want_v.abs().max(want_theta.abs()).max(1.0);
+        assert!(
+            (a_v - want_v).abs() <= 1e-12 * scale,
+            "a_v {a_v} against {want_v}"
+        );
+        assert!(
+            (a_theta - want_theta).abs() <= 1e-12 * scale,
+            "a_θ {a_theta} against {want_theta}"
+        );
     }
 }

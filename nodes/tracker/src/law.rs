@@ -156,7 +156,7 @@ pub fn desired_accelerations(
         + s.kappa_theta2 * fal(eh, s.omega[3], s.delta_h_m))
         * z.v_mps;
     let radius = veh.earth_radius + z.h_m;
-    let g = veh.g0 * (veh.earth_radius / radius).powi(2);
+    let g = veh.gravity(z.h_m);
     let (st, ct) = z.theta_rad.sin_cos();
     let a_v = u1 - z.dist_v_mps2 + g * st;
     let a_theta = u2 - z.dist_theta_mps2 + (g - z.v_mps * z.v_mps / radius) * ct;

@@ -32,7 +32,7 @@ fn altitude_response(s: &LawSettings, seconds: f64) -> (f64, f64) {
         let (_, a_theta) = desired_accelerations(&veh, s, &z, &reference).unwrap();
         // The path-angle equation of (1) under the commanded path-normal acceleration.
         let r = veh.earth_radius + h;
-        let g = veh.g0 * (veh.earth_radius / r).powi(2);
+        let g = veh.gravity(h);
         let theta_dot = (a_theta - (g - v * v / r) * theta.cos()) / v;
         h += dt * v * theta.sin();
         theta += dt * theta_dot;
