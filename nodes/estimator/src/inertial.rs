@@ -159,7 +159,8 @@ impl Inertial {
             .map_or(v0, |y| y.velocity_mps)
             .max(self.v_min_mps);
         let v = 0.5 * (v0 + v1);
-        let measured = measured_specific_forces(veh, frames.newest, u.alpha);
+        let y = frames.newest;
+        let measured: [f64; 2] = specific_forces(veh, y.overload_x, y.overload_y, u.alpha).into();
         let a_start = match self.last {
             Some((a, u_last)) if u_last != *u => {
                 a + a_model(self.h_m, v0, u).1 - a_model(self.h_m, v0, &u_last).1
@@ -203,13 +204,6 @@ pub struct Frames<'a> {
     pub now: Option<&'a Measurement>,
     pub newest: &'a Measurement,
     pub v_mps: f64,
-}
-
-/// The specific forces (a_v, a_θ) of (19) [m/s²] that a frame's overloads measured under
-/// the angle of attack `alpha`.
-fn measured_specific_forces(veh: &Vehicle, y: &Measurement, alpha: f64) -> [f64; 2] {
-    let (a_v, a_theta) = specific_forces(veh, y.overload_x, y.overload_y, alpha);
-    [a_v, a_theta]
 }
 
 #[cfg(test)]

@@ -20,10 +20,8 @@
 use ascent_estimator::{fal, EsoEstimate};
 use ascent_model::Vehicle;
 
-/// The default [`LawSettings::altitude_damping`]: critical. On 100 cases of the Table 4
-/// campaign (seed 2022) the RMS of Δh went 0.039 → 0.027 m, with α at its rate limit as
-/// often as before; ζ = 1.4 and 2 gave 0.024 and 0.023 m, but up to three times the rate
-/// limiting in the paper's cases (docs/results.md).
+/// The default [`LawSettings::altitude_damping`]: critical, the least Δh without more α
+/// rate limiting (the measurements are in docs/results.md).
 const ALTITUDE_DAMPING: f64 = 1.0;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,9 +100,7 @@ impl LawSettings {
         }
         Ok(())
     }
-}
 
-impl LawSettings {
     /// κθ1 at the reference point `r`: the larger of κθ1 and 2 ζ ωn, ωn² = κθ2 v cos θ.
     pub fn kappa_theta1_at(&self, r: &ReferencePoint) -> f64 {
         let wn2 = (self.kappa_theta2 * r.v_mps * r.theta_rad.cos()).max(0.0);
