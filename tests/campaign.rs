@@ -610,3 +610,48 @@ altitude_m = 1e-9
     let again = envelope(true);
     assert_eq!(again, printed);
 }
+
+/// A vehicle that cannot take off (Isp 90 % short: it falls back onto the runway at once)
+/// is a reported failure with its reason; it does not hang its worker, and the report says
+/// that no case completed instead of ranking errors it does not have.
+#[test]
+fn a_case_the_plant_cannot_fly_is_a_reported_failure_with_its_reason() {
+    let dir = scratch_dir("campaign_no_flight");
+    let base = concat!(env!("CARGO_MANIFEST_DIR"), "/launch/paper/nominal.toml");
+    let file = dir.join("no_flight.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[campaign]\nname = \"no-flight\"\nbase = \"{base}\"\ncases = 2\nseed = 3\n\
+             time_limit_s = 120.0\n\n[bias]\nisp = {{ dist = \"fixed\", value = -0.9 }}\n"
+        ),
+    )
+    .unwrap();
+    let run = dir.join("run");
+    let t = Instant::now();
+    let o = Command::new(ascent_exe())
+        .arg("campaign")
+        .arg(&file)
+        .args(["--workers", "1", "--quiet", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        t.elapsed() < Duration::from_secs(110),
+        "a case ran to its limit"
+    );
+    let rs = results(&run);
+    assert_eq!(rs.len(), 2);
+    for r in &rs {
+        assert_eq!(r["outcome"], "incomplete", "{r:#}");
+        assert!(
+            r["message"].as_str().unwrap().contains("ground impact"),
+            "{r:#}"
+        );
+    }
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("Success: 0/2"), "{stdout}");
+    assert!(stdout.contains("No case completed"), "{stdout}");
+    assert!(!stdout.contains("NaN"), "{stdout}");
+}

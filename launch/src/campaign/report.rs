@@ -351,14 +351,23 @@ impl Summary {
                 .collect::<Vec<_>>()
                 .join(", ")
         );
-        let _ = writeln!(
-            s,
-            "| terminal error (completed cases) | p50 | p90 | p95 | p99 | max | signed range | Table 5 worst |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        let none_completed = self.abs_error_quantiles[0][0].is_nan();
+        if none_completed {
+            let _ = writeln!(
+                s,
+                "No case completed: there are no terminal errors to rank."
+            );
+        } else {
+            let _ = writeln!(
+                s,
+                "| terminal error (completed cases) | p50 | p90 | p95 | p99 | max | signed range | Table 5 worst |"
+            );
+            let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        }
         for (i, name) in ["abs Δh [m]", "abs Δv [m/s]", "abs Δθ [°]"]
             .iter()
             .enumerate()
+            .filter(|_| !none_completed)
         {
             let q = &self.abs_error_quantiles[i];
             let r = &self.error_range[i];
@@ -369,11 +378,15 @@ impl Summary {
             );
         }
         let q = &self.regeneration_ms_quantiles;
-        let _ = writeln!(
-            s,
-            "\nRegenerations: {} (failed {}); solve time [ms] p50 {:.0}, p90 {:.0}, p95 {:.0}, p99 {:.0}, max {:.0}.",
-            self.regenerations, self.failed_regenerations, q[0], q[1], q[2], q[3], q[4]
-        );
+        let _ = if self.regenerations == 0 {
+            writeln!(s, "\nRegenerations: none.")
+        } else {
+            writeln!(
+                s,
+                "\nRegenerations: {} (failed {}); solve time [ms] p50 {:.0}, p90 {:.0}, p95 {:.0}, p99 {:.0}, max {:.0}.",
+                self.regenerations, self.failed_regenerations, q[0], q[1], q[2], q[3], q[4]
+            )
+        };
         let w = &self.case_wall_s_quantiles;
         let _ = writeln!(
             s,
