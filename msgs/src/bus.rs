@@ -772,7 +772,7 @@ impl SampleFilter {
             Err(error) => {
                 let dropped = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
                 // The first few, then every 1000th: a flood must not flood the log too.
-                if dropped <= 10 || dropped % 1000 == 0 {
+                if dropped <= 10 || dropped.is_multiple_of(1000) {
                     tracing::warn!(
                         key_expr = %sample.key_expr(),
                         type_name = M::TYPE_NAME,

@@ -351,8 +351,7 @@ impl Summary {
                 .collect::<Vec<_>>()
                 .join(", ")
         );
-        let none_completed = self.abs_error_quantiles[0][0].is_nan();
-        if none_completed {
+        if self.abs_error_quantiles[0][0].is_nan() {
             let _ = writeln!(
                 s,
                 "No case completed: there are no terminal errors to rank."
@@ -363,19 +362,18 @@ impl Summary {
                 "| terminal error (completed cases) | p50 | p90 | p95 | p99 | max | signed range | Table 5 worst |"
             );
             let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
-        }
-        for (i, name) in ["abs Δh [m]", "abs Δv [m/s]", "abs Δθ [°]"]
-            .iter()
-            .enumerate()
-            .filter(|_| !none_completed)
-        {
-            let q = &self.abs_error_quantiles[i];
-            let r = &self.error_range[i];
-            let _ = writeln!(
-                s,
-                "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:+.4} … {:+.4} | {} |",
-                q[0], q[1], q[2], q[3], q[4], r[0], r[1], self.table5_worst[i]
-            );
+            for (i, name) in ["abs Δh [m]", "abs Δv [m/s]", "abs Δθ [°]"]
+                .iter()
+                .enumerate()
+            {
+                let q = &self.abs_error_quantiles[i];
+                let r = &self.error_range[i];
+                let _ = writeln!(
+                    s,
+                    "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:+.4} … {:+.4} | {} |",
+                    q[0], q[1], q[2], q[3], q[4], r[0], r[1], self.table5_worst[i]
+                );
+            }
         }
         let q = &self.regeneration_ms_quantiles;
         let _ = if self.regenerations == 0 {
