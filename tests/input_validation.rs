@@ -428,3 +428,82 @@ fn nested_planner_settings_reach_the_planner() {
         d
     );
 }
+
+/// A node started on its own (`ascent node <role>`, as an external launcher would) checks
+/// its options, its `--config` settings and its vehicle before it connects: it exits at
+/// once, non-zero, naming the option, or the file, line and key (the router at
+/// `tcp/127.0.0.1:1` does not exist, so a node that got past its checks would fail on the
+/// connection instead, with another message).
+#[test]
+fn a_node_refuses_bad_options_settings_and_vehicles_naming_them() {
+    let dir = common::scratch_dir("node_setup");
+    let file = |name: &str, text: &str| {
+        let f = dir.join(name);
+        std::fs::write(&f, text).unwrap();
+        f.to_string_lossy().into_owned()
+    };
+    let planner = file(
+        "planner.toml",
+        "mesh_degree = 6\n\n[continuation.sqp]\nmax_iterations = 0\n",
+    );
+    let plant = file(
+        "plant.toml",
+        "[bias]\ndensity = -2.0\nlift = 0.0\ndrag = 0.0\nisp = 0.0\n",
+    );
+    let tracker = file("tracker.toml", "step_s = 0.01\nkappa_theta2 = -1.0\n");
+    let missing = dir.join("no-vehicle").to_string_lossy().into_owned();
+    let cases: Vec<(Vec<&str>, Vec<String>)> = vec![
+        (
+            vec!["planner", "--config", &planner],
+            vec![format!(
+                "{planner}:4: key `continuation.sqp.max_iterations`"
+            )],
+        ),
+        (
+            vec!["planner", "--period-s=-1"],
+            vec!["--period-s must be > 0".into()],
+        ),
+        (
+            vec!["plant", "--config", &plant],
+            vec![format!("{plant}:2: key `bias.density`")],
+        ),
+        (
+            vec!["plant", "--realtime-speed=0"],
+            vec!["--realtime-speed must be > 0".into()],
+        ),
+        (
+            vec!["tracker", "--config", &tracker],
+            vec![format!("{tracker}:2: key `kappa_theta2`")],
+        ),
+        (
+            vec!["tracker", "--reference-delay-s=-1"],
+            vec!["--reference-delay-s must be >= 0".into()],
+        ),
+        (
+            vec!["estimator", "--drop-sensors", "2"],
+            vec!["--drop-sensors must be within [0, 1)".into()],
+        ),
+        (
+            vec!["estimator", "--vehicle", &missing],
+            vec![format!("{missing}")],
+        ),
+    ];
+    for (args, names) in cases {
+        let out = Command::new(common::ascent_exe())
+            .args(["node"])
+            .args(&args[..1])
+            .args(["--session", "setup", "--connect", "tcp/127.0.0.1:1"])
+            .args(&args[1..])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        for n in names {
+            assert!(
+                err.contains(&n),
+                "{args:?}: the error does not name `{n}`: {err}"
+            );
+        }
+    }
+}

@@ -172,7 +172,7 @@ fn main() -> std::process::ExitCode {
             }
             r => r.map(|_| ()).map_err(anyhow::Error::from),
         },
-        Command::Node(node) => node.run(),
+        Command::Node(node) => node.run().map_err(anyhow::Error::from),
         Command::Nodes(args) => ascent_launch::commands::node::run_nodes(&args),
         Command::Router { listen } => ascent_launch::session::router::run_forever(listen),
     };

@@ -6,7 +6,7 @@
 //! process's shared one (`ascent_runtime::run_shared`).
 
 use anyhow::{bail, Context};
-use ascent_runtime::{NodeArgs, SharedSession, StepNode, Wiring};
+use ascent_runtime::{NodeArgs, RuntimeError, SharedSession, StepNode, Wiring};
 use clap::{Parser, Subcommand};
 use tokio::task::JoinSet;
 use tracing::Instrument;
@@ -67,7 +67,7 @@ impl NodeCommand {
     }
 
     /// The node as a process of its own.
-    pub fn run(&self) -> anyhow::Result<()> {
+    pub fn run(&self) -> Result<(), RuntimeError> {
         match self {
             NodeCommand::Plant(a) => ascent_plant::node::run(a),
             NodeCommand::Planner(a) => ascent_planner::node::run(a),
@@ -101,7 +101,7 @@ impl NodeCommand {
 async fn on_session<N, F>(session: &SharedSession, args: &NodeArgs, build: F) -> anyhow::Result<()>
 where
     N: StepNode + Send + 'static,
-    F: FnOnce() -> anyhow::Result<(Wiring<N::Input>, N)> + Send + 'static,
+    F: FnOnce() -> Result<(Wiring<N::Input>, N), RuntimeError> + Send + 'static,
 {
     let (wiring, node) = tokio::task::spawn_blocking(build)
         .await
@@ -206,7 +206,7 @@ mod tests {
         let roles: Vec<NodeRole> = nodes.iter().map(NodeCommand::role).collect();
         assert_eq!(roles, [NodeRole::Plant, NodeRole::Tracker]);
         match &nodes[1] {
-            NodeCommand::Tracker(a) => assert_eq!(a.period_s, 5.0),
+            NodeCommand::Tracker(a) => assert_eq!(a.schedule.period_s, 5.0),
             other => panic!("{other:?}"),
         }
     }

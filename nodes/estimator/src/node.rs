@@ -14,68 +14,48 @@
 //! Corrupt samples are counted and dropped by the subscribers; every wait has a timeout that
 //! names what it waited for.
 //!
-//! Rejoining (`node/rejoin.rs`) and fault injection (`node/faults.rs`) are modules of their
-//! own.
+//! The steps are `node/steps.rs`; rejoining (`node/rejoin.rs`) and fault injection
+//! (`node/faults.rs`) are modules of their own.
 
 mod config;
 mod faults;
 mod messages;
 mod rejoin;
+mod steps;
 
-pub use config::{load_config, EstimatorConfig};
+pub use config::{EstimatorArgs, EstimatorConfig};
 pub use faults::dropped_by_fault;
 pub use messages::{
     applied_command, initialising_estimate, measurement, messages, path_angle_between,
 };
 
 use faults::SensorFaults;
-use rejoin::{Rejoin, WindowFrame};
+use rejoin::Rejoin;
 
 use ascent_model::dynamics::Control;
 use ascent_model::{SettingError, Vehicle};
 use ascent_msgs::keys::Topic;
 use ascent_msgs::{Estimate, ModelFactors, Sensors};
 use ascent_runtime::{
-    Finish, InvalidOutput, NodeArgs, Outbox, Output, Reaction, Resend, StepNode, Wiring,
+    Finish, InvalidOutput, Outbox, Output, Reaction, Resend, RuntimeError, StepNode, Wiring,
 };
 
 pub const SENDER: &str = "estimator";
 
-#[derive(clap::Args, Debug, Clone)]
-pub struct EstimatorArgs {
-    // Session, router, `--config` (the fields of `EstimatorConfig`), vehicle, timeouts
-    // (`--step-timeout-s`: the wait for the next sensor frame, 30 s), `--rejoin`.
-    #[command(flatten)]
-    pub node: NodeArgs,
-    /// Realtime mode: no lockstep retransmission (a frame seen again is not answered again,
-    /// and a frame dropped by fault injection is lost in every copy).
-    #[arg(long)]
-    pub realtime: bool,
-    /// Rejoining: the frames [s of simulated time] the initial path angle is taken from.
-    #[arg(long, default_value_t = 0.3)]
-    pub rejoin_window_s: f64,
-    /// Fault injection: share of the Sensors frames dropped on receipt, in [0, 1).
-    #[arg(long, default_value_t = 0.0)]
-    pub drop_sensors: f64,
-    /// Seed of the dropped frames.
-    #[arg(long, default_value_t = 0)]
-    pub fault_seed: u64,
-}
-
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle, then answer every frame from `Start` (or a rejoin) until the launcher's `Stop`.
-pub fn run(args: &EstimatorArgs) -> anyhow::Result<()> {
+pub fn run(args: &EstimatorArgs) -> Result<(), RuntimeError> {
     let (wiring, node) = build(args)?;
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    ascent_runtime::run(&args.node, wiring, node)
 }
 
 /// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
 /// of a process that runs several, `ascent_runtime::run_shared`).
 pub fn build(
     args: &EstimatorArgs,
-) -> anyhow::Result<(Wiring<Sensors>, impl StepNode<Input = Sensors>)> {
-    let (cfg, vehicle) = load(args)?;
-    let est = crate::Estimator::new(cfg.settings())?;
+) -> Result<(Wiring<Sensors>, impl StepNode<Input = Sensors>), RuntimeError> {
+    let (cfg, vehicle) = config::load(args)?;
+    let est = crate::Estimator::new(cfg.settings()).map_err(|e| args.node.setting_error(e))?;
     let mut wiring = Wiring::new(&args.node, SENDER)?;
     wiring.input(Topic::PlantSensors, |s: Sensors| s)?;
     let node = EstimatorNode {
@@ -96,26 +76,6 @@ pub fn build(
         tracing::warn!("rejoining a session in flight: initialising from the next frames");
     }
     Ok((wiring, node))
-}
-
-/// The settings (`--config`, or the defaults), the vehicle, and the checks of the options.
-fn load(args: &EstimatorArgs) -> anyhow::Result<(EstimatorConfig, Vehicle)> {
-    let cfg: EstimatorConfig = args.node.load_config()?;
-    let vehicle = match &args.node.vehicle {
-        Some(p) => Vehicle::load(p)?,
-        None => Vehicle::default_vehicle(),
-    };
-    anyhow::ensure!(
-        args.drop_sensors.is_finite() && (0.0..1.0).contains(&args.drop_sensors),
-        "--drop-sensors must be within [0, 1), found {}",
-        args.drop_sensors
-    );
-    anyhow::ensure!(
-        args.rejoin_window_s.is_finite() && args.rejoin_window_s >= 0.0,
-        "--rejoin-window-s must be >= 0, found {}",
-        args.rejoin_window_s
-    );
-    Ok((cfg, vehicle))
 }
 
 /// What can end the estimator's step.
@@ -187,65 +147,6 @@ impl StepNode for EstimatorNode {
                 String::new()
             },
             refused: 0,
-        }
-    }
-}
-
-impl EstimatorNode {
-    /// Answer frame k: rejoining, within the initialisation window; otherwise the observer's
-    /// update and its `ModelFactors` and `Estimate`.
-    fn answer(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<(), StepError> {
-        if self.rejoin.is_some() && !self.initialise(frame, out)? {
-            return Ok(());
-        }
-        let k = frame.step;
-        // The command held over [t_{k−1}, t_k] is the one the frame's overloads were
-        // measured under, as the frame reports it (actuator feedback). Frames that never
-        // arrived are coasted through with the last one known.
-        let u = (k > 0).then(|| applied_command(frame));
-        for _ in self.next_k..k {
-            self.est
-                .update(&self.vehicle, None, self.last_u.as_ref().or(u.as_ref()));
-            self.coasted += 1;
-        }
-        self.last_u = u;
-        let y = measurement(frame);
-        if let Some(o) = self.est.update(&self.vehicle, Some(&y), u.as_ref()) {
-            let (f, e) = messages(k, frame.header.sim_time_s, &o);
-            out.put(&self.factors, f)?;
-            out.put(&self.estimates, e)?;
-        } else {
-            tracing::warn!(k, "no valid frame yet; nothing published");
-        }
-        self.next_k = k + 1;
-        Ok(())
-    }
-
-    /// Rejoining: answer the window's frames, then start the observer at its last one.
-    /// Whether the observer has started (and so `frame` is to be estimated).
-    fn initialise(&mut self, frame: &Sensors, out: &mut Outbox) -> Result<bool, StepError> {
-        let Some(rejoin) = self.rejoin.as_mut() else {
-            return Ok(true);
-        };
-        match rejoin.frame(frame) {
-            WindowFrame::Initialising(estimate) => {
-                out.put(&self.estimates, estimate)?;
-                self.next_k = frame.step + 1;
-                Ok(false)
-            }
-            WindowFrame::Complete { theta_rad, since_s } => {
-                tracing::warn!(
-                    t = frame.header.sim_time_s,
-                    theta_deg = theta_rad.to_degrees(),
-                    "rejoined: observer initialised from the frames since t = {since_s:.2} s"
-                );
-                let mut settings = self.cfg.settings();
-                settings.initial_path_angle_rad = theta_rad;
-                self.est = crate::Estimator::new(settings)?;
-                self.rejoin = None;
-                self.next_k = frame.step;
-                Ok(true)
-            }
         }
     }
 }

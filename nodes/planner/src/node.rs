@@ -22,43 +22,20 @@
 //! factors far from nominal). Until then the tracker flies the last reference it has.
 
 mod answers;
+mod config;
 mod regeneration;
 
-use crate::horizon::{PlanError, PlannerSettings, RecedingPlanner, Regeneration};
+use crate::horizon::{PlanError, RecedingPlanner, Regeneration};
 use crate::schedule::Schedule;
 use crate::wire::SENDER;
-use answers::{answer, offboard, Answer};
-use ascent_model::{ScaleFactors, Vehicle};
+use ascent_model::ScaleFactors;
 use ascent_msgs::keys::Topic;
 use ascent_msgs::{Command, Estimate, ModelFactors, PlannerStatus, Reference};
 use ascent_runtime::{
-    InputSender, InvalidOutput, NodeArgs, Outbox, Output, Reaction, Resend, StepNode, Wiring,
+    InputSender, InvalidOutput, Outbox, Output, Reaction, Resend, RuntimeError, StepNode, Wiring,
 };
+pub use config::PlannerArgs;
 use std::collections::{BTreeMap, VecDeque};
-use std::sync::Arc;
-
-#[derive(clap::Args, Debug, Clone)]
-pub struct PlannerArgs {
-    // Session, router, `--config` (the fields of `PlannerSettings`), vehicle, timeouts
-    // (`--step-timeout-s`: the wait for the factors and the command that go with a due
-    // estimate, 30 s), `--rejoin` (re-solve the off-board plan as the warm start without
-    // publishing it, then plan the regenerations due from the first estimate seen on).
-    #[command(flatten)]
-    pub node: NodeArgs,
-    /// Regeneration period T_r [s] of simulated time; 0 disables regeneration.
-    #[arg(long, default_value_t = 5.0)]
-    pub period_s: f64,
-    /// Planning delay d [s]: a reference planned from t_r applies from t_r + d.
-    #[arg(long, default_value_t = 1.0)]
-    pub delay_s: f64,
-    /// An early first regeneration at this time [s] (see `schedule::Schedule`).
-    #[arg(long)]
-    pub first_s: Option<f64>,
-    /// Realtime mode: plan from the newest estimate with the newest factors and command,
-    /// without waiting for those of its step.
-    #[arg(long)]
-    pub realtime: bool,
-}
 
 pub enum Input {
     Estimate(Estimate),
@@ -90,23 +67,28 @@ pub enum StepError {
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle (rejoining, re-solve the off-board plan as the warm start), publish the off-board
 /// reference (request 0), answer each due estimate with a regeneration until `Stop`.
-pub fn run(args: &PlannerArgs) -> anyhow::Result<()> {
+pub fn run(args: &PlannerArgs) -> Result<(), RuntimeError> {
     let (wiring, node) = build(args)?;
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    ascent_runtime::run(&args.node, wiring, node)
 }
 
 /// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
 /// of a process that runs several, `ascent_runtime::run_shared`).
-pub fn build(args: &PlannerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode<Input = Input>)> {
-    let (settings, vehicle, schedule) = load(args)?;
+pub fn build(
+    args: &PlannerArgs,
+) -> Result<(Wiring<Input>, impl StepNode<Input = Input>), RuntimeError> {
+    let (settings, vehicle, schedule) = config::load(args)?;
     let mut planner = RecedingPlanner::new(vehicle, settings);
     if args.node.rejoin {
         tracing::warn!(
             "rejoining a session in flight: re-solving the off-board plan as the warm start"
         );
-        let plan = planner.cold_start(ScaleFactors::NOMINAL).map_err(|e| {
-            anyhow::anyhow!("planner: rejoining: the off-board re-solve failed: {e}")
-        })?;
+        let plan = planner
+            .cold_start(ScaleFactors::NOMINAL)
+            .map_err(|e| RuntimeError::Setup {
+                node: "planner (rejoining)".into(),
+                error: Box::new(StepError::Offboard(e)),
+            })?;
         tracing::info!(
             tf = plan.tf_s(),
             "warm start ready; planning from the next regeneration due"
@@ -122,7 +104,7 @@ pub fn build(args: &PlannerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode
         results: wiring.sender(),
         planner: Some(planner),
         realtime: args.realtime,
-        delay_s: args.delay_s,
+        delay_s: args.schedule.delay_s,
         rejoin: args.node.rejoin,
         next_due: schedule
             .filter(|_| !args.node.rejoin)
@@ -136,22 +118,6 @@ pub fn build(args: &PlannerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode
         due: None,
     };
     Ok((wiring, node))
-}
-
-/// The settings (`--config`, or the defaults), the checks of the options, the vehicle and
-/// the regeneration schedule (none when `--period-s` is 0).
-fn load(args: &PlannerArgs) -> anyhow::Result<(PlannerSettings, Arc<Vehicle>, Option<Schedule>)> {
-    let settings: PlannerSettings = args.node.load_config()?;
-    settings
-        .validate()
-        .map_err(|e| anyhow::anyhow!("planner settings: {e}"))?;
-    let schedule = Schedule::from_options(args.period_s, args.delay_s, args.first_s)
-        .map_err(|e| anyhow::anyhow!("planner: --{}: {}", e.key.replace('_', "-"), e.message))?;
-    let vehicle = Arc::new(match &args.node.vehicle {
-        Some(p) => Vehicle::load(p)?,
-        None => Vehicle::default_vehicle(),
-    });
-    Ok((settings, vehicle, schedule))
 }
 
 /// The factors of a step (and whether the estimator has identified them).
@@ -214,21 +180,7 @@ impl StepNode for PlannerNode {
             Input::Command(c) => {
                 self.commands_at.insert(c.step, c);
             }
-            Input::Solved(done) => {
-                let (planner, solve) = *done;
-                let answer = match solve {
-                    Solve::Offboard(r) => r
-                        .map(|()| offboard(&planner))
-                        .map_err(StepError::Offboard)?,
-                    Solve::Regeneration {
-                        request,
-                        t,
-                        regeneration,
-                    } => answer(&planner, request, t, self.delay_s, regeneration),
-                };
-                self.planner = Some(planner);
-                self.publish(answer, out)?;
-            }
+            Input::Solved(done) => self.solved(*done, out)?,
         }
         self.go_on()
     }
@@ -240,35 +192,5 @@ impl StepNode for PlannerNode {
             est.header.sim_time_s,
             est.step.saturating_sub(1)
         ))
-    }
-}
-
-impl PlannerNode {
-    /// `work` on the planner, on a thread of its own; its result comes back as an input.
-    fn solve(
-        &mut self,
-        work: impl FnOnce(&mut RecedingPlanner) -> Solve + Send + 'static,
-    ) -> Result<(), StepError> {
-        let mut planner = self.planner.take().expect("no solve running");
-        let results = self.results.clone();
-        std::thread::Builder::new()
-            .name("planner-solve".into())
-            .spawn(move || {
-                let solve = work(&mut planner);
-                results.send(Input::Solved(Box::new((planner, solve))));
-            })
-            .map_err(StepError::Thread)?;
-        Ok(())
-    }
-
-    fn publish(&mut self, a: Answer, out: &mut Outbox) -> Result<(), StepError> {
-        if let Some(r) = a.reference {
-            out.put(&self.references, r)?;
-        }
-        out.put(&self.statuses, a.status)?;
-        if a.skipped {
-            self.next_due = None;
-        }
-        Ok(())
     }
 }

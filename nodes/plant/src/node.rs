@@ -24,7 +24,6 @@ mod setup;
 mod steps;
 mod tokens;
 
-pub use setup::load_config;
 pub use steps::StepError;
 
 use crate::barrier::{Barriers, FaultBarrier};
@@ -32,7 +31,7 @@ use crate::wire::SENDER;
 use ascent_msgs::bus::AliveEvent;
 use ascent_msgs::keys::Topic;
 use ascent_msgs::{Command, PlannerStatus};
-use ascent_runtime::{Finish, NodeArgs, Outbox, Reaction, Resend, StepNode, Wiring};
+use ascent_runtime::{Finish, NodeArgs, Outbox, Reaction, Resend, RuntimeError, StepNode, Wiring};
 use std::time::Instant;
 use steps::{Mode, Outputs, PlantNode};
 use tokens::Tokens;
@@ -69,14 +68,16 @@ pub enum Input {
 
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle, then fly from `Start` to the end of the flight and the launcher's `Stop`.
-pub fn run(args: &PlantArgs) -> anyhow::Result<()> {
+pub fn run(args: &PlantArgs) -> Result<(), RuntimeError> {
     let (wiring, node) = build(args)?;
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    ascent_runtime::run(&args.node, wiring, node)
 }
 
 /// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
 /// of a process that runs several, `ascent_runtime::run_shared`).
-pub fn build(args: &PlantArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode<Input = Input>)> {
+pub fn build(
+    args: &PlantArgs,
+) -> Result<(Wiring<Input>, impl StepNode<Input = Input>), RuntimeError> {
     let (plant, mode) = setup::load(args)?;
     let mut wiring = Wiring::new(&args.node, SENDER)?;
     wiring.input(Topic::TrackerCommand, Input::Command)?;

@@ -1,7 +1,9 @@
 //! What can end a node: every variant names the key, option or wait involved.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
+use ascent_model::{ModelError, SettingError};
 use ascent_msgs::bus::BusError;
 use ascent_msgs::keys::KeyError;
 use ascent_msgs::node::ConfigError;
@@ -13,13 +15,30 @@ use thiserror::Error;
 pub enum RuntimeError {
     /// A node option is unusable.
     #[error("{option} {reason}")]
-    Option {
-        option: &'static str,
-        reason: String,
-    },
+    Option { option: String, reason: String },
     /// The `--config` file.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// A setting of the `--config` file (or a default) is out of range: its file and line
+    /// (0 when the key is not written there), and its key.
+    #[error("{}:{line}: key `{key}`: {message}", file.as_ref().map_or("the default settings".into(), |f| f.display().to_string()))]
+    Setting {
+        file: Option<PathBuf>,
+        line: usize,
+        key: String,
+        message: String,
+    },
+    /// The `--vehicle` data (the message names the file, and the line or key).
+    #[error(transparent)]
+    Vehicle(#[from] ModelError),
+    /// The node's own preparation failed before it connected (the planner's off-board
+    /// re-solve when rejoining). The error is part of the message, not a `source`:
+    /// chained reports would print it twice.
+    #[error("{node}: {error}")]
+    Setup {
+        node: String,
+        error: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// The session or node name.
     #[error(transparent)]
     Key(#[from] KeyError),
@@ -62,6 +81,21 @@ pub struct InvalidOutput {
     pub key_expr: String,
     #[source]
     pub source: MsgError,
+}
+
+impl RuntimeError {
+    /// `option` (as spelt on the command line, `--drop-sensors`) is unusable.
+    pub fn option(option: impl Into<String>, reason: impl Into<String>) -> Self {
+        RuntimeError::Option {
+            option: option.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A setting error of options spelt as settings (`period_s` → `--period-s`).
+    pub fn from_options(e: SettingError) -> Self {
+        RuntimeError::option(format!("--{}", e.key.replace('_', "-")), e.message)
+    }
 }
 
 pub(crate) fn zenoh_err(action: impl Into<String>) -> impl FnOnce(zenoh::Error) -> RuntimeError {

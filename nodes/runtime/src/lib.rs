@@ -30,7 +30,7 @@ mod run;
 mod step;
 mod wiring;
 
-pub use args::NodeArgs;
+pub use args::{non_negative, NodeArgs, ScheduleArgs};
 pub use error::{InvalidOutput, RuntimeError};
 pub use run::{run, run_async, run_shared, SharedSession, STOP_WAIT};
 pub use step::{Finish, Reaction, StepNode};

@@ -40,49 +40,18 @@ mod messages;
 mod peers;
 mod steps;
 
-pub use config::{load_config, TrackerConfig};
+pub use config::{TrackerArgs, TrackerConfig};
 pub use messages::{command_msg, eso_estimate, reference_from_msg};
 
 use crate::Tracker;
-use ascent_model::schedule::Schedule;
-use ascent_model::Vehicle;
 use ascent_msgs::bus::AliveEvent;
 use ascent_msgs::keys::Topic;
 use ascent_msgs::{Estimate, ModelFactors, PlannerStatus, Reference, Sensors};
-use ascent_runtime::{Finish, NodeArgs, Outbox, Reaction, Resend, StepNode, Wiring};
+use ascent_runtime::{Finish, Outbox, Reaction, Resend, RuntimeError, StepNode, Wiring};
 use std::time::Instant;
 use steps::{StepError, TrackerNode};
 
 pub const SENDER: &str = "tracker";
-
-#[derive(clap::Args, Debug, Clone)]
-pub struct TrackerArgs {
-    // Session, router, `--config` (the fields of `TrackerConfig`), vehicle, timeouts
-    // (`--step-timeout-s`: the wait for an estimate, its factors, or a gated reference).
-    #[command(flatten)]
-    pub node: NodeArgs,
-    /// Regeneration period T_r [s] of simulated time (the gate's schedule, the planner's
-    /// too); 0 disables regeneration (the off-board reference only).
-    #[arg(long, default_value_t = 5.0)]
-    pub period_s: f64,
-    /// Planning delay d [s]: a reference planned from t_r applies from t_r + d.
-    #[arg(long, default_value_t = 1.0)]
-    pub delay_s: f64,
-    /// An early first regeneration at this time [s] (see `schedule::Schedule`).
-    #[arg(long)]
-    pub first_s: Option<f64>,
-    /// Realtime mode: no planning gate.
-    #[arg(long)]
-    pub no_gate: bool,
-    /// Lockstep, estimator gone: how long to wait for each step's estimate before holding the
-    /// last command [s of wall time].
-    #[arg(long, default_value_t = 0.02)]
-    pub estimate_grace_s: f64,
-    /// Fault injection (realtime): apply each regenerated reference this long after it
-    /// arrived [s of simulated time] (the off-board one is on board before take-off).
-    #[arg(long, default_value_t = 0.0)]
-    pub reference_delay_s: f64,
-}
 
 /// What the tracker listens to, as one stream.
 pub enum Input {
@@ -98,16 +67,18 @@ pub enum Input {
 /// The node (`msgs/PROTOCOL.md`, run by `ascent-runtime`): load the settings and the
 /// vehicle, wait for the off-board reference (the gate of step 0), then answer each step
 /// with a `Command` until the launcher's `Stop`.
-pub fn run(args: &TrackerArgs) -> anyhow::Result<()> {
+pub fn run(args: &TrackerArgs) -> Result<(), RuntimeError> {
     let (wiring, node) = build(args)?;
-    Ok(ascent_runtime::run(&args.node, wiring, node)?)
+    ascent_runtime::run(&args.node, wiring, node)
 }
 
 /// The node and its wiring, ready for the runtime (a process of its own, [`run`], or a task
 /// of a process that runs several, `ascent_runtime::run_shared`).
-pub fn build(args: &TrackerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode<Input = Input>)> {
-    let (cfg, schedule, vehicle) = load(args)?;
-    let tracker = Tracker::new(cfg.settings())?;
+pub fn build(
+    args: &TrackerArgs,
+) -> Result<(Wiring<Input>, impl StepNode<Input = Input>), RuntimeError> {
+    let (cfg, schedule, vehicle) = config::load(args)?;
+    let tracker = Tracker::new(cfg.settings()).map_err(|e| args.node.setting_error(e))?;
     let mut wiring = Wiring::new(&args.node, SENDER)?;
     wiring.input(Topic::EstimatorEstimate, Input::Estimate)?;
     wiring.input(Topic::EstimatorFactors, Input::Factors)?;
@@ -119,29 +90,6 @@ pub fn build(args: &TrackerArgs) -> anyhow::Result<(Wiring<Input>, impl StepNode
     let timeout = args.node.step_timeout(TrackerNode::STEP_TIMEOUT_S)?;
     let node = TrackerNode::new(args, commands, timeout, schedule, vehicle, tracker);
     Ok((wiring, node))
-}
-
-/// The settings (`--config`, or the defaults), the regeneration schedule, the checks of
-/// the options, and the vehicle.
-fn load(args: &TrackerArgs) -> anyhow::Result<(TrackerConfig, Option<Schedule>, Vehicle)> {
-    let cfg: TrackerConfig = args.node.load_config()?;
-    let schedule = Schedule::from_options(args.period_s, args.delay_s, args.first_s)
-        .map_err(|e| anyhow::anyhow!("tracker: --{}: {}", e.key.replace('_', "-"), e.message))?;
-    anyhow::ensure!(
-        args.reference_delay_s.is_finite() && args.reference_delay_s >= 0.0,
-        "--reference-delay-s must be >= 0, found {}",
-        args.reference_delay_s
-    );
-    anyhow::ensure!(
-        args.estimate_grace_s.is_finite() && args.estimate_grace_s >= 0.0,
-        "--estimate-grace-s must be >= 0, found {}",
-        args.estimate_grace_s
-    );
-    let vehicle = match &args.node.vehicle {
-        Some(p) => Vehicle::load(p)?,
-        None => Vehicle::default_vehicle(),
-    };
-    Ok((cfg, schedule, vehicle))
 }
 
 impl StepNode for TrackerNode {

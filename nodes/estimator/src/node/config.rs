@@ -1,7 +1,31 @@
-//! The launch file's `[estimator]` section (`--config`).
+//! The estimator's options and the launch file's `[estimator]` section (`--config`),
+//! checked before the node connects.
 
 use crate::{EstimatorSettings, InertialSettings};
+use ascent_model::Vehicle;
+use ascent_runtime::{non_negative, NodeArgs, RuntimeError};
 use serde::Deserialize;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct EstimatorArgs {
+    // Session, router, `--config` (the fields of `EstimatorConfig`), vehicle, timeouts
+    // (`--step-timeout-s`: the wait for the next sensor frame, 30 s), `--rejoin`.
+    #[command(flatten)]
+    pub node: NodeArgs,
+    /// Realtime mode: no lockstep retransmission (a frame seen again is not answered again,
+    /// and a frame dropped by fault injection is lost in every copy).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Rejoining: the frames [s of simulated time] the initial path angle is taken from.
+    #[arg(long, default_value_t = 0.3)]
+    pub rejoin_window_s: f64,
+    /// Fault injection: share of the Sensors frames dropped on receipt, in [0, 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub drop_sensors: f64,
+    /// Seed of the dropped frames.
+    #[arg(long, default_value_t = 0)]
+    pub fault_seed: u64,
+}
 
 /// The launch file's `[estimator]` section: gains of section IV and the switches.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
@@ -107,6 +131,14 @@ impl EstimatorConfig {
     }
 }
 
-pub fn load_config(path: &std::path::Path) -> anyhow::Result<EstimatorConfig> {
-    Ok(ascent_msgs::node::load_toml(path)?)
+/// The settings (`--config`, or the defaults), the vehicle, and the checks of the options.
+pub(super) fn load(args: &EstimatorArgs) -> Result<(EstimatorConfig, Vehicle), RuntimeError> {
+    let cfg: EstimatorConfig = args.node.load_config()?;
+    let (drop, window) = (args.drop_sensors, args.rejoin_window_s);
+    if !(drop.is_finite() && (0.0..1.0).contains(&drop)) {
+        let reason = format!("must be within [0, 1), found {drop}");
+        return Err(RuntimeError::option("--drop-sensors", reason));
+    }
+    non_negative("--rejoin-window-s", window)?;
+    Ok((cfg, args.node.load_vehicle()?))
 }

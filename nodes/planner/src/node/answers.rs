@@ -5,6 +5,43 @@ use crate::horizon::{in_force_from, PlanError, RecedingPlanner, Regeneration};
 use crate::sqp::{SolveStats, SolveStatus};
 use crate::wire::{reference_msg, status_msg};
 use ascent_msgs::{PlanOutcome, PlannerStatus, Reference};
+use ascent_runtime::Outbox;
+
+use super::{PlannerNode, Solve, StepError};
+
+impl PlannerNode {
+    /// A solve is back from its thread: the planner is the node's again, and its answer is
+    /// published.
+    pub(super) fn solved(
+        &mut self,
+        (planner, solve): (RecedingPlanner, Solve),
+        out: &mut Outbox,
+    ) -> Result<(), StepError> {
+        let answer = match solve {
+            Solve::Offboard(r) => r
+                .map(|()| offboard(&planner))
+                .map_err(StepError::Offboard)?,
+            Solve::Regeneration {
+                request,
+                t,
+                regeneration,
+            } => answer(&planner, request, t, self.delay_s, regeneration),
+        };
+        self.planner = Some(planner);
+        self.publish(answer, out)
+    }
+
+    fn publish(&mut self, a: Answer, out: &mut Outbox) -> Result<(), StepError> {
+        if let Some(r) = a.reference {
+            out.put(&self.references, r)?;
+        }
+        out.put(&self.statuses, a.status)?;
+        if a.skipped {
+            self.next_due = None;
+        }
+        Ok(())
+    }
+}
 
 /// What request `request`, planned at `t`, answers (`reference`, `status`); whether the
 /// schedule is over (the terminal phase skipped it).

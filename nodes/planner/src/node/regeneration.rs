@@ -2,7 +2,8 @@
 //! regeneration once its factors and command are there.
 
 use super::StepError;
-use super::{PlannerNode, Solve};
+use super::{Input, PlannerNode, Solve};
+use crate::horizon::RecedingPlanner;
 use crate::problem::InitialState;
 use crate::schedule::Schedule;
 use ascent_model::ScaleFactors;
@@ -10,6 +11,23 @@ use ascent_msgs::{Estimate, EstimatorStatus};
 use ascent_runtime::Reaction;
 
 impl PlannerNode {
+    /// `work` on the planner, on a thread of its own; its result comes back as an input.
+    pub(super) fn solve(
+        &mut self,
+        work: impl FnOnce(&mut RecedingPlanner) -> Solve + Send + 'static,
+    ) -> Result<(), StepError> {
+        let mut planner = self.planner.take().expect("no solve running");
+        let results = self.results.clone();
+        std::thread::Builder::new()
+            .name("planner-solve".into())
+            .spawn(move || {
+                let solve = work(&mut planner);
+                results.send(Input::Solved(Box::new((planner, solve))));
+            })
+            .map_err(StepError::Thread)?;
+        Ok(())
+    }
+
     /// Take the estimates waiting, in order, while no solve runs: a due one waits for its
     /// factors and command, then is solved. `Stepped` once a due estimate is taken (the
     /// step timeout then bounds the wait for its inputs); `Repeat` for an estimate of a step

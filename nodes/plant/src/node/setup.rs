@@ -3,49 +3,35 @@
 use super::steps::Mode;
 use super::PlantArgs;
 use crate::config::PlantConfig;
-use crate::sim::Plant;
-use ascent_model::Vehicle;
-use std::path::Path;
+use crate::sim::{Plant, PlantError};
+use ascent_runtime::{non_negative, RuntimeError};
 use std::sync::Arc;
 
-/// The `[plant]` settings of a TOML file, checked (the error names the file and the key).
-pub fn load_config(path: &Path) -> anyhow::Result<PlantConfig> {
-    let cfg: PlantConfig = ascent_msgs::node::load_toml(path)?;
-    cfg.validate()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok(cfg)
-}
-
 /// The settings (`--config`, or the defaults), the vehicle — the plant at step 0 — and the
-/// checks of the options.
-pub fn load(args: &PlantArgs) -> anyhow::Result<(Plant, Mode)> {
-    anyhow::ensure!(
-        args.tracker_loss_hold_s.is_finite() && args.tracker_loss_hold_s >= 0.0,
-        "--tracker-loss-hold-s must be >= 0, found {}",
-        args.tracker_loss_hold_s
-    );
+/// checks of the options: an error names the option, or the file, line and key.
+pub fn load(args: &PlantArgs) -> Result<(Plant, Mode), RuntimeError> {
+    non_negative("--tracker-loss-hold-s", args.tracker_loss_hold_s)?;
     let mode = match args.realtime_speed {
         None => Mode::Lockstep,
-        Some(speed) => {
-            anyhow::ensure!(
-                speed.is_finite() && speed > 0.0,
-                "--realtime-speed must be > 0, found {speed}"
-            );
-            anyhow::ensure!(
-                args.fault_barrier.is_empty(),
-                "--fault-barrier is for lockstep sessions (a realtime plant never waits)"
-            );
-            Mode::Realtime { speed }
+        Some(speed) if !(speed.is_finite() && speed > 0.0) => {
+            let reason = format!("must be > 0, found {speed}");
+            return Err(RuntimeError::option("--realtime-speed", reason));
         }
+        Some(_) if !args.fault_barrier.is_empty() => {
+            let reason = "is for lockstep sessions (a realtime plant never waits)";
+            return Err(RuntimeError::option("--fault-barrier", reason));
+        }
+        Some(speed) => Mode::Realtime { speed },
     };
-    let cfg = match &args.node.config {
-        Some(p) => load_config(p)?,
-        None => PlantConfig::default(),
-    };
-    let vehicle = Arc::new(match &args.node.vehicle {
-        Some(p) => Vehicle::load(p)?,
-        None => Vehicle::default_vehicle(),
-    });
-    let plant = Plant::new(vehicle, cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    // `Plant::new` checks the settings; its error is put at the file's line and key.
+    let cfg: PlantConfig = args.node.load_config()?;
+    let vehicle = Arc::new(args.node.load_vehicle()?);
+    let plant = Plant::new(vehicle, cfg).map_err(|e| match e {
+        PlantError::Config(e) => args.node.setting_error(e),
+        e => RuntimeError::Setup {
+            node: "plant".into(),
+            error: Box::new(e),
+        },
+    })?;
     Ok((plant, mode))
 }

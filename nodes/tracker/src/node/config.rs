@@ -1,7 +1,33 @@
-//! The launch file's `[tracker]` section (`--config`).
+//! The tracker's options and the launch file's `[tracker]` section (`--config`), checked
+//! before the node connects.
 
 use crate::TrackerSettings;
+use ascent_model::schedule::Schedule;
+use ascent_model::Vehicle;
+use ascent_runtime::{non_negative, NodeArgs, RuntimeError, ScheduleArgs};
 use serde::Deserialize;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrackerArgs {
+    // Session, router, `--config` (the fields of `TrackerConfig`), vehicle, timeouts
+    // (`--step-timeout-s`: the wait for an estimate, its factors, or a gated reference).
+    #[command(flatten)]
+    pub node: NodeArgs,
+    /// The gate's schedule, the planner's too.
+    #[command(flatten)]
+    pub schedule: ScheduleArgs,
+    /// Realtime mode: no planning gate.
+    #[arg(long)]
+    pub no_gate: bool,
+    /// Lockstep, estimator gone: how long to wait for each step's estimate before holding the
+    /// last command [s of wall time].
+    #[arg(long, default_value_t = 0.02)]
+    pub estimate_grace_s: f64,
+    /// Fault injection (realtime): apply each regenerated reference this long after it
+    /// arrived [s of simulated time] (the off-board one is on board before take-off).
+    #[arg(long, default_value_t = 0.0)]
+    pub reference_delay_s: f64,
+}
 
 /// The launch file's `[tracker]` section: the gains of (22) and the filter.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
@@ -45,6 +71,14 @@ impl TrackerConfig {
     }
 }
 
-pub fn load_config(path: &std::path::Path) -> anyhow::Result<TrackerConfig> {
-    Ok(ascent_msgs::node::load_toml(path)?)
+/// The settings (`--config`, or the defaults), the regeneration schedule, the checks of
+/// the options, and the vehicle.
+pub(super) fn load(
+    args: &TrackerArgs,
+) -> Result<(TrackerConfig, Option<Schedule>, Vehicle), RuntimeError> {
+    let cfg: TrackerConfig = args.node.load_config()?;
+    let schedule = args.schedule.schedule()?;
+    non_negative("--reference-delay-s", args.reference_delay_s)?;
+    non_negative("--estimate-grace-s", args.estimate_grace_s)?;
+    Ok((cfg, schedule, args.node.load_vehicle()?))
 }

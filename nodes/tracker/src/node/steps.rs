@@ -115,7 +115,7 @@ impl TrackerNode {
             next_due: schedule.map(|s| s.next_after(None)),
             schedule,
             gate,
-            delay_s: args.delay_s,
+            delay_s: args.schedule.delay_s,
             timeout,
             grace: Duration::from_secs_f64(args.estimate_grace_s),
             inbox: Inbox::new(args.reference_delay_s),
