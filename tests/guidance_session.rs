@@ -114,10 +114,11 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
     let rb = record(&dir.join("external"));
     let rd = record(&dir.join("oneprocess"));
     assert!(ra.len() > 50_000, "{} messages", ra.len());
-    same_messages(&ra, &rb, Some(1));
-    // One process runs the loop faster than the launcher takes the samples: its plant flies
-    // more steps before the Stop reaches it.
-    same_messages(&ra, &rd, None);
+    // How many steps a plant flies before the launcher's Stop reaches it depends on the
+    // machine's load (two four-process runs: 2 apart on a loaded machine; one process runs
+    // the loop faster than the launcher takes the samples, and flies many more): not compared.
+    same_messages(&ra, &rb);
+    same_messages(&ra, &rd);
     // The record is complete: the plant's PlantDone (the Stop's reason) and each node's
     // final status, logged no later than the flight's end (the Stop's log time).
     use ascent_msgs::codec::decode;
@@ -178,12 +179,8 @@ fn nominal_guidance_session_is_accurate_deterministic_and_matches_in_process() {
 /// Two records hold the same messages in the same order, byte for byte, except the fields
 /// the record's module doc lists: the planner's wall-clock solve times (of the regeneration
 /// and of each of its solves), and in the plant's closing messages the steps it flew before
-/// Stop reached it (at most `step_gap` apart; `None`: not compared).
-fn same_messages(
-    ra: &[(String, u64, Vec<u8>)],
-    rb: &[(String, u64, Vec<u8>)],
-    step_gap: Option<u64>,
-) {
+/// Stop reached it.
+fn same_messages(ra: &[(String, u64, Vec<u8>)], rb: &[(String, u64, Vec<u8>)]) {
     assert_eq!(ra.len(), rb.len());
     use ascent_msgs::codec::decode;
     use ascent_msgs::{NodeStatus, PlannerStatus, PlantDone};
@@ -201,9 +198,6 @@ fn same_messages(
         } else if a.0.ends_with("plant/done") {
             let mut x = decode::<PlantDone>(&a.2).unwrap();
             let mut y = decode::<PlantDone>(&b.2).unwrap();
-            if let Some(gap) = step_gap {
-                assert!(x.steps.abs_diff(y.steps) <= gap, "{x:?}\n{y:?}");
-            }
             for m in [&mut x, &mut y] {
                 m.steps = 0;
                 m.final_time_s = 0.0;
