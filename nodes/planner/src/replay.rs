@@ -40,6 +40,43 @@ pub struct RegenerationCase {
     pub factors: ScaleFactors,
 }
 
+/// A file of recorded regenerations (JSON lines) that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum CasesError {
+    #[error("{path}: {source}")]
+    Io {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}: {source}")]
+    Line {
+        path: std::path::PathBuf,
+        line: usize,
+        source: serde_json::Error,
+    },
+}
+
+/// The regenerations recorded in `path`, one JSON line each (`ascent bench plan
+/// --cases-file`).
+pub fn read_cases(path: &std::path::Path) -> Result<Vec<RegenerationCase>, CasesError> {
+    use std::io::BufRead;
+    let io = |source| CasesError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+    f.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            serde_json::from_str(&l.map_err(io)?).map_err(|source| CasesError::Line {
+                path: path.to_path_buf(),
+                line: i + 1,
+                source,
+            })
+        })
+        .collect()
+}
+
 impl RecedingPlanner {
     /// The plan in force as data (`None` before the off-board solve).
     pub fn snapshot(&self) -> Option<PlanSnapshot> {

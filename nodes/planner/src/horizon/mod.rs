@@ -478,8 +478,9 @@ fn predicted_state(p: &Plan, state: InitialState) -> InitialState {
     }
 }
 
-/// The largest relative change of any scale factor from `from` to `to`.
-fn factor_change(from: ScaleFactors, to: ScaleFactors) -> f64 {
+/// The largest relative change of any scale factor from `from` to `to`: what decides a
+/// factor jump (`ContinuationSettings::direct_factor_change`).
+pub fn factor_change(from: ScaleFactors, to: ScaleFactors) -> f64 {
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
     rel(to.thrust, from.thrust)
         .max(rel(to.drag, from.drag))

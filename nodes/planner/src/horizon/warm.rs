@@ -179,7 +179,11 @@ impl RecedingPlanner {
         factors: ScaleFactors,
     ) -> Result<crate::sqp::SqpResult, PlanError> {
         // Far from any optimum the plain QP is infeasible and trying it first wastes the
-        // iteration (the Table 3 jump's coarse stage: 41 iterations against 25).
+        // iteration (the Table 3 jump's coarse stage: 41 iterations against 25). The fine
+        // stage starts from an optimum with its multipliers, where the plain QP (half the
+        // rows) is nearly always feasible: 7 % less work over 32 in-flight jumps
+        // (docs/numerics.md, the factor jump).
+        let near_optimum = stage == Stage::Jump && multipliers.is_some();
         let c = &self.settings.continuation;
         let loosening = match stage {
             Stage::JumpCoarse => c.jump_coarse_loosening,
@@ -187,7 +191,7 @@ impl RecedingPlanner {
         };
         let settings = loosened(
             SqpSettings {
-                plain_qp_first: false,
+                plain_qp_first: near_optimum,
                 ..c.sqp
             },
             loosening,
