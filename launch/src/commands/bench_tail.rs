@@ -19,7 +19,7 @@ use crate::session::in_process;
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -193,20 +193,9 @@ fn write_cases(path: &Path, cases: &[RegenerationCase]) -> anyhow::Result<()> {
 }
 
 fn read_cases(path: &Path) -> anyhow::Result<Vec<RegenerationCase>> {
-    let f = std::io::BufReader::new(std::fs::File::open(path)?);
-    f.lines()
-        .enumerate()
-        .map(|(i, l)| {
-            let l = l?;
-            serde_json::from_str(&l).map_err(|e| {
-                anyhow::anyhow!(
-                    "{}:{}: {e} (recorded by another version? delete the file to record anew)",
-                    path.display(),
-                    i + 1
-                )
-            })
-        })
-        .collect()
+    ascent_planner::replay::read_cases(path).map_err(|e| {
+        anyhow::anyhow!("{e} (recorded by another version? delete the file to record anew)")
+    })
 }
 
 /// Each case solved again from its plan in force, without a budget and with the work
