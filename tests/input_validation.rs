@@ -144,6 +144,13 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             7,
         ),
         (
+            // The flight computer a lockstep budget stands for must do some work.
+            "work_rate_not_positive",
+            format!("{BASE}[guidance]\nwork_per_s = 0.0\n"),
+            vec!["guidance.work_per_s".into(), "must be positive".into()],
+            5,
+        ),
+        (
             "early_regeneration_after_period",
             format!("{BASE}[guidance]\nperiod_s = 5.0\nfirst_s = 7.0\n"),
             vec!["guidance.first_s".into()],
@@ -416,8 +423,19 @@ fn nested_planner_settings_reach_the_planner() {
     );
     assert_eq!(node.continuation.sqp.penalty, d.continuation.sqp.penalty);
     assert_eq!(node.cold, d.cold);
-    // The budget is `[guidance]`'s: d = 1 s of work in lockstep.
-    assert_eq!(node.budget, ascent_planner::horizon::Budget::work_for(1.0));
+    // The budget is `[guidance]`'s: d = 1 s of work in lockstep, at the reference rate.
+    use ascent_planner::horizon::{Budget, REFERENCE_WORK_PER_S};
+    assert_eq!(node.budget, Budget::work_for(1.0, REFERENCE_WORK_PER_S));
+    // ... or at the flight computer's, `work_per_s`, which the planner node gets too.
+    let slower = Launch::parse(
+        Path::new("slower.toml"),
+        &format!("{BASE}[guidance]\nbudget_s = 2.0\nwork_per_s = 300.0\n"),
+    )
+    .expect("valid launch file");
+    let written = toml::to_string(&slower.planner_settings()).unwrap();
+    let node: PlannerSettings = toml::from_str(&written).unwrap();
+    assert_eq!(node.budget.work, Some(600.0));
+    assert_eq!(node.budget.work_per_s, 300.0);
     assert_eq!(
         PlannerSettings {
             budget: d.budget,

@@ -17,7 +17,7 @@
 use crate::launch_file::Launch;
 use crate::session::in_process;
 use ascent_model::Vehicle;
-use ascent_planner::horizon::{Budget, RecedingPlanner, Regeneration};
+use ascent_planner::horizon::{Budget, RecedingPlanner, Regeneration, REFERENCE_WORK_PER_S};
 use ascent_planner::replay::RegenerationCase;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -260,7 +260,7 @@ fn budgeted_replay(
     deadline_s: f64,
 ) -> anyhow::Result<BudgetedReplayed> {
     let settings = ascent_planner::horizon::PlannerSettings {
-        budget: Budget::work_for(deadline_s),
+        budget: Budget::work_for(deadline_s, REFERENCE_WORK_PER_S),
         ..c.settings
     };
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
@@ -317,6 +317,30 @@ fn ipopt_replay(_: &Arc<Vehicle>, _: &RegenerationCase) -> anyhow::Result<Option
     Ok(None)
 }
 
+/// This machine's work rate, what `[guidance] work_per_s` calibrates: reference QP iterations
+/// per second of wall time over the solves of 50 ms or more (shorter ones are dominated by
+/// the evaluations around the QPs). Measured here one solve at a time on an otherwise idle
+/// machine; in a flight the planner shares the cores with the other nodes.
+fn print_work_rate(solved: &[&Replayed]) {
+    let mut rate: Vec<f64> = solved
+        .iter()
+        .filter(|x| x.ms >= 50.0 && x.work > 0.0)
+        .map(|x| x.work / (x.ms * 1e-3))
+        .collect();
+    if rate.is_empty() {
+        return;
+    }
+    rate.sort_by(f64::total_cmp);
+    let p = |q: f64| super::bench::percentile(&rate, q);
+    println!(
+        "  work rate of this machine, reference QP iterations per second (solves of 50 ms or more, {}): p10 {:.0}, median {:.0}, p90 {:.0}; lockstep buys work at {REFERENCE_WORK_PER_S:.0} unless [guidance] work_per_s says otherwise",
+        rate.len(),
+        p(0.1),
+        p(0.5),
+        p(0.9)
+    );
+}
+
 /// Ipopt's wall-time limit per request in the benchmark.
 #[cfg(feature = "ipopt")]
 const IPOPT_MAX_SECONDS: f64 = 120.0;
@@ -354,9 +378,10 @@ fn print_distribution(r: &[Replayed], deadline_s: f64) {
             v.last().copied().unwrap_or(f64::NAN)
         );
     }
+    print_work_rate(&solved);
     // The same share by work, which does not depend on the machine's load: the QP
     // iterations the reference machine does in d.
-    let work_d = deadline_s * ascent_planner::horizon::REFERENCE_WORK_PER_S;
+    let work_d = deadline_s * REFERENCE_WORK_PER_S;
     let on_time_work = solved
         .iter()
         .filter(|x| x.outcome == "converged" && x.work <= work_d)

@@ -195,6 +195,11 @@ pub struct GuidanceSection {
     /// in force by its deadline t_r + d. Up to `period_s`: a plan may then be late but is
     /// still flown.
     pub budget_s: Option<f64>,
+    /// Reference QP iterations per second of the flight computer a work budget stands for
+    /// (lockstep, in-process): what `budget_s` buys, and when a plan's work would have
+    /// delivered it. Default `ascent_planner::horizon::REFERENCE_WORK_PER_S`; `ascent bench
+    /// plan` prints a machine's.
+    pub work_per_s: Option<f64>,
 }
 
 impl GuidanceSection {
@@ -204,6 +209,12 @@ impl GuidanceSection {
             Some(b) => (b, "budget_s"),
             None => (self.delay_s, "delay_s"),
         }
+    }
+
+    /// The work rate a work budget is bought at [reference QP iterations / s].
+    pub fn work_per_s(&self) -> f64 {
+        self.work_per_s
+            .unwrap_or(ascent_planner::horizon::REFERENCE_WORK_PER_S)
     }
 }
 
@@ -230,6 +241,7 @@ impl Default for GuidanceSection {
             first_s: None,
             deadline: true,
             budget_s: None,
+            work_per_s: None,
         }
     }
 }
@@ -415,9 +427,9 @@ impl Launch {
             _ if !g.deadline => Budget::default(),
             Mode::Realtime => Budget {
                 wall_s: Some(b / self.spec.session.speed - BUS_ALLOWANCE_S),
-                work: None,
+                ..Budget::default()
             },
-            Mode::Lockstep | Mode::Inprocess => Budget::work_for(b),
+            Mode::Lockstep | Mode::Inprocess => Budget::work_for(b, g.work_per_s()),
         };
         PlannerSettings {
             budget,
@@ -577,7 +589,7 @@ fn validate_planner(
         return Err(invalid(
             "planner",
             "budget",
-            "is set by [guidance] deadline and budget_s (wall time in realtime, work in lockstep and in-process)".into(),
+            "is set by [guidance] deadline, budget_s and work_per_s (wall time in realtime, work in lockstep and in-process)".into(),
         ));
     }
     spec.planner
@@ -752,6 +764,14 @@ fn validate_guidance(
                 format!(
                     "a budget of {wall} s of wall time ({budget_key} / speed) leaves no time to solve: the bus alone needs {BUS_ALLOWANCE_S} s"
                 ),
+            ));
+        }
+        let rate = g.work_per_s();
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(invalid(
+                "guidance",
+                "work_per_s",
+                format!("must be positive (reference QP iterations per second), found {rate}"),
             ));
         }
         if budget > g.period_s {

@@ -53,6 +53,7 @@ fn main() {
             budget: Budget {
                 wall_s: None,
                 work: (budget > 0).then_some(budget as f64),
+                ..Budget::default()
             },
             ..c.settings
         };

@@ -192,6 +192,7 @@ impl Budget {
         if let Some(w) = self.work {
             positive("work", w)?;
         }
+        positive("work_per_s", self.work_per_s)?;
         Ok(())
     }
 }

@@ -515,6 +515,7 @@ fn a_jump_plan_at_its_loosened_tolerances_stands_when_the_polish_runs_out_of_bud
     let mut p = table3_planner(Budget {
         wall_s: None,
         work: Some(jump + 0.2 * polish),
+        ..Budget::default()
     });
     let stats = match p.regenerate(TABLE3_AT_1S, TABLE3) {
         Regeneration::Updated(s) => s,
@@ -574,6 +575,7 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     let mut p = planner(Budget {
         wall_s: None,
         work: Some(BUDGET),
+        ..Budget::default()
     });
     let mut late = 0;
     let stats = loop {
@@ -705,6 +707,7 @@ fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
     let mut p = planner(Budget {
         wall_s: None,
         work: Some(BUDGET),
+        ..Budget::default()
     });
     let mut late = 0;
     let (at, stats) = 'flight: {
@@ -766,6 +769,7 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
         settings.budget = Budget {
             wall_s: None,
             work: budget,
+            ..Budget::default()
         };
         settings.warm.acceptable_stationarity_tol = acceptable;
         settings.continuation.sqp.acceptable_stationarity_tol = acceptable;
@@ -820,6 +824,7 @@ fn the_report_of_a_regeneration_lists_every_solve_it_ran() {
         settings.budget = Budget {
             wall_s: None,
             work: budget,
+            ..Budget::default()
         };
         let mut p = RecedingPlanner::new(vehicle.clone(), settings);
         p.restore(&case.plan).unwrap();

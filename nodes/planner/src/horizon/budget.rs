@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 /// the work it buys on the reference machine ([`Budget::work_for`]), which keeps them
 /// deterministic. A plan that needs more than the delay d is late but still flown; a
 /// lockstep session puts it in force when realtime would have it ([`in_force_from`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Budget {
     /// Wall time from the start of the regeneration [s].
@@ -22,6 +22,20 @@ pub struct Budget {
     /// QP work of all the regeneration's solves, in reference iterations
     /// ([`crate::qp::work_weight`]).
     pub work: Option<f64>,
+    /// Reference QP iterations per second of the flight computer that a work budget stands
+    /// for: when a plan's work would have delivered it ([`in_force_from`]). Default
+    /// [`REFERENCE_WORK_PER_S`]; `ascent bench plan` measures a machine's.
+    pub work_per_s: f64,
+}
+
+impl Default for Budget {
+    fn default() -> Self {
+        Budget {
+            wall_s: None,
+            work: None,
+            work_per_s: REFERENCE_WORK_PER_S,
+        }
+    }
 }
 
 /// Reference QP iterations per second of a whole regeneration on the reference machine.
@@ -33,21 +47,23 @@ pub const REFERENCE_WORK_PER_S: f64 = 450.0;
 
 /// When a regeneration planned from `t_r` with `delay_s` comes into force: t_r + d, or in a
 /// session with a work budget (lockstep, in-process) later if its work would take longer
-/// than d on the reference machine — the time realtime would have it.
+/// than d at the budget's `work_per_s` — the time realtime would have it.
 pub fn in_force_from(settings: &PlannerSettings, t_r: f64, delay_s: f64, work: &SolveStats) -> f64 {
-    let latency = match settings.budget.work {
-        Some(_) => work.work / REFERENCE_WORK_PER_S,
+    let b = settings.budget;
+    let latency = match b.work {
+        Some(_) => work.work / b.work_per_s,
         None => 0.0,
     };
     t_r + delay_s.max(latency)
 }
 
 impl Budget {
-    /// The work `seconds` buy on the reference machine.
-    pub fn work_for(seconds: f64) -> Budget {
+    /// The work `seconds` buy on a machine of `work_per_s` reference QP iterations a second.
+    pub fn work_for(seconds: f64, work_per_s: f64) -> Budget {
         Budget {
             wall_s: None,
-            work: Some(seconds.max(0.0) * REFERENCE_WORK_PER_S),
+            work: Some(seconds.max(0.0) * work_per_s),
+            work_per_s,
         }
     }
 }
@@ -191,4 +207,35 @@ pub(super) fn add_work(total: &mut SolveStats, s: &SolveStats) {
     total.times.derivatives_s += s.times.derivatives_s;
     total.times.qp_s += s.times.qp_s;
     total.times.total_s += s.times.total_s;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A plan whose work takes longer than d at the budget's rate comes into force when
+    /// that work would have delivered it; at twice the rate, at t_r + d.
+    #[test]
+    fn a_plan_comes_into_force_when_its_work_would_have_delivered_it() {
+        let work = SolveStats {
+            work: 900.0,
+            ..SolveStats::not_run(SolveStatus::Converged, "")
+        };
+        let at = |work_per_s| PlannerSettings {
+            budget: Budget::work_for(5.0, work_per_s),
+            ..PlannerSettings::default()
+        };
+        assert_eq!(in_force_from(&at(450.0), 10.0, 1.0, &work), 12.0);
+        assert_eq!(in_force_from(&at(900.0), 10.0, 1.0, &work), 11.0);
+        assert_eq!(Budget::work_for(2.0, 300.0).work, Some(600.0));
+        // Wall-time budgets (realtime) put every plan in force at t_r + d.
+        let realtime = PlannerSettings {
+            budget: Budget {
+                wall_s: Some(0.95),
+                ..Budget::default()
+            },
+            ..PlannerSettings::default()
+        };
+        assert_eq!(in_force_from(&realtime, 10.0, 1.0, &work), 11.0);
+    }
 }
