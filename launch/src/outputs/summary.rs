@@ -39,7 +39,8 @@ pub struct Summary {
     pub regeneration_solve_ms_max: f64,
     pub failed_regenerations: usize,
     /// Regenerations not in force by their deadline t_r + d: cut short by it (status
-    /// `timebudget`, counted among the failed too), or converged but received later.
+    /// `timebudget`, counted among the failed too), or converged but in force later (in
+    /// realtime also: received later). See [`Summary::set_schedule`].
     pub late_regenerations: usize,
     /// Regenerations that took the terminal phase's least-miss plan: not failed, but the
     /// plan in force then plans to miss the target (its miss is in the status message).
@@ -140,19 +141,24 @@ impl Summary {
     }
 
     /// Set the schedule, and count the late regenerations: those that spent their budget,
-    /// and the converged ones received or in force after t_r + d (one control step of
-    /// slack: references are taken in at steps).
+    /// and the converged ones in force after t_r + d or, in realtime, received after it
+    /// (one control step of slack: references are taken in at steps). In lockstep the
+    /// tracker's gate holds the loop at t_r + d until the request is resolved, so a
+    /// reference is never received late there; its `received_at_s` is when the launcher
+    /// read it, which trails the loop by however busy the machine is.
     pub fn set_schedule(&mut self, schedule: Option<ScheduleSummary>) {
         let slack = 0.0105;
+        let receipt_counts = self.mode == "realtime";
         self.late_regenerations = schedule.map_or(0, |s| {
+            let due = |r: &RegenSummary| r.t_s + s.delay_s + slack;
             self.regenerations
                 .iter()
                 .filter(|r| {
                     r.status == RegenStatus::TimeBudget
                         || (r.request > 0
                             && r.status.published()
-                            && (r.received_at_s > r.t_s + s.delay_s + slack
-                                || r.in_force_from_s > r.t_s + s.delay_s + slack))
+                            && ((receipt_counts && r.received_at_s > due(r))
+                                || r.in_force_from_s > due(r)))
                 })
                 .count()
         });
@@ -495,5 +501,44 @@ mod tests {
         assert_eq!(s.least_miss_regenerations, 1);
         let json = serde_json::to_value(&s).unwrap();
         assert_eq!(json["least_miss_regenerations"], 1);
+    }
+
+    /// A reference the launcher read 7 steps after t_r + d: late in realtime, where the
+    /// tracker flies on without it, not in lockstep, where its gate waited for it.
+    #[test]
+    fn a_reference_read_after_its_deadline_is_late_in_realtime_only() {
+        let mut read_late = regen(2, RegenStatus::Converged, "");
+        read_late.received_at_s = 11.07;
+        read_late.in_force_from_s = 11.0;
+        let mut carried = regen(1, RegenStatus::TimeBudget, "budget spent");
+        carried.received_at_s = 6.0;
+        let result = LoopResult {
+            rows: Vec::new(),
+            regenerations: vec![regen(0, RegenStatus::Converged, ""), carried, read_late],
+            ended: "reached the reference's final time".into(),
+            completed: true,
+            final_time_s: 130.0,
+            terminal_error: TerminalError {
+                altitude_m: 1.0,
+                velocity_mps: 0.1,
+                path_angle_deg: 0.01,
+            },
+            final_mass_kg: 112_000.0,
+            max_dynamic_pressure_pa: 1e5,
+            alpha_rate_limited_share: 0.0,
+            throttle_saturated_share: 0.0,
+        };
+        let schedule = ScheduleSummary {
+            period_s: 5.0,
+            delay_s: 1.0,
+            budget_s: Some(1.0),
+        };
+        let late = |mode: &str| {
+            let mut s = Summary::new("t", mode, 128_000.0, &result, 1.0, Path::new("."));
+            s.set_schedule(Some(schedule));
+            s.late_regenerations
+        };
+        assert_eq!(late("lockstep"), 1);
+        assert_eq!(late("realtime"), 2);
     }
 }
