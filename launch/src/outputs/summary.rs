@@ -464,25 +464,11 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_summary_counts_least_miss_plans_apart_from_failed_regenerations() {
-        let least_miss = format!(
-            "{}: planned miss Δh +16.885 m, Δv -5.332 m/s, Δθ -0.0000 deg; ",
-            ascent_planner::horizon::LEAST_MISS_MESSAGE
-        );
-        let result = LoopResult {
+    /// A flight that reached its final time with these regenerations.
+    fn completed_with(regenerations: Vec<RegenRecord>) -> LoopResult {
+        LoopResult {
             rows: Vec::new(),
-            regenerations: vec![
-                regen(0, RegenStatus::Converged, ""),
-                regen(1, RegenStatus::Acceptable, ""),
-                regen(2, RegenStatus::Converged, &least_miss),
-                regen(3, RegenStatus::Infeasible, "trust region collapsed"),
-                regen(
-                    4,
-                    RegenStatus::Skipped,
-                    "terminal phase: t_f - t = 8.4 s < 10.0 s",
-                ),
-            ],
+            regenerations,
             ended: "reached the reference's final time".into(),
             completed: true,
             final_time_s: 130.0,
@@ -495,7 +481,26 @@ mod tests {
             max_dynamic_pressure_pa: 1e5,
             alpha_rate_limited_share: 0.0,
             throttle_saturated_share: 0.0,
-        };
+        }
+    }
+
+    #[test]
+    fn the_summary_counts_least_miss_plans_apart_from_failed_regenerations() {
+        let least_miss = format!(
+            "{}: planned miss Δh +16.885 m, Δv -5.332 m/s, Δθ -0.0000 deg; ",
+            ascent_planner::horizon::LEAST_MISS_MESSAGE
+        );
+        let result = completed_with(vec![
+            regen(0, RegenStatus::Converged, ""),
+            regen(1, RegenStatus::Acceptable, ""),
+            regen(2, RegenStatus::Converged, &least_miss),
+            regen(3, RegenStatus::Infeasible, "trust region collapsed"),
+            regen(
+                4,
+                RegenStatus::Skipped,
+                "terminal phase: t_f - t = 8.4 s < 10.0 s",
+            ),
+        ]);
         let s = Summary::new("t", "inprocess", 128_000.0, &result, 1.0, Path::new("."));
         assert_eq!(s.failed_regenerations, 1);
         assert_eq!(s.least_miss_regenerations, 1);
@@ -512,22 +517,7 @@ mod tests {
         read_late.in_force_from_s = 11.0;
         let mut carried = regen(1, RegenStatus::TimeBudget, "budget spent");
         carried.received_at_s = 6.0;
-        let result = LoopResult {
-            rows: Vec::new(),
-            regenerations: vec![regen(0, RegenStatus::Converged, ""), carried, read_late],
-            ended: "reached the reference's final time".into(),
-            completed: true,
-            final_time_s: 130.0,
-            terminal_error: TerminalError {
-                altitude_m: 1.0,
-                velocity_mps: 0.1,
-                path_angle_deg: 0.01,
-            },
-            final_mass_kg: 112_000.0,
-            max_dynamic_pressure_pa: 1e5,
-            alpha_rate_limited_share: 0.0,
-            throttle_saturated_share: 0.0,
-        };
+        let result = completed_with(vec![regen(0, RegenStatus::Converged, ""), carried, read_late]);
         let schedule = ScheduleSummary {
             period_s: 5.0,
             delay_s: 1.0,
