@@ -517,7 +517,11 @@ mod tests {
         read_late.in_force_from_s = 11.0;
         let mut carried = regen(1, RegenStatus::TimeBudget, "budget spent");
         carried.received_at_s = 6.0;
-        let result = completed_with(vec![regen(0, RegenStatus::Converged, ""), carried, read_late]);
+        let result = completed_with(vec![
+            regen(0, RegenStatus::Converged, ""),
+            carried,
+            read_late,
+        ]);
         let schedule = ScheduleSummary {
             period_s: 5.0,
             delay_s: 1.0,
