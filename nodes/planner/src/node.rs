@@ -12,18 +12,12 @@
 //! keeps answering (`Stop`, the bus) while it solves. Estimates that arrive meanwhile are
 //! taken in order once it is done (realtime: the newest, the others observed), so lockstep
 //! waits for the plan exactly as before and realtime publishes the reference when the solve
-//! finishes.
-//!
-//! Rejoining (`--rejoin`, a restart by the launcher mid-flight): a restarted planner has no
-//! previous solution. It re-solves the off-board reference (the deterministic request 0, not
-//! published again) as its warm start, and only then declares its liveliness token — so the
-//! tracker's gate awaits only regenerations it will answer — and plans the next regeneration
-//! due (from the current estimate, warm from that plan; the recovery continuation covers
-//! factors far from nominal). Until then the tracker flies the last reference it has.
+//! finishes. Rejoining mid-flight: [`rejoin`].
 
 mod answers;
 mod config;
 mod regeneration;
+mod rejoin;
 
 use crate::horizon::{PlanError, RecedingPlanner, Regeneration};
 use crate::schedule::Schedule;
@@ -80,19 +74,7 @@ pub fn build(
     let (settings, vehicle, schedule) = config::load(args)?;
     let mut planner = RecedingPlanner::new(vehicle, settings);
     if args.node.rejoin {
-        tracing::warn!(
-            "rejoining a session in flight: re-solving the off-board plan as the warm start"
-        );
-        let plan = planner
-            .cold_start(ScaleFactors::NOMINAL)
-            .map_err(|e| RuntimeError::Setup {
-                node: "planner (rejoining)".into(),
-                error: Box::new(StepError::Offboard(e)),
-            })?;
-        tracing::info!(
-            tf = plan.tf_s(),
-            "warm start ready; planning from the next regeneration due"
-        );
+        rejoin::warm_start(&mut planner)?;
     }
     let mut wiring = Wiring::new(&args.node, SENDER)?;
     wiring.input(Topic::EstimatorEstimate, Input::Estimate)?;
@@ -168,15 +150,7 @@ impl StepNode for PlannerNode {
     fn on_input(&mut self, input: Input, out: &mut Outbox) -> Result<Reaction, StepError> {
         match input {
             Input::Estimate(e) => self.backlog.push_back(e),
-            Input::Factors(f) => {
-                let k = ScaleFactors {
-                    thrust: f.k_thrust,
-                    drag: f.k_drag,
-                    lift: f.k_lift,
-                };
-                self.factors_at
-                    .insert(f.header.sim_time_s.to_bits(), (k, f.converged));
-            }
+            Input::Factors(f) => self.take_factors(&f),
             Input::Command(c) => {
                 self.commands_at.insert(c.step, c);
             }

@@ -7,10 +7,22 @@ use crate::horizon::RecedingPlanner;
 use crate::problem::InitialState;
 use crate::schedule::Schedule;
 use ascent_model::ScaleFactors;
-use ascent_msgs::{Estimate, EstimatorStatus};
+use ascent_msgs::{Estimate, EstimatorStatus, ModelFactors};
 use ascent_runtime::Reaction;
 
 impl PlannerNode {
+    /// Keeps the factors of `f`'s time (and whether they are identified) for the
+    /// regeneration of that step.
+    pub(super) fn take_factors(&mut self, f: &ModelFactors) {
+        let k = ScaleFactors {
+            thrust: f.k_thrust,
+            drag: f.k_drag,
+            lift: f.k_lift,
+        };
+        self.factors_at
+            .insert(f.header.sim_time_s.to_bits(), (k, f.converged));
+    }
+
     /// `work` on the planner, on a thread of its own; its result comes back as an input.
     pub(super) fn solve(
         &mut self,
