@@ -3,6 +3,9 @@
 //! interior-point iterations, printing the share in force by the deadline and the requests
 //! that were not. Load-independent, so usable while the machine is busy.
 //! `cargo run --release -p ascent-planner --example tail_work -- <cases.jsonl> [budget] [stride]`
+//! (budget 0: unbounded). `ONLY=24,27` solves those lines only and prints each plan's t_f
+//! and final mass; `ACCEPT=` sets the acceptable stationarity, `PATH_ANGLE_PENALTY=` the
+//! soft path-angle bound's weight (`[planner] path_angle_penalty`).
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlanError, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
@@ -48,6 +51,9 @@ fn main() {
             settings.warm.acceptable_stationarity_tol = v;
             settings.continuation.sqp.acceptable_stationarity_tol = v;
         }
+        if let Ok(v) = std::env::var("PATH_ANGLE_PENALTY") {
+            settings.path_angle_penalty = v.parse().expect("PATH_ANGLE_PENALTY");
+        }
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
         planner.restore(&c.plan).expect("restore");
         let t = std::time::Instant::now();
@@ -56,6 +62,12 @@ fn main() {
         let (ok, ip, what) = match &r {
             Regeneration::Updated(s) => {
                 if only.is_some() {
+                    let tr = &planner.current().unwrap().trajectory;
+                    println!(
+                        "{i}: t_f {:.1} m_f {:.1}",
+                        planner.current().unwrap().tf_s(),
+                        tr.final_mass_kg()
+                    );
                     println!("{i}: {s:?}");
                 }
                 (true, s.ip_iterations, "converged".to_string())
