@@ -584,6 +584,13 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
             Regeneration::Kept(PlanError::NotConverged { status, stats, .. }) => {
                 assert_eq!(status, SolveStatus::TimeBudget, "{}", stats.message);
                 assert!(stats.work <= BUDGET + 100.0, "{}", stats.work);
+                // The stats count every solve the regeneration ran, not its last one's.
+                let attempts = p.attempts();
+                assert!(attempts.len() >= 2, "{attempts:?}");
+                let ip: usize = attempts.iter().map(|a| a.ip_iterations).sum();
+                let time_s: f64 = attempts.iter().map(|a| a.time_s).sum();
+                assert_eq!(stats.ip_iterations, ip);
+                assert!((stats.times.total_s - time_s).abs() < 1e-9);
                 assert_eq!(p.current().unwrap().t0_s(), 0.0, "the plan in force stays");
                 assert!(
                     p.carried().is_some(),
