@@ -396,7 +396,6 @@ fn peers_of_one_router_link_directly_before_connect_returns_and_lose_nothing() {
     let cfg = BusConfig::client_with_env("mesh", std::slice::from_ref(&endpoint), env).unwrap();
     assert_eq!(cfg.mode, Mode::Peer);
     assert_eq!(cfg.expect_peers, Some(2));
-    assert!(cfg.low_latency);
     // Opened at once, as the launcher starts them: each waits for the others.
     let peers: Vec<Bus> = (0..3)
         .map(|_| {
@@ -431,41 +430,6 @@ fn peers_of_one_router_link_directly_before_connect_returns_and_lose_nothing() {
     // The router still gets every sample (the launcher records them).
     for step in 0..500u64 {
         assert_eq!(first(&recorder).step, step);
-    }
-    // The low-latency transport does not fragment: a message too large for it is refused,
-    // naming its key, before anything is sent.
-    let mut publisher = a.publisher::<Reference>(Topic::PlannerReference).unwrap();
-    let err = publisher.put(reference_of(800)).unwrap_err();
-    assert!(
-        matches!(&err, BusError::TooLarge { key_expr, bytes, limit: 60_000 }
-            if key_expr.ends_with("planner/reference") && *bytes > 64_000),
-        "{err}"
-    );
-    publisher.put(reference_of(400)).unwrap();
-}
-
-/// A valid Reference of `n` nodes on one interval.
-fn reference_of(n: usize) -> Reference {
-    let ramp = |from: f64, to: f64| -> Vec<f64> {
-        (0..n)
-            .map(|i| from + (to - from) * i as f64 / (n - 1) as f64)
-            .collect()
-    };
-    let r = common::reference();
-    Reference {
-        mesh_fractions: vec![1.0],
-        mesh_degrees: vec![n as u32 - 1],
-        t_s: ramp(10.0, 110.0),
-        altitude_m: vec![r.altitude_m[0]; n],
-        range_m: vec![r.range_m[0]; n],
-        velocity_mps: vec![r.velocity_mps[0]; n],
-        path_angle_rad: vec![r.path_angle_rad[0]; n],
-        mass_kg: vec![r.mass_kg[0]; n],
-        throttle: vec![r.throttle[0]; n],
-        alpha_rad: vec![r.alpha_rad[0]; n],
-        throttle_rate_per_s: vec![0.0; n],
-        alpha_rate_rad_s: vec![0.0; n],
-        ..r
     }
 }
 
