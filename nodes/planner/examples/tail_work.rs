@@ -62,12 +62,9 @@ fn main() {
         let (ok, ip, what) = match &r {
             Regeneration::Updated(s) => {
                 if only.is_some() {
-                    let tr = &planner.current().unwrap().trajectory;
-                    println!(
-                        "{i}: t_f {:.1} m_f {:.1}",
-                        planner.current().unwrap().tf_s(),
-                        tr.final_mass_kg()
-                    );
+                    let plan = planner.current().unwrap();
+                    let m_f = plan.trajectory.final_mass_kg();
+                    println!("{i}: t_f {:.1} m_f {m_f:.1}", plan.tf_s());
                     println!("{i}: {s:?}");
                 }
                 (true, s.ip_iterations, "converged".to_string())

@@ -181,7 +181,6 @@ impl RecedingPlanner {
             (Regeneration::Kept(_), _) => self.carried = None,
         }
         self.started.set(None);
-        let r = self.counting_every_solve(r);
         match r {
             Regeneration::Kept(PlanError::NotConverged { mut stats, .. }) if late => {
                 stats.status = SolveStatus::TimeBudget;
@@ -199,23 +198,6 @@ impl RecedingPlanner {
             }
             r => r,
         }
-    }
-
-    /// A regeneration that ends without a plan reports the work and time of every solve it
-    /// ran, not only its last one's: a jump solve cut short in its fine stage reported that
-    /// stage alone (Table 5 (+,+,−) in realtime: 0.40 s of a 0.94 s regeneration).
-    fn counting_every_solve(&self, r: Regeneration) -> Regeneration {
-        let Regeneration::Kept(PlanError::NotConverged { mut stats, .. }) = r else {
-            return r;
-        };
-        let attempts = self.attempts.borrow();
-        if !attempts.is_empty() {
-            stats.iterations = attempts.iter().map(|a| a.iterations).sum();
-            stats.ip_iterations = attempts.iter().map(|a| a.ip_iterations).sum();
-            stats.work = attempts.iter().filter_map(|a| a.work).sum();
-            stats.times.total_s = attempts.iter().map(|a| a.time_s).sum();
-        }
-        Regeneration::Kept(PlanError::not_converged(*stats))
     }
 
     /// The ladder: refuse or skip the request, the first rung (the jump solve after a

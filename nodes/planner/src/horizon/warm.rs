@@ -150,7 +150,8 @@ impl RecedingPlanner {
     }
 
     /// The second stage of the jump solve: the coarse optimum `r` (on `coarse`) moved onto
-    /// the planner's mesh and solved there; its work counts both stages.
+    /// the planner's mesh and solved there; its work counts both stages, whether it ends in
+    /// a plan or is cut short (Table 5 (+,+,−) in realtime had reported 0.40 s of 0.94 s).
     fn fine_stage(
         &self,
         coarse: &Transcription,
@@ -161,10 +162,20 @@ impl RecedingPlanner {
         let mut fine = Transcription::new(coarse.ocp.clone(), mesh);
         let w = crate::refine::transfer(coarse, &r.w, &fine);
         let (l, m) = crate::refine::transfer_multipliers(coarse, &r.lambda, &r.mu, &fine);
-        let mut r2 = self.jump_stage(Stage::Jump, &mut fine, &w, Some((&l, &m)), factors)?;
-        let mut total = r.stats;
-        add_work(&mut total, &r2.stats);
-        set_work(&mut r2.stats, &total);
+        let both_stages = |fine: &mut crate::sqp::SolveStats| {
+            let mut total = r.stats.clone();
+            add_work(&mut total, fine);
+            set_work(fine, &total);
+        };
+        let mut r2 = match self.jump_stage(Stage::Jump, &mut fine, &w, Some((&l, &m)), factors) {
+            Ok(r2) => r2,
+            Err(PlanError::NotConverged { mut stats, .. }) => {
+                both_stages(&mut stats);
+                return Err(PlanError::not_converged(*stats));
+            }
+            Err(e) => return Err(e),
+        };
+        both_stages(&mut r2.stats);
         Plan::from_solve(fine, r2, factors)
     }
 
