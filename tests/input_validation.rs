@@ -181,6 +181,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "path_angle_funnel_beyond_the_horizon",
+            format!("{BASE}[planner]\npath_angle_funnel = 1.5\n"),
+            vec!["planner.path_angle_funnel".into(), "[0, 1]".into()],
+            5,
+        ),
+        (
             "negative_cold_penalty",
             format!("{BASE}[planner.cold]\npenalty = -1.0\n"),
             vec!["planner.cold.penalty".into(), "must be positive".into()],

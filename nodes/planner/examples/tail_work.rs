@@ -5,7 +5,8 @@
 //! `cargo run --release -p ascent-planner --example tail_work -- <cases.jsonl> [budget] [stride]`
 //! (budget 0: unbounded). `ONLY=24,27` solves those lines only and prints each plan's t_f
 //! and final mass; `ACCEPT=` sets the acceptable stationarity, `PATH_ANGLE_PENALTY=` the
-//! soft path-angle bound's weight (`[planner] path_angle_penalty`).
+//! soft path-angle bound's weight (`[planner] path_angle_penalty`), `PATH_ANGLE_FUNNEL=` the
+//! share of the horizon a start above that bound is let down over (`path_angle_funnel`).
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlanError, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
@@ -53,6 +54,9 @@ fn main() {
         }
         if let Ok(v) = std::env::var("PATH_ANGLE_PENALTY") {
             settings.path_angle_penalty = v.parse().expect("PATH_ANGLE_PENALTY");
+        }
+        if let Ok(v) = std::env::var("PATH_ANGLE_FUNNEL") {
+            settings.path_angle_funnel = v.parse().expect("PATH_ANGLE_FUNNEL");
         }
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
         planner.restore(&c.plan).expect("restore");

@@ -143,6 +143,10 @@ pub struct Ocp {
     /// linearised violation of 2e-3). With W above the bound's multipliers the optimum of a
     /// feasible problem is the same; otherwise the plan overshoots least.
     pub path_angle_penalty: Option<f64>,
+    /// In that soft form, the share of the horizon over which a plan that starts above
+    /// θ_max is let down to it (`transcription::PATH_ANGLE_FUNNEL`); 0: θ_max from the
+    /// first node on.
+    pub path_angle_funnel: f64,
 }
 
 /// Why a problem cannot be posed.
@@ -197,6 +201,7 @@ impl Ocp {
             limits,
             terminal_penalty: None,
             path_angle_penalty: None,
+            path_angle_funnel: crate::transcription::PATH_ANGLE_FUNNEL,
         };
         ocp.validate()?;
         Ok(ocp)
@@ -321,6 +326,12 @@ impl Ocp {
                     return Err(ProblemError::BadWeight { what, value: w });
                 }
             }
+        }
+        if !(0.0..=1.0).contains(&self.path_angle_funnel) {
+            return Err(ProblemError::BadWeight {
+                what: "path-angle funnel (share of the horizon)",
+                value: self.path_angle_funnel,
+            });
         }
         if l.throttle_max <= l.throttle_min {
             return Err(ProblemError::Infeasible(format!(

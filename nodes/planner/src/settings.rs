@@ -108,6 +108,13 @@ impl PlannerSettings {
                 format!("must be a weight ≥ 0 (0: the hard bound), found {w}"),
             ));
         }
+        let f = self.path_angle_funnel;
+        if !(0.0..=1.0).contains(&f) {
+            return Err(SettingError::new(
+                "path_angle_funnel",
+                format!("must be a share of the horizon in [0, 1], found {f}"),
+            ));
+        }
         non_negative("refine_tolerance", self.refine_tolerance)?;
         self.budget.validate().map_err(|e| e.within("budget"))?;
         non_negative("estimate_window_s", self.estimate_window_s)?;

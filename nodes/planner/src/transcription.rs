@@ -93,6 +93,8 @@ pub struct Transcription {
     augmented_pattern: bool,
     /// The soft path-angle rows: θ at a node or midpoint as weights on node values.
     path_rows: Vec<Vec<(usize, f64)>>,
+    /// The bound of each soft path-angle row [rad].
+    path_bounds: Vec<f64>,
     /// Per equality row, the (column, slot in jac_eq.csc.nzval) of its entries.
     jac_rows: Vec<Vec<(usize, usize)>>,
     /// σ of the last successful augmentation (the next assembly starts from σ/10).
@@ -169,11 +171,12 @@ impl Transcription {
         // States, rates, T̃, the six terminal slacks of the terminal-phase form and the
         // path-angle slacks of its soft form (one per node after the first).
         let n_slack = if ocp.terminal_penalty.is_some() { 6 } else { 0 };
-        let path_rows = if ocp.path_angle_penalty.is_some() {
+        let (path_rows, path_at) = if ocp.path_angle_penalty.is_some() {
             path_angle_rows(&mesh)
         } else {
-            Vec::new()
+            (Vec::new(), Vec::new())
         };
+        let path_bounds = path_row_bounds(&ocp, &path_at);
         let n_path = path_rows.len();
         let n_var = 7 * n_nodes + 2 * n_coll + 1 + n_slack + n_path;
         let n_eq = 7 * n_coll + 3;
@@ -205,6 +208,7 @@ impl Transcription {
             hess: PatternMatrix::new(0, 0, &[], true),
             augmented_pattern: false,
             path_rows,
+            path_bounds,
             jac_rows: Vec::new(),
             sigma: 1.0,
             tau: 0.0,
@@ -350,7 +354,7 @@ impl Transcription {
     pub fn complete_slacks(&self, w: &mut [f64]) {
         for r in 0..self.path_rows.len() {
             let e = self.path_angle_slack(r).expect("soft form");
-            let over = self.path_row_theta(r, w) - self.ocp.limits.path_angle_max_rad;
+            let over = self.path_row_theta(r, w) - self.path_bounds[r];
             w[e] = w[e].max(over);
         }
     }
@@ -408,7 +412,7 @@ impl Transcription {
             let e = self.path_angle_slack(r).expect("soft form");
             lb[e] = 0.0;
             // Between nodes the cap holds through the slack.
-            ub[e] = (l.path_angle_soft_cap_rad - l.path_angle_max_rad).max(0.0);
+            ub[e] = (l.path_angle_soft_cap_rad - self.path_bounds[r]).max(0.0);
         }
         for i in 0..self.n_coll {
             lb[self.u(i, 0)] = l.throttle_rate_min / RATE_UNITS[0];
@@ -524,7 +528,7 @@ impl Transcription {
         if let Some(weight) = self.ocp.path_angle_penalty {
             for r in 0..self.path_rows.len() {
                 let e = self.path_angle_slack(r).expect("soft form");
-                c_ineq.push(self.path_row_theta(r, w) - w[e] - self.ocp.limits.path_angle_max_rad);
+                c_ineq.push(self.path_row_theta(r, w) - w[e] - self.path_bounds[r]);
                 penalty += weight * w[e];
             }
         }
@@ -946,10 +950,11 @@ fn make_psd<const N: usize>(
 /// nodes: under Table 5 (+,+,−) a plan on a fresh uniform mesh (22.8 s per interval) kept
 /// 85° at its nodes and reached 91.5° between them, and the vehicle that flew it went over
 /// the vertical, where its altitude no longer tells the observer θ from 180° − θ.
-fn path_angle_rows(mesh: &Mesh) -> Vec<Vec<(usize, f64)>> {
+fn path_angle_rows(mesh: &Mesh) -> (Vec<Vec<(usize, f64)>>, Vec<f64>) {
     let n = mesh.node_count();
     let mut rows: Vec<Vec<(usize, f64)>> = (1..n).map(|j| vec![(j, 1.0)]).collect();
     let s = mesh.node_positions();
+    let mut at: Vec<f64> = s[1..].to_vec();
     let mut unit = vec![0.0; n];
     for k in 0..mesh.interval_count() {
         let (o, nk) = (mesh.offset(k), mesh.degrees()[k]);
@@ -962,7 +967,30 @@ fn path_angle_rows(mesh: &Mesh) -> Vec<Vec<(usize, f64)>> {
                 unit[j] = 0.0;
             }
             rows.push(row);
+            at.push(mid);
         }
     }
-    rows
+    (rows, at)
+}
+
+/// The default share of the horizon over which a plan that starts above the path-angle
+/// bound is let down to it (`Ocp::path_angle_funnel`): the soft rows there bound θ by a
+/// line from θ_0 to θ_max in mesh position, so an overshoot the state forces is not
+/// priced. Without it, Table 3's t = 15 s request (θ_0 = 86.9°) bought 0.2° less overshoot
+/// with 1.2 t of fuel and a 498 s horizon in 13 239 QP iterations; with it, the 283 s plan
+/// the flight flies, in 292 (0.02 and 0.1 of the horizon: 313 and 285; `docs/numerics.md`).
+pub const PATH_ANGLE_FUNNEL: f64 = 0.05;
+
+/// The bound of each soft path-angle row at mesh position `at` (0 to 1) [rad]: θ_max, and
+/// above it where the plan starts above θ_max, the funnel (`Ocp::path_angle_funnel`).
+fn path_row_bounds(ocp: &Ocp, at: &[f64]) -> Vec<f64> {
+    let max = ocp.limits.path_angle_max_rad;
+    let over = (ocp.initial.theta_rad - max).max(0.0);
+    let funnel = ocp.path_angle_funnel;
+    at.iter()
+        .map(|&s| match funnel > 0.0 {
+            true => max + over * (1.0 - s / funnel).max(0.0),
+            false => max,
+        })
+        .collect()
 }

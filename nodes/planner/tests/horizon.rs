@@ -773,6 +773,10 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
     let vehicle = Arc::new(Vehicle::default_vehicle());
     let regenerate = |budget: Option<f64>, acceptable: f64| {
         let mut settings = case.settings;
+        // The request starts at θ = 85.3°, over the 85° bound: without the funnel the plan
+        // must buy back that overshoot, which makes it the hard request this test needs
+        // (with the funnel it converges in 127 reference iterations, the test below).
+        settings.path_angle_funnel = 0.0;
         settings.budget = Budget {
             wall_s: None,
             work: budget,
@@ -815,6 +819,47 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
         ),
         "{r:?}"
     );
+}
+
+/// The same request with the funnel (the default): the plan is let down from the 85.3° it
+/// starts at to the 85° bound over the first 5 % of the horizon instead of buying back
+/// the overshoot, and it converges well within a 450-iteration budget, to a final mass no
+/// lower than the plan that prices the overshoot.
+#[test]
+fn a_request_that_starts_over_the_path_angle_bound_converges_within_its_budget() {
+    use ascent_planner::horizon::Budget;
+    use ascent_planner::replay::RegenerationCase;
+    use ascent_planner::sqp::SolveStatus;
+    let case: RegenerationCase =
+        serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let solve = |funnel: f64| {
+        let mut settings = case.settings;
+        settings.path_angle_funnel = funnel;
+        settings.budget = Budget::default();
+        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
+        p.restore(&case.plan).unwrap();
+        let Regeneration::Updated(s) = p.regenerate(case.state, case.factors) else {
+            panic!("funnel {funnel}: no plan")
+        };
+        let plan = p.current().unwrap();
+        (s, plan.trajectory.final_mass_kg(), plan.tf_s())
+    };
+    let (funnel, m, tf) = solve(0.05);
+    let (priced, m_priced, tf_priced) = solve(0.0);
+    println!(
+        "funnel: {:.0} reference iterations, m_f {m:.1} kg, t_f {tf:.1} s; priced: {:.0}, {m_priced:.1} kg, {tf_priced:.1} s",
+        funnel.work, priced.work
+    );
+    assert_eq!(funnel.status, SolveStatus::Converged, "{}", funnel.message);
+    assert!(funnel.work < 450.0, "{}", funnel.work);
+    assert!(
+        priced.work > 2.0 * funnel.work,
+        "{} vs {}",
+        priced.work,
+        funnel.work
+    );
+    assert!(m >= m_priced - 1.0, "{m} vs {m_priced} kg");
 }
 
 /// The regeneration's report lists every solve it ran, and together they are its work.

@@ -386,3 +386,52 @@ fn soft_path_angle_rows_bound_the_polynomial_between_nodes() {
         "{worst_row} vs {expected}"
     );
 }
+
+/// A plan that starts above the path-angle bound has its soft rows let down to the bound
+/// over the first `PATH_ANGLE_FUNNEL` of the horizon. Each node row's bound, read off its
+/// constraint value at a flat θ with no slack, is θ_max + (θ_0 − θ_max)(1 − s/f)⁺ at the
+/// node's mesh position s; a start under the bound keeps θ_max at every row.
+#[test]
+fn a_start_above_the_path_angle_bound_is_let_down_to_it() {
+    use ascent_planner::transcription::PATH_ANGLE_FUNNEL;
+    let bounds_at = |theta0_deg: f64| {
+        let mut ocp = nominal().ocp;
+        ocp.path_angle_penalty = Some(1.0);
+        ocp.initial.theta_rad = theta0_deg.to_radians();
+        // 20 intervals: several nodes fall inside the funnel (0.05 of the horizon).
+        let mesh = Mesh::uniform(20, 5).unwrap();
+        let s = mesh.node_positions();
+        let tr = Transcription::new(ocp, mesh);
+        let mut w = interior_guess(&tr);
+        let flat = 0.5;
+        for j in 0..tr.n_nodes {
+            w[tr.x(j, 3)] = flat;
+        }
+        for r in 0..tr.n_nodes - 1 {
+            w[tr.path_angle_slack(r).unwrap()] = 0.0;
+        }
+        let c = tr.evaluate(&w).c_ineq;
+        let rows: Vec<(f64, f64)> = (1..tr.n_nodes)
+            .map(|j| (s[j], flat - c[tr.n_nodes + j - 1]))
+            .collect();
+        (rows, tr.ocp.limits.path_angle_max_rad)
+    };
+    let (rows, max) = bounds_at(87.0);
+    let over = 87f64.to_radians() - max;
+    let mut inside = 0;
+    for &(s, bound) in &rows {
+        let expected = max + over * (1.0 - s / PATH_ANGLE_FUNNEL).max(0.0);
+        assert!(
+            (bound - expected).abs() < 1e-12,
+            "s {s}: {bound} vs {expected}"
+        );
+        assert!(bound >= max - 1e-15 && bound < 87f64.to_radians());
+        inside += usize::from(s < PATH_ANGLE_FUNNEL);
+    }
+    assert!(
+        inside >= 2,
+        "{inside} nodes inside the funnel: the test tests nothing"
+    );
+    let (rows, max) = bounds_at(80.0);
+    assert!(rows.iter().all(|&(_, b)| (b - max).abs() < 1e-15));
+}

@@ -52,6 +52,9 @@ pub struct PlannerSettings {
     /// per rad of overshoot at each node and midpoint); 0 keeps the bound hard. The off-board solve starts
     /// level and keeps it hard.
     pub path_angle_penalty: f64,
+    /// The share of the horizon over which the soft bound lets a plan that starts above
+    /// θ_max down to it (`Ocp::path_angle_funnel`); 0 holds θ_max from the first node on.
+    pub path_angle_funnel: f64,
     /// Largest re-integration error of a regenerated plan's intervals: beyond it the plan
     /// is re-solved on an hp-refined mesh, up to three times. 0 turns this off.
     pub refine_tolerance: f64,
@@ -183,6 +186,7 @@ impl Default for PlannerSettings {
             branch_factor_change: 0.02,
             shift_first_interval: FirstInterval::KeepDegree,
             path_angle_penalty: 1.0,
+            path_angle_funnel: crate::transcription::PATH_ANGLE_FUNNEL,
             refine_tolerance: 5e-3,
             budget: Budget::default(),
             estimate_window_s: 1.0,

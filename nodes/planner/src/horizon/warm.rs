@@ -278,6 +278,7 @@ impl RecedingPlanner {
         ocp.terminal_penalty = l1_terminal.then_some(self.settings.terminal_penalty);
         ocp.path_angle_penalty =
             (self.settings.path_angle_penalty > 0.0).then_some(self.settings.path_angle_penalty);
+        ocp.path_angle_funnel = self.settings.path_angle_funnel;
         ocp.validate()?;
         let tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);
