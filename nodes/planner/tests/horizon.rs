@@ -1011,3 +1011,86 @@ fn a_regeneration_plans_from_the_mean_deviation_of_the_last_second() {
     p.cold_start(ScaleFactors::NOMINAL).unwrap();
     assert_eq!(p.request_state(raw), raw);
 }
+
+/// A warm solve that fails far from its plan is retried as the jump solve before the
+/// continuation (`ContinuationSettings::jump_fallback`). Table 5 (+,+,−)'s t = 20 s
+/// request (recorded by `ascent bench plan`, `tests/data`) starts 0.3° over the path-angle
+/// bound and off its plan; with the budget of d (450 reference iterations) the warm solve
+/// fails at its share, and the jump solve brings the plan in force within the budget, at
+/// the unbounded optimum's final mass. Without it the continuation runs out of the budget
+/// and the plan in force stays.
+#[test]
+fn a_failed_warm_solve_is_retried_as_the_jump_solve_within_the_budget() {
+    use ascent_planner::horizon::{AttemptStage, Budget};
+    use ascent_planner::replay::RegenerationCase;
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: f64 = 450.0;
+    let case: RegenerationCase =
+        serde_json::from_str(include_str!("data/table5_ppm_request_at_20s.json")).unwrap();
+    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let regenerate = |budget: Option<f64>, jump_fallback: bool| {
+        let mut settings = case.settings;
+        settings.continuation.jump_fallback = jump_fallback;
+        settings.budget = Budget {
+            wall_s: None,
+            work: budget,
+            ..Budget::default()
+        };
+        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
+        p.restore(&case.plan).unwrap();
+        let r = p.regenerate(case.state, case.factors);
+        let m = p.current().unwrap().trajectory.final_mass_kg();
+        (r, m, p.attempts())
+    };
+    let (r, m, attempts) = regenerate(Some(BUDGET), true);
+    let Regeneration::Updated(s) = r else {
+        panic!("{r:?}")
+    };
+    let stages: Vec<_> = attempts.iter().map(|a| (a.stage, a.status)).collect();
+    println!(
+        "{stages:?}: {:.0} reference iterations, {m:.1} kg, {}",
+        s.work, s.message
+    );
+    assert_eq!(attempts[0].stage, AttemptStage::Warm);
+    assert!(
+        !attempts[0].status.is_plan(),
+        "{stages:?}: the warm solve no longer fails"
+    );
+    assert!(
+        attempts.iter().any(|a| a.stage == AttemptStage::Jump),
+        "{stages:?}"
+    );
+    assert!(
+        !attempts
+            .iter()
+            .any(|a| a.stage == AttemptStage::Continuation
+                || a.stage == AttemptStage::FreshMeshContinuation),
+        "{stages:?}"
+    );
+    assert!(s.work <= BUDGET + 50.0, "{}", s.work);
+    let work: f64 = attempts.iter().filter_map(|a| a.work).sum();
+    assert!(
+        (work - s.work).abs() < 1e-9 * s.work,
+        "{work} vs {}",
+        s.work
+    );
+    assert!(matches!(
+        s.status,
+        SolveStatus::Converged | SolveStatus::Acceptable
+    ));
+    let (free, optimum, _) = regenerate(None, true);
+    assert!(matches!(free, Regeneration::Updated(_)), "{free:?}");
+    assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
+    let (r, _, attempts) = regenerate(Some(BUDGET), false);
+    assert!(
+        matches!(
+            r,
+            Regeneration::Kept(PlanError::NotConverged {
+                status: SolveStatus::TimeBudget,
+                ..
+            })
+        ),
+        "{r:?} {:?}",
+        attempts.iter().map(|a| a.stage).collect::<Vec<_>>()
+    );
+}

@@ -3,7 +3,8 @@
 
 use super::budget::{add_work, set_work};
 use super::{
-    clamp_command, predicted_state, AttemptStage, Plan, PlanError, RecedingPlanner, Stage,
+    clamp_command, factor_change, predicted_state, AttemptStage, Plan, PlanError, RecedingPlanner,
+    Stage,
 };
 use crate::problem::InitialState;
 use crate::solution::Trajectory;
@@ -12,6 +13,46 @@ use crate::transcription::{Transcription, TIME_UNIT};
 use ascent_model::ScaleFactors;
 
 impl RecedingPlanner {
+    /// After a failed warm solve on the branch of the plan in force: where only the state
+    /// moved (the factors within `branch_factor_change` of the plan's), the jump solve first
+    /// (`ContinuationSettings::jump_fallback`); then, if it failed within the budget, the
+    /// continuations, which also follow the factors where they moved. `first` is the failed
+    /// warm solve; a plan or an error counts its work.
+    pub(super) fn jump_then_continuations(
+        &self,
+        state: InitialState,
+        factors: ScaleFactors,
+        first: SolveStats,
+        cap: usize,
+    ) -> Result<Plan, PlanError> {
+        let factors_moved = self.source().is_some_and(|p| {
+            factor_change(p.factors, factors) > self.settings.branch_factor_change
+        });
+        if !self.settings.continuation.jump_fallback || factors_moved {
+            return self.continuations(state, factors, first, cap);
+        }
+        let mut total = first;
+        match self.jump_solve(state, factors) {
+            Ok(mut plan) => {
+                add_work(&mut total, &plan.stats);
+                set_work(&mut plan.stats, &total);
+                return Ok(plan);
+            }
+            Err(PlanError::NotConverged { mut stats, .. }) => {
+                add_work(&mut total, &stats);
+                if self.budget_spent() {
+                    stats.message =
+                        format!("the jump solve after the warm solve: {}", stats.message);
+                    set_work(&mut stats, &total);
+                    return Err(PlanError::not_converged(*stats));
+                }
+                tracing::debug!("jump solve at {:.1} s: {}", state.t0_s, stats.message);
+            }
+            Err(e) => tracing::debug!("jump solve at {:.1} s: {e}", state.t0_s),
+        }
+        self.continuations(state, factors, total, cap)
+    }
+
     /// The continuation on the shifted mesh and, if it fails, the same on a fresh uniform
     /// mesh over the remaining horizon with what is left of the `cap` iterations; `first`
     /// is the failed warm solve.

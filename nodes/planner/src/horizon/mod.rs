@@ -370,7 +370,7 @@ impl RecedingPlanner {
                 if !continuation {
                     return Fallback::Done(Regeneration::Kept(PlanError::not_converged(*stats)));
                 }
-                self.continuations(state, factors, *stats, cap)
+                self.jump_then_continuations(state, factors, *stats, cap)
             }
             other => other,
         };

@@ -13,7 +13,8 @@ pub enum AttemptStage {
     Warm,
     /// The warm solve, nearly feasible at its share, given the rest of the budget.
     WarmContinued,
-    /// After a factor jump: from the plan in force stretched to the predicted horizon.
+    /// The jump solve, after a factor jump or a failed warm solve: the plan in force
+    /// stretched to the predicted horizon on a fresh mesh.
     Jump,
     /// Near t_f: the terminal conditions as exact penalties (the plan that misses least).
     LeastMiss,

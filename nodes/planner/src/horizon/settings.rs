@@ -115,6 +115,12 @@ pub struct ContinuationSettings {
     /// the warm solve's on the refined mesh, or on its own where no interval needs refining
     /// (`RecedingPlanner::polished`). 1 solves the fine stage to the full tolerances.
     pub jump_fine_loosening: f64,
+    /// A warm solve that fails on the branch of the plan in force, with the factors within
+    /// `branch_factor_change` of the plan's, is retried as the jump solve (a fresh uniform
+    /// mesh, coarse first, these SQP settings) before the continuation: states far from the
+    /// plan early in the flight, where the continuation ran out of budget
+    /// (`docs/numerics.md`). Where the factors moved, the continuation follows them.
+    pub jump_fallback: bool,
 }
 
 impl Default for ContinuationSettings {
@@ -149,6 +155,7 @@ impl Default for ContinuationSettings {
             // iterations of work, the final mass unchanged.
             jump_coarse_loosening: 100.0,
             jump_fine_loosening: 30.0,
+            jump_fallback: true,
         }
     }
 }
