@@ -9,6 +9,31 @@ use ascent_planner::refine::{next_mesh, RefineSettings};
 use ascent_planner::solution::interval_errors;
 use std::sync::Arc;
 
+/// A regeneration recorded by `ascent bench plan` (`tests/data/<name>`).
+fn recorded(name: &str) -> ascent_planner::replay::RegenerationCase {
+    let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+/// The planner of a recorded regeneration: its settings with a work budget (`None`:
+/// unbounded) and `edit`, and its plan in force.
+fn recorded_planner(
+    case: &ascent_planner::replay::RegenerationCase,
+    work: Option<f64>,
+    edit: impl FnOnce(&mut PlannerSettings),
+) -> RecedingPlanner {
+    let mut settings = case.settings;
+    settings.budget = ascent_planner::horizon::Budget {
+        wall_s: None,
+        work,
+        ..Default::default()
+    };
+    edit(&mut settings);
+    let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+    p.restore(&case.plan).unwrap();
+    p
+}
+
 /// The Table 3 bias as RLS identifies it, and the planning margins of the paper's launch
 /// files (φ ≤ 1.9, rates × 0.8).
 const TABLE3: ScaleFactors = ScaleFactors {
@@ -756,36 +781,27 @@ fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
 }
 
 /// The answer at the deadline when the solve is nearly done: a regeneration recorded from
-/// the Table 3 closed loop at t = 15 s (`tests/data`, from `ascent bench plan`'s cases)
-/// converges unbounded in about 560 QP interior-point iterations. Its warm solve is nearly
+/// the Table 3 closed loop at t = 15 s (`tests/data`, from `ascent bench plan`'s cases),
+/// with the path-angle funnel off, converges unbounded in about 560 QP interior-point
+/// iterations. Its warm solve is nearly
 /// feasible when its share of a 450-iteration budget is spent, so it goes on; at the budget
 /// its iterate is feasible and within the acceptable stationarity, and it is the plan
 /// (`Acceptable`), at the unbounded optimum's final mass. With the acceptable test off the
 /// same budget keeps the plan in force.
 #[test]
 fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
-    use ascent_planner::horizon::Budget;
-    use ascent_planner::replay::RegenerationCase;
     use ascent_planner::sqp::SolveStatus;
     const BUDGET: f64 = 450.0;
-    let case: RegenerationCase =
-        serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
-    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let case = recorded("table3_request_at_15s.json");
     let regenerate = |budget: Option<f64>, acceptable: f64| {
-        let mut settings = case.settings;
-        // The request starts at θ = 85.3°, over the 85° bound: without the funnel the plan
-        // must buy back that overshoot, which makes it the hard request this test needs
-        // (with the funnel it converges in 127 reference iterations, the test below).
-        settings.path_angle_funnel = 0.0;
-        settings.budget = Budget {
-            wall_s: None,
-            work: budget,
-            ..Budget::default()
-        };
-        settings.warm.acceptable_stationarity_tol = acceptable;
-        settings.continuation.sqp.acceptable_stationarity_tol = acceptable;
-        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
-        p.restore(&case.plan).unwrap();
+        let mut p = recorded_planner(&case, budget, |s| {
+            // The request starts at θ = 85.3°, over the 85° bound: without the funnel the
+            // plan must buy back that overshoot, which makes it the hard request this test
+            // needs (with the funnel it converges in 127 reference iterations, below).
+            s.path_angle_funnel = 0.0;
+            s.warm.acceptable_stationarity_tol = acceptable;
+            s.continuation.sqp.acceptable_stationarity_tol = acceptable;
+        });
         let r = p.regenerate(case.state, case.factors);
         (r, p.current().unwrap().trajectory.final_mass_kg())
     };
@@ -827,18 +843,10 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
 /// lower than the plan that prices the overshoot.
 #[test]
 fn a_request_that_starts_over_the_path_angle_bound_converges_within_its_budget() {
-    use ascent_planner::horizon::Budget;
-    use ascent_planner::replay::RegenerationCase;
     use ascent_planner::sqp::SolveStatus;
-    let case: RegenerationCase =
-        serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
-    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let case = recorded("table3_request_at_15s.json");
     let solve = |funnel: f64| {
-        let mut settings = case.settings;
-        settings.path_angle_funnel = funnel;
-        settings.budget = Budget::default();
-        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
-        p.restore(&case.plan).unwrap();
+        let mut p = recorded_planner(&case, None, |s| s.path_angle_funnel = funnel);
         let Regeneration::Updated(s) = p.regenerate(case.state, case.factors) else {
             panic!("funnel {funnel}: no plan")
         };
@@ -865,21 +873,11 @@ fn a_request_that_starts_over_the_path_angle_bound_converges_within_its_budget()
 /// The regeneration's report lists every solve it ran, and together they are its work.
 #[test]
 fn the_report_of_a_regeneration_lists_every_solve_it_ran() {
-    use ascent_planner::horizon::{AttemptStage, Budget};
-    use ascent_planner::replay::RegenerationCase;
+    use ascent_planner::horizon::AttemptStage;
     use ascent_planner::sqp::SolveStatus;
-    let case: RegenerationCase =
-        serde_json::from_str(include_str!("data/table3_request_at_15s.json")).unwrap();
-    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let case = recorded("table3_request_at_15s.json");
     for budget in [None, Some(450.0)] {
-        let mut settings = case.settings;
-        settings.budget = Budget {
-            wall_s: None,
-            work: budget,
-            ..Budget::default()
-        };
-        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
-        p.restore(&case.plan).unwrap();
+        let mut p = recorded_planner(&case, budget, |_| {});
         let r = p.regenerate(case.state, case.factors);
         let Regeneration::Updated(s) = r else {
             panic!("{r:?}")
@@ -1021,23 +1019,14 @@ fn a_regeneration_plans_from_the_mean_deviation_of_the_last_second() {
 /// and the plan in force stays.
 #[test]
 fn a_failed_warm_solve_is_retried_as_the_jump_solve_within_the_budget() {
-    use ascent_planner::horizon::{AttemptStage, Budget};
-    use ascent_planner::replay::RegenerationCase;
+    use ascent_planner::horizon::AttemptStage;
     use ascent_planner::sqp::SolveStatus;
     const BUDGET: f64 = 450.0;
-    let case: RegenerationCase =
-        serde_json::from_str(include_str!("data/table5_ppm_request_at_20s.json")).unwrap();
-    let vehicle = Arc::new(Vehicle::default_vehicle());
+    let case = recorded("table5_ppm_request_at_20s.json");
     let regenerate = |budget: Option<f64>, jump_fallback: bool| {
-        let mut settings = case.settings;
-        settings.continuation.jump_fallback = jump_fallback;
-        settings.budget = Budget {
-            wall_s: None,
-            work: budget,
-            ..Budget::default()
-        };
-        let mut p = RecedingPlanner::new(vehicle.clone(), settings);
-        p.restore(&case.plan).unwrap();
+        let mut p = recorded_planner(&case, budget, |s| {
+            s.continuation.jump_fallback = jump_fallback
+        });
         let r = p.regenerate(case.state, case.factors);
         let m = p.current().unwrap().trajectory.final_mass_kg();
         (r, m, p.attempts())
