@@ -974,23 +974,22 @@ fn path_angle_rows(mesh: &Mesh) -> (Vec<Vec<(usize, f64)>>, Vec<f64>) {
 }
 
 /// The default share of the horizon over which a plan that starts above the path-angle
-/// bound is let down to it (`Ocp::path_angle_funnel`): the soft rows there bound θ by a
-/// line from θ_0 to θ_max in mesh position, so an overshoot the state forces is not
-/// priced. Without it, Table 3's t = 15 s request (θ_0 = 86.9°) bought 0.2° less overshoot
-/// with 1.2 t of fuel and a 498 s horizon in 13 239 QP iterations; with it, the 283 s plan
-/// the flight flies, in 292 (0.02 and 0.1 of the horizon: 313 and 285; `docs/numerics.md`).
+/// bound is let down to it (`Ocp::path_angle_funnel`): an overshoot the state forces is
+/// not priced in fuel (`docs/numerics.md`, the start above the path-angle bound).
 pub const PATH_ANGLE_FUNNEL: f64 = 0.05;
 
 /// The bound of each soft path-angle row at mesh position `at` (0 to 1) [rad]: θ_max, and
-/// above it where the plan starts above θ_max, the funnel (`Ocp::path_angle_funnel`).
+/// where the plan starts above θ_max, a line from θ_0 down to it over the funnel.
 fn path_row_bounds(ocp: &Ocp, at: &[f64]) -> Vec<f64> {
     let max = ocp.limits.path_angle_max_rad;
     let over = (ocp.initial.theta_rad - max).max(0.0);
     let funnel = ocp.path_angle_funnel;
-    at.iter()
-        .map(|&s| match funnel > 0.0 {
-            true => max + over * (1.0 - s / funnel).max(0.0),
-            false => max,
-        })
-        .collect()
+    let bound = |s: f64| {
+        if funnel > 0.0 {
+            max + over * (1.0 - s / funnel).max(0.0)
+        } else {
+            max
+        }
+    };
+    at.iter().map(|&s| bound(s)).collect()
 }
