@@ -3,8 +3,8 @@
 //! One implementation of the paper's model (Tang, Li & Zhang, IEEE Access 9, 2021):
 //! the U.S. Standard Atmosphere 1976 ([`us76`]), the vehicle's aerodynamic and propulsion
 //! tables with C²-smooth interpolation ([`spline`], [`tables`]), the forces (2)(3), the
-//! equations of motion (1) and the modified reference model (16) ([`dynamics`]), and the
-//! nondimensionalisation of section II.A ([`scaling`]).
+//! equations of motion (1) and the modified reference model (16) ([`dynamics`]) with their
+//! RK4 step ([`integrator`]), and the nondimensionalisation of section II.A ([`scaling`]).
 //!
 //! It also holds what both the planner and the tracker need to read a reference without
 //! the tracker linking the solver: the LGR tables of one interval ([`lgr`]), the hp mesh
@@ -20,6 +20,7 @@
 pub mod atmosphere;
 pub mod dynamics;
 pub mod error;
+pub mod integrator;
 pub mod lgr;
 pub mod mesh;
 pub mod params;

@@ -9,7 +9,7 @@
 #[cfg(feature = "node")]
 pub mod barrier;
 pub mod config;
-pub mod integrator;
+pub use ascent_model::integrator;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod sim;

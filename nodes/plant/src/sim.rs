@@ -1,8 +1,8 @@
 //! The plant: true state, held command, sensors.
 
 use crate::config::PlantConfig;
-use crate::integrator::rk4_step;
 use ascent_model::dynamics::{forces, overloads, Control, State};
+use ascent_model::integrator::rk4_step;
 use ascent_model::{ModelParams, Vehicle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

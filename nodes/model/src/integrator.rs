@@ -1,8 +1,8 @@
 //! Classical fixed-step fourth-order Runge–Kutta on the point-mass state of (1), the
 //! command held constant over the step (zero-order hold).
 
-use ascent_model::dynamics::{derivatives, Control, State};
-use ascent_model::{ModelParams, Vehicle};
+use crate::dynamics::{derivatives, Control, State};
+use crate::{ModelParams, Vehicle};
 
 fn axpy(x: &State<f64>, k: &State<f64>, h: f64) -> State<f64> {
     State {
