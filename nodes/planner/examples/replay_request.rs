@@ -52,6 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         plan.t0_s(),
         plan.tf_s()
     );
+    let old = plan.clone();
     let started = std::time::Instant::now();
     let r = p.regenerate(c.state, c.factors);
     let ms = started.elapsed().as_secs_f64() * 1e3;
@@ -69,6 +70,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         other => println!("  {other:?} after {ms:.0} ms"),
+    }
+    if let (Ok(times), Some(new)) = (std::env::var("PLAN_AT"), p.current()) {
+        // The plan in force and the new one side by side at the given times [s].
+        for t in times.split(',').filter_map(|t| t.parse::<f64>().ok()) {
+            let row = |q: &ascent_planner::horizon::Plan| {
+                let x = &q.trajectory;
+                format!(
+                    "v {:7.2} θ {:6.2} φ {:.3} α {:5.2} φ' {:+.3} α' {:+.2}",
+                    q.value_at(&x.v_mps, t),
+                    q.value_at(&x.theta_rad, t).to_degrees(),
+                    q.value_at(&x.throttle, t),
+                    q.value_at(&x.alpha_rad, t).to_degrees(),
+                    q.value_at(&x.throttle_rate_per_s, t),
+                    q.value_at(&x.alpha_rate_rad_s, t).to_degrees()
+                )
+            };
+            println!("  t {t:5.2}  in force: {}  new: {}", row(&old), row(new));
+        }
     }
     for a in p.attempts() {
         println!(

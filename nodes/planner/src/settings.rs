@@ -118,6 +118,7 @@ impl PlannerSettings {
         non_negative("refine_tolerance", self.refine_tolerance)?;
         self.budget.validate().map_err(|e| e.within("budget"))?;
         non_negative("estimate_window_s", self.estimate_window_s)?;
+        non_negative("delay_prediction_s", self.delay_prediction_s)?;
         Ok(())
     }
 }

@@ -1083,3 +1083,56 @@ fn a_failed_warm_solve_is_retried_as_the_jump_solve_within_the_budget() {
         attempts.iter().map(|a| a.stage).collect::<Vec<_>>()
     );
 }
+
+/// The delay prediction (`PlannerSettings::delay_prediction_s`) re-integrates the plan in
+/// force: from a state on it at t_r with its own command and factors, RK4 under the plan's
+/// command lands on the plan's collocated state at t_r + d (an independent integration of
+/// the same model), and a command offset at t_r is held through the delay.
+#[test]
+fn the_delay_prediction_lands_on_the_plan_it_flies_and_holds_the_command_offset() {
+    let settings = PlannerSettings {
+        delay_prediction_s: 1.0,
+        ..PlannerSettings::default()
+    };
+    let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
+    p.cold_start(ScaleFactors::NOMINAL).unwrap();
+    let (t_r, d) = (20.0, 1.0);
+    let on = state_on(&p, t_r, 0.0, 0.0);
+    let truth = state_on(&p, t_r + d, 0.0, 0.0);
+    let predicted = p.delayed_request(on, ScaleFactors::NOMINAL);
+    println!("predicted {predicted:?}\nplan      {truth:?}");
+    assert_eq!(predicted.t0_s, t_r + d);
+    // Within the plan's collocation error and the command's zero-order hold (here 0.014 m,
+    // 0.017 m/s, 5e-5 rad, 0.06 kg); a wrong factor or sign is off by metres per second.
+    assert!((predicted.h_m - truth.h_m).abs() < 0.05, "h");
+    assert!((predicted.v_mps - truth.v_mps).abs() < 0.05, "v");
+    assert!((predicted.theta_rad - truth.theta_rad).abs() < 1e-4, "θ");
+    assert!((predicted.m_kg - truth.m_kg).abs() < 0.2, "m");
+    // The plan's command at t_r + d (state_on clamps it to the limits, hence 1e-6).
+    assert!((predicted.throttle.unwrap() - truth.throttle.unwrap()).abs() < 1e-6);
+    assert!((predicted.alpha_rad.unwrap() - truth.alpha_rad.unwrap()).abs() < 1e-6);
+
+    // The tracker 0.05 of throttle below the plan at t_r: still 0.05 below at t_r + d, and
+    // slower for it.
+    let below = InitialState {
+        throttle: on.throttle.map(|u| u - 0.05),
+        ..on
+    };
+    let slower = p.delayed_request(below, ScaleFactors::NOMINAL);
+    assert!((slower.throttle.unwrap() - (truth.throttle.unwrap() - 0.05)).abs() < 1e-6);
+    assert!(slower.v_mps < predicted.v_mps - 0.1, "{} m/s", slower.v_mps);
+
+    // Off (0 s), or the off-board request without a command: the state as given.
+    let mut off = RecedingPlanner::new(
+        Arc::new(Vehicle::default_vehicle()),
+        PlannerSettings::default(),
+    );
+    off.cold_start(ScaleFactors::NOMINAL).unwrap();
+    assert_eq!(off.delayed_request(on, ScaleFactors::NOMINAL), on);
+    let free = InitialState {
+        throttle: None,
+        alpha_rad: None,
+        ..on
+    };
+    assert_eq!(p.delayed_request(free, ScaleFactors::NOMINAL), free);
+}

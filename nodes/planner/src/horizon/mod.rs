@@ -31,6 +31,7 @@
 
 mod budget;
 mod continuation;
+mod delay;
 mod deviation;
 mod plan;
 mod refinement;
@@ -161,6 +162,7 @@ impl RecedingPlanner {
         self.spent_work.set(0.0);
         self.attempts.borrow_mut().clear();
         self.carry.replace(None);
+        let state = self.delayed_request(state, factors);
         let r = self.regenerate_inner(state, factors);
         // Out of budget: spent, or its last solve stopped because the next iteration would
         // have overrun it.

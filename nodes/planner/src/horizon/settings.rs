@@ -64,6 +64,10 @@ pub struct PlannerSettings {
     /// it over this many seconds before t_r, not from the last estimate alone
     /// (`RecedingPlanner::request_state`); 0 plans from the last estimate.
     pub estimate_window_s: f64,
+    /// A regeneration's plan starts this long after t_r, from the state predicted there
+    /// (`RecedingPlanner::delayed_request`); 0 plans from t_r. The launcher sets it to the
+    /// delay d (`[guidance] predict_delay`, `delay_s`).
+    pub delay_prediction_s: f64,
 }
 
 /// A continuation on the problem's data, tried when the plain warm solve fails: the factors
@@ -197,6 +201,7 @@ impl Default for PlannerSettings {
             refine_tolerance: 5e-3,
             budget: Budget::default(),
             estimate_window_s: 1.0,
+            delay_prediction_s: 0.0,
         }
     }
 }
