@@ -219,6 +219,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             4,
         ),
         (
+            "planner_delay_prediction_is_guidance",
+            format!("{BASE}[planner]\ndelay_prediction_s = 0.5\n"),
+            vec!["planner.delay_prediction_s".into(), "predict_delay".into()],
+            5,
+        ),
+        (
             "continuation_step_above_one",
             format!("{BASE}[planner.continuation]\nfirst_step = 1.5\n"),
             vec!["planner.continuation.first_step".into(), "(0, 1]".into()],
@@ -442,9 +448,18 @@ fn nested_planner_settings_reach_the_planner() {
     let node: PlannerSettings = toml::from_str(&written).unwrap();
     assert_eq!(node.budget.work, Some(600.0));
     assert_eq!(node.budget.work_per_s, 300.0);
+    // The delay prediction is `[guidance]`'s too: the delay d, or none.
+    assert_eq!(slower.planner_settings().delay_prediction_s, 1.0);
+    let unpredicted = Launch::parse(
+        Path::new("unpredicted.toml"),
+        &format!("{BASE}[guidance]\ndelay_s = 0.5\npredict_delay = false\n"),
+    )
+    .expect("valid launch file");
+    assert_eq!(unpredicted.planner_settings().delay_prediction_s, 0.0);
     assert_eq!(
         PlannerSettings {
             budget: d.budget,
+            delay_prediction_s: d.delay_prediction_s,
             ..Launch::parse(Path::new("plain.toml"), BASE)
                 .unwrap()
                 .planner_settings()

@@ -200,6 +200,10 @@ pub struct GuidanceSection {
     /// delivered it. Default `ascent_planner::horizon::REFERENCE_WORK_PER_S`; `ascent bench
     /// plan` prints a machine's.
     pub work_per_s: Option<f64>,
+    /// Each regeneration plans from the state predicted at t_r + d, where its plan comes
+    /// into force, instead of from t_r (`RecedingPlanner::delayed_request`).
+    #[serde(default = "yes")]
+    pub predict_delay: bool,
 }
 
 impl GuidanceSection {
@@ -242,6 +246,7 @@ impl Default for GuidanceSection {
             deadline: true,
             budget_s: None,
             work_per_s: None,
+            predict_delay: true,
         }
     }
 }
@@ -417,7 +422,8 @@ impl Launch {
         }
     }
 
-    /// The planner's settings: `[planner]` with the budget of `[guidance]`. The deadline of
+    /// The planner's settings: `[planner]` with the budget and the delay prediction of
+    /// `[guidance]`. The deadline of
     /// a regeneration ([`GuidanceSection::deadline`]) is wall time in realtime sessions and
     /// work in lockstep and in-process ones, whose results must not depend on the machine.
     pub fn planner_settings(&self) -> PlannerSettings {
@@ -433,6 +439,7 @@ impl Launch {
         };
         PlannerSettings {
             budget,
+            delay_prediction_s: if g.predict_delay { g.delay_s } else { 0.0 },
             ..self.spec.planner
         }
     }
@@ -585,11 +592,18 @@ fn validate_planner(
     text: &str,
     invalid: &dyn Fn(&str, &str, String) -> LaunchError,
 ) -> Result<(), LaunchError> {
-    if planner_sets_budget(text) {
+    if planner_sets(text, "budget") {
         return Err(invalid(
             "planner",
             "budget",
             "is set by [guidance] deadline, budget_s and work_per_s (wall time in realtime, work in lockstep and in-process)".into(),
+        ));
+    }
+    if planner_sets(text, "delay_prediction_s") {
+        return Err(invalid(
+            "planner",
+            "delay_prediction_s",
+            "is set by [guidance] predict_delay and delay_s".into(),
         ));
     }
     spec.planner
@@ -900,12 +914,12 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
-/// Whether the launch file sets `[planner] budget`, which `[guidance]` owns: taking it
-/// silently would leave a budget the session then replaces.
-fn planner_sets_budget(text: &str) -> bool {
+/// Whether the launch file sets `[planner] <key>` where `[guidance]` owns it: taking it
+/// silently would leave a value the session then replaces.
+fn planner_sets(text: &str, key: &str) -> bool {
     toml::from_str::<toml::Table>(text)
         .ok()
-        .and_then(|t| t.get("planner")?.as_table()?.get("budget").cloned())
+        .and_then(|t| t.get("planner")?.as_table()?.get(key).cloned())
         .is_some()
 }
 
