@@ -1122,6 +1122,13 @@ fn the_delay_prediction_lands_on_the_plan_it_flies_and_holds_the_command_offset(
     assert!((slower.throttle.unwrap() - (truth.throttle.unwrap() - 0.05)).abs() < 1e-6);
     assert!(slower.v_mps < predicted.v_mps - 0.1, "{} m/s", slower.v_mps);
 
+    // The terminal phase is judged at t_r: 10.5 s before t_f (min_remaining_s 10) the
+    // regeneration runs, although its plan starts 9.5 s before t_f.
+    let t_late = p.current().unwrap().tf_s() - 10.5;
+    let late = p.regenerate(state_on(&p, t_late, 0.0, 0.0), ScaleFactors::NOMINAL);
+    assert!(matches!(late, Regeneration::Updated(_)), "{late:?}");
+    assert!((p.current().unwrap().t0_s() - (t_late + d)).abs() < 1e-9);
+
     // Off (0 s), or the off-board request without a command: the state as given.
     let mut off = RecedingPlanner::new(
         Arc::new(Vehicle::default_vehicle()),

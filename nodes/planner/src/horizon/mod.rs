@@ -162,7 +162,6 @@ impl RecedingPlanner {
         self.spent_work.set(0.0);
         self.attempts.borrow_mut().clear();
         self.carry.replace(None);
-        let state = self.delayed_request(state, factors);
         let r = self.regenerate_inner(state, factors);
         // Out of budget: spent, or its last solve stopped because the next iteration would
         // have overrun it.
@@ -202,11 +201,13 @@ impl RecedingPlanner {
         }
     }
 
-    /// The ladder: refuse or skip the request, the first rung (the jump solve after a
-    /// factor jump, else the warm solve) and its branch check, the fallbacks (the
-    /// least-miss form near t_f, the continuation), then what to take when they fail.
-    fn regenerate_inner(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
-        if let Some(stop) = self.refused_or_skipped(state, factors) {
+    /// The ladder: the plan's start (the delay prediction), refuse or skip the request, the
+    /// first rung (the jump solve after a factor jump, else the warm solve) and its branch
+    /// check, the fallbacks (the least-miss form near t_f, the continuation), then what to
+    /// take when they fail.
+    fn regenerate_inner(&mut self, request: InitialState, factors: ScaleFactors) -> Regeneration {
+        let state = self.delayed_request(request, factors);
+        if let Some(stop) = self.refused_or_skipped(request.t0_s, state, factors) {
             return stop;
         }
         self.trace_offset(state);
@@ -246,6 +247,7 @@ impl RecedingPlanner {
     /// `min_remaining_s` of t_f none is attempted.
     fn refused_or_skipped(
         &self,
+        request_t_s: f64,
         state: InitialState,
         factors: ScaleFactors,
     ) -> Option<Regeneration> {
@@ -258,7 +260,9 @@ impl RecedingPlanner {
         if let Err(e) = target.validate() {
             return Some(Regeneration::Kept(PlanError::Problem(e)));
         }
-        let remaining_s = prev.tf_s() - state.t0_s;
+        // Judged at the request's t_r, whatever the plan's start: the delay prediction must
+        // not cost a flight its last regeneration.
+        let remaining_s = prev.tf_s() - request_t_s;
         (remaining_s < self.settings.min_remaining_s).then_some(Regeneration::Skipped(
             Skip::TerminalPhase {
                 remaining_s,
