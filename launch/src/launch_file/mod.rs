@@ -423,9 +423,9 @@ impl Launch {
     }
 
     /// The planner's settings: `[planner]` with the budget and the delay prediction of
-    /// `[guidance]`. The deadline of
-    /// a regeneration ([`GuidanceSection::deadline`]) is wall time in realtime sessions and
-    /// work in lockstep and in-process ones, whose results must not depend on the machine.
+    /// `[guidance]`. The deadline of a regeneration ([`GuidanceSection::deadline`]) is wall
+    /// time in realtime sessions and work in lockstep and in-process ones, whose results
+    /// must not depend on the machine.
     pub fn planner_settings(&self) -> PlannerSettings {
         let g = &self.spec.guidance;
         let (b, _) = g.budget();

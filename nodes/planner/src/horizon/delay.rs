@@ -10,7 +10,7 @@
 //! (the tracker's offset from the plan held), clamped to the plan's limits.
 
 use super::RecedingPlanner;
-use crate::problem::{InitialState, PlanLimits};
+use crate::problem::InitialState;
 use ascent_model::dynamics::{Control, State};
 use ascent_model::integrator::rk4_step;
 use ascent_model::{ModelParams, ScaleFactors};
@@ -23,20 +23,20 @@ impl RecedingPlanner {
     /// Unchanged without a plan in force or a command in the request (the off-board solve).
     pub fn delayed_request(&self, state: InitialState, factors: ScaleFactors) -> InitialState {
         let d = self.settings.delay_prediction_s;
-        let (Some(plan), Some(phi0), Some(alpha0)) =
-            (self.current.as_ref(), state.throttle, state.alpha_rad)
-        else {
+        let (Some(plan), Some(phi0), Some(alpha0), true) = (
+            self.current.as_ref(),
+            state.throttle,
+            state.alpha_rad,
+            d > 0.0,
+        ) else {
             return state;
         };
-        if d <= 0.0 {
-            return state;
-        }
         let x = &plan.trajectory;
         let plan_command = |t: f64| Control {
             throttle: plan.value_at(&x.throttle, t),
             alpha: plan.value_at(&x.alpha_rad, t),
         };
-        let limits = PlanLimits::new(&self.vehicle, &self.settings.margins);
+        let limits = plan.transcription.ocp.limits;
         let at_request = plan_command(state.t0_s);
         let command = |t: f64| {
             let p = plan_command(t);
