@@ -65,6 +65,10 @@ pub enum RuntimeError {
     /// The tokio runtime could not be built.
     #[error("starting the node's tokio runtime: {0}")]
     Reactor(#[source] std::io::Error),
+    /// The node's step panicked (caught where it ran: on Zenoh's receiving thread a panic
+    /// would otherwise end that thread, not the node).
+    #[error("{node}: a step panicked: {message}")]
+    Panicked { node: String, message: String },
     /// The node's step failed.
     #[error("{node}: {source}")]
     Step {

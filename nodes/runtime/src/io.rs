@@ -5,14 +5,14 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use ascent_msgs::bus::{AliveEvent, BusConfig, BusError, SampleFilter, PEER_MESH_TIMEOUT};
-use ascent_msgs::keys::{self, SessionName, Topic};
+use ascent_msgs::keys::{self, NodeName, SessionName, Topic};
 use ascent_msgs::{NodeStatus, SessionControl};
 use tokio::sync::mpsc::{self, UnboundedReceiver, UnboundedSender};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
-use zenoh::Session;
+use zenoh::{Session, Wait};
 
 use crate::args::NodeArgs;
 use crate::error::{zenoh_err, RuntimeError};
@@ -52,78 +52,165 @@ async fn wait_for_peer_links(zenoh: &Session, n: usize) -> Result<(), RuntimeErr
     }
 }
 
-/// A node's declared subscribers and publishers. Samples are checked on Zenoh's receiving
-/// thread and only valid messages are queued (unbounded), as with the blocking
-/// `TypedSubscriber`: a node busy with a step never holds up its session.
-pub(crate) struct NodeIo<I> {
+/// A node's publishers and its outbox: what a step publishes, sent from the thread that
+/// stepped (a Zenoh put does not wait on the bus).
+pub(crate) struct Publishers {
     pub node: String,
-    pub inputs: UnboundedReceiver<I>,
-    pub control: UnboundedReceiver<SessionControl>,
-    pub control_key: String,
     pub outbox: Outbox,
     /// Answers sent again by the retransmission.
     pub resent: u64,
-    alive_key: String,
-    input_keys: Vec<String>,
     publishers: Vec<Publisher<'static>>,
+}
+
+/// A node's subscribers: each valid sample is handed to `deliver` on Zenoh's receiving
+/// thread (corrupt ones are counted and dropped there), `session/control` to the node's task.
+pub(crate) struct Subscriptions {
+    pub node: String,
+    pub control: UnboundedReceiver<SessionControl>,
+    pub control_key: String,
+    alive_key: String,
     filters: Vec<Arc<SampleFilter>>,
     _subscribers: Vec<Subscriber<()>>,
     _liveliness: Option<Subscriber<()>>,
 }
 
-impl<I: Send + 'static> NodeIo<I> {
-    /// Start, step 1: the node's publishers, its status publisher, its subscribers and the
-    /// subscriber of `session/control`.
-    pub async fn declare(zenoh: &Session, mut wiring: Wiring<I>) -> Result<Self, RuntimeError> {
-        let status_topic = Topic::NodeStatus(wiring.node.clone());
-        let status = wiring.output::<NodeStatus>(status_topic, Resend::Never)?;
-        wiring.outbox.set_status(status);
-        let Wiring {
+/// What the wiring declared, split for the runtime: the publishers go to the flight, the
+/// inputs are subscribed once the flight exists to deliver to.
+pub(crate) struct Declared<I> {
+    pub publishers: Publishers,
+    pub inputs: Inputs<I>,
+    /// The node's own inputs (a solve's result), with a sender kept so the stream stays open.
+    pub own: (UnboundedSender<I>, UnboundedReceiver<I>),
+}
+
+pub(crate) struct Inputs<I> {
+    session: SessionName,
+    node: NodeName,
+    decls: Vec<crate::wiring::InputDecl<I>>,
+    alive: Option<AliveWrap<I>>,
+}
+
+/// Start, step 1 (first half): the node's publishers and its status publisher.
+pub(crate) async fn declare<I: Send + 'static>(
+    zenoh: &Session,
+    mut wiring: Wiring<I>,
+) -> Result<Declared<I>, RuntimeError> {
+    let status_topic = Topic::NodeStatus(wiring.node.clone());
+    let status = wiring.output::<NodeStatus>(status_topic, Resend::Never)?;
+    wiring.outbox.set_status(status);
+    let Wiring {
+        session,
+        node,
+        inputs,
+        alive,
+        outputs,
+        outbox,
+        stream,
+    } = wiring;
+    let name = node.to_string();
+    let mut publishers = Vec::with_capacity(outputs.len());
+    for o in outputs {
+        publishers.push(
+            zenoh
+                .declare_publisher(o.key_expr.clone())
+                .congestion_control(CongestionControl::Block)
+                .encoding(o.encoding)
+                .await
+                .map_err(zenoh_err(format!(
+                    "declaring a publisher on {}",
+                    o.key_expr
+                )))?,
+        );
+    }
+    Ok(Declared {
+        publishers: Publishers {
+            node: name,
+            outbox,
+            resent: 0,
+            publishers,
+        },
+        inputs: Inputs {
             session,
             node,
-            inputs,
+            decls: inputs,
             alive,
-            outputs,
-            outbox,
-            stream: (tx, inputs_rx),
-        } = wiring;
-        let mut publishers = Vec::with_capacity(outputs.len());
-        for o in outputs {
-            publishers.push(
-                zenoh
-                    .declare_publisher(o.key_expr.clone())
-                    .congestion_control(CongestionControl::Block)
-                    .encoding(o.encoding)
-                    .await
-                    .map_err(zenoh_err(format!(
-                        "declaring a publisher on {}",
-                        o.key_expr
-                    )))?,
-            );
+        },
+        own: stream,
+    })
+}
+
+impl Publishers {
+    /// Sends what the step queued, in order.
+    pub fn publish_queued(&mut self) -> Result<(), RuntimeError> {
+        for (index, bytes) in self.outbox.take_queued() {
+            self.send(index, bytes, "publishing on")?;
         }
+        Ok(())
+    }
+
+    /// The retransmission: the last answers again, byte for byte.
+    pub fn resend(&mut self) -> Result<(), RuntimeError> {
+        let again = self.outbox.to_resend();
+        if !again.is_empty() {
+            self.resent += 1;
+        }
+        for (index, bytes) in again {
+            self.send(index, bytes, "publishing again on")?;
+        }
+        Ok(())
+    }
+
+    fn send(
+        &self,
+        index: usize,
+        bytes: zenoh::bytes::ZBytes,
+        action: &str,
+    ) -> Result<(), RuntimeError> {
+        self.publishers[index]
+            .put(bytes)
+            .wait()
+            .map_err(zenoh_err(format!(
+                "{action} {}",
+                self.outbox.key_expr(index)
+            )))
+    }
+
+    pub fn step_error(&self, e: impl std::error::Error + Send + Sync + 'static) -> RuntimeError {
+        RuntimeError::Step {
+            node: self.node.clone(),
+            source: Box::new(e),
+        }
+    }
+}
+
+impl<I: Send + 'static> Inputs<I> {
+    /// Start, step 1 (second half): the node's subscribers, each valid sample to `deliver`,
+    /// and the subscriber of `session/control`.
+    pub async fn subscribe(
+        self,
+        zenoh: &Session,
+        deliver: Arc<dyn Fn(I) + Send + Sync>,
+    ) -> Result<Subscriptions, RuntimeError> {
         let mut subscribers = Vec::new();
         let mut filters = Vec::new();
-        let mut input_keys = Vec::new();
-        for input in inputs {
-            let tx = tx.clone();
+        for input in self.decls {
             let accept = input.accept;
+            let deliver = deliver.clone();
             subscribers.push(
                 subscribe(zenoh, &input.key_expr, move |s| {
                     if let Some(i) = accept(&s) {
-                        let _ = tx.send(i);
+                        deliver(i);
                     }
                 })
                 .await?,
             );
             filters.push(input.filter);
-            input_keys.push(input.key_expr);
         }
         let mut liveliness = None;
-        if let Some(wrap) = alive {
-            liveliness = Some(watch_alive(zenoh, &session, wrap, tx.clone()).await?);
-            input_keys.push(keys::alive_wildcard(&session));
+        if let Some(wrap) = self.alive {
+            liveliness = Some(watch_alive(zenoh, &self.session, wrap, deliver).await?);
         }
-        let control_key = Topic::SessionControl.key_expr(&session);
+        let control_key = Topic::SessionControl.key_expr(&self.session);
         let control_filter = Arc::new(SampleFilter::for_topic::<SessionControl>(
             &Topic::SessionControl,
         ));
@@ -138,22 +225,19 @@ impl<I: Send + 'static> NodeIo<I> {
             .await?,
         );
         filters.push(control_filter);
-        Ok(NodeIo {
-            alive_key: keys::alive_key(&session, &node),
-            node: node.to_string(),
-            inputs: inputs_rx,
+        Ok(Subscriptions {
+            node: self.node.to_string(),
+            alive_key: keys::alive_key(&self.session, &self.node),
             control,
             control_key,
-            outbox,
-            resent: 0,
-            input_keys,
-            publishers,
             filters,
             _subscribers: subscribers,
             _liveliness: liveliness,
         })
     }
+}
 
+impl Subscriptions {
     /// Start, step 2: `ascent/<session>/alive/<node>`, declared after the subscribers.
     pub async fn declare_alive(&self, zenoh: &Session) -> Result<LivelinessToken, RuntimeError> {
         zenoh
@@ -166,55 +250,9 @@ impl<I: Send + 'static> NodeIo<I> {
             )))
     }
 
-    /// Rejoining: what the inputs received before the token is dropped.
-    pub fn drop_queued_inputs(&mut self) {
-        while self.inputs.try_recv().is_ok() {}
-    }
-
-    /// Sends what the step queued, in order.
-    pub async fn publish_queued(&mut self) -> Result<(), RuntimeError> {
-        for (index, bytes) in self.outbox.take_queued() {
-            self.send(index, bytes, "publishing on").await?;
-        }
-        Ok(())
-    }
-
-    /// The retransmission: the last answers again, byte for byte.
-    pub async fn resend(&mut self) -> Result<(), RuntimeError> {
-        let again = self.outbox.to_resend();
-        if !again.is_empty() {
-            self.resent += 1;
-        }
-        for (index, bytes) in again {
-            self.send(index, bytes, "publishing again on").await?;
-        }
-        Ok(())
-    }
-
-    async fn send(
-        &self,
-        index: usize,
-        bytes: zenoh::bytes::ZBytes,
-        action: &str,
-    ) -> Result<(), RuntimeError> {
-        self.publishers[index]
-            .put(bytes)
-            .await
-            .map_err(zenoh_err(format!(
-                "{action} {}",
-                self.outbox.key_expr(index)
-            )))
-    }
-
     /// Samples dropped by every subscriber (the final status's `dropped_messages`).
     pub fn dropped(&self) -> u64 {
         self.filters.iter().map(|f| f.dropped()).sum()
-    }
-
-    pub fn inputs_closed(&self) -> RuntimeError {
-        RuntimeError::Disconnected {
-            key_expr: self.input_keys.join(", "),
-        }
     }
 
     pub fn control_closed(&self) -> RuntimeError {
@@ -242,7 +280,7 @@ async fn watch_alive<I: Send + 'static>(
     zenoh: &Session,
     session: &SessionName,
     wrap: AliveWrap<I>,
-    tx: UnboundedSender<I>,
+    deliver: Arc<dyn Fn(I) + Send + Sync>,
 ) -> Result<Subscriber<()>, RuntimeError> {
     let key_expr = keys::alive_wildcard(session);
     let session = session.clone();
@@ -252,7 +290,7 @@ async fn watch_alive<I: Send + 'static>(
         .history(true)
         .callback(move |s: Sample| {
             if let Some(node) = keys::parse_alive_key(&session, s.key_expr().as_str()) {
-                let _ = tx.send(wrap(match s.kind() {
+                deliver(wrap(match s.kind() {
                     SampleKind::Put => AliveEvent::Alive(node),
                     SampleKind::Delete => AliveEvent::Gone(node),
                 }));

@@ -10,8 +10,9 @@
 //! 2. declare the liveliness token, after the subscribers;
 //! 3. wait for `Start` (bounded by `--start-timeout-s`; a `Stop` first ends the node
 //!    cleanly), or, with `--rejoin`, drop what was queued and go on at once;
-//! 4. hand each input to [`StepNode::on_input`] (and each wake-up the node asked for to
-//!    [`StepNode::on_wake`]) and publish what it put in the [`Outbox`];
+//! 4. hand each input to [`StepNode::on_input`] where it arrives, on Zenoh's receiving
+//!    thread (and each wake-up the node asked for to [`StepNode::on_wake`]), and publish
+//!    what it put in the [`Outbox`] from there;
 //!    answer a repeated input with the last answers byte for byte ([`Reaction::Repeat`]);
 //!    fail with an error naming what was awaited once `--step-timeout-s` passes without
 //!    a step;
@@ -25,6 +26,7 @@
 
 mod args;
 mod error;
+mod flight;
 mod io;
 mod run;
 mod step;

@@ -2,31 +2,25 @@
 //! rejoin), step until the launcher's `Stop` (or the node's own end of the flight), publish
 //! the final status.
 
+use std::sync::Arc;
 use std::time::Duration;
 
-use ascent_msgs::bus::RESEND_AFTER;
 use ascent_msgs::{NodeStatus, SessionAction, SessionControl};
+use tokio::sync::mpsc::UnboundedReceiver;
 use tokio::time::{sleep_until, timeout, Instant};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::Session;
 
 use crate::args::NodeArgs;
 use crate::error::RuntimeError;
-use crate::io::{connect, NodeIo};
-use crate::step::{Reaction, StepNode};
+use crate::flight::{Core, End, Event, Flight};
+use crate::io::{self, connect, Declared, Subscriptions};
+use crate::step::StepNode;
 use crate::wiring::Wiring;
 
 /// How long a node that ended the flight itself ([`Reaction::Finished`]) waits for the
 /// launcher's `Stop` before it exits all the same (`msgs/PROTOCOL.md`, "Stop").
 pub const STOP_WAIT: Duration = Duration::from_secs(5);
-
-/// How the flight ended for the node.
-enum End {
-    /// The launcher's `Stop`, with its reason.
-    Stop(String),
-    /// The node's own [`Reaction::Finished`].
-    Finished,
-}
 
 /// Runs `node` with its `wiring` on a tokio runtime of its own until it ends: `Ok` after
 /// the launcher's `Stop` (or a `Stop` before `Start`, or [`STOP_WAIT`] after the node ended
@@ -109,11 +103,19 @@ async fn run_on<N: StepNode>(
     args: &NodeArgs,
     timeouts: Timeouts,
     wiring: Wiring<N::Input>,
-    mut node: N,
+    node: N,
 ) -> Result<(), RuntimeError> {
-    let mut io = NodeIo::declare(zenoh, wiring).await?;
-    let flown = match join(zenoh, &mut io, args.rejoin, timeouts.start).await {
-        Ok(Some(alive)) => fly(&mut io, &mut node, timeouts.step)
+    let Declared {
+        publishers,
+        inputs,
+        own: (_keep_open, mut own),
+    } = io::declare(zenoh, wiring).await?;
+    let core = Arc::new(Core::new(node, publishers, timeouts.step));
+    let to_core = core.clone();
+    let deliver = Arc::new(move |i| to_core.deliver(Event::Input(i)));
+    let mut subs = inputs.subscribe(zenoh, deliver).await?;
+    let flown = match join(zenoh, &core, &mut subs, args.rejoin, timeouts.start).await {
+        Ok(Some(alive)) => fly(&core, &mut subs, &mut own)
             .await
             .map(|end| (alive, end)),
         Ok(None) => return Ok(()),
@@ -121,8 +123,8 @@ async fn run_on<N: StepNode>(
     };
     match flown {
         // The token stays until the node is done: the launcher watches it.
-        Ok((_alive, end)) => end_flight(&mut io, &mut node, end).await,
-        Err(e) if N::REPORTS_FAILURE => report_failure(&mut io, e).await,
+        Ok((_alive, end)) => end_flight(&core, &mut subs, end).await,
+        Err(e) if N::REPORTS_FAILURE => report_failure(&core, e),
         Err(e) => Err(e),
     }
 }
@@ -130,157 +132,119 @@ async fn run_on<N: StepNode>(
 /// Start, steps 2 and 3: the liveliness token, then `Start` within `start_timeout`
 /// (`None`: a `Stop` came first). Rejoining, the inputs queued before the token are
 /// dropped and `Start` is not awaited.
-async fn join<I: Send + 'static>(
+async fn join<N: StepNode>(
     zenoh: &Session,
-    io: &mut NodeIo<I>,
+    core: &Core<N>,
+    subs: &mut Subscriptions,
     rejoin: bool,
     start_timeout: Duration,
 ) -> Result<Option<LivelinessToken>, RuntimeError> {
     if rejoin {
         tracing::info!(
-            node = io.node,
+            node = subs.node,
             "rejoining: inputs queued before the token dropped, no Start awaited"
         );
-        io.drop_queued_inputs();
-        return io.declare_alive(zenoh).await.map(Some);
+        core.deliver(Event::Start { drop_pending: true });
+        return subs.declare_alive(zenoh).await.map(Some);
     }
-    let alive = io.declare_alive(zenoh).await?;
-    let first = timeout(start_timeout, io.control.recv()).await;
+    let alive = subs.declare_alive(zenoh).await?;
+    let first = timeout(start_timeout, subs.control.recv()).await;
     match first {
         Err(_) => Err(RuntimeError::Timeout {
-            node: io.node.clone(),
-            what: format!("Start on {}", io.control_key),
+            node: subs.node.clone(),
+            what: format!("Start on {}", subs.control_key),
             waited: start_timeout,
         }),
-        Ok(None) => Err(io.control_closed()),
+        Ok(None) => Err(subs.control_closed()),
         Ok(Some(c)) => Ok(match stop_reason(c) {
-            None => Some(alive),
+            None => {
+                core.deliver(Event::Start {
+                    drop_pending: false,
+                });
+                Some(alive)
+            }
             Some(reason) => {
-                tracing::info!(node = io.node, reason, "stopped before Start");
+                tracing::info!(node = subs.node, reason, "stopped before Start");
                 None
             }
         }),
     }
 }
 
-/// The loop: each input to the step, in arrival order, until `Stop` or the node's
-/// [`Reaction::Finished`]. `Stop` is looked at first, so that nothing is answered once it
-/// has come. The step timeout runs from the last step answered while the node awaits
-/// something ([`StepNode::awaiting`]); a node that resends while waiting sends its answers
-/// again every `RESEND_AFTER` without a step, while it awaits something; a node that asks to
-/// be woken ([`StepNode::wake_at`]) is, at that time.
+/// The task's part of the flight (`crate::flight` steps the inputs where they arrive):
+/// `Stop`, the node's own inputs, and the timers, until the flight ends. `Stop` is looked
+/// at before the rest.
 async fn fly<N: StepNode>(
-    io: &mut NodeIo<N::Input>,
-    node: &mut N,
-    step_timeout: Duration,
+    core: &Core<N>,
+    subs: &mut Subscriptions,
+    own: &mut UnboundedReceiver<N::Input>,
 ) -> Result<End, RuntimeError> {
-    node.on_start(&mut io.outbox)
-        .map_err(|e| step_error(io, e))?;
-    io.publish_queued().await?;
-    let mut clock = Clock::new(step_timeout);
     loop {
-        let wake = node.wake_at().map(Instant::from_std);
-        let waiting = node.awaiting().is_some();
-        let reaction = tokio::select! {
-            biased;
-            control = io.control.recv() => {
-                let control = control.ok_or_else(|| io.control_closed())?;
-                if let Some(reason) = stop_reason(control) {
-                    tracing::info!(node = io.node, reason, "Stop");
-                    return Ok(End::Stop(reason));
-                }
-                Reaction::Ignored
-            }
-            input = io.inputs.recv() => {
-                let input = input.ok_or_else(|| io.inputs_closed())?;
-                node.on_input(input, &mut io.outbox).map_err(|e| step_error(io, e))?
-            }
-            _ = sleep_until(wake.unwrap_or(clock.deadline)), if wake.is_some() => {
-                node.on_wake(&mut io.outbox).map_err(|e| step_error(io, e))?
-            }
-            _ = sleep_until(clock.resend_at), if N::RESEND_WHILE_WAITING && waiting => {
-                clock.resend_at = Instant::now() + RESEND_AFTER;
-                Reaction::Repeat
-            }
-            _ = sleep_until(clock.deadline), if waiting => {
-                return Err(RuntimeError::Timeout {
-                    node: io.node.clone(),
-                    what: node.awaiting().unwrap_or_default(),
-                    waited: step_timeout,
-                });
-            }
+        let next = match core.next_timer() {
+            Ok(next) => next,
+            Err(end) => return end,
         };
-        io.publish_queued().await?;
-        match reaction {
-            Reaction::Stepped => clock.stepped(),
-            Reaction::Repeat => io.resend().await?,
-            Reaction::Ignored => {}
-            Reaction::Finished => return Ok(End::Finished),
+        let sleep_to = next.map_or_else(|| Instant::now() + FAR, Instant::from_std);
+        tokio::select! {
+            biased;
+            control = subs.control.recv() => {
+                let control = control.ok_or_else(|| subs.control_closed())?;
+                if let Some(reason) = stop_reason(control) {
+                    core.deliver(Event::Stop(reason));
+                }
+            }
+            () = core.notify.notified() => {}
+            Some(input) = own.recv() => core.deliver(Event::Input(input)),
+            () = sleep_until(sleep_to), if next.is_some() => core.deliver(Event::Tick),
         }
     }
 }
 
-/// The step deadline and the resend timer, both from the last step answered.
-struct Clock {
-    step_timeout: Duration,
-    deadline: Instant,
-    resend_at: Instant,
-}
-
-impl Clock {
-    fn new(step_timeout: Duration) -> Self {
-        let now = Instant::now();
-        Clock {
-            step_timeout,
-            deadline: now + step_timeout,
-            resend_at: now + RESEND_AFTER,
-        }
-    }
-
-    fn stepped(&mut self) {
-        *self = Clock::new(self.step_timeout);
-    }
-}
+/// A sleep toward no timer (the branch is disabled then).
+const FAR: Duration = Duration::from_secs(86_400);
 
 /// The end of the flight. On `Stop`: the node's closing messages, then the final status. On
 /// the node's own end (its closing messages sent): the final status at once, then the wait
 /// for `Stop`.
 async fn end_flight<N: StepNode>(
-    io: &mut NodeIo<N::Input>,
-    node: &mut N,
+    core: &Core<N>,
+    subs: &mut Subscriptions,
     end: End,
 ) -> Result<(), RuntimeError> {
     match end {
         End::Stop(reason) => {
-            node.on_stop(&reason, &mut io.outbox)
-                .map_err(|e| step_error(io, e))?;
-            finish(io, node).await
+            let mut flight = core.ended();
+            let f = &mut *flight;
+            f.node
+                .on_stop(&reason, &mut f.out.outbox)
+                .map_err(|e| f.out.step_error(e))?;
+            finish(f, subs.dropped())
         }
         End::Finished => {
-            finish(io, node).await?;
-            await_stop(io).await
+            finish(&mut core.ended(), subs.dropped())?;
+            await_stop(subs).await
         }
     }
 }
 
 /// After the node's own end: `Stop` within [`STOP_WAIT`] (inputs are left unanswered); the
 /// node ends cleanly without it too, as it has said all it had to.
-async fn await_stop<I: Send + 'static>(io: &mut NodeIo<I>) -> Result<(), RuntimeError> {
+async fn await_stop(subs: &mut Subscriptions) -> Result<(), RuntimeError> {
     let deadline = Instant::now() + STOP_WAIT;
     loop {
-        match tokio::time::timeout_at(deadline, io.control.recv()).await {
+        match tokio::time::timeout_at(deadline, subs.control.recv()).await {
             Err(_) => {
                 tracing::warn!(
-                    node = io.node,
+                    node = subs.node,
                     waited = ?STOP_WAIT,
                     "no Stop after the end of the flight"
                 );
                 return Ok(());
             }
-            Ok(None) => return Err(io.control_closed()),
+            Ok(None) => return Err(subs.control_closed()),
             Ok(Some(c)) => {
                 if let Some(reason) = stop_reason(c) {
-                    tracing::info!(node = io.node, reason, "Stop");
+                    tracing::info!(node = subs.node, reason, "Stop");
                     return Ok(());
                 }
             }
@@ -290,31 +254,32 @@ async fn await_stop<I: Send + 'static>(io: &mut NodeIo<I>) -> Result<(), Runtime
 
 /// The final `NodeStatus { state: Finished }`, with the samples the subscribers dropped and
 /// what the node says it worked around.
-async fn finish<N: StepNode>(io: &mut NodeIo<N::Input>, node: &mut N) -> Result<(), RuntimeError> {
-    let finish = node.finish();
-    if io.resent > 0 {
+fn finish<N: StepNode>(f: &mut Flight<N>, dropped: u64) -> Result<(), RuntimeError> {
+    let finish = f.node.finish();
+    if f.out.resent > 0 {
         tracing::info!(
-            node = io.node,
-            resent = io.resent,
+            node = f.out.node,
+            resent = f.out.resent,
             "answers sent again (lockstep retransmission)"
         );
     }
-    let dropped = io.dropped() + finish.refused;
-    let status = NodeStatus::finished(&io.node, finish.sim_time_s, dropped, finish.last_error);
-    io.outbox.status(status).map_err(|e| step_error(io, e))?;
-    io.publish_queued().await
+    let dropped = dropped + finish.refused;
+    let status = NodeStatus::finished(&f.out.node, finish.sim_time_s, dropped, finish.last_error);
+    f.out
+        .outbox
+        .status(status)
+        .map_err(|e| f.out.step_error(e))?;
+    f.out.publish_queued()
 }
 
 /// `NodeStatus { state: Failed }` naming `error`, then `error`.
-async fn report_failure<I: Send + 'static>(
-    io: &mut NodeIo<I>,
-    error: RuntimeError,
-) -> Result<(), RuntimeError> {
-    io.outbox.take_queued();
-    let status = NodeStatus::failed(&io.node, 0.0, error.to_string());
-    if io.outbox.status(status).is_ok() {
-        if let Err(e) = io.publish_queued().await {
-            tracing::warn!(node = io.node, error = %e, "the Failed status was not sent");
+fn report_failure<N: StepNode>(core: &Core<N>, error: RuntimeError) -> Result<(), RuntimeError> {
+    let mut f = core.ended();
+    f.out.outbox.take_queued();
+    let status = NodeStatus::failed(&f.out.node, 0.0, error.to_string());
+    if f.out.outbox.status(status).is_ok() {
+        if let Err(e) = f.out.publish_queued() {
+            tracing::warn!(node = f.out.node, error = %e, "the Failed status was not sent");
         }
     }
     Err(error)
@@ -327,16 +292,6 @@ async fn close(zenoh: Session, ended: Result<(), RuntimeError>) -> Result<(), Ru
         tracing::warn!(error = %e, "closing the session");
     }
     ended
-}
-
-fn step_error<I: Send + 'static>(
-    io: &NodeIo<I>,
-    e: impl std::error::Error + Send + Sync + 'static,
-) -> RuntimeError {
-    RuntimeError::Step {
-        node: io.node.clone(),
-        source: Box::new(e),
-    }
 }
 
 fn stop_reason(c: SessionControl) -> Option<String> {

@@ -45,11 +45,12 @@ pub struct Finish {
 /// `Stop`, timeouts, retransmission, the final status); the node sees its inputs one at a
 /// time, in arrival order, and puts its answers in the [`Outbox`].
 ///
-/// Steps run on the reactor's thread and must not block for long: a node whose step solves
+/// Steps run where their input arrives (Zenoh's receiving thread; the node's task for its
+/// own inputs and wake-ups), one at a time, and must not block for long: a node whose step solves
 /// (the planner) hands the work to a thread of its own and answers when its result comes
 /// back as an input ([`Wiring::sender`](crate::Wiring::sender)). A node that waits on the
 /// wall clock (a grace, a pace) says until when with [`StepNode::wake_at`].
-pub trait StepNode {
+pub trait StepNode: Send + 'static {
     /// The node's inputs as one type (an enum for a node of several topics), built by the
     /// `wrap` of each [`Wiring::input`](crate::Wiring::input).
     type Input: Send + 'static;

@@ -400,6 +400,46 @@ fn a_node_that_reports_failure_publishes_failed_naming_the_error() {
     assert_eq!(status.last_error, "estimator: refusing step 1");
 }
 
+/// Answers like [`Pacer`] but panics at step 1, on Zenoh's receiving thread where its input
+/// is stepped.
+struct Panics(Echo);
+
+impl StepNode for Panics {
+    type Input = Sensors;
+    type Error = EchoError;
+    const REPORTS_FAILURE: bool = true;
+
+    fn on_input(&mut self, s: Sensors, out: &mut Outbox) -> Result<Reaction, EchoError> {
+        assert!(s.step < 1, "no model for step {}", s.step);
+        self.0.answer(s, out)
+    }
+
+    fn awaiting(&self) -> Option<String> {
+        self.0.awaiting()
+    }
+}
+
+#[test]
+fn a_step_that_panics_ends_the_node_with_an_error_and_a_failed_status() {
+    let mut h = Harness::new("rt-panics");
+    let node = h.spawn(h.args(), |w| Panics(echo(w)));
+    h.control.put(control(SessionAction::Start)).unwrap();
+    h.sensors.put(frame(0)).unwrap();
+    assert_eq!(h.estimate().step, 0);
+    let t0 = Instant::now();
+    h.sensors.put(frame(1)).unwrap();
+    let e = node.join().unwrap().unwrap_err();
+    assert!(t0.elapsed() < WAIT, "ended at once, not by a timeout");
+    assert!(matches!(e, RuntimeError::Panicked { .. }), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        "estimator: a step panicked: no model for step 1"
+    );
+    let status = h.final_status();
+    assert_eq!(status.state, NodeState::Failed);
+    assert_eq!(status.last_error, e.to_string());
+}
+
 /// The inputs of a node that works off the reactor and watches the tokens.
 enum Event {
     Frame(Sensors),
