@@ -8,6 +8,9 @@
 //! answers it on another key from its subscriber's channel, and the first times the round
 //! trip: two hops, each publisher → Zenoh → socket → Zenoh → subscriber channel → the
 //! receiving thread, as in a node. It prints the round trip's median and tail, and a hop's.
+//! With `--in-callback` the second process answers in its subscriber's callback, on
+//! Zenoh's receiving thread, as the node runtime steps an input (session 28): the
+//! difference is what one hand-over to another thread costs.
 use ascent_msgs::bus::{Bus, BusConfig, Mode};
 use ascent_msgs::keys::SessionName;
 use std::time::{Duration, Instant};
@@ -22,9 +25,14 @@ type Failure = Box<dyn std::error::Error + Send + Sync>;
 fn main() -> Result<(), Failure> {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("echo") {
-        return echo(&args[2]);
+        return echo(&args[2], args.get(3).is_some());
     }
-    let pings: usize = args.get(1).map_or(Ok(10_000), |n| n.parse())?;
+    let in_callback = args.iter().any(|a| a == "--in-callback");
+    let pings: usize = args
+        .iter()
+        .skip(1)
+        .find(|a| !a.starts_with("--"))
+        .map_or(Ok(10_000), |n| n.parse())?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();
@@ -34,9 +42,12 @@ fn main() -> Result<(), Failure> {
             .mode(Mode::Router)
             .listen(router_at.clone()),
     )?;
-    let mut child = std::process::Command::new(std::env::current_exe()?)
-        .args(["echo", &router_at])
-        .spawn()?;
+    let mut child = std::process::Command::new(std::env::current_exe()?);
+    child.args(["echo", &router_at]);
+    if in_callback {
+        child.arg("in-callback");
+    }
+    let mut child = child.spawn()?;
     let bus = peer(&router_at)?;
     let z = bus.zenoh();
     let pong = z.declare_subscriber(PONG).wait()?;
@@ -68,7 +79,12 @@ fn main() -> Result<(), Failure> {
     child.wait()?;
     rt_us.sort_by(f64::total_cmp);
     let at = |p: f64| rt_us[((rt_us.len() - 1) as f64 * p).round() as usize];
-    println!("{pings} round trips of 256 bytes between two processes (peers with a direct link):");
+    let answered = if in_callback {
+        "in the subscriber's callback"
+    } else {
+        "from the subscriber's channel"
+    };
+    println!("{pings} round trips of 256 bytes between two processes (peers with a direct link), answered {answered}:");
     println!(
         "  round trip µs: p50 {:.0}, p90 {:.0}, p99 {:.0}, max {:.0}; a hop's median {:.0} µs",
         at(0.5),
@@ -90,11 +106,24 @@ fn peer(router_at: &str) -> Result<Bus, Failure> {
     Ok(Bus::connect(cfg)?)
 }
 
-/// The second process: answer every ping with its bytes.
-fn echo(router_at: &str) -> Result<(), Failure> {
+/// The second process: answer every ping with its bytes, from the subscriber's channel or
+/// in its callback.
+fn echo(router_at: &str, in_callback: bool) -> Result<(), Failure> {
     let bus = peer(router_at)?;
     let z = bus.zenoh();
     let pong = z.declare_publisher(PONG).wait()?;
+    if in_callback {
+        let _ping = z
+            .declare_subscriber(PING)
+            .callback(move |sample| {
+                let _ = pong.put(sample.payload().clone()).wait();
+            })
+            .wait()?;
+        // The parent kills this process once it has its round trips.
+        loop {
+            std::thread::park();
+        }
+    }
     let ping = z.declare_subscriber(PING).wait()?;
     while let Ok(sample) = ping.recv() {
         pong.put(sample.payload().clone()).wait()?;

@@ -139,7 +139,7 @@ impl StepNode for PlannerNode {
     /// An off-board solve that fails is reported (`Failed`) before the node exits.
     const REPORTS_FAILURE: bool = true;
 
-    /// Request 0, solved off the reactor (rejoining: already solved, not published).
+    /// Request 0, solved on a thread of its own (rejoining: already solved, not published).
     fn on_start(&mut self, _out: &mut Outbox) -> Result<(), StepError> {
         if !self.rejoin {
             self.solve(|p| Solve::Offboard(p.cold_start(ScaleFactors::NOMINAL).map(|_| ())))?;

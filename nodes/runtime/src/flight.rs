@@ -9,8 +9,10 @@
 //! event in the queue for that one, so events are stepped in the order they were
 //! delivered, and a node whose answer comes straight back to it in the same thread (nodes
 //! of one process, where Zenoh delivers locally in the publisher's thread) loops instead
-//! of recursing. The node's task only waits: for `Stop`, the node's own inputs (a solve's
-//! result), the timers, and the end.
+//! of recursing. `Stop` is delivered by its subscriber's callback too, so that a thread
+//! that keeps stepping (in one process the whole loop can run in the thread that delivered
+//! `Start`, the node's task) sees it in order. The node's task only waits: for `Start`, the
+//! node's own inputs (a solve's result), the timers, and the end.
 
 use std::collections::VecDeque;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -68,6 +70,9 @@ pub(crate) struct Flight<N: StepNode> {
     pub out: Publishers,
     phase: Phase,
     pending: Vec<N::Input>,
+    /// A `Stop` delivered before `Start` was (the control callback and the task's wait for
+    /// `Start` race): the flight ends with it once started.
+    stop_before_start: Option<String>,
     step_timeout: Duration,
     /// From the last step answered.
     deadline: Instant,
@@ -105,6 +110,7 @@ impl<N: StepNode> Core<N> {
                 out,
                 phase: Phase::Joining,
                 pending: Vec::new(),
+                stop_before_start: None,
                 step_timeout,
                 deadline: now + step_timeout,
                 resend_at: now + RESEND_AFTER,
@@ -190,14 +196,15 @@ impl<N: StepNode> Flight<N> {
                     }
                     self.step(|node, out| node.on_input(input, out));
                 }
+                if let Some(reason) = self.stop_before_start.take() {
+                    self.stop(reason);
+                }
             }
-            (Phase::Joining, _) => {}
+            (Phase::Joining, Event::Stop(reason)) => self.stop_before_start = Some(reason),
+            (Phase::Joining, Event::Tick) => {}
             (Phase::Flying, Event::Input(i)) => self.step(|node, out| node.on_input(i, out)),
             (Phase::Flying, Event::Tick) => self.tick(),
-            (Phase::Flying, Event::Stop(reason)) => {
-                tracing::info!(node = self.out.node, reason, "Stop");
-                self.end = Some(Ok(End::Stop(reason)));
-            }
+            (Phase::Flying, Event::Stop(reason)) => self.stop(reason),
             (Phase::Flying, Event::Start { .. }) => {}
         }
         if self.end.is_some() {
@@ -207,8 +214,10 @@ impl<N: StepNode> Flight<N> {
 
     /// What is due of the node's wake-up, the resend and the step deadline, in that order.
     fn tick(&mut self) {
+        // The wake-up first, then the clock: a node woken "at once" says so with `now`.
+        let wake = self.node.wake_at();
         let now = Instant::now();
-        if self.node.wake_at().is_some_and(|w| now >= w) {
+        if wake.is_some_and(|w| now >= w) {
             self.step(|node, out| node.on_wake(out));
         }
         let waiting = self.node.awaiting().is_some();
@@ -260,6 +269,13 @@ impl<N: StepNode> Flight<N> {
             }
             Reaction::Ignored => {}
             Reaction::Finished => self.end = Some(Ok(End::Finished)),
+        }
+    }
+
+    fn stop(&mut self, reason: String) {
+        if self.end.is_none() {
+            tracing::info!(node = self.out.node, reason, "Stop");
+            self.end = Some(Ok(End::Stop(reason)));
         }
     }
 

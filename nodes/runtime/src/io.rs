@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use ascent_msgs::bus::{AliveEvent, BusConfig, BusError, SampleFilter, PEER_MESH_TIMEOUT};
 use ascent_msgs::keys::{self, NodeName, SessionName, Topic};
-use ascent_msgs::{NodeStatus, SessionControl};
+use ascent_msgs::{NodeStatus, SessionAction, SessionControl};
 use tokio::sync::mpsc::{self, UnboundedReceiver, UnboundedSender};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -63,7 +63,8 @@ pub(crate) struct Publishers {
 }
 
 /// A node's subscribers: each valid sample is handed to `deliver` on Zenoh's receiving
-/// thread (corrupt ones are counted and dropped there), `session/control` to the node's task.
+/// thread (corrupt ones are counted and dropped there), `session/control` to the node's task
+/// (and a `Stop` to `on_stop` as well, where it arrives).
 pub(crate) struct Subscriptions {
     pub node: String,
     pub control: UnboundedReceiver<SessionControl>,
@@ -190,6 +191,7 @@ impl<I: Send + 'static> Inputs<I> {
         self,
         zenoh: &Session,
         deliver: Arc<dyn Fn(I) + Send + Sync>,
+        on_stop: impl Fn(String) + Send + Sync + 'static,
     ) -> Result<Subscriptions, RuntimeError> {
         let mut subscribers = Vec::new();
         let mut filters = Vec::new();
@@ -219,6 +221,9 @@ impl<I: Send + 'static> Inputs<I> {
         subscribers.push(
             subscribe(zenoh, &control_key, move |s| {
                 if let Some(c) = check.accept::<SessionControl>(&s) {
+                    if let SessionAction::Stop { reason } = &c.action {
+                        on_stop(reason.clone());
+                    }
                     let _ = control_tx.send(c);
                 }
             })

@@ -113,7 +113,9 @@ async fn run_on<N: StepNode>(
     let core = Arc::new(Core::new(node, publishers, timeouts.step));
     let to_core = core.clone();
     let deliver = Arc::new(move |i| to_core.deliver(Event::Input(i)));
-    let mut subs = inputs.subscribe(zenoh, deliver).await?;
+    let to_core = core.clone();
+    let on_stop = move |reason| to_core.deliver(Event::Stop(reason));
+    let mut subs = inputs.subscribe(zenoh, deliver, on_stop).await?;
     let flown = match join(zenoh, &core, &mut subs, args.rejoin, timeouts.start).await {
         Ok(Some(alive)) => fly(&core, &mut subs, &mut own)
             .await

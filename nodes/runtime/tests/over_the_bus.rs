@@ -440,7 +440,7 @@ fn a_step_that_panics_ends_the_node_with_an_error_and_a_failed_status() {
     assert_eq!(status.last_error, e.to_string());
 }
 
-/// The inputs of a node that works off the reactor and watches the tokens.
+/// The inputs of a node that works on a thread of its own and watches the tokens.
 enum Event {
     Frame(Sensors),
     Alive(ascent_msgs::bus::AliveEvent),

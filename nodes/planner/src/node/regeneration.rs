@@ -142,7 +142,7 @@ impl PlannerNode {
     }
 
     /// The due estimate's factors and command in force over the last step (realtime: the
-    /// newest) once they are there; then its regeneration, off the reactor.
+    /// newest) once they are there; then its regeneration, on a thread of its own.
     fn regenerate_if_ready(&mut self) -> Result<bool, StepError> {
         let Some((_, est)) = &self.due else {
             return Ok(false);
