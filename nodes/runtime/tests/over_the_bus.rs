@@ -585,6 +585,61 @@ fn liveliness_changes_are_inputs_and_a_node_is_woken_when_it_asks() {
     assert_eq!(h.final_status().state, NodeState::Finished);
 }
 
+/// On a frame, steps on by itself three times, each woken "at once" (`wake_at` = now, as
+/// the plant holding its last command without a tracker does), answering one step each.
+struct Holder {
+    estimates: Output<Estimate>,
+    holds_left: u32,
+    next: u64,
+}
+
+impl StepNode for Holder {
+    type Input = Sensors;
+    type Error = InvalidOutput;
+
+    fn on_input(&mut self, s: Sensors, _out: &mut Outbox) -> Result<Reaction, InvalidOutput> {
+        (self.holds_left, self.next) = (3, s.step);
+        Ok(Reaction::Ignored)
+    }
+
+    fn awaiting(&self) -> Option<String> {
+        None
+    }
+
+    fn wake_at(&self) -> Option<Instant> {
+        (self.holds_left > 0).then(Instant::now)
+    }
+
+    fn on_wake(&mut self, out: &mut Outbox) -> Result<Reaction, InvalidOutput> {
+        out.put(&self.estimates, estimate_of(&frame(self.next)))?;
+        (self.holds_left, self.next) = (self.holds_left - 1, self.next + 1);
+        Ok(Reaction::Stepped)
+    }
+}
+
+#[test]
+fn a_node_woken_at_once_is_woken_after_the_input_that_asked() {
+    let mut h = Harness::new("rt-at-once");
+    let node = h.spawn(h.args(), |w| Holder {
+        estimates: w
+            .output(Topic::EstimatorEstimate, Resend::WithStep)
+            .unwrap(),
+        holds_left: 0,
+        next: 0,
+    });
+    h.control.put(control(SessionAction::Start)).unwrap();
+    h.sensors.put(frame(5)).unwrap();
+    let steps: Vec<u64> = (0..3).map(|_| h.estimate().step).collect();
+    assert_eq!(steps, [5, 6, 7]);
+    h.control
+        .put(control(SessionAction::Stop {
+            reason: "done".into(),
+        }))
+        .unwrap();
+    node.join().unwrap().expect("a clean end");
+    assert_eq!(h.final_status().state, NodeState::Finished);
+}
+
 /// Echo until step `last`, whose answer ends the flight (as the plant ends it itself);
 /// stopped before, it closes with an estimate of step 999 before its final status.
 struct Ender {
