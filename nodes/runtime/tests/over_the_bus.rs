@@ -209,6 +209,17 @@ impl Harness {
     fn final_status(&self) -> NodeStatus {
         self.status.recv_timeout(WAIT).unwrap().expect("a status")
     }
+
+    /// The launcher's `Stop`; the node ends cleanly with a `Finished` status.
+    fn stop_cleanly(&mut self, node: JoinHandle<Result<(), RuntimeError>>) {
+        self.control
+            .put(control(SessionAction::Stop {
+                reason: "done".into(),
+            }))
+            .unwrap();
+        node.join().unwrap().expect("a clean end");
+        assert_eq!(self.final_status().state, NodeState::Finished);
+    }
 }
 
 fn echo(w: &mut Wiring<Sensors>) -> Echo {
@@ -340,13 +351,7 @@ fn a_rejoining_node_does_not_wait_for_start() {
     h.sensors.put(frame(7)).unwrap();
     let e = h.estimate();
     assert_eq!((e.step, e.header.sequence), (7, 1));
-    h.control
-        .put(control(SessionAction::Stop {
-            reason: "done".into(),
-        }))
-        .unwrap();
-    node.join().unwrap().expect("a clean end");
-    assert_eq!(h.final_status().state, NodeState::Finished);
+    h.stop_cleanly(node);
 }
 
 #[test]
@@ -576,13 +581,7 @@ fn liveliness_changes_are_inputs_and_a_node_is_woken_when_it_asks() {
         t0.elapsed()
     );
     drop(token);
-    h.control
-        .put(control(SessionAction::Stop {
-            reason: "done".into(),
-        }))
-        .unwrap();
-    node.join().unwrap().expect("a clean end");
-    assert_eq!(h.final_status().state, NodeState::Finished);
+    h.stop_cleanly(node);
 }
 
 /// On a frame, steps on by itself three times, each woken "at once" (`wake_at` = now, as
@@ -631,13 +630,7 @@ fn a_node_woken_at_once_is_woken_after_the_input_that_asked() {
     h.sensors.put(frame(5)).unwrap();
     let steps: Vec<u64> = (0..3).map(|_| h.estimate().step).collect();
     assert_eq!(steps, [5, 6, 7]);
-    h.control
-        .put(control(SessionAction::Stop {
-            reason: "done".into(),
-        }))
-        .unwrap();
-    node.join().unwrap().expect("a clean end");
-    assert_eq!(h.final_status().state, NodeState::Finished);
+    h.stop_cleanly(node);
 }
 
 /// Echo until step `last`, whose answer ends the flight (as the plant ends it itself);
