@@ -163,7 +163,6 @@ impl<N: StepNode> Core<N> {
     pub fn next_timer(&self) -> Result<Option<Instant>, Result<End, RuntimeError>> {
         let mut f = locked(&self.flight);
         if let Some(end) = f.end.take() {
-            f.phase = Phase::Ended;
             return Err(end);
         }
         let next = f.next_timer();

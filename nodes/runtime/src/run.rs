@@ -173,9 +173,8 @@ async fn join<N: StepNode>(
     }
 }
 
-/// The task's part of the flight (`crate::flight` steps the inputs where they arrive):
-/// `Stop`, the node's own inputs, and the timers, until the flight ends. `Stop` is looked
-/// at before the rest.
+/// The task's part of the flight (`crate::flight` steps the inputs, and `Stop`, where they
+/// arrive): the node's own inputs and the timers, until the flight ends.
 async fn fly<N: StepNode>(
     core: &Core<N>,
     subs: &mut Subscriptions,
@@ -189,11 +188,10 @@ async fn fly<N: StepNode>(
         let sleep_to = next.map_or_else(|| Instant::now() + FAR, Instant::from_std);
         tokio::select! {
             biased;
+            // `Stop` is already in the node's queue (its subscriber delivers it there, before
+            // this channel): the channel is only drained, and watched for the session's end.
             control = subs.control.recv() => {
-                let control = control.ok_or_else(|| subs.control_closed())?;
-                if let Some(reason) = stop_reason(control) {
-                    core.deliver(Event::Stop(reason));
-                }
+                control.ok_or_else(|| subs.control_closed())?;
             }
             () = core.notify.notified() => {}
             Some(input) = own.recv() => core.deliver(Event::Input(input)),
