@@ -6,7 +6,7 @@
 //! `ascent bench plan --cases-file R.jsonl` records the requests; then
 //! `cargo run --release -p ascent-planner --example jump_cases -- R.jsonl`.
 //! `COARSE=K,N` sets the first stage's mesh (0,0: none), `LOOSEN=C,F` the two stages'
-//! loosening of the tolerances.
+//! loosening of the tolerances, `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness.
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{
     factor_change, Budget, PlannerSettings, RecedingPlanner, Regeneration, REFERENCE_WORK_PER_S,
@@ -102,6 +102,9 @@ fn overridden(mut s: PlannerSettings) -> Result<PlannerSettings, Box<dyn std::er
     if let Some((c, f)) = pair("LOOSEN")? {
         s.continuation.jump_coarse_loosening = c;
         s.continuation.jump_fine_loosening = f;
+    }
+    if let Ok(v) = std::env::var("QP_INEXACT") {
+        ascent_planner::replay::set_qp_inexact(&mut s, &v)?;
     }
     Ok(s)
 }

@@ -7,7 +7,7 @@
 //! prints the request's state beside the plan in force there, and the regeneration's solves
 //! (stage, outcome, iterations, QP interior-point iterations, work in reference iterations,
 //! violation, final mass, wall time). `ASCENT_LOG=ascent_planner=debug` adds the planner's
-//! trace.
+//! trace; `QP_INEXACT=JUMP[,WARM]` sets the QPs' inexactness (`replay::set_qp_inexact`).
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlannerSettings, RecedingPlanner, Regeneration};
 use std::sync::Arc;
@@ -26,10 +26,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .into_iter()
         .find(|c| c.request == request);
     let c = case.ok_or(format!("{file}: no request {request}"))?;
-    let settings = PlannerSettings {
+    let mut settings = PlannerSettings {
         budget: Budget::default(),
         ..c.settings
     };
+    if let Ok(v) = std::env::var("QP_INEXACT") {
+        ascent_planner::replay::set_qp_inexact(&mut settings, &v)?;
+    }
     let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
     p.restore(&c.plan)?;
     let plan = p.current().ok_or("no plan restored")?;

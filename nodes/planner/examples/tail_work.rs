@@ -6,7 +6,8 @@
 //! (budget 0: unbounded). `ONLY=24,27` solves those lines only and prints each plan's t_f
 //! and final mass; `ACCEPT=` sets the acceptable stationarity, `PATH_ANGLE_PENALTY=` the
 //! soft path-angle bound's weight (`[planner] path_angle_penalty`), `PATH_ANGLE_FUNNEL=` the
-//! share of the horizon a start above that bound is let down over (`path_angle_funnel`).
+//! share of the horizon a start above that bound is let down over (`path_angle_funnel`),
+//! `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness (`replay::set_qp_inexact`).
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlanError, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
@@ -52,6 +53,9 @@ fn main() {
             settings.warm.acceptable_stationarity_tol = v;
             settings.continuation.sqp.acceptable_stationarity_tol = v;
         }
+        if let Ok(v) = std::env::var("QP_INEXACT") {
+            ascent_planner::replay::set_qp_inexact(&mut settings, &v).expect("QP_INEXACT");
+        }
         if let Ok(v) = std::env::var("PATH_ANGLE_PENALTY") {
             settings.path_angle_penalty = v.parse().expect("PATH_ANGLE_PENALTY");
         }
@@ -82,7 +86,11 @@ fn main() {
         if let Regeneration::Updated(s) = &r {
             if s.status == ascent_planner::sqp::SolveStatus::Acceptable {
                 let m_acc = planner.current().unwrap().trajectory.final_mass_kg();
-                let mut full = RecedingPlanner::new(vehicle.clone(), c.settings);
+                let full_settings = ascent_planner::horizon::PlannerSettings {
+                    budget: Budget::default(),
+                    ..settings.clone()
+                };
+                let mut full = RecedingPlanner::new(vehicle.clone(), full_settings);
                 full.restore(&c.plan).expect("restore");
                 let r = full.regenerate(c.state, c.factors);
                 let m_full = matches!(r, Regeneration::Updated(_))

@@ -50,6 +50,11 @@ pub struct QpSettings {
     pub refinement_max_iter: u32,
     /// Most interior-point iterations of one QP.
     pub max_iter: u32,
+    /// Inexact steps far from the solution (an inexact Newton method with quadratic
+    /// forcing): each QP's gap and residuals are solved to this coefficient times the
+    /// square of the iterate's optimality error (the larger of its scaled violation and
+    /// relative stationarity), between Clarabel's 1e-8 and 1e-4; 0: always 1e-8.
+    pub inexact: f64,
 }
 
 impl Default for QpSettings {
@@ -59,6 +64,7 @@ impl Default for QpSettings {
             refinement_abstol: 1e-10,
             refinement_max_iter: 2,
             max_iter: 100,
+            inexact: 0.0,
         }
     }
 }
@@ -288,10 +294,20 @@ impl QpWorkspace {
         }
     }
 
-    /// Solve the loaded QP (building the Clarabel solver on first use).
-    pub fn solve(&mut self) -> Result<QpSolution, QpError> {
+    /// Solve the loaded QP to the tolerance `tol` on its gap and residuals (building the
+    /// Clarabel solver on first use).
+    pub fn solve(&mut self, tol: f64) -> Result<QpSolution, QpError> {
+        if let Some(s) = self.solver.as_mut() {
+            if s.settings().tol_feas != tol {
+                let mut settings = s.settings().clone();
+                set_tolerance(&mut settings, tol);
+                if s.update_settings(settings).is_err() {
+                    self.solver = None;
+                }
+            }
+        }
         if self.solver.is_none() {
-            let settings = DefaultSettingsBuilder::default()
+            let mut settings = DefaultSettingsBuilder::default()
                 .verbose(false)
                 .presolve_enable(false)
                 .max_iter(self.settings.max_iter)
@@ -300,6 +316,7 @@ impl QpWorkspace {
                 .iterative_refinement_max_iter(self.settings.refinement_max_iter)
                 .build()
                 .map_err(QpError::Settings)?;
+            set_tolerance(&mut settings, tol);
             let s = DefaultSolver::new(
                 &self.p,
                 &self.q,
@@ -339,6 +356,27 @@ impl QpWorkspace {
     }
 }
 
+/// The QPs' tolerance when they are solved exactly: Clarabel's default.
+pub const EXACT_TOLERANCE: f64 = 1e-8;
+
+/// Clarabel's stopping tolerances on the duality gap and the residuals, all at `tol`.
+fn set_tolerance(s: &mut clarabel::solver::DefaultSettings<f64>, tol: f64) {
+    s.tol_gap_abs = tol;
+    s.tol_gap_rel = tol;
+    s.tol_feas = tol;
+}
+
+/// The tolerance of the QPs at an iterate whose optimality error is `error`: k·error²
+/// within [1e-8, 1e-4] (see [`QpSettings::inexact`]).
+pub fn qp_tolerance(settings: &QpSettings, error: f64) -> f64 {
+    const LOOSEST: f64 = 1e-4;
+    if settings.inexact > 0.0 && error.is_finite() {
+        (settings.inexact * error * error).clamp(EXACT_TOLERANCE, LOOSEST)
+    } else {
+        EXACT_TOLERANCE
+    }
+}
+
 fn push_pattern(out: &mut Vec<(usize, usize)>, m: &PatternMatrix, row_offset: usize) {
     for c in 0..m.cols {
         for k in m.csc.colptr[c]..m.csc.colptr[c + 1] {
@@ -350,6 +388,20 @@ fn push_pattern(out: &mut Vec<(usize, usize)>, m: &PatternMatrix, row_offset: us
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_inexact_qp_is_solved_to_the_square_of_the_error_within_its_bounds() {
+        let exact = QpSettings::default();
+        assert_eq!(qp_tolerance(&exact, 0.5), EXACT_TOLERANCE);
+        let inexact = QpSettings {
+            inexact: 0.1,
+            ..exact
+        };
+        assert!((qp_tolerance(&inexact, 1e-2) - 1e-5).abs() < 1e-18);
+        assert_eq!(qp_tolerance(&inexact, 1.0), 1e-4, "at most 1e-4");
+        assert_eq!(qp_tolerance(&inexact, 1e-5), EXACT_TOLERANCE, "never tighter");
+        assert_eq!(qp_tolerance(&inexact, f64::NAN), EXACT_TOLERANCE);
+    }
 
     #[test]
     fn a_qp_not_solved_carries_the_clarabel_status() {

@@ -130,3 +130,17 @@ impl RecedingPlanner {
         Ok(())
     }
 }
+
+/// The QPs' inexactness (`QpSettings::inexact`) of a recorded request's settings set to
+/// `spec`, "JUMP" or "JUMP,WARM": the jump's and the continuation's, and the warm solve's
+/// and the refinement's. Recordings made before the setting existed read it as 0; the
+/// examples that replay them take it from `QP_INEXACT`.
+pub fn set_qp_inexact(
+    s: &mut crate::horizon::PlannerSettings,
+    spec: &str,
+) -> Result<(), std::num::ParseFloatError> {
+    let (jump, warm) = spec.split_once(',').unwrap_or((spec, "0"));
+    s.continuation.sqp.qp.inexact = jump.parse()?;
+    s.warm.qp.inexact = warm.parse()?;
+    Ok(())
+}

@@ -137,6 +137,12 @@ impl QpSettings {
         if self.max_iter == 0 {
             return Err(SettingError::new("max_iter", "must be at least 1"));
         }
+        if !(self.inexact.is_finite() && self.inexact >= 0.0) {
+            return Err(SettingError::new(
+                "inexact",
+                "must be a finite number, 0 or more",
+            ));
+        }
         Ok(())
     }
 }
@@ -231,6 +237,9 @@ mod tests {
         let mut s = d;
         s.continuation.sqp.qp.max_iter = 0;
         assert_eq!(key(s), "continuation.sqp.qp.max_iter");
+        let mut s = d;
+        s.warm.qp.inexact = f64::NAN;
+        assert_eq!(key(s), "warm.qp.inexact");
         let mut s = d;
         s.margins.rate_fraction = 1.5;
         assert_eq!(key(s), "margins.rate_fraction");

@@ -578,15 +578,16 @@ fn table3_planner(budget: ascent_planner::horizon::Budget) -> RecedingPlanner {
     p
 }
 
-/// The designed answer at the budget: the Table 3 factor jump at t = 1 s needs about 750
-/// QP interior-point iterations; with 300 per regeneration (d = 1 s buys 450 on the
-/// reference machine) each one ends `TimeBudget` with the plan in force kept and the
+/// The designed answer at the budget: the Table 3 factor jump at t = 1 s needs more than
+/// 200 reference QP iterations of work (about 750 QP interior-point iterations before the
+/// jump's QPs were solved inexactly); with 200 per regeneration (d = 1 s buys 450 on the reference machine) each one
+/// ends `TimeBudget` with the plan in force kept and the
 /// jump solve's progress carried, and a later one converges from it to the optimum the
 /// unbounded regeneration reaches.
 #[test]
 fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_work() {
     use ascent_planner::horizon::Budget;
-    const BUDGET: f64 = 300.0;
+    const BUDGET: f64 = 200.0;
     use ascent_planner::sqp::SolveStatus;
     let at1 = TABLE3_AT_1S;
     let planner = table3_planner;

@@ -5,6 +5,7 @@ use super::Budget;
 use crate::guess::ColdGuess;
 use crate::mesh::FirstInterval;
 use crate::problem::PlanningMargins;
+use crate::qp::QpSettings;
 use crate::sqp::SqpSettings;
 use crate::transcription::Convexify;
 use serde::{Deserialize, Serialize};
@@ -127,6 +128,11 @@ pub struct ContinuationSettings {
     pub jump_fallback: bool,
 }
 
+/// The jump's and the continuation's QPs are solved to 0.1·error² (`QpSettings::inexact`):
+/// their SQPs start far from an optimum, where a QP solved to 1e-8 buys nothing
+/// (docs/numerics.md, "Inexact QPs").
+pub const JUMP_QP_INEXACT: f64 = 0.1;
+
 impl Default for ContinuationSettings {
     fn default() -> Self {
         ContinuationSettings {
@@ -149,6 +155,10 @@ impl Default for ContinuationSettings {
                 nonmonotone_memory: 15,
                 penalty: 4.0,
                 plain_qp_first: true,
+                qp: QpSettings {
+                    inexact: JUMP_QP_INEXACT,
+                    ..QpSettings::default()
+                },
                 ..SqpSettings::default()
             },
             max_total_iterations: 1500,

@@ -193,6 +193,17 @@ impl Sqp<'_> {
         }
     }
 
+    /// The QPs' tolerance at this iterate: its optimality error (the larger of its scaled
+    /// violation and relative stationarity, as `check_termination` measured them) times
+    /// [`crate::qp::QpSettings::inexact`].
+    fn qp_tolerance(&self) -> f64 {
+        let error = self
+            .stats
+            .max_violation
+            .max(self.stats.stationarity / self.mult.scale());
+        crate::qp::qp_tolerance(&self.settings.qp, error)
+    }
+
     /// The QP step inside the trust region: the plain QP first (if so set), the elastic
     /// one if that fails. With it, whether it is the elastic one's.
     fn solve_qp(&mut self) -> Result<(QpSolution, bool), QpError> {
@@ -206,12 +217,13 @@ impl Sqp<'_> {
             }
         }
         let t = Instant::now();
+        let tol = self.qp_tolerance();
         // Unsolved until a QP is tried.
         let mut sol = Err(QpError::NotSolved(clarabel::solver::SolverStatus::Unsolved));
         if self.settings.plain_qp_first {
             let wp = self.qps.get(false);
             wp.set_rhs(&self.ev.c_eq, &self.ev.c_ineq, &self.lo, &self.hi);
-            sol = wp.solve();
+            sol = wp.solve(tol);
             self.stats.ip_iterations += wp.last_ip_iterations as usize;
             self.stats.work += wp.last_work();
             self.stats.qp_solves += usize::from(sol.is_err());
@@ -223,7 +235,7 @@ impl Sqp<'_> {
             let tr = &*self.tr;
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &self.g_aug, self.rho);
             ws.set_rhs(&self.ev.c_eq, &self.ev.c_ineq, &self.lo, &self.hi);
-            sol = ws.solve();
+            sol = ws.solve(tol);
             self.stats.ip_iterations += ws.last_ip_iterations as usize;
             self.stats.work += ws.last_work();
         }
@@ -480,6 +492,7 @@ impl Sqp<'_> {
         let mut jdi = vec![0.0; tr.n_ineq];
         tr.jac_ineq.mul_add(d, &mut jdi);
         c_in.iter_mut().zip(&jdi).for_each(|(c, j)| *c -= j);
+        let tol = self.qp_tolerance();
         let ws = self.qps.get(step.elastic);
         ws.set_rhs(&c_eq, &c_in, &self.lo, &self.hi);
         ws.set_gradient(
@@ -487,7 +500,7 @@ impl Sqp<'_> {
             self.rho,
         );
         let t = Instant::now();
-        let soc = ws.solve();
+        let soc = ws.solve(tol);
         self.stats.ip_iterations += ws.last_ip_iterations as usize;
         self.stats.work += ws.last_work();
         ws.set_gradient(&self.g_aug, self.rho);
