@@ -399,7 +399,11 @@ mod tests {
         };
         assert!((qp_tolerance(&inexact, 1e-2) - 1e-5).abs() < 1e-18);
         assert_eq!(qp_tolerance(&inexact, 1.0), 1e-4, "at most 1e-4");
-        assert_eq!(qp_tolerance(&inexact, 1e-5), EXACT_TOLERANCE, "never tighter");
+        assert_eq!(
+            qp_tolerance(&inexact, 1e-5),
+            EXACT_TOLERANCE,
+            "never tighter"
+        );
         assert_eq!(qp_tolerance(&inexact, f64::NAN), EXACT_TOLERANCE);
     }
 
