@@ -23,7 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for c in ascent_planner::replay::read_cases(std::path::Path::new(file))? {
         let settings = overridden(PlannerSettings {
             budget: Budget::default(),
-            ..c.settings.clone()
+            ..c.settings
         })?;
         if factor_change(c.plan.factors, c.factors) <= settings.continuation.direct_factor_change {
             continue;

@@ -88,7 +88,7 @@ fn main() {
                 let m_acc = planner.current().unwrap().trajectory.final_mass_kg();
                 let full_settings = ascent_planner::horizon::PlannerSettings {
                     budget: Budget::default(),
-                    ..settings.clone()
+                    ..settings
                 };
                 let mut full = RecedingPlanner::new(vehicle.clone(), full_settings);
                 full.restore(&c.plan).expect("restore");

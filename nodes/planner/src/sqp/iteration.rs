@@ -193,9 +193,9 @@ impl Sqp<'_> {
         }
     }
 
-    /// The QPs' tolerance at this iterate: its optimality error (the larger of its scaled
-    /// violation and relative stationarity, as `check_termination` measured them) times
-    /// [`crate::qp::QpSettings::inexact`].
+    /// The QPs' tolerance at this iterate ([`crate::qp::qp_tolerance`]) from its optimality
+    /// error: the larger of its scaled violation and relative stationarity, as
+    /// `check_termination` measured them.
     fn qp_tolerance(&self) -> f64 {
         let error = self
             .stats
