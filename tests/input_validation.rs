@@ -225,6 +225,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "planner_idle_budget_is_guidance",
+            format!("{BASE}[planner.idle_budget]\nwork = 100.0\n"),
+            vec!["planner.idle_budget".into(), "idle_advance".into()],
+            4,
+        ),
+        (
             "continuation_step_above_one",
             format!("{BASE}[planner.continuation]\nfirst_step = 1.5\n"),
             vec!["planner.continuation.first_step".into(), "(0, 1]".into()],
@@ -448,6 +454,15 @@ fn nested_planner_settings_reach_the_planner() {
     let node: PlannerSettings = toml::from_str(&written).unwrap();
     assert_eq!(node.budget.work, Some(600.0));
     assert_eq!(node.budget.work_per_s, 300.0);
+    // The idle time after a regeneration cut short: T_r − budget_s less the margin, in
+    // work at the same rate; none with `idle_advance = false`.
+    assert_eq!(node.idle_budget, Some(Budget::work_for(2.5, 300.0)));
+    let busy = Launch::parse(
+        Path::new("busy.toml"),
+        &format!("{BASE}[guidance]\nidle_advance = false\n"),
+    )
+    .expect("valid launch file");
+    assert_eq!(busy.planner_settings().idle_budget, None);
     // The delay prediction is `[guidance]`'s too: the delay d, or none.
     assert_eq!(slower.planner_settings().delay_prediction_s, 1.0);
     let unpredicted = Launch::parse(
@@ -459,6 +474,7 @@ fn nested_planner_settings_reach_the_planner() {
     assert_eq!(
         PlannerSettings {
             budget: d.budget,
+            idle_budget: d.idle_budget,
             delay_prediction_s: d.delay_prediction_s,
             ..Launch::parse(Path::new("plain.toml"), BASE)
                 .unwrap()

@@ -204,6 +204,11 @@ pub struct GuidanceSection {
     /// into force, instead of from t_r (`RecedingPlanner::delayed_request`).
     #[serde(default = "yes")]
     pub predict_delay: bool,
+    /// A regeneration its budget cut short goes on with its carried work in the idle time
+    /// up to the next one's due time, less [`IDLE_MARGIN_S`]
+    /// (`RecedingPlanner::advance_carried`), so that the next one starts from its optimum.
+    #[serde(default = "yes")]
+    pub idle_advance: bool,
 }
 
 impl GuidanceSection {
@@ -226,6 +231,10 @@ impl GuidanceSection {
 /// realtime pacing check's bound on the sample latency p99 ([`crate::session::pacing`]).
 pub const BUS_ALLOWANCE_S: f64 = 0.05;
 
+/// The idle time's margin before the next regeneration is due [s]: its last QP is not
+/// interrupted, and the next request must find the planner free.
+pub const IDLE_MARGIN_S: f64 = 0.5;
+
 fn yes() -> bool {
     true
 }
@@ -247,6 +256,7 @@ impl Default for GuidanceSection {
             budget_s: None,
             work_per_s: None,
             predict_delay: true,
+            idle_advance: true,
         }
     }
 }
@@ -437,10 +447,24 @@ impl Launch {
             },
             Mode::Lockstep | Mode::Inprocess => Budget::work_for(b, g.work_per_s()),
         };
-        PlannerSettings {
+        let settings = PlannerSettings {
             budget,
             delay_prediction_s: if g.predict_delay { g.delay_s } else { 0.0 },
             ..self.spec.planner
+        };
+        let idle_budget = g
+            .idle_advance
+            .then(|| {
+                let speed = match self.spec.session.mode {
+                    Mode::Realtime => self.spec.session.speed,
+                    Mode::Lockstep | Mode::Inprocess => 1.0,
+                };
+                ascent_planner::horizon::idle_budget(&settings, g.period_s, b, speed, IDLE_MARGIN_S)
+            })
+            .flatten();
+        PlannerSettings {
+            idle_budget,
+            ..settings
         }
     }
 
@@ -597,6 +621,13 @@ fn validate_planner(
             "planner",
             "budget",
             "is set by [guidance] deadline, budget_s and work_per_s (wall time in realtime, work in lockstep and in-process)".into(),
+        ));
+    }
+    if planner_sets(text, "idle_budget") {
+        return Err(invalid(
+            "planner",
+            "idle_budget",
+            "is set by [guidance] idle_advance, period_s and budget_s".into(),
         ));
     }
     if planner_sets(text, "delay_prediction_s") {

@@ -46,6 +46,12 @@ pub enum Solve {
         t: f64,
         regeneration: Regeneration,
     },
+    /// The carried work of a regeneration cut short, advanced in the idle time after it
+    /// (`RecedingPlanner::advance_carried`); nothing is published.
+    Advance {
+        request: u64,
+        advance: Option<crate::horizon::Advance>,
+    },
 }
 
 #[derive(Debug, thiserror::Error)]

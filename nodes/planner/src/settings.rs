@@ -117,6 +117,9 @@ impl PlannerSettings {
         }
         non_negative("refine_tolerance", self.refine_tolerance)?;
         self.budget.validate().map_err(|e| e.within("budget"))?;
+        if let Some(b) = &self.idle_budget {
+            b.validate().map_err(|e| e.within("idle_budget"))?;
+        }
         non_negative("estimate_window_s", self.estimate_window_s)?;
         non_negative("delay_prediction_s", self.delay_prediction_s)?;
         Ok(())

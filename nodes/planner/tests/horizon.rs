@@ -652,6 +652,64 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
 }
 
+/// The idle time after a regeneration cut short (`RecedingPlanner::advance_carried`): the
+/// factor jump of Table 5 (+,+,−) at t = 1 s (`tests/data`, recorded from the flight by
+/// `ascent bench plan`) needs about 1 900 reference iterations, four budgets of d = 1 s.
+/// Cut at its budget of 450, it goes on within the idle budget (T_r − d less the margin,
+/// 3.5 s, buys 1 575) while the plan in force stays. The next regeneration, from the state
+/// on the plan in force at t = 5 s, then converges within its own budget to the optimum an
+/// unbounded regeneration from that state reaches; without the idle time it is cut short
+/// again (in the flight it was, at 5, 10 and 20 s).
+#[test]
+fn work_cut_short_goes_on_in_the_idle_time_and_the_next_regeneration_is_on_time() {
+    use ascent_planner::horizon::{Advance, Budget};
+    const BUDGET: f64 = 450.0;
+    const IDLE: f64 = 3.5 * 450.0;
+    let case = recorded("table5_ppm_request_at_1s.json");
+    let at5 = state_on(&recorded_planner(&case, None, |_| {}), 5.0, 0.0, 0.0);
+    let mut free = recorded_planner(&case, None, |_| {});
+    assert!(matches!(
+        free.regenerate(at5, case.factors),
+        Regeneration::Updated(_)
+    ));
+    let optimum = free.current().unwrap().trajectory.final_mass_kg();
+
+    let flown = |idle: Option<Budget>| {
+        let mut p = recorded_planner(&case, Some(BUDGET), |s| s.idle_budget = idle);
+        let cut = p.regenerate(case.state, case.factors);
+        assert!(matches!(cut, Regeneration::Kept(_)), "{cut:?}");
+        let advance = p.advance_carried();
+        assert_eq!(p.current().unwrap().t0_s(), 0.0, "the plan in force stays");
+        assert!(p.carried().is_some(), "the work is still carried");
+        let next = p.regenerate(at5, case.factors);
+        (
+            advance,
+            next,
+            p.current().unwrap().trajectory.final_mass_kg(),
+        )
+    };
+
+    let (advance, next, m) = flown(Some(Budget::work_for(3.5, 450.0)));
+    match &advance {
+        Some(Advance::Converged(s) | Advance::Carried(s)) => {
+            assert!(s.work > BUDGET && s.work <= IDLE + 100.0, "{}", s.work)
+        }
+        other => panic!("the idle time did not advance the jump: {other:?}"),
+    }
+    match next {
+        Regeneration::Updated(s) => assert!(s.work <= BUDGET + 50.0, "{}", s.work),
+        other => panic!("the regeneration after the idle time: {other:?}"),
+    }
+    assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
+
+    let (advance, next, _) = flown(None);
+    assert!(advance.is_none(), "no idle budget, no advance");
+    assert!(
+        matches!(next, Regeneration::Kept(_)),
+        "without the idle time the next regeneration is cut short too: the test no longer tests the idle time ({next:?})"
+    );
+}
+
 /// Campaign case 353 (`launch/examples/table4_seed2022_case353.toml`): the factors RLS
 /// identifies by t = 1 s move by 9 %, under the jump solve's 10 %, so the warm solve runs
 /// and fails and the continuation needs more than one budget of 450 QP interior-point

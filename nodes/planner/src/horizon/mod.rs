@@ -33,6 +33,7 @@ mod budget;
 mod continuation;
 mod delay;
 mod deviation;
+mod idle;
 mod plan;
 mod refinement;
 mod report;
@@ -41,6 +42,7 @@ mod terminal;
 mod warm;
 
 pub use budget::{in_force_from, Budget, REFERENCE_WORK_PER_S};
+pub use idle::{idle_budget, Advance};
 pub use plan::{Plan, PlanError, Regeneration, Skip};
 pub use report::{Attempt, AttemptStage};
 pub use settings::{ContinuationSettings, PlannerSettings};
@@ -83,6 +85,8 @@ pub struct RecedingPlanner {
     /// the last continuation step (converged, or feasible to `carry_violation`) — and the
     /// stage it stopped in: a warm start for the next regeneration, never flown.
     carried: Option<(Plan, Stage)>,
+    /// The request the carried work is for, while there is any ([`Self::advance_carried`]).
+    cut: Option<idle::CutRequest>,
     /// Offered by the jump solve, the warm solve and the continuation while they run (the
     /// offer nearest the request stays); taken into `carried` if the budget ends the
     /// regeneration without a plan.
@@ -103,6 +107,7 @@ impl RecedingPlanner {
             settings,
             current: None,
             carried: None,
+            cut: None,
             carry: std::cell::RefCell::new(None),
             started: std::cell::Cell::new(None),
             spent_work: std::cell::Cell::new(0.0),
@@ -181,6 +186,10 @@ impl RecedingPlanner {
             (Regeneration::Kept(_), None) if late => {}
             (Regeneration::Kept(_), _) => self.carried = None,
         }
+        self.cut = self
+            .carried
+            .as_ref()
+            .map(|_| idle::CutRequest { state, factors });
         self.started.set(None);
         match r {
             Regeneration::Kept(PlanError::NotConverged { mut stats, .. }) if late => {

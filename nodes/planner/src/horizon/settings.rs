@@ -61,6 +61,11 @@ pub struct PlannerSettings {
     pub refine_tolerance: f64,
     /// The budget of one regeneration, all of its solves together ([`Budget`]).
     pub budget: Budget,
+    /// The budget of the idle time after a regeneration its budget cut short, in which
+    /// its carried work goes on (`RecedingPlanner::advance_carried`); `None`: the carried
+    /// work waits for the next regeneration. The launcher sets it from the schedule
+    /// ([`super::idle_budget`]).
+    pub idle_budget: Option<Budget>,
     /// A regeneration plans from the plan in force plus the estimates' mean deviation from
     /// it over this many seconds before t_r, not from the last estimate alone
     /// (`RecedingPlanner::request_state`); 0 plans from the last estimate.
@@ -210,6 +215,7 @@ impl Default for PlannerSettings {
             path_angle_funnel: crate::transcription::PATH_ANGLE_FUNNEL,
             refine_tolerance: 5e-3,
             budget: Budget::default(),
+            idle_budget: None,
             estimate_window_s: 1.0,
             delay_prediction_s: 0.0,
         }

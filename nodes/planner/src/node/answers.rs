@@ -17,18 +17,47 @@ impl PlannerNode {
         (planner, solve): (RecedingPlanner, Solve),
         out: &mut Outbox,
     ) -> Result<(), StepError> {
-        let answer = match solve {
-            Solve::Offboard(r) => r
-                .map(|()| offboard(&planner))
-                .map_err(StepError::Offboard)?,
+        let (answer, cut_short) = match solve {
+            Solve::Offboard(r) => {
+                let a = r
+                    .map(|()| offboard(&planner))
+                    .map_err(StepError::Offboard)?;
+                (a, None)
+            }
             Solve::Regeneration {
                 request,
                 t,
                 regeneration,
-            } => answer(&planner, request, t, self.delay_s, regeneration),
+            } => {
+                let a = answer(&planner, request, t, self.delay_s, regeneration);
+                (a, planner.has_idle_work().then_some(request))
+            }
+            Solve::Advance { request, advance } => {
+                if let Some(a) = advance {
+                    let s = a.stats();
+                    tracing::info!(
+                        request,
+                        work = s.work,
+                        iterations = s.iterations,
+                        "carried work advanced in the idle time: {}",
+                        a.outcome()
+                    );
+                }
+                self.planner = Some(planner);
+                return Ok(());
+            }
         };
         self.planner = Some(planner);
-        self.publish(answer, out)
+        self.publish(answer, out)?;
+        // The idle time up to the next regeneration goes on with the carried work; the
+        // estimates that arrive meanwhile wait, as they do during a regeneration.
+        if let Some(request) = cut_short {
+            self.solve(move |p| Solve::Advance {
+                request,
+                advance: p.advance_carried(),
+            })?;
+        }
+        Ok(())
     }
 
     fn publish(&mut self, a: Answer, out: &mut Outbox) -> Result<(), StepError> {
