@@ -373,7 +373,9 @@ pub fn run_observed(
                     Regeneration::Kept(_) => {}
                 }
                 regenerations.push(record);
-                advance_in_idle_time(&mut planner, request, t);
+                if let Some(next) = next_regen {
+                    advance_in_idle_time(&mut planner, request, t, next);
+                }
             }
         }
         let out = tracker.step(veh, t, &est.estimate, est.mass_kg, &est.factors);
@@ -413,11 +415,11 @@ pub fn run_observed(
     })
 }
 
-/// The idle time after a regeneration its budget cut short, up to the next one's due time:
-/// the carried work goes on (`RecedingPlanner::advance_carried`). In process it runs at
+/// The idle time after a regeneration its budget cut short, up to the next one's due time
+/// `next_s`: the carried work goes on (`RecedingPlanner::advance_carried`). In process it runs at
 /// once; its work budget stands for the wall time it would take.
-fn advance_in_idle_time(planner: &mut RecedingPlanner, request: u64, t: f64) {
-    if let Some(a) = planner.advance_carried() {
+fn advance_in_idle_time(planner: &mut RecedingPlanner, request: u64, t: f64, next_s: f64) {
+    if let Some(a) = planner.advance_carried(next_s) {
         let s = a.stats();
         tracing::debug!(
             request,

@@ -678,7 +678,7 @@ fn work_cut_short_goes_on_in_the_idle_time_and_the_next_regeneration_is_on_time(
         let mut p = recorded_planner(&case, Some(BUDGET), |s| s.idle_budget = idle);
         let cut = p.regenerate(case.state, case.factors);
         assert!(matches!(cut, Regeneration::Kept(_)), "{cut:?}");
-        let advance = p.advance_carried();
+        let advance = p.advance_carried(5.0);
         assert_eq!(p.current().unwrap().t0_s(), 0.0, "the plan in force stays");
         assert!(p.carried().is_some(), "the work is still carried");
         let next = p.regenerate(at5, case.factors);

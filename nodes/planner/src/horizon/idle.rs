@@ -1,9 +1,10 @@
 //! Carried work advanced in the planner's idle time: a regeneration its budget cut short
 //! leaves the planner idle from its deadline to the next one's due time (T_r − d). That
-//! time goes on the same request, within [`PlannerSettings::idle_budget`], so that the next
-//! regeneration starts from its optimum instead of resuming the cut solve with a budget of
-//! d again (the continuation spread over cycles; `docs/numerics.md`). Its plan is never
-//! flown: it was made from a state the vehicle has since left, so it is only carried.
+//! time goes on the same work, within [`PlannerSettings::idle_budget`], for the state the
+//! next regeneration will start from, so that it starts near its optimum instead of
+//! resuming the cut solve with a budget of d again (the continuation spread over cycles;
+//! `docs/numerics.md`). Its plan is never flown, only carried: the next regeneration plans
+//! from the state the vehicle is really in.
 
 use super::{PlanError, PlannerSettings, RecedingPlanner, Regeneration, Stage};
 use crate::problem::InitialState;
@@ -52,12 +53,15 @@ impl RecedingPlanner {
         self.cut.is_some() && self.carried.is_some() && self.settings.idle_budget.is_some()
     }
 
-    /// Advance the carried work on the request it was cut short on, within the idle budget:
-    /// the same ladder as the regeneration, from the work it carried. `None` when there is
-    /// nothing to advance. The plan in force and the deviation window are left as they
-    /// were. Call it before the next regeneration's estimates are observed: the ladder
-    /// predicts the request's start from them again.
-    pub fn advance_carried(&mut self) -> Option<Advance> {
+    /// Advance the carried work within the idle budget, towards the next regeneration, due
+    /// at `next_request_s`: the same ladder as a regeneration, from the work it carried, for
+    /// the cut request's state carried on to the next one's plan start (t_next + d) the way
+    /// the delay prediction carries it over d ([`RecedingPlanner::delayed_request`]: the
+    /// request's factors, the command of the plan in force with the tracker's offset held).
+    /// Until then the vehicle flies the plan in force, so the cut request's own start is
+    /// behind it by the time the next regeneration begins. `None` when there is nothing to
+    /// advance. The plan in force and the deviation window are left as they were.
+    pub fn advance_carried(&mut self, next_request_s: f64) -> Option<Advance> {
         if !self.has_idle_work() {
             return None;
         }
@@ -65,10 +69,12 @@ impl RecedingPlanner {
         let in_force = self.current.clone();
         let deviations = self.deviations.clone();
         let carried_before = self.carried.clone();
-        let budget = self.settings.budget;
+        let (budget, delay) = (self.settings.budget, self.settings.delay_prediction_s);
         self.settings.budget = idle;
+        self.settings.delay_prediction_s = delay + (next_request_s - cut.state.t0_s).max(0.0);
         let r = self.regenerate(cut.state, cut.factors);
         self.settings.budget = budget;
+        self.settings.delay_prediction_s = delay;
         self.deviations = deviations;
         let advance = match r {
             Regeneration::Updated(stats) => {

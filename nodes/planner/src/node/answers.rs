@@ -30,7 +30,8 @@ impl PlannerNode {
                 regeneration,
             } => {
                 let a = answer(&planner, request, t, self.delay_s, regeneration);
-                (a, planner.has_idle_work().then_some(request))
+                let next = self.next_due.filter(|_| planner.has_idle_work());
+                (a, next.map(|next| (request, next)))
             }
             Solve::Advance { request, advance } => {
                 if let Some(a) = advance {
@@ -51,10 +52,10 @@ impl PlannerNode {
         self.publish(answer, out)?;
         // The idle time up to the next regeneration goes on with the carried work; the
         // estimates that arrive meanwhile wait, as they do during a regeneration.
-        if let Some(request) = cut_short {
+        if let Some((request, next)) = cut_short {
             self.solve(move |p| Solve::Advance {
                 request,
-                advance: p.advance_carried(),
+                advance: p.advance_carried(next),
             })?;
         }
         Ok(())
