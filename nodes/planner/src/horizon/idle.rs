@@ -21,8 +21,8 @@ pub(super) struct CutRequest {
 /// What the idle time did with the carried work.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Advance {
-    /// The cut request's plan converged (or is acceptable); the next regeneration starts
-    /// from it.
+    /// The plan for the predicted start converged (or is acceptable); the next
+    /// regeneration starts from it.
     Converged(SolveStats),
     /// The idle budget ran out too; the progress is carried.
     Carried(SolveStats),
