@@ -374,7 +374,9 @@ pub fn run_observed(
                 }
                 regenerations.push(record);
                 if let Some(next) = next_regen {
-                    advance_in_idle_time(&mut planner, request, t, next);
+                    // The idle time up to the next one: in process it runs at once, its work
+                    // budget standing for the wall time it would take.
+                    planner.advance_carried(next);
                 }
             }
         }
@@ -413,23 +415,6 @@ pub fn run_observed(
         alpha_rate_limited_share: rate_limited as f64 / n,
         throttle_saturated_share: throttle_sat as f64 / n,
     })
-}
-
-/// The idle time after a regeneration its budget cut short, up to the next one's due time
-/// `next_s`: the carried work goes on (`RecedingPlanner::advance_carried`). In process it runs at
-/// once; its work budget stands for the wall time it would take.
-fn advance_in_idle_time(planner: &mut RecedingPlanner, request: u64, t: f64, next_s: f64) {
-    if let Some(a) = planner.advance_carried(next_s) {
-        let s = a.stats();
-        tracing::debug!(
-            request,
-            t,
-            work = s.work,
-            iterations = s.iterations,
-            "carried work advanced in the idle time: {}",
-            a.outcome()
-        );
-    }
 }
 
 /// The off-board solve (request 0), offered to the tracker from t = 0, and its record.

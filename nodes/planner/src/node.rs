@@ -48,10 +48,7 @@ pub enum Solve {
     },
     /// The carried work of a regeneration cut short, advanced in the idle time after it
     /// (`RecedingPlanner::advance_carried`); nothing is published.
-    Advance {
-        request: u64,
-        advance: Option<crate::horizon::Advance>,
-    },
+    Advance,
 }
 
 #[derive(Debug, thiserror::Error)]

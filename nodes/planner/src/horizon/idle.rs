@@ -81,7 +81,7 @@ impl RecedingPlanner {
                 let plan = std::mem::replace(&mut self.current, in_force).expect("updated");
                 self.carried = Some((plan, Stage::Continuation));
                 self.cut = None;
-                return Some(Advance::Converged(stats));
+                return Some(traced(Advance::Converged(stats), cut.state.t0_s));
             }
             Regeneration::Kept(e) => {
                 let stats = match e {
@@ -102,8 +102,21 @@ impl RecedingPlanner {
         };
         // Its request stays the carried work's (a failed ladder left `cut` unset).
         self.cut = Some(cut);
-        Some(advance)
+        Some(traced(advance, cut.state.t0_s))
     }
+}
+
+/// `advance` after an info event with its outcome and work (the planner node's log).
+fn traced(advance: Advance, t_r: f64) -> Advance {
+    let s = advance.stats();
+    tracing::info!(
+        t_r,
+        work = s.work,
+        iterations = s.iterations,
+        "carried work advanced in the idle time: {}",
+        advance.outcome()
+    );
+    advance
 }
 
 /// The idle budget of a schedule: the time from a regeneration's budget to the next one's

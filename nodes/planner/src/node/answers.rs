@@ -17,7 +17,7 @@ impl PlannerNode {
         (planner, solve): (RecedingPlanner, Solve),
         out: &mut Outbox,
     ) -> Result<(), StepError> {
-        let (answer, cut_short) = match solve {
+        let (answer, idle_until) = match solve {
             Solve::Offboard(r) => {
                 let a = r
                     .map(|()| offboard(&planner))
@@ -30,20 +30,10 @@ impl PlannerNode {
                 regeneration,
             } => {
                 let a = answer(&planner, request, t, self.delay_s, regeneration);
-                let next = self.next_due.filter(|_| planner.has_idle_work());
-                (a, next.map(|next| (request, next)))
+                (a, self.next_due.filter(|_| planner.has_idle_work()))
             }
-            Solve::Advance { request, advance } => {
-                if let Some(a) = advance {
-                    let s = a.stats();
-                    tracing::info!(
-                        request,
-                        work = s.work,
-                        iterations = s.iterations,
-                        "carried work advanced in the idle time: {}",
-                        a.outcome()
-                    );
-                }
+            // Its outcome is in the planner's log (`RecedingPlanner::advance_carried`).
+            Solve::Advance => {
                 self.planner = Some(planner);
                 return Ok(());
             }
@@ -52,10 +42,10 @@ impl PlannerNode {
         self.publish(answer, out)?;
         // The idle time up to the next regeneration goes on with the carried work; the
         // estimates that arrive meanwhile wait, as they do during a regeneration.
-        if let Some((request, next)) = cut_short {
-            self.solve(move |p| Solve::Advance {
-                request,
-                advance: p.advance_carried(next),
+        if let Some(next) = idle_until {
+            self.solve(move |p| {
+                p.advance_carried(next);
+                Solve::Advance
             })?;
         }
         Ok(())
