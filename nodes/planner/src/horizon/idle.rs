@@ -76,32 +76,27 @@ impl RecedingPlanner {
         self.settings.budget = budget;
         self.settings.delay_prediction_s = delay;
         self.deviations = deviations;
+        let not_run = |why: String| SolveStats::not_run(SolveStatus::Diverged, why);
         let advance = match r {
             Regeneration::Updated(stats) => {
                 let plan = std::mem::replace(&mut self.current, in_force).expect("updated");
                 self.carried = Some((plan, Stage::Continuation));
-                self.cut = None;
-                return Some(traced(Advance::Converged(stats), cut.state.t0_s));
+                Advance::Converged(stats)
             }
-            Regeneration::Kept(e) => {
-                let stats = match e {
-                    PlanError::NotConverged { stats, .. } => *stats,
-                    other => SolveStats::not_run(SolveStatus::Diverged, other.to_string()),
-                };
-                if self.carried.is_some() {
-                    Advance::Carried(stats)
-                } else {
-                    self.carried = carried_before;
-                    Advance::Failed(stats)
-                }
+            Regeneration::Kept(PlanError::NotConverged { stats, .. }) if self.carried.is_some() => {
+                Advance::Carried(*stats)
             }
-            Regeneration::Skipped(s) => {
-                self.carried = carried_before;
-                Advance::Failed(SolveStats::not_run(SolveStatus::Diverged, s.to_string()))
-            }
+            Regeneration::Kept(PlanError::NotConverged { stats, .. }) => Advance::Failed(*stats),
+            Regeneration::Kept(e) => Advance::Failed(not_run(e.to_string())),
+            Regeneration::Skipped(s) => Advance::Failed(not_run(s.to_string())),
         };
-        // Its request stays the carried work's (a failed ladder left `cut` unset).
-        self.cut = Some(cut);
+        if let Advance::Failed(_) = advance {
+            // The ladder failed within the idle budget (or was refused): the work stays.
+            self.carried = carried_before;
+        }
+        // A converged plan is the next regeneration's start; other work stays the cut
+        // request's.
+        self.cut = (!matches!(advance, Advance::Converged(_))).then_some(cut);
         Some(traced(advance, cut.state.t0_s))
     }
 }
