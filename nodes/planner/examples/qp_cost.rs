@@ -65,7 +65,7 @@ fn main() {
         let mut ok = String::new();
         for _ in 0..10 {
             let t = std::time::Instant::now();
-            let s = ws.solve(ascent_planner::qp::EXACT_TOLERANCE);
+            let s = ws.solve(ascent_planner::qp::EXACT_TOLERANCE, None);
             best = best.min(t.elapsed().as_secs_f64() * 1e3);
             ok = match s {
                 Ok(s) => format!("{:?}", s.status),

@@ -7,7 +7,9 @@
 //! and final mass; `ACCEPT=` sets the acceptable stationarity, `PATH_ANGLE_PENALTY=` the
 //! soft path-angle bound's weight (`[planner] path_angle_penalty`), `PATH_ANGLE_FUNNEL=` the
 //! share of the horizon a start above that bound is let down over (`path_angle_funnel`),
-//! `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness (`replay::set_qp_inexact`).
+//! `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness (`replay::set_qp_inexact`), and
+//! `SET='continuation.jump_coarse_degree=5;warm.max_iterations=40'` any setting (a dotted key
+//! and a JSON value), `PER_REQUEST=1` prints each request's work and the stages its ladder ran.
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlanError, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
@@ -62,11 +64,40 @@ fn main() {
         if let Ok(v) = std::env::var("PATH_ANGLE_FUNNEL") {
             settings.path_angle_funnel = v.parse().expect("PATH_ANGLE_FUNNEL");
         }
+        if let Ok(v) = std::env::var("SET") {
+            settings = patched(settings, &v);
+        }
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
         planner.restore(&c.plan).expect("restore");
         let t = std::time::Instant::now();
         let r = planner.regenerate(c.state, c.factors);
-        total_ms += t.elapsed().as_secs_f64() * 1e3;
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        total_ms += ms;
+        if std::env::var_os("PER_REQUEST").is_some() {
+            // One line a request: its work and the ladder's stages (to sort the tail).
+            let stages: Vec<String> = planner
+                .attempts()
+                .iter()
+                .map(|a| format!("{:?}:{:?}:{:.0}", a.stage, a.status, a.work.unwrap_or(0.0)))
+                .collect();
+            let m_f = match &r {
+                Regeneration::Updated(_) => planner.current().map(|p| p.trajectory.final_mass_kg()),
+                _ => None,
+            };
+            println!(
+                "req {i} {} #{} t {:.1} ms {ms:.0} work {:.0} {} m_f {}",
+                c.flight,
+                c.request,
+                c.state.t0_s,
+                planner
+                    .attempts()
+                    .iter()
+                    .filter_map(|a| a.work)
+                    .sum::<f64>(),
+                stages.join(" "),
+                m_f.map_or("-".into(), |m| format!("{m:.1}"))
+            );
+        }
         let (ok, ip, what) = match &r {
             Regeneration::Updated(s) => {
                 if only.is_some() {
@@ -138,4 +169,23 @@ fn main() {
     for l in &accepted {
         println!("  {l}");
     }
+}
+
+/// `settings` with `key=json;…` set (dotted keys into the settings' JSON form).
+fn patched(
+    settings: ascent_planner::horizon::PlannerSettings,
+    set: &str,
+) -> ascent_planner::horizon::PlannerSettings {
+    let mut v = serde_json::to_value(settings).expect("settings to JSON");
+    for kv in set.split(';').filter(|s| !s.is_empty()) {
+        let (key, value) = kv.split_once('=').expect("SET: key=value");
+        let mut at = &mut v;
+        for k in key.split('.') {
+            at = at
+                .get_mut(k)
+                .unwrap_or_else(|| panic!("SET: no setting {key}"));
+        }
+        *at = serde_json::from_str(value).expect("SET: a JSON value");
+    }
+    serde_json::from_value(v).expect("SET: settings from JSON")
 }

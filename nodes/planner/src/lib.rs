@@ -8,6 +8,7 @@
 //! references without linking the solver; they are re-exported here under their old paths.
 
 pub mod cases;
+pub mod ceiling;
 pub mod guess;
 pub mod horizon;
 #[cfg(feature = "ipopt")]

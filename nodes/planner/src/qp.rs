@@ -15,6 +15,7 @@
 //! is an in-place data update of the same Clarabel solver (presolve off); a second-order
 //! correction or a rejected step changes only b.
 
+use crate::ceiling::Ceiling;
 use crate::sparse::PatternMatrix;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -295,8 +296,9 @@ impl QpWorkspace {
     }
 
     /// Solve the loaded QP to the tolerance `tol` on its gap and residuals (building the
-    /// Clarabel solver on first use).
-    pub fn solve(&mut self, tol: f64) -> Result<QpSolution, QpError> {
+    /// Clarabel solver on first use), stopped between interior-point iterations once their
+    /// work reaches `ceiling` (`QpError::NotSolved(CallbackTerminated)`).
+    pub fn solve(&mut self, tol: f64, ceiling: Option<&Ceiling>) -> Result<QpSolution, QpError> {
         if let Some(s) = self.solver.as_mut() {
             if s.settings().tol_feas != tol {
                 let mut settings = s.settings().clone();
@@ -329,6 +331,15 @@ impl QpWorkspace {
             self.solver = Some(s);
         }
         let s = self.solver.as_mut().expect("built above");
+        match ceiling {
+            Some(c) => {
+                let (c, weight) = (c.clone(), self.work_weight);
+                s.set_termination_callback(move |info| {
+                    c.reached(f64::from(info.iterations) * weight)
+                });
+            }
+            None => s.unset_termination_callback(),
+        }
         s.solve();
         let sol = &s.solution;
         self.last_ip_iterations = sol.iterations;

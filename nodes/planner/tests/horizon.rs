@@ -598,6 +598,13 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     ));
     let optimum = free.current().unwrap().trajectory.final_mass_kg();
 
+    // The carry of one ladder: raced by the jump solve, the t = 1 s regeneration (1.6 m/s
+    // off the nominal plan) is in force within its budget.
+    let planner = |budget| {
+        let mut p = planner(budget);
+        p.settings.continuation.jump_beside_warm = false;
+        p
+    };
     let mut p = planner(Budget {
         wall_s: None,
         work: Some(BUDGET),
@@ -795,6 +802,13 @@ fn work_carried_over_successive_budgets_advances_until_the_plan_converges() {
         ),
     ];
     let planner = table3_planner;
+    // The carry of one ladder: raced by the jump solve, the t = 1 s regeneration (1.6 m/s
+    // off the nominal plan) is in force within its budget.
+    let planner = |budget| {
+        let mut p = planner(budget);
+        p.settings.continuation.jump_beside_warm = false;
+        p
+    };
     let mut p = planner(Budget {
         wall_s: None,
         work: Some(BUDGET),
@@ -858,6 +872,8 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
             // plan must buy back that overshoot, which makes it the hard request this test
             // needs (with the funnel it converges in 127 reference iterations, below).
             s.path_angle_funnel = 0.0;
+            // The rule at the budget of one ladder (the race would take the jump solve).
+            s.continuation.jump_beside_warm = false;
             s.warm.acceptable_stationarity_tol = acceptable;
             s.continuation.sqp.acceptable_stationarity_tol = acceptable;
         });
@@ -1084,7 +1100,9 @@ fn a_failed_warm_solve_is_retried_as_the_jump_solve_within_the_budget() {
     let case = recorded("table5_ppm_request_at_20s.json");
     let regenerate = |budget: Option<f64>, jump_fallback: bool| {
         let mut p = recorded_planner(&case, budget, |s| {
-            s.continuation.jump_fallback = jump_fallback
+            s.continuation.jump_fallback = jump_fallback;
+            // The fallback within one ladder (raced, the jump solve runs from the start).
+            s.continuation.jump_beside_warm = false;
         });
         let r = p.regenerate(case.state, case.factors);
         let m = p.current().unwrap().trajectory.final_mass_kg();
@@ -1201,4 +1219,58 @@ fn the_delay_prediction_lands_on_the_plan_it_flies_and_holds_the_command_offset(
         ..on
     };
     assert_eq!(p.delayed_request(free, ScaleFactors::NOMINAL), free);
+}
+
+/// The warm solve raced by the jump solve (`ContinuationSettings::jump_beside_warm`,
+/// `horizon::race`). Table 5 (−,+,+)'s t = 10 s request (recorded by `ascent bench plan`,
+/// `tests/data`) starts 1.1° steeper than its plan: its warm solve crawls along t_f for 37
+/// SQP iterations, over two budgets of d, to a plan that overshoots the path-angle bound,
+/// while the jump solve converges in less than one. Raced, the regeneration is in force
+/// within the budget of 450 reference iterations with the jump solve's plan, no lighter
+/// than where the warm solve crawls to; raced again, the same plan; without the race the
+/// budget cuts it and the plan in force stays.
+#[test]
+fn the_jump_solve_raced_beside_a_crawling_warm_solve_is_in_force_within_the_budget() {
+    use ascent_planner::horizon::AttemptStage;
+    const BUDGET: f64 = 450.0;
+    let case = recorded("table5_mpp_request_at_10s.json");
+    let regenerate = |budget: Option<f64>, race: bool| {
+        let mut p = recorded_planner(&case, budget, |s| s.continuation.jump_beside_warm = race);
+        let r = p.regenerate(case.state, case.factors);
+        (r, p.current().unwrap().clone(), p.attempts())
+    };
+    let (crawl, warm_plan, _) = regenerate(None, false);
+    let Regeneration::Updated(crawl) = crawl else {
+        panic!("{crawl:?}")
+    };
+    assert!(
+        crawl.work > BUDGET,
+        "the warm solve alone needs {} reference iterations: the test no longer tests the race",
+        crawl.work
+    );
+
+    let (raced, plan, attempts) = regenerate(Some(BUDGET), true);
+    let Regeneration::Updated(s) = raced else {
+        panic!("{raced:?}")
+    };
+    let (m, m_warm) = (
+        plan.trajectory.final_mass_kg(),
+        warm_plan.trajectory.final_mass_kg(),
+    );
+    println!(
+        "raced: {:.0} reference iterations, {m:.1} kg, t_f {:.1} s; the warm solve alone: {:.0}, {m_warm:.1} kg, t_f {:.1} s",
+        s.work,
+        plan.tf_s(),
+        crawl.work,
+        warm_plan.tf_s()
+    );
+    assert!(s.work <= BUDGET, "{}", s.work);
+    assert_eq!(attempts[0].stage, AttemptStage::Jump, "{attempts:?}");
+    assert!(m >= m_warm, "{m} vs {m_warm} kg");
+    let (_, again, _) = regenerate(Some(BUDGET), true);
+    assert_eq!(again.w, plan.w, "the race is deterministic");
+
+    let (cut, kept, _) = regenerate(Some(BUDGET), false);
+    assert!(matches!(cut, Regeneration::Kept(_)), "{cut:?}");
+    assert_eq!(kept.t0_s(), 6.0, "the plan in force stays");
 }

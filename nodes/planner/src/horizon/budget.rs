@@ -2,7 +2,8 @@
 //! of the work its solves spend.
 
 use super::{Attempt, AttemptStage, Carry, Plan, PlannerSettings, RecedingPlanner, Stage};
-use crate::sqp::{solve, SolveStats, SolveStatus, SqpSettings};
+use crate::ceiling::Ceiling;
+use crate::sqp::{solve_until, SolveStats, SolveStatus, SqpSettings};
 use crate::transcription::Transcription;
 use serde::{Deserialize, Serialize};
 
@@ -76,7 +77,19 @@ impl RecedingPlanner {
             (Some(w), Some(t0)) => t0.elapsed().as_secs_f64() >= w,
             _ => false,
         };
-        wall || d.work.is_some_and(|m| self.spent_work.get() >= m)
+        wall || d.work.is_some_and(|m| self.spent_work.get() >= m) || self.lost_the_race()
+    }
+
+    /// Whether a race's rival has finished with no more work than this regeneration has
+    /// spent ([`super::race`]): it can no longer be the one taken.
+    fn lost_the_race(&self) -> bool {
+        self.ceiling().is_some_and(|c| c.reached(0.0))
+    }
+
+    /// The race's limit on this regeneration's work, if it is raced.
+    fn ceiling(&self) -> Option<Ceiling> {
+        let race = self.race.as_ref()?;
+        Some(Ceiling::new(race.clone(), self.spent_work.get()))
     }
 
     /// One SQP solve, the `stage` rung of the ladder (at blend a, 1 outside the
@@ -118,7 +131,7 @@ impl RecedingPlanner {
                 stats,
             }
         } else {
-            solve(tr, w0, multipliers, &s)
+            solve_until(tr, w0, multipliers, &s, self.ceiling().as_ref())
         };
         self.spent_work.set(self.spent_work.get() + r.stats.work);
         let final_mass_kg = final_mass_kg(tr, &r.w);

@@ -35,6 +35,7 @@ mod delay;
 mod deviation;
 mod idle;
 mod plan;
+mod race;
 mod refinement;
 mod report;
 mod settings;
@@ -45,7 +46,7 @@ pub use budget::{in_force_from, Budget, REFERENCE_WORK_PER_S};
 pub use idle::{idle_budget, Advance};
 pub use plan::{Plan, PlanError, Regeneration, Skip};
 pub use report::{Attempt, AttemptStage};
-pub use settings::{ContinuationSettings, PlannerSettings};
+pub use settings::{ContinuationSettings, PlannerSettings, RaceOffset};
 pub use terminal::{planned_miss, LEAST_MISS_MESSAGE};
 pub use warm::{warm_multipliers, warm_vector, WarmProblem};
 
@@ -98,6 +99,10 @@ pub struct RecedingPlanner {
     attempts: std::cell::RefCell<Vec<Attempt>>,
     /// The estimates' deviations from the plan in force (`observe`, `request_state`).
     deviations: deviation::DeviationWindow,
+    /// The race the running regeneration is in, if any ([`race`]).
+    race: Option<std::sync::Arc<crate::ceiling::SharedLimit>>,
+    /// The jump solve is the first rung whatever the factors did (the rival of a race).
+    jump_first: bool,
 }
 
 impl RecedingPlanner {
@@ -113,6 +118,8 @@ impl RecedingPlanner {
             spent_work: std::cell::Cell::new(0.0),
             attempts: std::cell::RefCell::new(Vec::new()),
             deviations: deviation::DeviationWindow::default(),
+            race: None,
+            jump_first: false,
         }
     }
 
@@ -162,7 +169,18 @@ impl RecedingPlanner {
     /// `settings.budget`. A regeneration that misses its deadline keeps the plan in
     /// force and says so (`TimeBudget`); its progress (jump solve or continuation) is
     /// carried into the next regeneration, which starts from it.
+    /// Where the first rung is the warm solve, the jump solve runs beside it on a second
+    /// thread, and the one in force first is taken ([`race`]).
     pub fn regenerate(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
+        if self.races(state, factors) {
+            self.regenerate_raced(state, factors)
+        } else {
+            self.regenerate_alone(state, factors)
+        }
+    }
+
+    /// [`RecedingPlanner::regenerate`] on this thread alone.
+    fn regenerate_alone(&mut self, state: InitialState, factors: ScaleFactors) -> Regeneration {
         self.started.set(Some(std::time::Instant::now()));
         self.spent_work.set(0.0);
         self.attempts.borrow_mut().clear();
@@ -206,7 +224,12 @@ impl RecedingPlanner {
                 );
                 Regeneration::Kept(PlanError::not_converged(*stats))
             }
-            r => r,
+            r => {
+                if let (Regeneration::Updated(_), Some(race)) = (&r, &self.race) {
+                    race.lower(self.spent_work.get());
+                }
+                r
+            }
         }
     }
 
@@ -296,23 +319,17 @@ impl RecedingPlanner {
     }
 
     /// The jump solve after a factor jump (the plain warm solve would fail, see
-    /// `direct_factor_change`) or when resuming a carried one, else the warm solve; and
-    /// whether it was the jump solve.
+    /// `direct_factor_change`), when resuming a carried one or as a race's rival, else the
+    /// warm solve; and whether it was the jump solve.
     fn first_rung(
         &self,
         state: InitialState,
         factors: ScaleFactors,
     ) -> (Result<Plan, PlanError>, bool) {
-        let jump = self
-            .source()
-            .map_or(0.0, |p| factor_change(p.factors, factors));
-        let resume_jump = matches!(self.carried, Some((_, Stage::Jump | Stage::JumpCoarse)));
-        let c = &self.settings.continuation;
-        let direct = c.enabled
-            && (resume_jump || c.direct_factor_change > 0.0 && jump > c.direct_factor_change);
-        if !direct {
+        if !self.jump_first_rung(factors) {
             return (self.warm_solve(state, factors), false);
         }
+        let jump = self.factor_jump(factors);
         let r = self.jump_solve(state, factors).map_err(|e| match e {
             PlanError::NotConverged { mut stats, .. } => {
                 stats.message = format!(
@@ -325,6 +342,23 @@ impl RecedingPlanner {
             other => other,
         });
         (r, true)
+    }
+
+    /// Whether the first rung is the jump solve: after a factor jump of more than
+    /// `direct_factor_change` from the plan the solve starts from, when resuming a carried
+    /// jump solve, or as the rival of a race.
+    fn jump_first_rung(&self, factors: ScaleFactors) -> bool {
+        let c = &self.settings.continuation;
+        let resume_jump = matches!(self.carried, Some((_, Stage::Jump | Stage::JumpCoarse)));
+        let jumped =
+            c.direct_factor_change > 0.0 && self.factor_jump(factors) > c.direct_factor_change;
+        c.enabled && (self.jump_first || resume_jump || jumped)
+    }
+
+    /// The largest relative change of a factor from the plan the solve starts from.
+    fn factor_jump(&self, factors: ScaleFactors) -> f64 {
+        self.source()
+            .map_or(0.0, |p| factor_change(p.factors, factors))
     }
 
     /// A warm plan that left the branch of the plan in force is held back (the second

@@ -4,7 +4,7 @@
 use super::Budget;
 use crate::guess::ColdGuess;
 use crate::mesh::FirstInterval;
-use crate::problem::PlanningMargins;
+use crate::problem::{InitialState, PlanningMargins};
 use crate::qp::QpSettings;
 use crate::sqp::SqpSettings;
 use crate::transcription::Convexify;
@@ -131,6 +131,45 @@ pub struct ContinuationSettings {
     /// plan early in the flight, where the continuation ran out of budget
     /// (`docs/numerics.md`). Where the factors moved, the continuation follows them.
     pub jump_fallback: bool,
+    /// Where the first rung is the warm solve (outside the terminal phase), the jump solve
+    /// runs beside it on a second thread with the same budget, and the plan in force first
+    /// (the least work) is taken (`horizon::race`; docs/numerics.md).
+    pub jump_beside_warm: bool,
+    /// Only a plan start off the plan in force by more than one of these is raced.
+    pub race_offset: RaceOffset,
+}
+
+/// How far a plan's start must be off the plan in force for its warm solve to be raced by
+/// the jump solve (any one of them exceeded; all 0 races every warm solve).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RaceOffset {
+    pub altitude_m: f64,
+    pub velocity_mps: f64,
+    pub path_angle_deg: f64,
+}
+
+impl Default for RaceOffset {
+    /// 16 % of the recorded in-flight warm solves start this far off, among them all that
+    /// the race brought into force (docs/numerics.md, "The jump solve raced beside the warm
+    /// solve").
+    fn default() -> Self {
+        RaceOffset {
+            altitude_m: 10.0,
+            velocity_mps: 2.0,
+            path_angle_deg: 0.2,
+        }
+    }
+}
+
+impl RaceOffset {
+    /// Whether `state` is off `plan` (the plan in force's state at the same time) by more
+    /// than one of the offsets.
+    pub fn exceeded(&self, state: InitialState, plan: InitialState) -> bool {
+        (state.h_m - plan.h_m).abs() > self.altitude_m
+            || (state.v_mps - plan.v_mps).abs() > self.velocity_mps
+            || (state.theta_rad - plan.theta_rad).abs().to_degrees() > self.path_angle_deg
+    }
 }
 
 /// The jump's and the continuation's QPs are solved to 0.1·error² (`QpSettings::inexact`):
@@ -175,6 +214,8 @@ impl Default for ContinuationSettings {
             jump_coarse_loosening: 100.0,
             jump_fine_loosening: 30.0,
             jump_fallback: true,
+            jump_beside_warm: true,
+            race_offset: RaceOffset::default(),
         }
     }
 }

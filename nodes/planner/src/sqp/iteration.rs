@@ -86,6 +86,9 @@ impl Sqp<'_> {
     /// penalty; the solve's end otherwise.
     pub(super) fn iteration(&mut self, iter: usize) -> Result<(), Stop> {
         self.stats.iterations = iter + 1;
+        if self.ceiling_reached() {
+            return Err(raced_out());
+        }
         let spent = self.clock.budget_spent(self.settings, self.stats.work);
         if self.need_derivatives {
             self.linearise(iter, spent)?;
@@ -100,6 +103,7 @@ impl Sqp<'_> {
         }
         let step = match self.solve_qp() {
             Ok((sol, elastic)) => self.model(sol, elastic),
+            Err(_) if self.ceiling_reached() => return Err(raced_out()),
             Err(e) => return self.qp_failed(iter, e),
         };
         if self.update_penalty(iter, &step) {
@@ -218,30 +222,37 @@ impl Sqp<'_> {
         }
         let t = Instant::now();
         let tol = self.qp_tolerance();
+        let ceiling = self.ceiling.map(|c| c.after(self.stats.work));
         // Unsolved until a QP is tried.
         let mut sol = Err(QpError::NotSolved(clarabel::solver::SolverStatus::Unsolved));
         if self.settings.plain_qp_first {
             let wp = self.qps.get(false);
             wp.set_rhs(&self.ev.c_eq, &self.ev.c_ineq, &self.lo, &self.hi);
-            sol = wp.solve(tol);
+            sol = wp.solve(tol, ceiling.as_ref());
             self.stats.ip_iterations += wp.last_ip_iterations as usize;
             self.stats.work += wp.last_work();
             self.stats.qp_solves += usize::from(sol.is_err());
         }
-        let elastic = sol.is_err();
+        let elastic = sol.is_err() && !self.ceiling_reached();
         if elastic {
             let ws = self.qps.get(true);
             // ρ may have risen since its matrices were loaded.
             let tr = &*self.tr;
             ws.set_matrices(&tr.hess, &tr.jac_eq, &tr.jac_ineq, &self.g_aug, self.rho);
             ws.set_rhs(&self.ev.c_eq, &self.ev.c_ineq, &self.lo, &self.hi);
-            sol = ws.solve(tol);
+            let ceiling = self.ceiling.map(|c| c.after(self.stats.work));
+            sol = ws.solve(tol, ceiling.as_ref());
             self.stats.ip_iterations += ws.last_ip_iterations as usize;
             self.stats.work += ws.last_work();
         }
         self.clock.times.qp_s += t.elapsed().as_secs_f64();
         self.stats.qp_solves += 1;
         sol.map(|s| (s, elastic))
+    }
+
+    /// Whether the solve's work has reached its ceiling ([`super::solve_until`]).
+    fn ceiling_reached(&self) -> bool {
+        self.ceiling.is_some_and(|c| c.reached(self.stats.work))
     }
 
     /// A QP the solver could not solve: shrink the trust region, or end the solve
@@ -500,7 +511,7 @@ impl Sqp<'_> {
             self.rho,
         );
         let t = Instant::now();
-        let soc = ws.solve(tol);
+        let soc = ws.solve(tol, None);
         self.stats.ip_iterations += ws.last_ip_iterations as usize;
         self.stats.work += ws.last_work();
         ws.set_gradient(&self.g_aug, self.rho);
@@ -577,5 +588,13 @@ impl Sqp<'_> {
             });
         }
         Ok(())
+    }
+}
+
+/// The end of a solve whose ceiling was reached: a solve raced beside it finished first.
+fn raced_out() -> Stop {
+    Stop {
+        status: SolveStatus::TimeBudget,
+        message: "stopped: a solve raced beside it finished first".into(),
     }
 }

@@ -25,6 +25,7 @@ mod trace;
 pub use settings::SqpSettings;
 pub use stats::{PhaseTimes, SolveStats, SolveStatus};
 
+use crate::ceiling::Ceiling;
 use crate::qp::QpWorkspace;
 use crate::transcription::{Convexify, Evaluation, Transcription};
 use budget::Clock;
@@ -49,7 +50,19 @@ pub fn solve(
     lambda0: Option<(&[f64], &[f64])>,
     settings: &SqpSettings,
 ) -> SqpResult {
-    let mut sqp = Sqp::new(tr, w0, lambda0, settings);
+    solve_until(tr, w0, lambda0, settings, None)
+}
+
+/// [`solve`], ended `TimeBudget` once its work reaches `ceiling`, a limit that can fall
+/// while it runs (a regeneration raced by another that finished first, `horizon::race`).
+pub fn solve_until(
+    tr: &mut Transcription,
+    w0: &[f64],
+    lambda0: Option<(&[f64], &[f64])>,
+    settings: &SqpSettings,
+    ceiling: Option<&Ceiling>,
+) -> SqpResult {
+    let mut sqp = Sqp::new(tr, w0, lambda0, settings, ceiling);
     if !step::finite(&sqp.ev) {
         return sqp.refuse("the initial guess gives non-finite constraint values");
     }
@@ -76,6 +89,8 @@ struct Stop {
 struct Sqp<'a> {
     tr: &'a mut Transcription,
     settings: &'a SqpSettings,
+    /// A work limit that can fall while the solve runs ([`solve_until`]).
+    ceiling: Option<&'a Ceiling>,
     /// Variable bounds, the fixed variables (lb = ub) and the (constant) objective gradient.
     lb: Vec<f64>,
     ub: Vec<f64>,
@@ -157,6 +172,7 @@ impl<'a> Sqp<'a> {
         w0: &[f64],
         lambda0: Option<(&[f64], &[f64])>,
         settings: &'a SqpSettings,
+        ceiling: Option<&'a Ceiling>,
     ) -> Self {
         let mut clock = Clock::start(settings);
         let (lb, ub) = tr.bounds();
@@ -191,6 +207,7 @@ impl<'a> Sqp<'a> {
         Sqp {
             tr,
             settings,
+            ceiling,
             g_aug: g.clone(),
             lb,
             ub,
