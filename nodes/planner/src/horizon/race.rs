@@ -77,7 +77,16 @@ impl RecedingPlanner {
                 jump_first: false,
                 ..rival
             };
-            theirs
+            match theirs {
+                Regeneration::Updated(mut stats) => {
+                    stats.message = format!(
+                        "the jump solve raced beside the warm solve finished first; {}",
+                        stats.message
+                    );
+                    Regeneration::Updated(stats)
+                }
+                other => other,
+            }
         } else {
             mine
         }
