@@ -396,11 +396,7 @@ impl RecedingPlanner {
     ) -> Fallback {
         let continuation = self.settings.continuation.enabled;
         let cap = self.settings.continuation.max_total_iterations;
-        let terminal = self.settings.terminal_penalty > 0.0
-            && self
-                .current
-                .as_ref()
-                .is_some_and(|p| p.tf_s() - state.t0_s < self.settings.terminal_phase_s);
+        let terminal = self.in_terminal_phase(state.t0_s);
         let mut least_miss = None;
         let result = match first {
             Err(PlanError::NotConverged { stats, .. }) if off_branch => {
@@ -424,6 +420,17 @@ impl RecedingPlanner {
             other => other,
         };
         Fallback::Go { result, least_miss }
+    }
+
+    /// Whether a plan starting at `t0_s` is in the terminal phase of the plan in force, where
+    /// a failed warm solve falls back on the least-miss form (`terminal_phase_s`, on while
+    /// `terminal_penalty` > 0).
+    fn in_terminal_phase(&self, t0_s: f64) -> bool {
+        self.settings.terminal_penalty > 0.0
+            && self
+                .current
+                .as_ref()
+                .is_some_and(|p| p.tf_s() - t0_s < self.settings.terminal_phase_s)
     }
 
     /// The least-miss plan when everything else failed, if it misses by less than the

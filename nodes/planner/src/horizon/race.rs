@@ -22,11 +22,13 @@ impl RecedingPlanner {
     /// solve needs a tenth of the jump solve's work, and racing it only costs wall time).
     pub(super) fn races(&self, request: InitialState, factors: ScaleFactors) -> bool {
         let c = &self.settings.continuation;
-        let Some(plan) = self.current.as_ref() else {
-            return false;
-        };
-        let terminal = plan.tf_s() - request.t0_s < self.settings.terminal_phase_s;
-        if !c.enabled || !c.jump_beside_warm || terminal || self.jump_first_rung(factors) {
+        let terminal = self.in_terminal_phase(request.t0_s);
+        if self.current.is_none()
+            || !c.enabled
+            || !c.jump_beside_warm
+            || terminal
+            || self.jump_first_rung(factors)
+        {
             return false;
         }
         let start = self.delayed_request(request, factors);
