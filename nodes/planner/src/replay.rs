@@ -65,16 +65,21 @@ pub fn read_cases(path: &std::path::Path) -> Result<Vec<RegenerationCase>, Cases
         source,
     };
     let f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
-    f.lines()
-        .enumerate()
-        .map(|(i, l)| {
-            serde_json::from_str(&l.map_err(io)?).map_err(|source| CasesError::Line {
-                path: path.to_path_buf(),
-                line: i + 1,
-                source,
-            })
-        })
-        .collect()
+    let mut cases = Vec::new();
+    for (i, line) in f.lines().enumerate() {
+        let line = line.map_err(io)?;
+        // Blank lines (a trailing newline added by an editor) carry no request.
+        if line.trim().is_empty() {
+            continue;
+        }
+        let case = serde_json::from_str(&line).map_err(|source| CasesError::Line {
+            path: path.to_path_buf(),
+            line: i + 1,
+            source,
+        })?;
+        cases.push(case);
+    }
+    Ok(cases)
 }
 
 impl RecedingPlanner {
@@ -143,4 +148,31 @@ pub fn set_qp_inexact(
     s.continuation.sqp.qp.inexact = jump.parse()?;
     s.warm.qp.inexact = warm.parse()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blank_lines_are_skipped_and_a_bad_line_is_named_by_its_number() {
+        let fixture = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/table3_request_at_15s.json"
+        );
+        let request = std::fs::read_to_string(fixture).unwrap();
+        let path = std::env::temp_dir().join(format!("ascent-cases-{}.jsonl", std::process::id()));
+        let read_with = |tail: &str| {
+            std::fs::write(&path, format!("{}\n\n{tail}", request.trim_end())).unwrap();
+            read_cases(&path)
+        };
+        let blank_at_end = read_with("\n");
+        let bad_third = read_with("{\"flight\": 1}\n");
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(blank_at_end.unwrap().len(), 1);
+        match bad_third {
+            Err(CasesError::Line { line, .. }) => assert_eq!(line, 3),
+            other => panic!("expected a bad line 3, got {other:?}"),
+        }
+    }
 }
