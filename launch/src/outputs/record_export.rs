@@ -408,6 +408,7 @@ mod tests {
         assert_eq!(v["header"]["sim_time_s"], 1.5);
         assert_eq!(v["state"], "Finished");
         assert_eq!(msgs[1].sequence, 3);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
@@ -432,6 +433,7 @@ mod tests {
         assert!(matches!(e, ExportError::Read { .. }), "{e}");
         let e = export(&input, &input).unwrap_err();
         assert!(matches!(e, ExportError::OutputIsInput { .. }), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
