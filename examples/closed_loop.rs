@@ -23,6 +23,7 @@ fn main() -> anyhow::Result<()> {
     let margin = PlanningMargins {
         throttle_max: Some(1.9),
         rate_fraction: 0.8,
+        full_rate_s: ascent_planner::problem::FULL_RATE_S,
     };
     if let Ok(b) = std::env::var("BUDGET") {
         cfg.planner.warm.time_budget_s = b.parse().ok();

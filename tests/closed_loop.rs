@@ -24,6 +24,7 @@ fn config() -> LoopConfig {
 const MARGIN: PlanningMargins = PlanningMargins {
     throttle_max: Some(1.9),
     rate_fraction: 0.8,
+    full_rate_s: ascent_planner::problem::FULL_RATE_S,
 };
 
 fn fly(name: &str, cfg: &LoopConfig) -> LoopResult {

@@ -187,6 +187,12 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             5,
         ),
         (
+            "negative_full_rate_window",
+            format!("{BASE}[planner.margins]\nfull_rate_s = -1.0\n"),
+            vec!["planner.margins.full_rate_s".into(), "≥ 0".into()],
+            5,
+        ),
+        (
             "negative_cold_penalty",
             format!("{BASE}[planner.cold]\npenalty = -1.0\n"),
             vec!["planner.cold.penalty".into(), "must be positive".into()],

@@ -48,6 +48,7 @@ fn one_state(args: &[String]) {
     let margins = PlanningMargins {
         throttle_max: args.get(2).map(|v| v.parse().unwrap()),
         rate_fraction: args.get(3).map(|v| v.parse().unwrap()).unwrap_or(1.0),
+        full_rate_s: 0.0,
     };
     let factors = ScaleFactors {
         thrust: k[0],

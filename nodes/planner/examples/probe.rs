@@ -21,6 +21,7 @@ fn main() {
     let margins = PlanningMargins {
         throttle_max: Some(1.9),
         rate_fraction: 0.8,
+        full_rate_s: ascent_planner::problem::FULL_RATE_S,
     };
     let k = ScaleFactors {
         thrust: env("KT", 0.665),

@@ -16,6 +16,7 @@ pub const TABLE3_FACTORS: ScaleFactors = ScaleFactors {
 pub const TABLE3_MARGINS: PlanningMargins = PlanningMargins {
     throttle_max: Some(1.9),
     rate_fraction: 0.8,
+    full_rate_s: crate::problem::FULL_RATE_S,
 };
 
 /// The estimator's state at t = 1 s, when the factors had just been identified.

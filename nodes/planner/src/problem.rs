@@ -16,6 +16,10 @@ pub struct PlanningMargins {
     pub throttle_max: Option<f64>,
     /// Fraction of the Table 2 rate limits (φ̇, α̇) the plan may use.
     pub rate_fraction: f64,
+    /// Seconds from a regeneration's start over which its plan may use the full Table 2
+    /// rates: the tracker flies at them, and a state it reached so can be left only at them
+    /// (`Ocp::full_rate_share`).
+    pub full_rate_s: f64,
 }
 
 impl Default for PlanningMargins {
@@ -24,9 +28,16 @@ impl Default for PlanningMargins {
         PlanningMargins {
             throttle_max: None,
             rate_fraction: 1.0,
+            full_rate_s: FULL_RATE_S,
         }
     }
 }
+
+/// The default of `PlanningMargins::full_rate_s` [s]. Under Table 5 (+,−,+) the state
+/// at t = 6 s had α falling at 0.9°/s; held to 0.8°/s from there, θ overshoots its 87° cap
+/// and the t = 5 s regeneration is infeasible. From 1 s on the warm solve converges
+/// (`docs/numerics.md`, the planning margins).
+pub const FULL_RATE_S: f64 = 2.0;
 
 /// Largest |θ| of an initial state [rad], just under 90°.
 pub const INITIAL_PATH_ANGLE_MAX_RAD: f64 = 89.9 * std::f64::consts::PI / 180.0;
@@ -147,6 +158,11 @@ pub struct Ocp {
     /// θ_max is let down to it (`transcription::PATH_ANGLE_FUNNEL`); 0: θ_max from the
     /// first node on.
     pub path_angle_funnel: f64,
+    /// The share of the horizon from its start over which the rates may use the vehicle's
+    /// full Table 2 limits, not the planning margin (`PlanningMargins::rate_fraction`):
+    /// `PlanningMargins::full_rate_s` over the horizon of the warm start. 0 for the
+    /// off-board plan.
+    pub full_rate_share: f64,
 }
 
 /// Why a problem cannot be posed.
@@ -202,6 +218,7 @@ impl Ocp {
             terminal_penalty: None,
             path_angle_penalty: None,
             path_angle_funnel: crate::transcription::PATH_ANGLE_FUNNEL,
+            full_rate_share: 0.0,
         };
         ocp.validate()?;
         Ok(ocp)

@@ -156,7 +156,8 @@ impl PlanningMargins {
             positive("throttle_max", t)?;
         }
         // A share of the vehicle's rate limits: more would plan rates the vehicle lacks.
-        share("rate_fraction", self.rate_fraction)
+        share("rate_fraction", self.rate_fraction)?;
+        non_negative("full_rate_s", self.full_rate_s)
     }
 }
 
@@ -246,6 +247,9 @@ mod tests {
         let mut s = d;
         s.margins.rate_fraction = 1.5;
         assert_eq!(key(s), "margins.rate_fraction");
+        let mut s = d;
+        s.margins.full_rate_s = -1.0;
+        assert_eq!(key(s), "margins.full_rate_s");
         let mut s = d;
         s.budget.wall_s = Some(0.0);
         assert_eq!(key(s), "budget.wall_s");

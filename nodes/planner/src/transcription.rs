@@ -414,11 +414,32 @@ impl Transcription {
             // Between nodes the cap holds through the slack.
             ub[e] = (l.path_angle_soft_cap_rad - self.path_bounds[r]).max(0.0);
         }
+        // The margined rates, but the vehicle's full ones over the plan's first
+        // `Ocp::full_rate_share`: the state there was reached at them.
+        let full = &self.ocp.vehicle.limits;
+        let full_rates = [
+            full.throttle_rate_min_per_s,
+            full.throttle_rate_max_per_s,
+            full.alpha_rate_min_rad_s,
+            full.alpha_rate_max_rad_s,
+        ];
+        let margined = [
+            l.throttle_rate_min,
+            l.throttle_rate_max,
+            l.alpha_rate_min_rad_s,
+            l.alpha_rate_max_rad_s,
+        ];
+        let at = self.mesh.node_positions();
         for i in 0..self.n_coll {
-            lb[self.u(i, 0)] = l.throttle_rate_min / RATE_UNITS[0];
-            ub[self.u(i, 0)] = l.throttle_rate_max / RATE_UNITS[0];
-            lb[self.u(i, 1)] = l.alpha_rate_min_rad_s / RATE_UNITS[1];
-            ub[self.u(i, 1)] = l.alpha_rate_max_rad_s / RATE_UNITS[1];
+            let [phi_lo, phi_hi, alpha_lo, alpha_hi] = if at[i] < self.ocp.full_rate_share {
+                full_rates
+            } else {
+                margined
+            };
+            lb[self.u(i, 0)] = phi_lo / RATE_UNITS[0];
+            ub[self.u(i, 0)] = phi_hi / RATE_UNITS[0];
+            lb[self.u(i, 1)] = alpha_lo / RATE_UNITS[1];
+            ub[self.u(i, 1)] = alpha_hi / RATE_UNITS[1];
         }
         lb[self.t()] = l.horizon_min_s / TIME_UNIT;
         ub[self.t()] = l.horizon_max_s / TIME_UNIT;

@@ -56,6 +56,7 @@ const TABLE3_AT_1S: InitialState = InitialState {
 const TABLE3_MARGINS: PlanningMargins = PlanningMargins {
     throttle_max: Some(1.9),
     rate_fraction: 0.8,
+    full_rate_s: ascent_planner::problem::FULL_RATE_S,
 };
 
 fn state_on(planner: &RecedingPlanner, t: f64, dh: f64, dv: f64) -> InitialState {
@@ -375,6 +376,10 @@ fn a_climb_that_cannot_stop_at_the_path_angle_bound_gets_the_plan_that_overshoot
         };
         // Iterations, not wall time, bound these solves.
         settings.warm.time_budget_s = None;
+        // The margined rates from the first node: at the full ones over the first 2 s
+        // (`full_rate_s`) this climb can be stopped at the bound, and the hard problem
+        // converges (4 iterations).
+        settings.margins.full_rate_s = 0.0;
         let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
         p.cold_start(table3).unwrap();
         p
@@ -459,6 +464,10 @@ fn the_objective_gap_test_ends_the_factor_jump_recovery_at_the_same_optimum() {
         // binds (the next test shows that they reach the same optimum).
         settings.continuation.jump_coarse_loosening = 1.0;
         settings.continuation.jump_fine_loosening = 1.0;
+        // The crawl is that of the margined rates from the first node: with the full rates
+        // over the first 2 s (`full_rate_s`) this jump converges in 53 iterations with or
+        // without the gap test.
+        settings.margins.full_rate_s = 0.0;
         let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
         p.cold_start(ScaleFactors::NOMINAL).unwrap();
         let stats = match p.regenerate(at1, table3) {
@@ -495,6 +504,10 @@ fn the_loosened_jump_stages_reach_the_full_tolerance_optimum_with_less_work() {
         };
         settings.continuation.jump_coarse_loosening = coarse;
         settings.continuation.jump_fine_loosening = fine;
+        // The margined rates from the first node, the crawl the loosening was made for:
+        // with the full rates over the first 2 s (`full_rate_s`) this jump costs 686
+        // reference iterations loosened against 619 at the full tolerances.
+        settings.margins.full_rate_s = 0.0;
         let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
         p.cold_start(ScaleFactors::NOMINAL).unwrap();
         let stats = match p.regenerate(TABLE3_AT_1S, TABLE3) {
@@ -590,7 +603,14 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     const BUDGET: f64 = 200.0;
     use ascent_planner::sqp::SolveStatus;
     let at1 = TABLE3_AT_1S;
-    let planner = table3_planner;
+    // The margined rates from the first node: with the full rates over the first 2 s
+    // (`full_rate_s`) the jump solve is the only stage this budget cuts, and the sum of
+    // the stats over several solves is not tested.
+    let planner = |budget| {
+        let mut p = table3_planner(budget);
+        p.settings.margins.full_rate_s = 0.0;
+        p
+    };
     let mut free = planner(Budget::default());
     assert!(matches!(
         free.regenerate(at1, TABLE3),
@@ -872,6 +892,9 @@ fn a_feasible_nearly_stationary_iterate_at_the_budget_is_the_plan() {
             // plan must buy back that overshoot, which makes it the hard request this test
             // needs (with the funnel it converges in 127 reference iterations, below).
             s.path_angle_funnel = 0.0;
+            // The margined rates from the first node: with the full rates over the first
+            // 2 s (`full_rate_s`) it converges unbounded in 316 reference iterations.
+            s.margins.full_rate_s = 0.0;
             // The rule at the budget of one ladder (the race would take the jump solve).
             s.continuation.jump_beside_warm = false;
             s.warm.acceptable_stationarity_tol = acceptable;
@@ -1103,6 +1126,10 @@ fn a_failed_warm_solve_is_retried_as_the_jump_solve_within_the_budget() {
             s.continuation.jump_fallback = jump_fallback;
             // The fallback within one ladder (raced, the jump solve runs from the start).
             s.continuation.jump_beside_warm = false;
+            // As the request was flown, margined from the first node: with the full rates
+            // over the first 2 s (`full_rate_s`) the warm and the jump solve from this
+            // start spend the whole budget (448 reference iterations) and the plan stays.
+            s.margins.full_rate_s = 0.0;
         });
         let r = p.regenerate(case.state, case.factors);
         let m = p.current().unwrap().trajectory.final_mass_kg();
@@ -1235,7 +1262,12 @@ fn the_jump_solve_raced_beside_a_crawling_warm_solve_is_in_force_within_the_budg
     const BUDGET: f64 = 450.0;
     let case = recorded("table5_mpp_request_at_10s.json");
     let regenerate = |budget: Option<f64>, race: bool| {
-        let mut p = recorded_planner(&case, budget, |s| s.continuation.jump_beside_warm = race);
+        // Without the full-rate window, as flown when it was recorded: with it this warm
+        // solve converges in 56 reference iterations and there is no crawl to race.
+        let mut p = recorded_planner(&case, budget, |s| {
+            s.continuation.jump_beside_warm = race;
+            s.margins.full_rate_s = 0.0;
+        });
         let r = p.regenerate(case.state, case.factors);
         (r, p.current().unwrap().clone(), p.attempts())
     };
@@ -1273,4 +1305,40 @@ fn the_jump_solve_raced_beside_a_crawling_warm_solve_is_in_force_within_the_budg
     let (cut, kept, _) = regenerate(Some(BUDGET), false);
     assert!(matches!(cut, Regeneration::Kept(_)), "{cut:?}");
     assert_eq!(kept.t0_s(), 6.0, "the plan in force stays");
+}
+
+/// Table 5 (+,−,+) at t = 5 s (recorded before the window existed): the delayed start has α
+/// falling at 0.9°/s. Held to 0.8 × the rate limit from there, θ overshoots its hard cap and
+/// the warm solve is infeasible; with the full rates over the first 2 s it converges, and
+/// the regeneration is in force within the budget of d.
+#[test]
+fn the_full_rates_over_the_first_seconds_let_a_fast_pitch_up_be_planned_within_the_budget() {
+    use ascent_planner::horizon::AttemptStage;
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: f64 = 450.0;
+    let case = recorded("table5_pmp_request_at_5s.json");
+    let regenerate = |full_rate_s: f64| {
+        let mut p = recorded_planner(&case, Some(BUDGET), |s| {
+            s.margins.full_rate_s = full_rate_s;
+        });
+        let r = p.regenerate(case.state, case.factors);
+        (r, p.attempts())
+    };
+    let (margined, attempts) = regenerate(0.0);
+    assert!(
+        !matches!(margined, Regeneration::Updated(_)),
+        "without the window the request is in force: the test no longer tests it ({attempts:?})"
+    );
+    let (windowed, attempts) = regenerate(ascent_planner::problem::FULL_RATE_S);
+    let Regeneration::Updated(s) = windowed else {
+        panic!("{windowed:?}")
+    };
+    println!(
+        "with the window: {:.0} reference iterations, {attempts:?}",
+        s.work
+    );
+    assert_eq!(s.status, SolveStatus::Converged, "{}", s.message);
+    assert!(s.work <= BUDGET, "{}", s.work);
+    assert_eq!(attempts[0].stage, AttemptStage::Warm, "{attempts:?}");
+    assert_eq!(attempts[0].status, SolveStatus::Converged, "{attempts:?}");
 }

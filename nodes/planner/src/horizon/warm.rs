@@ -110,7 +110,7 @@ impl RecedingPlanner {
             Some((_, s @ (Stage::Jump | Stage::JumpCoarse))) => Some(s),
             _ => None,
         };
-        let (fine, mut w0, lambda0, mu0) =
+        let (mut fine, mut w0, lambda0, mu0) =
             self.warm_start(state, factors, resumed.is_none(), false)?;
         let horizon = crate::jump::energy_rate_horizon(
             &self.vehicle,
@@ -121,7 +121,9 @@ impl RecedingPlanner {
         );
         if let (Some(h), None) = (horizon, resumed) {
             let l = &fine.ocp.limits;
-            w0[fine.t()] = h.clamp(l.horizon_min_s, l.horizon_max_s) / TIME_UNIT;
+            let h = h.clamp(l.horizon_min_s, l.horizon_max_s);
+            w0[fine.t()] = h / TIME_UNIT;
+            fine.ocp.full_rate_share = self.full_rate_share(h);
         }
         let coarse_mesh = self.jump_coarse_mesh()?;
         // The first stage: resumed as carried, else on the coarse mesh (if set).
@@ -237,6 +239,12 @@ impl RecedingPlanner {
         )?))
     }
 
+    /// The share of a horizon of `horizon_s` over which a regeneration's plan may use the
+    /// full rates (`PlanningMargins::full_rate_s`).
+    fn full_rate_share(&self, horizon_s: f64) -> f64 {
+        (self.settings.margins.full_rate_s / horizon_s.max(f64::MIN_POSITIVE)).min(1.0)
+    }
+
     /// The problem a warm regeneration from `state` with `factors` solves — P_k on the
     /// shifted mesh — and its warm start (7)-(9), for solving it with another solver.
     pub fn warm_problem(
@@ -279,6 +287,7 @@ impl RecedingPlanner {
         ocp.path_angle_penalty =
             (self.settings.path_angle_penalty > 0.0).then_some(self.settings.path_angle_penalty);
         ocp.path_angle_funnel = self.settings.path_angle_funnel;
+        ocp.full_rate_share = self.full_rate_share(prev.tf_s() - state.t0_s);
         ocp.validate()?;
         let tr = Transcription::new(ocp, shifted.mesh.clone());
         let w0 = warm_vector(prev, &shifted, &tr);
