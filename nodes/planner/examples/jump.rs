@@ -6,6 +6,8 @@
 //! `cargo run --release -p ascent-planner [--features ipopt] --example jump [-- ladder]`;
 //! `LADDER_ONLY=1` stops after the ladder (its solves listed), `COARSE=K,N` sets the jump
 //! solve's first-stage mesh (`0,0`: none), `QP_REFINE=k` Clarabel's refinement steps.
+mod common;
+
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::cases::{TABLE3_AT_1S, TABLE3_FACTORS, TABLE3_MARGINS};
 use ascent_planner::horizon::{PlannerSettings, RecedingPlanner, Regeneration};
@@ -15,10 +17,7 @@ use ascent_planner::transcription::{Transcription, TIME_UNIT};
 use std::sync::Arc;
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
-        .with_writer(std::io::stderr)
-        .init();
+    common::init_logging();
     let mut settings = PlannerSettings {
         margins: TABLE3_MARGINS,
         ..Default::default()

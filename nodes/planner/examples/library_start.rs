@@ -10,16 +10,15 @@
 //! `ascent bench plan --flights F --campaign-flights 0 --cases-file R.jsonl` records the
 //! requests; then
 //! `cargo run --release -p ascent-planner --example library_start -- R.jsonl REQUEST 0,0.1,0.2`.
+mod common;
+
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::horizon::{Budget, PlannerSettings, RecedingPlanner, Regeneration};
 use std::sync::Arc;
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
-        .with_writer(std::io::stderr)
-        .init();
+    common::init_logging();
     let args: Vec<String> = std::env::args().collect();
     let [_, file, request, shares] = &args[..] else {
         return Err("usage: library_start CASES.jsonl REQUEST SHARES (e.g. 0,0.1,0.2)".into());
@@ -29,10 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .split(',')
         .map(str::parse)
         .collect::<Result<Vec<f64>, _>>()?;
-    let case = ascent_planner::replay::read_cases(std::path::Path::new(file))?
-        .into_iter()
-        .find(|c| c.request == request)
-        .ok_or_else(|| format!("{file}: no request {request}"))?;
+    let case = ascent_planner::replay::read_case(std::path::Path::new(file), request)?;
     // The library plan replaces the plan in force: no race against a jump solve from it.
     let mut settings = PlannerSettings {
         budget: Budget::default(),

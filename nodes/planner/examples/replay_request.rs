@@ -8,24 +8,20 @@
 //! (stage, outcome, iterations, QP interior-point iterations, work in reference iterations,
 //! violation, final mass, wall time). `ASCENT_LOG=ascent_planner=debug` adds the planner's
 //! trace; `QP_INEXACT=JUMP[,WARM]` sets the QPs' inexactness (`replay::set_qp_inexact`).
+mod common;
+
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlannerSettings, RecedingPlanner, Regeneration};
 use std::sync::Arc;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
-        .with_writer(std::io::stderr)
-        .init();
+    common::init_logging();
     let args: Vec<String> = std::env::args().collect();
     let [_, file, request] = &args[..] else {
         return Err("usage: replay_request REQUESTS.jsonl REQUEST".into());
     };
     let request: u64 = request.parse()?;
-    let case = ascent_planner::replay::read_cases(std::path::Path::new(file))?
-        .into_iter()
-        .find(|c| c.request == request);
-    let c = case.ok_or(format!("{file}: no request {request}"))?;
+    let c = ascent_planner::replay::read_case(std::path::Path::new(file), request)?;
     let mut settings = PlannerSettings {
         budget: Budget::default(),
         ..c.settings

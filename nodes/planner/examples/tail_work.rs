@@ -10,6 +10,8 @@
 //! `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness (`replay::set_qp_inexact`), and
 //! `SET='continuation.jump_coarse_degree=5;warm.max_iterations=40'` any setting (a dotted key
 //! and a JSON value), `PER_REQUEST=1` prints each request's work and the stages its ladder ran.
+mod common;
+
 use ascent_model::Vehicle;
 use ascent_planner::horizon::{Budget, PlanError, RecedingPlanner, Regeneration};
 use ascent_planner::replay::RegenerationCase;
@@ -17,11 +19,7 @@ use std::io::BufRead;
 use std::sync::Arc;
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_env("ASCENT_LOG"))
-        .with_ansi(false)
-        .with_writer(std::io::stderr)
-        .init();
+    common::init_logging();
     let args: Vec<String> = std::env::args().collect();
     let path = args
         .get(1)

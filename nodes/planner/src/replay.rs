@@ -54,6 +54,23 @@ pub enum CasesError {
         line: usize,
         source: serde_json::Error,
     },
+    #[error("{path}: no request {request}")]
+    NoRequest {
+        path: std::path::PathBuf,
+        request: u64,
+    },
+}
+
+/// The first regeneration numbered `request` in `path` (a file of one flight's requests,
+/// `ascent bench plan --flights F --campaign-flights 0`).
+pub fn read_case(path: &std::path::Path, request: u64) -> Result<RegenerationCase, CasesError> {
+    read_cases(path)?
+        .into_iter()
+        .find(|c| c.request == request)
+        .ok_or_else(|| CasesError::NoRequest {
+            path: path.to_path_buf(),
+            request,
+        })
 }
 
 /// The regenerations recorded in `path`, one JSON line each (`ascent bench plan
