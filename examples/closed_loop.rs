@@ -3,7 +3,6 @@
 use ascent_launch::session::in_process::{run, LoopConfig, Regen};
 use ascent_model::{Bias, Vehicle};
 use ascent_planner::horizon::PlannerSettings;
-use ascent_planner::problem::PlanningMargins;
 use ascent_plant::{PlantConfig, SensorNoise};
 use std::sync::Arc;
 
@@ -20,11 +19,7 @@ fn main() -> anyhow::Result<()> {
         planner: PlannerSettings::default(),
         regeneration: None,
     };
-    let margin = PlanningMargins {
-        throttle_max: Some(1.9),
-        rate_fraction: 0.8,
-        full_rate_s: ascent_planner::problem::FULL_RATE_S,
-    };
+    let margin = ascent_planner::cases::TABLE3_MARGINS;
     if let Ok(b) = std::env::var("BUDGET") {
         cfg.planner.warm.time_budget_s = b.parse().ok();
     }

@@ -21,11 +21,7 @@ fn config() -> LoopConfig {
     }
 }
 
-const MARGIN: PlanningMargins = PlanningMargins {
-    throttle_max: Some(1.9),
-    rate_fraction: 0.8,
-    full_rate_s: ascent_planner::problem::FULL_RATE_S,
-};
+const MARGIN: PlanningMargins = ascent_planner::cases::TABLE3_MARGINS;
 
 fn fly(name: &str, cfg: &LoopConfig) -> LoopResult {
     let r = run(Arc::new(Vehicle::default_vehicle()), cfg, |_| {}).expect("the loop runs");

@@ -4,7 +4,7 @@
 use ascent_model::{ScaleFactors, Vehicle};
 use ascent_planner::guess::ColdGuess;
 use ascent_planner::mesh::Mesh;
-use ascent_planner::problem::{Ocp, PlanningMargins};
+use ascent_planner::problem::Ocp;
 use ascent_planner::sqp::{solve, SqpSettings};
 use ascent_planner::transcription::Transcription;
 use std::sync::Arc;
@@ -18,11 +18,7 @@ fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
 
 fn main() {
     let veh = Arc::new(Vehicle::default_vehicle());
-    let margins = PlanningMargins {
-        throttle_max: Some(1.9),
-        rate_fraction: 0.8,
-        full_rate_s: ascent_planner::problem::FULL_RATE_S,
-    };
+    let margins = ascent_planner::cases::TABLE3_MARGINS;
     let k = ScaleFactors {
         thrust: env("KT", 0.665),
         drag: env("KD", 0.91),

@@ -2,9 +2,10 @@
 //! the fallback on a bad request, the terminal-phase rule; and the hp refinement rule.
 
 use ascent_model::{ScaleFactors, Vehicle};
+use ascent_planner::cases::TABLE3_MARGINS;
 use ascent_planner::horizon::{PlanError, PlannerSettings, RecedingPlanner, Regeneration};
 use ascent_planner::mesh::{FirstInterval, Mesh};
-use ascent_planner::problem::{InitialState, PlanningMargins};
+use ascent_planner::problem::InitialState;
 use ascent_planner::refine::{next_mesh, RefineSettings};
 use ascent_planner::solution::interval_errors;
 use std::sync::Arc;
@@ -34,8 +35,8 @@ fn recorded_planner(
     p
 }
 
-/// The Table 3 bias as RLS identifies it, and the planning margins of the paper's launch
-/// files (φ ≤ 1.9, rates × 0.8).
+/// The Table 3 bias as RLS identifies it (the paper's launch files' planning margins are
+/// `cases::TABLE3_MARGINS`).
 const TABLE3: ScaleFactors = ScaleFactors {
     thrust: 0.665,
     drag: 0.91,
@@ -52,11 +53,6 @@ const TABLE3_AT_1S: InitialState = InitialState {
     m_kg: 127729.56572699467,
     throttle: Some(1.9),
     alpha_rad: Some(0.14087499654480867),
-};
-const TABLE3_MARGINS: PlanningMargins = PlanningMargins {
-    throttle_max: Some(1.9),
-    rate_fraction: 0.8,
-    full_rate_s: ascent_planner::problem::FULL_RATE_S,
 };
 
 fn state_on(planner: &RecedingPlanner, t: f64, dh: f64, dv: f64) -> InitialState {

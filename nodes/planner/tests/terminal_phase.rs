@@ -130,11 +130,7 @@ fn a_late_state_of_a_biased_flight_is_infeasible_but_the_l1_form_misses_least() 
         drag: 0.49,
         lift: 0.49,
     };
-    let margins = PlanningMargins {
-        throttle_max: Some(1.9),
-        rate_fraction: 0.8,
-        full_rate_s: ascent_planner::problem::FULL_RATE_S,
-    };
+    let margins = ascent_planner::cases::TABLE3_MARGINS;
     let mut ocp = Ocp::from_mission(vehicle(), factors, &margins).unwrap();
     ocp.initial.t0_s = 110.0;
     ocp.initial.h_m = 43_235.515;
