@@ -447,11 +447,17 @@ impl Launch {
             },
             Mode::Lockstep | Mode::Inprocess => Budget::work_for(b, g.work_per_s()),
         };
-        let settings = PlannerSettings {
+        let mut settings = PlannerSettings {
             budget,
             delay_prediction_s: if g.predict_delay { g.delay_s } else { 0.0 },
             ..self.spec.planner
         };
+        // A factor jump's coarse answer is flown until the next regeneration's plan comes
+        // into force, T_r + d later (0 in the launch file keeps it off).
+        let c = &mut settings.continuation;
+        if c.jump_coarse_answer_s > 0.0 {
+            c.jump_coarse_answer_s = g.period_s + g.delay_s;
+        }
         let idle_budget = g
             .idle_advance
             .then(|| {

@@ -188,7 +188,18 @@ impl ContinuationSettings {
         non_negative("direct_factor_change", self.direct_factor_change)?;
         at_least_one("jump_coarse_loosening", self.jump_coarse_loosening)?;
         at_least_one("jump_fine_loosening", self.jump_fine_loosening)?;
+        non_negative("jump_coarse_lead_s", self.jump_coarse_lead_s)?;
+        non_negative("jump_coarse_answer_s", self.jump_coarse_answer_s)?;
         let coarse = self.jump_coarse_intervals > 0 && self.jump_coarse_degree > 0;
+        if coarse && self.jump_coarse_lead_intervals >= self.jump_coarse_intervals {
+            return Err(SettingError::new(
+                "jump_coarse_lead_intervals",
+                format!(
+                    "must be fewer than jump_coarse_intervals ({}), found {}",
+                    self.jump_coarse_intervals, self.jump_coarse_lead_intervals
+                ),
+            ));
+        }
         if coarse && !(MIN_POINTS..=MAX_POINTS).contains(&self.jump_coarse_degree) {
             return Err(SettingError::new(
                 "jump_coarse_degree",
@@ -256,5 +267,11 @@ mod tests {
         let mut s = d;
         s.continuation.jump_fine_loosening = 0.5;
         assert_eq!(key(s), "continuation.jump_fine_loosening");
+        let mut s = d;
+        s.continuation.jump_coarse_lead_intervals = s.continuation.jump_coarse_intervals;
+        assert_eq!(key(s), "continuation.jump_coarse_lead_intervals");
+        let mut s = d;
+        s.continuation.jump_coarse_answer_s = f64::NAN;
+        assert_eq!(key(s), "continuation.jump_coarse_answer_s");
     }
 }

@@ -605,6 +605,11 @@ fn a_regeneration_out_of_budget_keeps_the_plan_and_the_next_one_finishes_its_wor
     let planner = |budget| {
         let mut p = table3_planner(budget);
         p.settings.margins.full_rate_s = 0.0;
+        // The carry itself: without the coarse answer at the deadline (tested below), and on
+        // a uniform coarse mesh, where the jump's first regeneration runs two stages (on the
+        // graded one its coarse stage takes the whole budget).
+        p.settings.continuation.jump_coarse_answer_s = 0.0;
+        p.settings.continuation.jump_coarse_lead_intervals = 0;
         p
     };
     let mut free = planner(Budget::default());
@@ -698,7 +703,11 @@ fn work_cut_short_goes_on_in_the_idle_time_and_the_next_regeneration_is_on_time(
     let optimum = free.current().unwrap().trajectory.final_mass_kg();
 
     let flown = |idle: Option<Budget>| {
-        let mut p = recorded_planner(&case, Some(BUDGET), |s| s.idle_budget = idle);
+        // The plan in force stays: without the coarse answer at the deadline (tested below).
+        let mut p = recorded_planner(&case, Some(BUDGET), |s| {
+            s.idle_budget = idle;
+            s.continuation.jump_coarse_answer_s = 0.0;
+        });
         let cut = p.regenerate(case.state, case.factors);
         assert!(matches!(cut, Regeneration::Kept(_)), "{cut:?}");
         let advance = p.advance_carried(5.0);
@@ -1126,6 +1135,9 @@ fn a_failed_warm_solve_is_retried_as_the_jump_solve_within_the_budget() {
             // over the first 2 s (`full_rate_s`) the warm and the jump solve from this
             // start spend the whole budget (448 reference iterations) and the plan stays.
             s.margins.full_rate_s = 0.0;
+            // A uniform coarse mesh: on the graded one (`jump_coarse_lead_*`) the jump solve
+            // from this start takes 329 reference iterations more than the warm solve left.
+            s.continuation.jump_coarse_lead_intervals = 0;
         });
         let r = p.regenerate(case.state, case.factors);
         let m = p.current().unwrap().trajectory.final_mass_kg();
@@ -1251,22 +1263,25 @@ fn the_delay_prediction_lands_on_the_plan_it_flies_and_holds_the_command_offset(
 /// while the jump solve converges in less than one. Raced, the regeneration is in force
 /// within the budget of 450 reference iterations with the jump solve's plan, no lighter
 /// than where the warm solve crawls to; raced again, the same plan; without the race the
-/// budget cuts it and the plan in force stays.
+/// budget cuts the jump fallback's fine stage, and its coarse optimum is the answer (without
+/// that, the plan in force stays).
 #[test]
 fn the_jump_solve_raced_beside_a_crawling_warm_solve_is_in_force_within_the_budget() {
     use ascent_planner::horizon::AttemptStage;
     const BUDGET: f64 = 450.0;
     let case = recorded("table5_mpp_request_at_10s.json");
-    let regenerate = |budget: Option<f64>, race: bool| {
+    let regenerate_with = |budget: Option<f64>, race: bool, coarse_answer_s: f64| {
         // Without the full-rate window, as flown when it was recorded: with it this warm
         // solve converges in 56 reference iterations and there is no crawl to race.
         let mut p = recorded_planner(&case, budget, |s| {
             s.continuation.jump_beside_warm = race;
             s.margins.full_rate_s = 0.0;
+            s.continuation.jump_coarse_answer_s = coarse_answer_s;
         });
         let r = p.regenerate(case.state, case.factors);
         (r, p.current().unwrap().clone(), p.attempts())
     };
+    let regenerate = |budget, race| regenerate_with(budget, race, 6.0);
     let (crawl, warm_plan, _) = regenerate(None, false);
     let Regeneration::Updated(crawl) = crawl else {
         panic!("{crawl:?}")
@@ -1298,7 +1313,15 @@ fn the_jump_solve_raced_beside_a_crawling_warm_solve_is_in_force_within_the_budg
     let (_, again, _) = regenerate(Some(BUDGET), true);
     assert_eq!(again.w, plan.w, "the race is deterministic");
 
-    let (cut, kept, _) = regenerate(Some(BUDGET), false);
+    // Not raced, the warm solve's fallback (the jump solve) is cut in its fine stage: its
+    // coarse optimum is the answer, and without that the plan in force stays.
+    let (cut, coarse, _) = regenerate(Some(BUDGET), false);
+    let Regeneration::Updated(c) = cut else {
+        panic!("{cut:?}")
+    };
+    assert!(c.message.contains("coarse-mesh optimum"), "{}", c.message);
+    assert!(coarse.t0_s() > 6.0);
+    let (cut, kept, _) = regenerate_with(Some(BUDGET), false, 0.0);
     assert!(matches!(cut, Regeneration::Kept(_)), "{cut:?}");
     assert_eq!(kept.t0_s(), 6.0, "the plan in force stays");
 }
@@ -1337,4 +1360,98 @@ fn the_full_rates_over_the_first_seconds_let_a_fast_pitch_up_be_planned_within_t
     assert!(s.work <= BUDGET, "{}", s.work);
     assert_eq!(attempts[0].stage, AttemptStage::Warm, "{attempts:?}");
     assert_eq!(attempts[0].status, SolveStatus::Converged, "{attempts:?}");
+}
+
+/// The designed answer at the deadline after a factor jump: campaign case 19's first
+/// regeneration (`tests/data`, recorded by `ascent bench plan`; drag +35 %) needs about 490
+/// reference iterations to the jump's fine optimum, more than its budget of 450. The coarse
+/// stage's optimum, on a mesh whose first intervals share the first 8 s, is then in force
+/// by the deadline: the part of it flown until the next regeneration's plan (its first 6 s)
+/// re-integrates within the refinement tolerance, and the fine stage is carried. The idle
+/// time finishes it, and the regeneration at t = 5 s, from the state on the coarse plan, is
+/// in force within its own budget at the optimum an unbounded regeneration from that state
+/// reaches. Without the coarse answer the same request leaves the stale nominal plan in
+/// force.
+#[test]
+fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_the_idle_time() {
+    use ascent_planner::horizon::{Advance, Budget};
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: f64 = 450.0;
+    let case = recorded("table4_case19_request_at_1s.json");
+    let planner = |answer_s: f64| {
+        recorded_planner(&case, Some(BUDGET), |s| {
+            s.idle_budget = Some(Budget::work_for(3.5, 450.0));
+            s.continuation.jump_coarse_answer_s = answer_s;
+        })
+    };
+
+    let mut without = planner(0.0);
+    let kept = without.regenerate(case.state, case.factors);
+    assert!(
+        matches!(kept, Regeneration::Kept(_)),
+        "the fine stage fits the budget: the test no longer tests the coarse answer ({kept:?})"
+    );
+
+    let mut p = planner(6.0);
+    let stats = match p.regenerate(case.state, case.factors) {
+        Regeneration::Updated(s) => s,
+        other => panic!("no coarse answer: {other:?}"),
+    };
+    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
+    assert!(
+        stats.message.contains("coarse-mesh optimum"),
+        "{}",
+        stats.message
+    );
+    assert!(stats.work <= BUDGET + 50.0, "{}", stats.work);
+    let coarse = p.current().unwrap().clone();
+    let c = &case.settings.continuation;
+    assert_eq!(coarse.mesh().interval_count(), c.jump_coarse_intervals);
+    // An independent check of the rule: the flown intervals re-integrated four times finer.
+    let substeps = 4 * RefineSettings::default().substeps;
+    let errors = interval_errors(&coarse.transcription, &coarse.trajectory, substeps);
+    let t0 = coarse.t0_s();
+    for (k, e) in errors.iter().enumerate() {
+        let start = coarse.trajectory.t_s[coarse.mesh().offset(k)];
+        if start < t0 + 6.0 {
+            assert!(
+                *e <= p.settings.refine_tolerance,
+                "interval {k} from {start:.1} s: {e:.1e}"
+            );
+        }
+    }
+    assert!(p.carried().is_some(), "the fine stage is carried");
+
+    match p.advance_carried(5.0) {
+        Some(Advance::Converged(s)) => assert!(s.work <= 3.5 * 450.0 + 100.0, "{}", s.work),
+        other => panic!("the idle time did not finish the fine stage: {other:?}"),
+    }
+    assert_eq!(
+        p.current().unwrap().t0_s(),
+        t0,
+        "the coarse plan stays in force"
+    );
+
+    let at5 = state_on(&p, 5.0, 0.0, 0.0);
+    let mut free = recorded_planner(&case, None, |_| {});
+    assert!(matches!(
+        free.regenerate(at5, case.factors),
+        Regeneration::Updated(_)
+    ));
+    let optimum = free.current().unwrap().trajectory.final_mass_kg();
+    match p.regenerate(at5, case.factors) {
+        Regeneration::Updated(s) => assert!(s.work <= BUDGET + 50.0, "{}", s.work),
+        other => panic!("the regeneration after the idle time: {other:?}"),
+    }
+    let m = p.current().unwrap().trajectory.final_mass_kg();
+    println!(
+        "coarse answer {:.1} kg, then {m:.1} kg at 5 s (unbounded {optimum:.1} kg)",
+        coarse.trajectory.final_mass_kg()
+    );
+    assert!((m - optimum).abs() < 5e-4 * optimum, "{m} vs {optimum} kg");
+    let degrees = p.current().unwrap().mesh().degrees().to_vec();
+    assert!(
+        degrees.iter().all(|&n| n == case.settings.mesh_degree),
+        "{degrees:?}"
+    );
 }

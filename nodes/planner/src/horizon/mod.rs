@@ -103,6 +103,9 @@ pub struct RecedingPlanner {
     race: Option<std::sync::Arc<crate::ceiling::SharedLimit>>,
     /// The jump solve is the first rung whatever the factors did (the rival of a race).
     jump_first: bool,
+    /// The running regeneration's plan is the jump's coarse answer, whose fine stage is
+    /// carried (`RecedingPlanner::coarse_answer`).
+    answered_coarse: std::cell::Cell<bool>,
 }
 
 impl RecedingPlanner {
@@ -120,6 +123,7 @@ impl RecedingPlanner {
             deviations: deviation::DeviationWindow::default(),
             race: None,
             jump_first: false,
+            answered_coarse: std::cell::Cell::new(false),
         }
     }
 
@@ -185,6 +189,7 @@ impl RecedingPlanner {
         self.spent_work.set(0.0);
         self.attempts.borrow_mut().clear();
         self.carry.replace(None);
+        self.answered_coarse.set(false);
         let r = self.regenerate_inner(state, factors);
         // Out of budget: spent, or its last solve stopped because the next iteration would
         // have overrun it.
@@ -196,9 +201,12 @@ impl RecedingPlanner {
                 .is_some_and(|a| a.status == SolveStatus::TimeBudget);
         // Ended by the budget without a plan: the work done is carried (the offer nearest
         // the request), or, with nothing to offer, the work it was given. A ladder that
-        // failed within its budget carries nothing.
+        // failed within its budget carries nothing. A coarse answer carries its fine stage.
         let carry = self.carry.replace(None);
         match (&r, carry) {
+            (Regeneration::Updated(_), Some(c)) if self.answered_coarse.get() => {
+                self.carried = Some((c.plan, c.stage))
+            }
             (Regeneration::Updated(_) | Regeneration::Skipped(_), _) => self.carried = None,
             (Regeneration::Kept(_), Some(c)) if late => self.carried = Some((c.plan, c.stage)),
             (Regeneration::Kept(_), None) if late => {}
@@ -225,8 +233,11 @@ impl RecedingPlanner {
                 Regeneration::Kept(PlanError::not_converged(*stats))
             }
             r => {
+                // A coarse answer does not stop the rival: a fine plan with more work is better.
                 if let (Regeneration::Updated(_), Some(race)) = (&r, &self.race) {
-                    race.lower(self.spent_work.get());
+                    if !self.answered_coarse.get() {
+                        race.lower(self.spent_work.get());
+                    }
                 }
                 r
             }

@@ -57,7 +57,9 @@ impl RecedingPlanner {
             (mine, theirs)
         });
         self.race = None;
+        // A coarse answer is taken only where the other ladder has no plan.
         let work = |r: &Regeneration, p: &RecedingPlanner| match r {
+            Regeneration::Updated(_) if p.answered_coarse.get() => f64::MAX,
             Regeneration::Updated(_) => p.spent_work.get(),
             _ => f64::INFINITY,
         };

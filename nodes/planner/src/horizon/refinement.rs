@@ -116,6 +116,11 @@ impl RecedingPlanner {
         }
     }
 
+    /// The substeps of the re-integration that judges an interval's error.
+    pub(super) fn refine_substeps(&self) -> usize {
+        self.refine_settings().substeps
+    }
+
     /// `plan` re-solved on `mesh` with the warm solve's settings, from its solution and
     /// multipliers moved there: the re-solve's statistics, and the new plan if it is one.
     fn resolve_on(&self, plan: &Plan, mesh: Mesh) -> (SolveStats, Option<Plan>) {

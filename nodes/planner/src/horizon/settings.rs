@@ -118,6 +118,19 @@ pub struct ContinuationSettings {
     /// solves the jump on the planner's mesh alone.
     pub jump_coarse_intervals: usize,
     pub jump_coarse_degree: usize,
+    /// The coarse mesh's first `jump_coarse_lead_intervals` intervals share the first
+    /// `jump_coarse_lead_s` of the predicted horizon, the others the rest evenly: the part
+    /// flown until the next regeneration is resolved, where a uniform 12 × 4 mesh put the
+    /// whole pull-up in one interval (re-integration errors 1e-2 to 1e-1). 0 (either): a
+    /// uniform coarse mesh.
+    pub jump_coarse_lead_intervals: usize,
+    pub jump_coarse_lead_s: f64,
+    /// When the budget cuts the fine stage short, the coarse optimum is the answer if every
+    /// interval that begins within this many seconds of its start is within
+    /// `refine_tolerance` (`RecedingPlanner::coarse_answer`); the fine stage's iterate is
+    /// carried. It is flown until the next regeneration's plan, so sessions set it to
+    /// T_r + d; 0: never (the plan in force stays, as before).
+    pub jump_coarse_answer_s: f64,
     /// The coarse stage ends at this many times the SQP's tolerances (feasibility,
     /// stationarity, objective gap): its optimum is only the fine stage's start.
     pub jump_coarse_loosening: f64,
@@ -209,6 +222,12 @@ impl Default for ContinuationSettings {
             direct_factor_change: 0.1,
             jump_coarse_intervals: 12,
             jump_coarse_degree: 4,
+            // Four intervals of 2 s: the first one's error 2e-4 to 3e-3 on the factor jumps
+            // of the tail benchmark (docs/numerics.md, the coarse answer).
+            jump_coarse_lead_intervals: 4,
+            jump_coarse_lead_s: 8.0,
+            // T_r + d of the paper's cases.
+            jump_coarse_answer_s: 6.0,
             // The Table 3 jump (docs/numerics.md, the factor jump): 630 → 500 reference QP
             // iterations of work, the final mass unchanged.
             jump_coarse_loosening: 100.0,

@@ -125,7 +125,7 @@ impl RecedingPlanner {
             w0[fine.t()] = h / TIME_UNIT;
             fine.ocp.full_rate_share = self.full_rate_share(h);
         }
-        let coarse_mesh = self.jump_coarse_mesh()?;
+        let coarse_mesh = self.jump_coarse_mesh(w0[fine.t()] * TIME_UNIT)?;
         // The first stage: resumed as carried, else on the coarse mesh (if set).
         let (stage, mut tr, w, multipliers) = match (resumed, coarse_mesh) {
             (Some(stage), _) => (stage, fine, w0, Some((lambda0, mu0))),
@@ -141,7 +141,10 @@ impl RecedingPlanner {
         let fine_plan = if stage == Stage::Jump || !r.stats.status.is_plan() {
             Plan::from_solve(tr, r, factors)?
         } else {
-            self.fine_stage(&tr, r, factors)?
+            match self.fine_stage(&tr, &r, factors) {
+                Ok(p) => p,
+                Err(cut) => return self.coarse_answer(tr, r, factors, cut),
+            }
         };
         // The fine stage ended at loosened tolerances: the full ones before it is a plan.
         if self.settings.continuation.jump_fine_loosening > 1.0 {
@@ -157,7 +160,7 @@ impl RecedingPlanner {
     fn fine_stage(
         &self,
         coarse: &Transcription,
-        r: crate::sqp::SqpResult,
+        r: &crate::sqp::SqpResult,
         factors: ScaleFactors,
     ) -> Result<Plan, PlanError> {
         let mesh = Mesh::uniform(self.settings.mesh_intervals, self.settings.mesh_degree)?;
@@ -179,6 +182,55 @@ impl RecedingPlanner {
         };
         both_stages(&mut r2.stats);
         Plan::from_solve(fine, r2, factors)
+    }
+
+    /// The answer at the deadline when the budget cut the fine stage short: the coarse
+    /// optimum `r` (on `coarse`), if every interval that begins within
+    /// `jump_coarse_answer_s` of its start — the part flown until the next regeneration's
+    /// plan — re-integrates within `refine_tolerance`; it is `Acceptable` with the work of
+    /// both stages, and the fine stage's iterate (already offered) stays carried. Otherwise,
+    /// or when the fine stage failed within the budget, its error `cut` stands.
+    fn coarse_answer(
+        &self,
+        coarse: Transcription,
+        r: crate::sqp::SqpResult,
+        factors: ScaleFactors,
+        cut: PlanError,
+    ) -> Result<Plan, PlanError> {
+        let (span_s, tol) = (
+            self.settings.continuation.jump_coarse_answer_s,
+            self.settings.refine_tolerance,
+        );
+        let PlanError::NotConverged { stats, .. } = &cut else {
+            return Err(cut);
+        };
+        let cut_by_budget = stats.status == SolveStatus::TimeBudget || self.budget_spent();
+        if span_s <= 0.0 || tol <= 0.0 || !cut_by_budget || self.carry.borrow().is_none() {
+            return Err(cut);
+        }
+        let traj = crate::solution::Trajectory::from_vector(&coarse, &r.w);
+        let errors = crate::solution::interval_errors(&coarse, &traj, self.refine_substeps());
+        let t0 = coarse.ocp.initial.t0_s;
+        let flown = (0..coarse.mesh.interval_count())
+            .take_while(|&k| traj.t_s[coarse.mesh.offset(k)] < t0 + span_s);
+        let worst = flown.map(|k| errors[k]).fold(0.0, f64::max);
+        if worst > tol {
+            tracing::debug!(
+                t0,
+                worst,
+                "the coarse optimum is not taken: an interval flown before the next plan is not resolved"
+            );
+            return Err(cut);
+        }
+        // Its own figures, with the work of both stages.
+        let mut answer = r;
+        set_work(&mut answer.stats, stats);
+        answer.stats.status = SolveStatus::Acceptable;
+        answer.stats.message = format!(
+            "the jump's coarse-mesh optimum at the deadline (worst error {worst:.1e} over its first {span_s:.0} s); the fine stage is carried"
+        );
+        self.answered_coarse.set(true);
+        Plan::from_solve(coarse, answer, factors)
     }
 
     /// One stage of the jump solve; cut short by the budget, its iterate is offered for
@@ -227,16 +279,30 @@ impl RecedingPlanner {
         Ok(r)
     }
 
-    /// The first stage's mesh of the jump solve (`jump_coarse_*`), if set.
-    fn jump_coarse_mesh(&self) -> Result<Option<Mesh>, PlanError> {
+    /// The first stage's mesh of the jump solve (`jump_coarse_*`) over a horizon of
+    /// `horizon_s`, if set: its lead intervals share the first `jump_coarse_lead_s` (at most
+    /// half the horizon), the others the rest.
+    fn jump_coarse_mesh(&self, horizon_s: f64) -> Result<Option<Mesh>, PlanError> {
         let c = &self.settings.continuation;
-        if c.jump_coarse_intervals == 0 || c.jump_coarse_degree == 0 {
+        let (m, n) = (c.jump_coarse_intervals, c.jump_coarse_degree);
+        if m == 0 || n == 0 {
             return Ok(None);
         }
-        Ok(Some(Mesh::uniform(
-            c.jump_coarse_intervals,
-            c.jump_coarse_degree,
-        )?))
+        let k = c.jump_coarse_lead_intervals.min(m - 1);
+        let lead = (c.jump_coarse_lead_s / horizon_s.max(f64::MIN_POSITIVE)).min(0.5);
+        if k == 0 || lead <= 0.0 {
+            return Ok(Some(Mesh::uniform(m, n)?));
+        }
+        let fractions = (0..m)
+            .map(|i| {
+                if i < k {
+                    lead / k as f64
+                } else {
+                    (1.0 - lead) / (m - k) as f64
+                }
+            })
+            .collect();
+        Ok(Some(Mesh::new(fractions, vec![n; m])?))
     }
 
     /// The share of a horizon of `horizon_s` over which a regeneration's plan may use the
