@@ -108,8 +108,9 @@ fn traced(advance: Advance, t_r: f64) -> Advance {
         t_r,
         work = s.work,
         iterations = s.iterations,
-        "carried work advanced in the idle time: {}",
-        advance.outcome()
+        "carried work advanced in the idle time: {} ({})",
+        advance.outcome(),
+        s.message
     );
     advance
 }

@@ -212,10 +212,16 @@ impl RecedingPlanner {
             (Regeneration::Kept(_), None) if late => {}
             (Regeneration::Kept(_), _) => self.carried = None,
         }
-        self.cut = self
-            .carried
-            .as_ref()
-            .map(|_| idle::CutRequest { state, factors });
+        // The idle time plans for the state the plan in force flies to; a coarse answer is
+        // in force from its own start (t_r + d), which the request's state is behind.
+        let from = match (&r, self.current.as_ref()) {
+            (Regeneration::Updated(_), Some(p)) => p.transcription.ocp.initial,
+            _ => state,
+        };
+        self.cut = self.carried.as_ref().map(|_| idle::CutRequest {
+            state: from,
+            factors,
+        });
         self.started.set(None);
         match r {
             Regeneration::Kept(PlanError::NotConverged { mut stats, .. }) if late => {
