@@ -1407,6 +1407,15 @@ fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_
     let coarse = p.current().unwrap().clone();
     let c = &case.settings.continuation;
     assert_eq!(coarse.mesh().interval_count(), c.jump_coarse_intervals);
+    // Graded: the lead intervals are shorter than the uniform mesh's would be.
+    let starts: Vec<f64> = (0..=c.jump_coarse_lead_intervals)
+        .map(|k| coarse.trajectory.t_s[coarse.mesh().offset(k)])
+        .collect();
+    let uniform_s = (coarse.tf_s() - coarse.t0_s()) / c.jump_coarse_intervals as f64;
+    assert!(
+        starts.windows(2).all(|w| w[1] - w[0] < 0.5 * uniform_s),
+        "{starts:?}"
+    );
     // An independent check of the rule: the flown intervals re-integrated four times finer.
     let substeps = 4 * RefineSettings::default().substeps;
     let errors = interval_errors(&coarse.transcription, &coarse.trajectory, substeps);
