@@ -237,6 +237,15 @@ fn malformed_inputs_fail_early_naming_file_line_and_key() {
             4,
         ),
         (
+            "planner_coarse_answer_is_guidance",
+            format!("{BASE}[planner.continuation]\njump_coarse_answer_s = 3.0\n"),
+            vec![
+                "planner.continuation.jump_coarse_answer_s".into(),
+                "period_s".into(),
+            ],
+            5,
+        ),
+        (
             "continuation_step_above_one",
             format!("{BASE}[planner.continuation]\nfirst_step = 1.5\n"),
             vec!["planner.continuation.first_step".into(), "(0, 1]".into()],
@@ -477,6 +486,19 @@ fn nested_planner_settings_reach_the_planner() {
     )
     .expect("valid launch file");
     assert_eq!(unpredicted.planner_settings().delay_prediction_s, 0.0);
+    // A factor jump's coarse answer is flown for T_r + d, which sets its span; 0 keeps it off.
+    let answer = |extra: &str| {
+        Launch::parse(Path::new("answer.toml"), &format!("{BASE}{extra}"))
+            .expect("valid launch file")
+            .planner_settings()
+            .continuation
+            .jump_coarse_answer_s
+    };
+    assert_eq!(answer("[guidance]\nperiod_s = 10.0\ndelay_s = 0.5\n"), 10.5);
+    assert_eq!(
+        answer("[planner.continuation]\njump_coarse_answer_s = 0.0\n"),
+        0.0
+    );
     assert_eq!(
         PlannerSettings {
             budget: d.budget,

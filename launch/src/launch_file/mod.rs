@@ -643,10 +643,36 @@ fn validate_planner(
             "is set by [guidance] predict_delay and delay_s".into(),
         ));
     }
+    // Sessions set it to T_r + d; a launch file may only turn the coarse answer off.
+    let answer_s = spec.planner.continuation.jump_coarse_answer_s;
+    if planner_continuation_sets(text, "jump_coarse_answer_s") && answer_s != 0.0 {
+        let e = ascent_model::SettingError::new(
+            "continuation.jump_coarse_answer_s",
+            format!(
+                "is set by [guidance] period_s and delay_s (T_r + d); only 0, which turns the coarse answer off, may be given, found {answer_s}"
+            ),
+        );
+        return Err(setting_invalid(file, text, "planner", e));
+    }
     spec.planner
         .validate()
         .map_err(|e| setting_invalid(file, text, "planner", e))?;
     Ok(())
+}
+
+/// Whether the launch file sets `key` in `[planner.continuation]`.
+fn planner_continuation_sets(text: &str, key: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|t| {
+            t.get("planner")?
+                .as_table()?
+                .get("continuation")?
+                .as_table()?
+                .get(key)
+                .cloned()
+        })
+        .is_some()
 }
 
 /// `[nodes.<name>]`: a known role, a command or external (or a restart policy), and a
