@@ -645,7 +645,7 @@ fn validate_planner(
     }
     // Sessions set it to T_r + d; a launch file may only turn the coarse answer off.
     let answer_s = spec.planner.continuation.jump_coarse_answer_s;
-    if planner_continuation_sets(text, "jump_coarse_answer_s") && answer_s != 0.0 {
+    if planner_sets(text, "continuation.jump_coarse_answer_s") && answer_s != 0.0 {
         let e = ascent_model::SettingError::new(
             "continuation.jump_coarse_answer_s",
             format!(
@@ -658,21 +658,6 @@ fn validate_planner(
         .validate()
         .map_err(|e| setting_invalid(file, text, "planner", e))?;
     Ok(())
-}
-
-/// Whether the launch file sets `key` in `[planner.continuation]`.
-fn planner_continuation_sets(text: &str, key: &str) -> bool {
-    toml::from_str::<toml::Table>(text)
-        .ok()
-        .and_then(|t| {
-            t.get("planner")?
-                .as_table()?
-                .get("continuation")?
-                .as_table()?
-                .get(key)
-                .cloned()
-        })
-        .is_some()
 }
 
 /// `[nodes.<name>]`: a known role, a command or external (or a restart policy), and a
@@ -977,13 +962,18 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
-/// Whether the launch file sets `[planner] <key>` where `[guidance]` owns it: taking it
-/// silently would leave a value the session then replaces.
+/// Whether the launch file sets `[planner] <key>` (a dotted key reaches into nested tables)
+/// where `[guidance]` owns it: taking it silently would leave a value the session then
+/// replaces.
 fn planner_sets(text: &str, key: &str) -> bool {
-    toml::from_str::<toml::Table>(text)
-        .ok()
-        .and_then(|t| t.get("planner")?.as_table()?.get(key).cloned())
-        .is_some()
+    let Ok(t) = toml::from_str::<toml::Table>(text) else {
+        return false;
+    };
+    let mut value = t.get("planner");
+    for part in key.split('.') {
+        value = value.and_then(|v| v.as_table()?.get(part));
+    }
+    value.is_some()
 }
 
 /// `[faults]`: node names, times within the flight, shares and delays; message faults only in

@@ -214,8 +214,8 @@ impl RecedingPlanner {
         }
         // The idle time plans for the state the plan in force flies to; a coarse answer is
         // in force from its own start (t_r + d), which the request's state is behind.
-        let from = match (&r, self.current.as_ref()) {
-            (Regeneration::Updated(_), Some(p)) => p.transcription.ocp.initial,
+        let from = match self.current.as_ref() {
+            Some(p) if self.answered_coarse.get() => p.transcription.ocp.initial,
             _ => state,
         };
         self.cut = self.carried.as_ref().map(|_| idle::CutRequest {
