@@ -61,6 +61,8 @@ pub struct BudgetedReplayed {
     pub acceptable: bool,
     /// Final mass of the plan [kg] where one came.
     pub final_mass_kg: Option<f64>,
+    /// Wall time to the answer [ms]: the plan, or the plan in force kept.
+    pub ms: f64,
 }
 
 /// One request solved by Ipopt.
@@ -265,11 +267,14 @@ fn budgeted_replay(
     };
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
     planner.restore(&c.plan)?;
+    let t = std::time::Instant::now();
     let status = match planner.regenerate(c.state, c.factors) {
         Regeneration::Updated(s) => Some(s.status),
         _ => None,
     };
+    let ms = t.elapsed().as_secs_f64() * 1e3;
     Ok(BudgetedReplayed {
+        ms,
         in_force: status.is_some(),
         acceptable: status == Some(ascent_planner::sqp::SolveStatus::Acceptable),
         final_mass_kg: status
@@ -424,6 +429,20 @@ fn print_budgeted(solved: &[&Replayed], work_d: f64) {
         b.len(),
         100.0 * in_force as f64 / b.len().max(1) as f64,
         accepted.iter().cloned().fold(0.0, f64::max)
+    );
+    // How long a flight waits for its answer (a plan, or the plan in force kept) when the
+    // work budget bounds it: within d while the machine does 450 reference iterations a
+    // second (a realtime flight bounds the wall time itself).
+    let mut ms: Vec<f64> = b.iter().map(|(_, b)| b.ms).collect();
+    ms.sort_by(f64::total_cmp);
+    let p = |q: f64| super::bench::percentile(&ms, q);
+    println!(
+        "    wall time to the answer at this work rate, ms: median {:.0}, p90 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}",
+        p(0.5),
+        p(0.9),
+        p(0.99),
+        p(0.999),
+        ms.last().copied().unwrap_or(f64::NAN)
     );
 }
 
