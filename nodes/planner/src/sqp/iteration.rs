@@ -12,6 +12,12 @@ use std::time::Instant;
 
 /// Most steering raises of ρ per linearisation, and the largest ρ they reach.
 const MAX_STEERING: usize = 3;
+/// Steering raises ρ when an elastic step keeps more than this share of the violation
+/// (ε₁ = 0.5 of Byrd, Nocedal & Waltz, with the full reduction as what is achievable). At
+/// 0.9 the jump solves of two pull-up regenerations (θ ≈ 78°) kept 1.4e-2 and 2e-2 of
+/// linearised violation, multipliers at ρ = 4, for 9 and 18 iterations before ρ rose
+/// (docs/history.md, session 35).
+const STEERING_KEPT_SHARE: f64 = 0.5;
 const RHO_MAX: f64 = 1e4;
 
 /// A step is accepted when the merit's actual decrease is at least this share of the
@@ -364,7 +370,7 @@ impl Sqp<'_> {
             );
             false
         } else if !lin_feasible
-            && step.viol_lin > 0.9 * step.viol0
+            && step.viol_lin > STEERING_KEPT_SHARE * step.viol0
             && self.steering < MAX_STEERING
             && self.rho < RHO_MAX
         {
