@@ -128,17 +128,15 @@ fn record_flight(launch: &Launch, name: &str) -> anyhow::Result<Vec<Regeneration
         &launch.loop_config(),
         |_| {},
         |planner: &RecedingPlanner, request, state, factors| {
-            // A request made while a late regeneration's work is carried starts from that
-            // work, which the snapshot does not hold: such requests are left out.
-            if planner.carried().is_some() {
-                return;
-            }
+            // A request made while a cut regeneration's work is carried starts from that
+            // work: it is recorded with it (these follow the hardest requests).
             if let Some(plan) = planner.snapshot() {
                 cases.push(RegenerationCase {
                     flight: name.to_string(),
                     request,
                     settings: planner.settings,
                     plan,
+                    carried: planner.carried_snapshot(),
                     state,
                     factors,
                 });
@@ -211,7 +209,7 @@ pub fn replay(cases: &[RegenerationCase], deadline_s: f64) -> anyhow::Result<Vec
             ..c.settings
         };
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
-        planner.restore(&c.plan)?;
+        planner.restore_case(c)?;
         let t = std::time::Instant::now();
         let r = planner.regenerate(c.state, c.factors);
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -266,7 +264,7 @@ fn budgeted_replay(
         ..c.settings
     };
     let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
-    planner.restore(&c.plan)?;
+    planner.restore_case(c)?;
     let t = std::time::Instant::now();
     let status = match planner.regenerate(c.state, c.factors) {
         Regeneration::Updated(s) => Some(s.status),
@@ -292,7 +290,7 @@ fn ipopt_replay(
 ) -> anyhow::Result<Option<IpoptReplayed>> {
     use ascent_planner::ipopt::{solve, IpoptSettings};
     let mut planner = RecedingPlanner::new(vehicle.clone(), c.settings);
-    planner.restore(&c.plan)?;
+    planner.restore_case(c)?;
     let Ok(wp) = planner.warm_problem(c.state, c.factors) else {
         return Ok(None);
     };

@@ -29,7 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         }
         let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
-        p.restore(&c.plan)?;
+        p.restore_case(&c)?;
         let started = std::time::Instant::now();
         let r = p.regenerate(c.state, c.factors);
         let ms = started.elapsed().as_secs_f64() * 1e3;

@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ascent_planner::replay::set_qp_inexact(&mut settings, &v)?;
     }
     let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
-    p.restore(&c.plan)?;
+    p.restore_case(&c)?;
     let plan = p.current().ok_or("no plan restored")?;
     let (x, s, t) = (&plan.trajectory, &c.state, c.state.t0_s);
     let at = |v: &[f64]| plan.value_at(v, t);

@@ -58,7 +58,7 @@ fn main() {
             ..c.settings
         };
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
-        planner.restore(&c.plan).expect("restore");
+        planner.restore_case(&c).expect("restore");
         let r = planner.regenerate(c.state, c.factors);
         let line = match &r {
             Regeneration::Updated(s) => {

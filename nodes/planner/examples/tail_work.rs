@@ -66,7 +66,7 @@ fn main() {
             settings = patched(settings, &v);
         }
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
-        planner.restore(&c.plan).expect("restore");
+        planner.restore_case(&c).expect("restore");
         let t = std::time::Instant::now();
         let r = planner.regenerate(c.state, c.factors);
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -120,7 +120,7 @@ fn main() {
                     ..settings
                 };
                 let mut full = RecedingPlanner::new(vehicle.clone(), full_settings);
-                full.restore(&c.plan).expect("restore");
+                full.restore_case(&c).expect("restore");
                 let r = full.regenerate(c.state, c.factors);
                 let m_full = matches!(r, Regeneration::Updated(_))
                     .then(|| full.current().unwrap().trajectory.final_mass_kg());

@@ -4,7 +4,7 @@
 //! paper's cases and from campaign cases, then replays them without a budget to measure
 //! the distribution of solve times that a deadline has to cover.
 
-use crate::horizon::{Plan, PlanError, PlannerSettings, RecedingPlanner};
+use crate::horizon::{Plan, PlanError, PlannerSettings, RecedingPlanner, Stage};
 use crate::mesh::Mesh;
 use crate::problem::{InitialState, Ocp};
 use crate::solution::Trajectory;
@@ -28,6 +28,14 @@ pub struct PlanSnapshot {
     pub mu: Vec<f64>,
 }
 
+/// The work a regeneration cut by its budget carried on to the next request (as the idle
+/// time left it), which that request starts from instead of the plan in force.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CarriedSnapshot {
+    pub plan: PlanSnapshot,
+    pub stage: Stage,
+}
+
 /// One regeneration request as it was made in a flight.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RegenerationCase {
@@ -36,6 +44,10 @@ pub struct RegenerationCase {
     pub request: u64,
     pub settings: PlannerSettings,
     pub plan: PlanSnapshot,
+    /// The carried work the request started from, if any (recordings before it was kept
+    /// left such requests out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carried: Option<CarriedSnapshot>,
     pub state: InitialState,
     pub factors: ScaleFactors,
 }
@@ -102,23 +114,36 @@ pub fn read_cases(path: &std::path::Path) -> Result<Vec<RegenerationCase>, Cases
 impl RecedingPlanner {
     /// The plan in force as data (`None` before the off-board solve).
     pub fn snapshot(&self) -> Option<PlanSnapshot> {
-        let p = self.current.as_ref()?;
-        let ocp = &p.transcription.ocp;
-        Some(PlanSnapshot {
-            initial: ocp.initial,
-            factors: p.factors,
-            terminal_penalty: ocp.terminal_penalty,
-            path_angle_penalty: ocp.path_angle_penalty,
-            mesh_fractions: p.mesh().fractions().to_vec(),
-            mesh_degrees: p.mesh().degrees().to_vec(),
-            w: p.w.clone(),
-            lambda: p.lambda.clone(),
-            mu: p.mu.clone(),
+        self.current.as_ref().map(plan_snapshot)
+    }
+
+    /// The carried work as data (`None` when nothing is carried).
+    pub fn carried_snapshot(&self) -> Option<CarriedSnapshot> {
+        self.carried.as_ref().map(|(plan, stage)| CarriedSnapshot {
+            plan: plan_snapshot(plan),
+            stage: *stage,
         })
     }
 
     /// Make `s` the plan in force (its problem rebuilt from the mission and the margins).
     pub fn restore(&mut self, s: &PlanSnapshot) -> Result<(), PlanError> {
+        self.current = Some(self.plan_from(s)?);
+        self.clear_deviations();
+        Ok(())
+    }
+
+    /// The planner as `case` found it: its plan in force and the work it carried.
+    pub fn restore_case(&mut self, case: &RegenerationCase) -> Result<(), PlanError> {
+        self.restore(&case.plan)?;
+        self.carried = match &case.carried {
+            Some(c) => Some((self.plan_from(&c.plan)?, c.stage)),
+            None => None,
+        };
+        Ok(())
+    }
+
+    /// The plan `s` describes, its problem rebuilt from the mission and the margins.
+    fn plan_from(&self, s: &PlanSnapshot) -> Result<Plan, PlanError> {
         let mut ocp = Ocp::from_mission(self.vehicle.clone(), s.factors, &self.settings.margins)?;
         ocp.initial = s.initial;
         ocp.terminal_penalty = s.terminal_penalty;
@@ -139,7 +164,7 @@ impl RecedingPlanner {
             });
         }
         let trajectory = Trajectory::from_vector(&tr, &s.w);
-        self.current = Some(Plan {
+        Ok(Plan {
             transcription: tr,
             w: s.w.clone(),
             lambda: s.lambda.clone(),
@@ -147,9 +172,23 @@ impl RecedingPlanner {
             trajectory,
             factors: s.factors,
             stats: SolveStats::not_run(SolveStatus::Converged, "restored"),
-        });
-        self.clear_deviations();
-        Ok(())
+        })
+    }
+}
+
+/// A plan as data: its problem's own part and its solution on its mesh.
+fn plan_snapshot(p: &Plan) -> PlanSnapshot {
+    let ocp = &p.transcription.ocp;
+    PlanSnapshot {
+        initial: ocp.initial,
+        factors: p.factors,
+        terminal_penalty: ocp.terminal_penalty,
+        path_angle_penalty: ocp.path_angle_penalty,
+        mesh_fractions: p.mesh().fractions().to_vec(),
+        mesh_degrees: p.mesh().degrees().to_vec(),
+        w: p.w.clone(),
+        lambda: p.lambda.clone(),
+        mu: p.mu.clone(),
     }
 }
 

@@ -31,7 +31,7 @@ fn recorded_planner(
     };
     edit(&mut settings);
     let mut p = RecedingPlanner::new(Arc::new(Vehicle::default_vehicle()), settings);
-    p.restore(&case.plan).unwrap();
+    p.restore_case(case).unwrap();
     p
 }
 
@@ -1372,6 +1372,81 @@ fn the_full_rates_over_the_first_seconds_let_a_fast_pitch_up_be_planned_within_t
 /// in force within its own budget at the optimum an unbounded regeneration from that state
 /// reaches. Without the coarse answer the same request leaves the stale nominal plan in
 /// force.
+/// A request made while a cut regeneration's work is carried is recorded with that work
+/// (`ascent bench plan`) and replays from it: through the cases file's JSON the next
+/// regeneration resumes the carried jump as the flight's planner does, to the same plan.
+/// Such requests follow the hardest ones; recordings used to leave them out.
+#[test]
+fn a_request_recorded_with_carried_work_replays_from_that_work() {
+    use ascent_planner::replay::RegenerationCase;
+    const BUDGET: f64 = 450.0;
+    let case = recorded("table4_case19_request_at_1s.json");
+    let cut = |s: &mut PlannerSettings| s.continuation.jump_coarse_answer_s = 0.0;
+    let mut flight = recorded_planner(&case, Some(BUDGET), cut);
+    let kept = flight.regenerate(case.state, case.factors);
+    assert!(matches!(kept, Regeneration::Kept(_)), "{kept:?}");
+    let carried = flight
+        .carried_snapshot()
+        .expect("the cut jump's work is carried");
+    let at5 = state_on(&flight, 5.0, 0.0, 0.0);
+    let next = RegenerationCase {
+        request: case.request + 1,
+        plan: flight.snapshot().unwrap(),
+        carried: Some(carried),
+        state: at5,
+        ..case.clone()
+    };
+    let line = serde_json::to_string(&next).unwrap();
+    let read: RegenerationCase = serde_json::from_str(&line).unwrap();
+    assert_eq!(
+        read.carried.as_ref().map(|c| c.stage),
+        next.carried.map(|c| c.stage)
+    );
+    let mut replay = recorded_planner(&read, Some(BUDGET), cut);
+    let (w_flight, w_replay) = (&flight.carried().unwrap().w, &replay.carried().unwrap().w);
+    assert_eq!(w_flight.len(), w_replay.len());
+    assert!(w_flight
+        .iter()
+        .zip(w_replay)
+        .all(|(a, b)| (a - b).abs() <= 1e-12 * a.abs().max(1.0)));
+
+    let mass = |p: &RecedingPlanner, r: Regeneration| match r {
+        Regeneration::Updated(s) => (s.work, p.current().unwrap().trajectory.final_mass_kg()),
+        other => panic!("the regeneration after the cut: {other:?}"),
+    };
+    let f = flight.regenerate(at5, case.factors);
+    let (work_f, m_f) = mass(&flight, f);
+    let r = replay.regenerate(at5, case.factors);
+    let (work_r, m_r) = mass(&replay, r);
+    let ladder = |p: &RecedingPlanner| -> Vec<_> {
+        p.attempts()
+            .iter()
+            .map(|a| (a.stage, a.iterations))
+            .collect()
+    };
+    assert_eq!(ladder(&replay), ladder(&flight));
+    assert!(
+        (m_f - m_r).abs() < 0.1,
+        "flight {m_f:.2} kg, replay {m_r:.2} kg"
+    );
+    assert!(
+        (work_f - work_r).abs() <= 0.01 * work_f,
+        "work {work_f:.0} against {work_r:.0}"
+    );
+    // From the plan in force alone the same request takes another ladder.
+    let without = RegenerationCase {
+        carried: None,
+        ..read
+    };
+    let mut fresh = recorded_planner(&without, Some(BUDGET), cut);
+    let _ = fresh.regenerate(at5, case.factors);
+    assert_ne!(
+        ladder(&fresh),
+        ladder(&flight),
+        "the carried work made no difference"
+    );
+}
+
 #[test]
 fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_the_idle_time() {
     use ascent_planner::horizon::{Advance, Budget};

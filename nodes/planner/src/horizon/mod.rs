@@ -58,8 +58,9 @@ use ascent_model::{ScaleFactors, Vehicle};
 use std::sync::Arc;
 
 /// The stage of a regeneration that carried work stopped in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Stage {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
     /// The jump solve on the planner's mesh: the next regeneration resumes it.
     Jump,
     /// The jump solve's first stage, on its coarse mesh: the next regeneration resumes it,
@@ -85,7 +86,7 @@ pub struct RecedingPlanner {
     /// The progress of a regeneration its deadline cut short — the jump solve's iterate, or
     /// the last continuation step (converged, or feasible to `carry_violation`) — and the
     /// stage it stopped in: a warm start for the next regeneration, never flown.
-    carried: Option<(Plan, Stage)>,
+    pub(crate) carried: Option<(Plan, Stage)>,
     /// The request the carried work is for, while there is any ([`Self::advance_carried`]).
     cut: Option<idle::CutRequest>,
     /// Offered by the jump solve, the warm solve and the continuation while they run (the
