@@ -290,7 +290,8 @@ fn ipopt_replay(
 ) -> anyhow::Result<Option<IpoptReplayed>> {
     use ascent_planner::ipopt::{solve, IpoptSettings};
     let mut planner = RecedingPlanner::new(vehicle.clone(), c.settings);
-    planner.restore_case(c)?;
+    // From the plan in force, as the warm solve starts: Ipopt does not resume carried work.
+    planner.restore(&c.plan)?;
     let Ok(wp) = planner.warm_problem(c.state, c.factors) else {
         return Ok(None);
     };
