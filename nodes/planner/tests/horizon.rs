@@ -1362,16 +1362,6 @@ fn the_full_rates_over_the_first_seconds_let_a_fast_pitch_up_be_planned_within_t
     assert_eq!(attempts[0].status, SolveStatus::Converged, "{attempts:?}");
 }
 
-/// The designed answer at the deadline after a factor jump: campaign case 19's first
-/// regeneration (`tests/data`, recorded by `ascent bench plan`; drag +35 %) needs about 490
-/// reference iterations to the jump's fine optimum, more than its budget of 450. The coarse
-/// stage's optimum, on a mesh whose first intervals share the first 8 s, is then in force
-/// by the deadline: the part of it flown until the next regeneration's plan (its first 6 s)
-/// re-integrates within the refinement tolerance, and the fine stage is carried. The idle
-/// time finishes it, and the regeneration at t = 5 s, from the state on the coarse plan, is
-/// in force within its own budget at the optimum an unbounded regeneration from that state
-/// reaches. Without the coarse answer the same request leaves the stale nominal plan in
-/// force.
 /// A request made while a cut regeneration's work is carried is recorded with that work
 /// (`ascent bench plan`) and replays from it: through the cases file's JSON the next
 /// regeneration resumes the carried jump as the flight's planner does, to the same plan.
@@ -1447,6 +1437,16 @@ fn a_request_recorded_with_carried_work_replays_from_that_work() {
     );
 }
 
+/// The designed answer at the deadline after a factor jump: campaign case 19's first
+/// regeneration (`tests/data`, recorded by `ascent bench plan`; drag +35 %) needs about 490
+/// reference iterations to the jump's fine optimum, more than its budget of 450. The coarse
+/// stage's optimum, on a mesh whose first intervals share the first 8 s, is then in force
+/// by the deadline: the part of it flown until the next regeneration's plan (its first 6 s)
+/// re-integrates within the refinement tolerance, and the fine stage is carried. The idle
+/// time finishes it, and the regeneration at t = 5 s, from the state on the coarse plan, is
+/// in force within its own budget at the optimum an unbounded regeneration from that state
+/// reaches. Without the coarse answer the same request leaves the stale nominal plan in
+/// force.
 #[test]
 fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_the_idle_time() {
     use ascent_planner::horizon::{Advance, Budget};
