@@ -1539,3 +1539,69 @@ fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_
         "{degrees:?}"
     );
 }
+
+/// The coarse answer where the coarse optimum's flown part is not resolved: Table 5
+/// (+,+,−)'s factor jump at t = 1 s (`tests/data`) converges on the coarse mesh within its
+/// budget of 450, but that optimum's first interval re-integrates at about 2e-2, outside the
+/// refinement tolerance of 5e-3, so it could not be flown. The intervals flown before the
+/// next plan are refined once and the coarse stage re-solved there from its optimum and
+/// multipliers (a few iterations); the budget then cuts the fine stage, and the re-solved
+/// coarse optimum is in force by the deadline with the fine stage carried. Checked
+/// independently: its flown intervals re-integrated four times finer meet the tolerance.
+#[test]
+fn a_coarse_optimum_unresolved_where_it_is_flown_is_re_solved_there_and_answers() {
+    use ascent_planner::horizon::AttemptStage;
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: f64 = 450.0;
+    let case = recorded("table5_ppm_request_at_1s.json");
+    let mut p = recorded_planner(&case, Some(BUDGET), |_| {});
+    let stats = match p.regenerate(case.state, case.factors) {
+        Regeneration::Updated(s) => s,
+        other => panic!("no coarse answer: {other:?}"),
+    };
+    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
+    assert!(
+        stats.message.contains("coarse-mesh optimum"),
+        "{}",
+        stats.message
+    );
+    assert!(stats.work <= BUDGET + 50.0, "{}", stats.work);
+    // The ladder: the coarse stage, its lead re-solved, the fine stage cut by the budget.
+    let jumps: Vec<_> = p
+        .attempts()
+        .into_iter()
+        .filter(|a| a.stage == AttemptStage::Jump)
+        .map(|a| (a.status, a.iterations))
+        .collect();
+    assert!(
+        matches!(
+            jumps[..],
+            [
+                (SolveStatus::Converged, _),
+                (SolveStatus::Converged, n),
+                (SolveStatus::TimeBudget, _)
+            ] if n <= 10
+        ),
+        "{jumps:?}"
+    );
+    let coarse = p.current().unwrap().clone();
+    let c = &case.settings.continuation;
+    assert!(
+        coarse.mesh().interval_count() > c.jump_coarse_intervals,
+        "the coarse mesh was not refined: {} intervals",
+        coarse.mesh().interval_count()
+    );
+    let substeps = 4 * RefineSettings::default().substeps;
+    let errors = interval_errors(&coarse.transcription, &coarse.trajectory, substeps);
+    let t0 = coarse.t0_s();
+    for (k, e) in errors.iter().enumerate() {
+        let start = coarse.trajectory.t_s[coarse.mesh().offset(k)];
+        if start < t0 + c.jump_coarse_answer_s {
+            assert!(
+                *e <= p.settings.refine_tolerance,
+                "interval {k} from {start:.1} s: {e:.1e}"
+            );
+        }
+    }
+    assert!(p.carried().is_some(), "the fine stage is carried");
+}

@@ -138,6 +138,11 @@ impl RecedingPlanner {
         };
         let multipliers = multipliers.as_ref().map(|(l, m)| (&l[..], &m[..]));
         let r = self.jump_stage(stage, &mut tr, &w, multipliers, factors)?;
+        let (tr, r) = if stage == Stage::JumpCoarse && r.stats.status.is_plan() {
+            self.resolved_lead(tr, r, factors)?
+        } else {
+            (tr, r)
+        };
         let fine_plan = if stage == Stage::Jump || !r.stats.status.is_plan() {
             Plan::from_solve(tr, r, factors)?
         } else {
@@ -208,15 +213,13 @@ impl RecedingPlanner {
         if span_s <= 0.0 || tol <= 0.0 || !cut_by_budget || self.carry.borrow().is_none() {
             return Err(cut);
         }
-        let traj = crate::solution::Trajectory::from_vector(&coarse, &r.w);
-        let errors = crate::solution::interval_errors(&coarse, &traj, self.refine_substeps());
-        let t0 = coarse.ocp.initial.t0_s;
-        let flown = (0..coarse.mesh.interval_count())
-            .take_while(|&k| traj.t_s[coarse.mesh.offset(k)] < t0 + span_s);
-        let worst = flown.map(|k| errors[k]).fold(0.0, f64::max);
+        let worst = self
+            .flown_errors(&coarse, &r.w)
+            .into_iter()
+            .fold(0.0, f64::max);
         if worst > tol {
             tracing::debug!(
-                t0,
+                t0 = coarse.ocp.initial.t0_s,
                 worst,
                 "the coarse optimum is not taken: an interval flown before the next plan is not resolved"
             );
@@ -231,6 +234,77 @@ impl RecedingPlanner {
         );
         self.answered_coarse.set(true);
         Plan::from_solve(coarse, answer, factors)
+    }
+
+    /// The re-integration errors of the intervals of `tr` (at its solution `w`) that begin
+    /// within `jump_coarse_answer_s` of its start: the part a coarse answer flies.
+    fn flown_errors(&self, tr: &Transcription, w: &[f64]) -> Vec<f64> {
+        let span_s = self.settings.continuation.jump_coarse_answer_s;
+        let traj = crate::solution::Trajectory::from_vector(tr, w);
+        let errors = crate::solution::interval_errors(tr, &traj, self.refine_substeps());
+        let t0 = tr.ocp.initial.t0_s;
+        (0..tr.mesh.interval_count())
+            .take_while(|&k| traj.t_s[tr.mesh.offset(k)] < t0 + span_s)
+            .map(|k| errors[k])
+            .collect()
+    }
+
+    /// The coarse optimum `r` (on `coarse`) with the intervals a coarse answer would fly
+    /// resolved: where one of them re-integrates outside `refine_tolerance`, those
+    /// intervals are refined once (`refine::next_mesh`) and the coarse stage re-solved there
+    /// from its optimum and multipliers. The fine stage then starts from it, and if the
+    /// budget cuts that stage it can be the answer. Its work includes the first solve's.
+    fn resolved_lead(
+        &self,
+        coarse: Transcription,
+        r: crate::sqp::SqpResult,
+        factors: ScaleFactors,
+    ) -> Result<(Transcription, crate::sqp::SqpResult), PlanError> {
+        let (span_s, tol) = (
+            self.settings.continuation.jump_coarse_answer_s,
+            self.settings.refine_tolerance,
+        );
+        if span_s <= 0.0 || tol <= 0.0 {
+            return Ok((coarse, r));
+        }
+        let mut errors = self.flown_errors(&coarse, &r.w);
+        if errors.iter().all(|&e| e <= tol) {
+            return Ok((coarse, r));
+        }
+        errors.resize(coarse.mesh.interval_count(), 0.0);
+        let n = self.settings.continuation.jump_coarse_degree;
+        let settings = crate::refine::RefineSettings {
+            tolerance: tol,
+            min_degree: n,
+            max_degree: n,
+            ..Default::default()
+        };
+        let Some(mesh) = crate::refine::next_mesh(&coarse.mesh, &errors, &settings)? else {
+            return Ok((coarse, r));
+        };
+        let mut tr = Transcription::new(coarse.ocp.clone(), mesh);
+        let w = crate::refine::transfer(&coarse, &r.w, &tr);
+        let (l, m) = crate::refine::transfer_multipliers(&coarse, &r.lambda, &r.mu, &tr);
+        let mut r2 = self.jump_stage(Stage::JumpCoarse, &mut tr, &w, Some((&l, &m)), factors)?;
+        tracing::debug!(
+            t0 = coarse.ocp.initial.t0_s,
+            worst = errors.iter().cloned().fold(0.0, f64::max),
+            "the coarse optimum's lead re-solved: {} → {} nodes, {:?} in {} iterations",
+            coarse.n_nodes,
+            tr.n_nodes,
+            r2.stats.status,
+            r2.stats.iterations
+        );
+        let mut total = r.stats.clone();
+        add_work(&mut total, &r2.stats);
+        if !r2.stats.status.is_plan() {
+            // The fine stage starts from the first optimum, as without the re-solve.
+            let mut r = r;
+            set_work(&mut r.stats, &total);
+            return Ok((coarse, r));
+        }
+        set_work(&mut r2.stats, &total);
+        Ok((tr, r2))
     }
 
     /// One stage of the jump solve; cut short by the budget, its iterate is offered for
