@@ -9,7 +9,8 @@
 //! share of the horizon a start above that bound is let down over (`path_angle_funnel`),
 //! `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness (`replay::set_qp_inexact`), and
 //! `SET='continuation.jump_coarse_degree=5;warm.max_iterations=40'` any setting (a dotted key
-//! and a JSON value), `PER_REQUEST=1` prints each request's work and the stages its ladder ran.
+//! and a JSON value), `PER_REQUEST=1` prints each request's work, SQP iterations and the stages
+//! its ladder ran.
 mod common;
 
 use ascent_model::Vehicle;
@@ -72,7 +73,7 @@ fn main() {
         let ms = t.elapsed().as_secs_f64() * 1e3;
         total_ms += ms;
         if std::env::var_os("PER_REQUEST").is_some() {
-            // One line a request: its work and the ladder's stages (to sort the tail).
+            // One line a request: its work, SQP iterations and the ladder's stages.
             let stages: Vec<String> = planner
                 .attempts()
                 .iter()
@@ -83,7 +84,7 @@ fn main() {
                 _ => None,
             };
             println!(
-                "req {i} {} #{} t {:.1} ms {ms:.0} work {:.0} {} m_f {}",
+                "req {i} {} #{} t {:.1} ms {ms:.0} work {:.0} its {} {} m_f {}",
                 c.flight,
                 c.request,
                 c.state.t0_s,
@@ -92,6 +93,7 @@ fn main() {
                     .iter()
                     .filter_map(|a| a.work)
                     .sum::<f64>(),
+                planner.attempts().iter().map(|a| a.iterations).sum::<usize>(),
                 stages.join(" "),
                 m_f.map_or("-".into(), |m| format!("{m:.1}"))
             );
