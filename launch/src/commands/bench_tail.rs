@@ -505,4 +505,21 @@ fn print_ipopt(solved: &[&Replayed], deadline_s: f64) {
         both.len(),
         100.0 * both.iter().cloned().fold(0.0, f64::max)
     );
+    // The requests where the two disagree: which optimum each found.
+    for (r, i) in &ip {
+        let Some(m) = r.final_mass_kg.filter(|_| i.converged) else {
+            continue;
+        };
+        let gap = (m - i.final_mass_kg) / i.final_mass_kg;
+        if gap.abs() > 5e-4 {
+            println!(
+                "    gap {:+.3} %: planner {m:.1} kg, Ipopt {:.1} kg — {} request {} (t = {:.1} s)",
+                100.0 * gap,
+                i.final_mass_kg,
+                r.flight,
+                r.request,
+                r.t_s
+            );
+        }
+    }
 }

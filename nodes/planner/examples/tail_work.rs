@@ -93,7 +93,11 @@ fn main() {
                     .iter()
                     .filter_map(|a| a.work)
                     .sum::<f64>(),
-                planner.attempts().iter().map(|a| a.iterations).sum::<usize>(),
+                planner
+                    .attempts()
+                    .iter()
+                    .map(|a| a.iterations)
+                    .sum::<usize>(),
                 stages.join(" "),
                 m_f.map_or("-".into(), |m| format!("{m:.1}"))
             );

@@ -1605,3 +1605,70 @@ fn a_coarse_optimum_unresolved_where_it_is_flown_is_re_solved_there_and_answers(
     }
     assert!(p.carried().is_some(), "the fine stage is carried");
 }
+
+/// The regeneration after a coarse answer whose fine stage the idle time could not finish
+/// either: Table 5 (+,+,−) at t = 5 s, after the coarse answer at 1 s (the test above) and
+/// an idle time cut by its budget of 3.5 s. Resuming the fine stage would need more than
+/// this regeneration's budget too (in flight it was late), so the coarse answer in force is
+/// first re-solved warm for the new state on its own shifted mesh (a few iterations). The
+/// budget then cuts the fine stage again, and the re-solved plan is in force by the
+/// deadline, its flown part within the refinement tolerance, with the fine stage carried.
+/// Without the re-solve the same regeneration is late.
+#[test]
+fn the_next_regeneration_under_a_coarse_answer_re_solves_it_while_the_fine_stage_goes_on() {
+    use ascent_planner::horizon::{Advance, Budget};
+    use ascent_planner::sqp::SolveStatus;
+    const BUDGET: f64 = 450.0;
+    let case = recorded("table5_ppm_request_at_1s.json");
+    let mut p = recorded_planner(&case, Some(BUDGET), |s| {
+        s.idle_budget = Some(Budget::work_for(3.5, 450.0));
+    });
+    assert!(matches!(
+        p.regenerate(case.state, case.factors),
+        Regeneration::Updated(_)
+    ));
+    let at5 = state_on(&p, 5.0, 0.0, 0.0);
+    match p.advance_carried(5.0) {
+        Some(Advance::Carried(_)) => {}
+        other => panic!("the idle time no longer leaves the fine stage carried: {other:?}"),
+    }
+    let stats = match p.regenerate(at5, case.factors) {
+        Regeneration::Updated(s) => s,
+        other => panic!("late: {other:?}"),
+    };
+    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
+    assert!(
+        stats.message.contains("coarse answer in force re-solved"),
+        "{}",
+        stats.message
+    );
+    assert!(stats.work <= BUDGET + 50.0, "{}", stats.work);
+    assert!(p.carried().is_some(), "the fine stage is carried");
+    let plan = p.current().unwrap().clone();
+    assert_eq!(plan.t0_s(), 6.0, "planned from t_r + d");
+    let substeps = 4 * RefineSettings::default().substeps;
+    let errors = interval_errors(&plan.transcription, &plan.trajectory, substeps);
+    for (k, e) in errors.iter().enumerate() {
+        let start = plan.trajectory.t_s[plan.mesh().offset(k)];
+        if start < plan.t0_s() + case.settings.continuation.jump_coarse_answer_s {
+            assert!(
+                *e <= p.settings.refine_tolerance,
+                "interval {k} from {start:.1} s: {e:.1e}"
+            );
+        }
+    }
+
+    // The same planner without the re-solve (no coarse answer span) at 5 s: the resumed fine
+    // stage alone, cut by the budget.
+    let mut q = recorded_planner(&case, Some(BUDGET), |s| {
+        s.idle_budget = Some(Budget::work_for(3.5, 450.0));
+    });
+    let _ = q.regenerate(case.state, case.factors);
+    let _ = q.advance_carried(5.0);
+    q.settings.continuation.jump_coarse_answer_s = 0.0;
+    let late = q.regenerate(at5, case.factors);
+    assert!(
+        matches!(late, Regeneration::Kept(_)),
+        "the fine stage fits the budget: the test no longer tests the re-solve ({late:?})"
+    );
+}

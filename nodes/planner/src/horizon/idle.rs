@@ -72,7 +72,9 @@ impl RecedingPlanner {
         let (budget, delay) = (self.settings.budget, self.settings.delay_prediction_s);
         self.settings.budget = idle;
         self.settings.delay_prediction_s = delay + (next_request_s - cut.state.t0_s).max(0.0);
+        self.idle = true;
         let r = self.regenerate(cut.state, cut.factors);
+        self.idle = false;
         self.settings.budget = budget;
         self.settings.delay_prediction_s = delay;
         self.deviations = deviations;

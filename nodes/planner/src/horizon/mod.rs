@@ -107,6 +107,8 @@ pub struct RecedingPlanner {
     /// The running regeneration's plan is the jump's coarse answer, whose fine stage is
     /// carried (`RecedingPlanner::coarse_answer`).
     answered_coarse: std::cell::Cell<bool>,
+    /// The running regeneration is the idle time's ([`RecedingPlanner::advance_carried`]).
+    idle: bool,
 }
 
 impl RecedingPlanner {
@@ -125,6 +127,7 @@ impl RecedingPlanner {
             race: None,
             jump_first: false,
             answered_coarse: std::cell::Cell::new(false),
+            idle: false,
         }
     }
 

@@ -106,6 +106,7 @@ impl RecedingPlanner {
             deviations: self.deviations.clone(),
             race: Some(race),
             jump_first: true,
+            idle: self.idle,
             ..RecedingPlanner::new(self.vehicle.clone(), self.settings)
         }
     }

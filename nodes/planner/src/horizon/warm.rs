@@ -137,7 +137,16 @@ impl RecedingPlanner {
             (None, None) => (Stage::Jump, fine, w0, None),
         };
         let multipliers = multipliers.as_ref().map(|(l, m)| (&l[..], &m[..]));
-        let r = self.jump_stage(stage, &mut tr, &w, multipliers, factors)?;
+        // Resuming the fine stage under a coarse answer: that plan re-solved first, the
+        // answer if the budget cuts the fine stage again.
+        let rewarmed = match resumed {
+            Some(Stage::Jump) => self.coarse_rewarmed(state, factors),
+            _ => None,
+        };
+        let r = match self.jump_stage(stage, &mut tr, &w, multipliers, factors) {
+            Ok(r) => r,
+            Err(cut) => return self.rewarmed_answer(rewarmed, cut),
+        };
         let (tr, r) = if stage == Stage::JumpCoarse && r.stats.status.is_plan() {
             self.resolved_lead(tr, r, factors)?
         } else {
@@ -234,6 +243,77 @@ impl RecedingPlanner {
         );
         self.answered_coarse.set(true);
         Plan::from_solve(coarse, answer, factors)
+    }
+
+    /// Whether the plan in force is a coarse answer: every interval of the coarse degree
+    /// (`jump_coarse_degree`, where it differs from the planner's `mesh_degree`).
+    fn coarse_in_force(&self) -> bool {
+        let n = self.settings.continuation.jump_coarse_degree;
+        n != self.settings.mesh_degree
+            && self
+                .current
+                .as_ref()
+                .is_some_and(|p| p.mesh().degrees().iter().all(|&d| d == n))
+    }
+
+    /// The coarse answer in force re-solved warm for `state` on its own shifted mesh, while
+    /// the fine stage is carried: a plan to answer with if the budget cuts the resumed fine
+    /// stage again, when the part of it flown until the next plan re-integrates within
+    /// `refine_tolerance` (the rule of [`RecedingPlanner::coarse_answer`]). Its work counts
+    /// in the regeneration's budget, the fine stage gets the rest.
+    fn coarse_rewarmed(&self, state: InitialState, factors: ScaleFactors) -> Option<Plan> {
+        let tol = self.settings.refine_tolerance;
+        // The idle time finishes the fine stage: its plan is carried, never flown.
+        if self.idle
+            || !self.coarse_in_force()
+            || self.settings.continuation.jump_coarse_answer_s <= 0.0
+        {
+            return None;
+        }
+        let prev = self.current.as_ref()?;
+        let (mut tr, w0, l0, m0) = self
+            .warm_start_from(prev, state, factors, false, false)
+            .ok()?;
+        let mut r = self.solve_within(
+            (AttemptStage::Warm, 1.0),
+            &mut tr,
+            &w0,
+            Some((&l0, &m0)),
+            &self.settings.warm,
+        );
+        if !r.stats.status.is_plan() {
+            return None;
+        }
+        let worst = self.flown_errors(&tr, &r.w).into_iter().fold(0.0, f64::max);
+        tracing::debug!(
+            t0 = state.t0_s,
+            worst,
+            "the coarse answer in force re-solved: {:?} in {} iterations",
+            r.stats.status,
+            r.stats.iterations
+        );
+        if worst > tol {
+            return None;
+        }
+        r.stats.status = SolveStatus::Acceptable;
+        r.stats.message = format!(
+            "the coarse answer in force re-solved (worst error {worst:.1e} over its first {:.0} s); the fine stage is carried",
+            self.settings.continuation.jump_coarse_answer_s
+        );
+        Plan::from_solve(tr, r, factors).ok()
+    }
+
+    /// The answer when the budget cut the resumed fine stage (`cut`): the re-solved coarse
+    /// answer if there is one, with the work of both solves, else the cut.
+    fn rewarmed_answer(&self, rewarmed: Option<Plan>, cut: PlanError) -> Result<Plan, PlanError> {
+        let (Some(mut plan), PlanError::NotConverged { stats, .. }) = (rewarmed, &cut) else {
+            return Err(cut);
+        };
+        let mut total = plan.stats.clone();
+        add_work(&mut total, stats);
+        set_work(&mut plan.stats, &total);
+        self.answered_coarse.set(true);
+        Ok(plan)
     }
 
     /// The re-integration errors of the intervals of `tr` (at its solution `w`) that begin
@@ -414,6 +494,19 @@ impl RecedingPlanner {
         l1_terminal: bool,
     ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
         let prev = self.source().ok_or(PlanError::NoPlan)?;
+        self.warm_start_from(prev, state, factors, remesh, l1_terminal)
+    }
+
+    /// [`RecedingPlanner::warm_start`] from the plan `prev`.
+    #[allow(clippy::type_complexity)]
+    fn warm_start_from(
+        &self,
+        prev: &Plan,
+        state: InitialState,
+        factors: ScaleFactors,
+        remesh: bool,
+        l1_terminal: bool,
+    ) -> Result<(Transcription, Vec<f64>, Vec<f64>, Vec<f64>), PlanError> {
         let shifted = prev.mesh().shift_with(
             prev.t0_s(),
             prev.tf_s(),
