@@ -274,12 +274,19 @@ impl RecedingPlanner {
         let (mut tr, w0, l0, m0) = self
             .warm_start_from(prev, state, factors, false, false)
             .ok()?;
+        // The warm solve's share of the budget, so that a crawl leaves the fine stage the rest.
+        let b = self.settings.budget;
+        let warm = SqpSettings {
+            max_work: b.work.map(|m| m * WARM_BUDGET_SHARE),
+            time_budget_s: b.wall_s.map(|w| w * WARM_BUDGET_SHARE),
+            ..self.settings.warm
+        };
         let mut r = self.solve_within(
             (AttemptStage::Warm, 1.0),
             &mut tr,
             &w0,
             Some((&l0, &m0)),
-            &self.settings.warm,
+            &warm,
         );
         if !r.stats.status.is_plan() {
             return None;
