@@ -10,7 +10,7 @@
 //! `QP_INEXACT=JUMP[,WARM]` the QPs' inexactness (`replay::set_qp_inexact`), and
 //! `SET='continuation.jump_coarse_degree=5;warm.max_iterations=40'` any setting (a dotted key
 //! and a JSON value), `PER_REQUEST=1` prints each request's work, SQP iterations and the stages
-//! its ladder ran.
+//! its ladder ran, `NO_CARRIED=1` replays each from its plan in force alone.
 mod common;
 
 use ascent_model::Vehicle;
@@ -67,7 +67,11 @@ fn main() {
             settings = patched(settings, &v);
         }
         let mut planner = RecedingPlanner::new(vehicle.clone(), settings);
-        planner.restore_case(&c).expect("restore");
+        if std::env::var_os("NO_CARRIED").is_some() {
+            planner.restore(&c.plan).expect("restore");
+        } else {
+            planner.restore_case(&c).expect("restore");
+        }
         let t = std::time::Instant::now();
         let r = planner.regenerate(c.state, c.factors);
         let ms = t.elapsed().as_secs_f64() * 1e3;

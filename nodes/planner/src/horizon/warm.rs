@@ -274,19 +274,15 @@ impl RecedingPlanner {
         let (mut tr, w0, l0, m0) = self
             .warm_start_from(prev, state, factors, false, false)
             .ok()?;
-        // The warm solve's share of the budget, so that a crawl leaves the fine stage the rest.
-        let b = self.settings.budget;
-        let warm = SqpSettings {
-            max_work: b.work.map(|m| m * WARM_BUDGET_SHARE),
-            time_budget_s: b.wall_s.map(|w| w * WARM_BUDGET_SHARE),
-            ..self.settings.warm
-        };
+        // The whole budget if it needs it (not the warm solve's share): a fine stage resumed
+        // from a carried one has needed more than a budget, and this plan is the answer then
+        // ((+,+,−) at 5 s in flight: 323 of 450 reference iterations, the fine stage 122).
         let mut r = self.solve_within(
             (AttemptStage::Warm, 1.0),
             &mut tr,
             &w0,
             Some((&l0, &m0)),
-            &warm,
+            &self.settings.warm,
         );
         if !r.stats.status.is_plan() {
             return None;
