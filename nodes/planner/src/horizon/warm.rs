@@ -306,12 +306,16 @@ impl RecedingPlanner {
         Plan::from_solve(tr, r, factors).ok()
     }
 
-    /// The answer when the budget cut the resumed fine stage (`cut`): the re-solved coarse
-    /// answer if there is one, with the work of both solves, else the cut.
+    /// The answer when the resumed fine stage ended without a plan (`cut`): the re-solved
+    /// coarse answer if there is one and the budget cut the fine stage (whose iterate is
+    /// then carried), with the work of both solves; else the cut.
     fn rewarmed_answer(&self, rewarmed: Option<Plan>, cut: PlanError) -> Result<Plan, PlanError> {
         let (Some(mut plan), PlanError::NotConverged { stats, .. }) = (rewarmed, &cut) else {
             return Err(cut);
         };
+        if stats.status != SolveStatus::TimeBudget {
+            return Err(cut);
+        }
         let mut total = plan.stats.clone();
         add_work(&mut total, stats);
         set_work(&mut plan.stats, &total);
