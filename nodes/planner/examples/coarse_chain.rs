@@ -6,26 +6,8 @@
 mod common;
 
 use ascent_model::Vehicle;
-use ascent_planner::horizon::{Budget, Plan, PlannerSettings, RecedingPlanner, Regeneration};
-use ascent_planner::problem::InitialState;
+use ascent_planner::horizon::{Budget, PlannerSettings, RecedingPlanner, Regeneration};
 use std::sync::Arc;
-
-fn state_on(plan: &Plan, t: f64) -> InitialState {
-    let tr = &plan.transcription;
-    let s = (t - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
-    let x = &plan.trajectory;
-    let at = |v: &[f64]| tr.mesh.interpolate(v, s);
-    InitialState {
-        t0_s: t,
-        h_m: at(&x.h_m),
-        s_m: at(&x.s_m),
-        v_mps: at(&x.v_mps),
-        theta_rad: at(&x.theta_rad),
-        m_kg: at(&x.m_kg),
-        throttle: Some(at(&x.throttle).clamp(0.0, 2.0)),
-        alpha_rad: Some(at(&x.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),
-    }
-}
 
 fn report(what: &str, p: &RecedingPlanner, r: &Regeneration) {
     let ladder: Vec<String> = p
@@ -86,7 +68,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let r = p.regenerate(case.state, case.factors);
     report("the cut request", &p, &r);
     let coarse = p.snapshot().ok_or("no plan")?;
-    let at = state_on(p.current().unwrap(), next);
+    let at = p.current().unwrap().state_at(next);
 
     let advance = p.advance_carried(next);
     println!("idle: {:?}", advance.map(|a| a.outcome()));

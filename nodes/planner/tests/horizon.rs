@@ -56,20 +56,43 @@ const TABLE3_AT_1S: InitialState = InitialState {
 };
 
 fn state_on(planner: &RecedingPlanner, t: f64, dh: f64, dv: f64) -> InitialState {
-    let plan = planner.current().unwrap();
-    let tr = &plan.transcription;
-    let s = (t - plan.t0_s()) / (plan.tf_s() - plan.t0_s());
-    let x = &plan.trajectory;
-    let at = |v: &[f64]| tr.mesh.interpolate(v, s);
+    let on = planner.current().unwrap().state_at(t);
     InitialState {
-        t0_s: t,
-        h_m: at(&x.h_m) + dh,
-        s_m: at(&x.s_m),
-        v_mps: at(&x.v_mps) + dv,
-        theta_rad: at(&x.theta_rad),
-        m_kg: at(&x.m_kg),
-        throttle: Some(at(&x.throttle).clamp(0.0, 2.0)),
-        alpha_rad: Some(at(&x.alpha_rad).clamp(-3f64.to_radians(), 21f64.to_radians())),
+        h_m: on.h_m + dh,
+        v_mps: on.v_mps + dv,
+        throttle: on.throttle.map(|u| u.clamp(0.0, 2.0)),
+        alpha_rad: on
+            .alpha_rad
+            .map(|a| a.clamp(-3f64.to_radians(), 21f64.to_radians())),
+        ..on
+    }
+}
+
+/// The plan of a regeneration accepted at its work `budget` (a designed answer at the
+/// deadline), its message naming the `answer`, with its work within the budget (and the
+/// last iteration's overrun).
+fn accepted_at_the_budget(r: Regeneration, answer: &str, budget: f64) {
+    use ascent_planner::sqp::SolveStatus;
+    let stats = match r {
+        Regeneration::Updated(s) => s,
+        other => panic!("no {answer}: {other:?}"),
+    };
+    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
+    assert!(stats.message.contains(answer), "{}", stats.message);
+    assert!(stats.work <= budget + 50.0, "{}", stats.work);
+}
+
+/// An independent check of the coarse answer's rule: the intervals of `plan` that begin
+/// within `span_s` of its start, re-integrated four times finer than the rule does, are
+/// within `tol`.
+fn assert_flown_part_resolved(plan: &ascent_planner::horizon::Plan, span_s: f64, tol: f64) {
+    let substeps = 4 * RefineSettings::default().substeps;
+    let errors = interval_errors(&plan.transcription, &plan.trajectory, substeps);
+    for (k, e) in errors.iter().enumerate() {
+        let start = plan.trajectory.t_s[plan.mesh().offset(k)];
+        if start < plan.t0_s() + span_s {
+            assert!(*e <= tol, "interval {k} from {start:.1} s: {e:.1e}");
+        }
     }
 }
 
@@ -1450,7 +1473,6 @@ fn a_request_recorded_with_carried_work_replays_from_that_work() {
 #[test]
 fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_the_idle_time() {
     use ascent_planner::horizon::{Advance, Budget};
-    use ascent_planner::sqp::SolveStatus;
     const BUDGET: f64 = 450.0;
     let case = recorded("table4_case19_request_at_1s.json");
     let planner = |answer_s: f64| {
@@ -1468,17 +1490,11 @@ fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_
     );
 
     let mut p = planner(6.0);
-    let stats = match p.regenerate(case.state, case.factors) {
-        Regeneration::Updated(s) => s,
-        other => panic!("no coarse answer: {other:?}"),
-    };
-    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
-    assert!(
-        stats.message.contains("coarse-mesh optimum"),
-        "{}",
-        stats.message
+    accepted_at_the_budget(
+        p.regenerate(case.state, case.factors),
+        "coarse-mesh optimum",
+        BUDGET,
     );
-    assert!(stats.work <= BUDGET + 50.0, "{}", stats.work);
     let coarse = p.current().unwrap().clone();
     let c = &case.settings.continuation;
     assert_eq!(coarse.mesh().interval_count(), c.jump_coarse_intervals);
@@ -1492,18 +1508,8 @@ fn a_factor_jump_answers_with_its_coarse_optimum_and_finishes_the_fine_stage_in_
         "{starts:?}"
     );
     // An independent check of the rule: the flown intervals re-integrated four times finer.
-    let substeps = 4 * RefineSettings::default().substeps;
-    let errors = interval_errors(&coarse.transcription, &coarse.trajectory, substeps);
+    assert_flown_part_resolved(&coarse, 6.0, p.settings.refine_tolerance);
     let t0 = coarse.t0_s();
-    for (k, e) in errors.iter().enumerate() {
-        let start = coarse.trajectory.t_s[coarse.mesh().offset(k)];
-        if start < t0 + 6.0 {
-            assert!(
-                *e <= p.settings.refine_tolerance,
-                "interval {k} from {start:.1} s: {e:.1e}"
-            );
-        }
-    }
     assert!(p.carried().is_some(), "the fine stage is carried");
 
     match p.advance_carried(5.0) {
@@ -1555,17 +1561,11 @@ fn a_coarse_optimum_unresolved_where_it_is_flown_is_re_solved_there_and_answers(
     const BUDGET: f64 = 450.0;
     let case = recorded("table5_ppm_request_at_1s.json");
     let mut p = recorded_planner(&case, Some(BUDGET), |_| {});
-    let stats = match p.regenerate(case.state, case.factors) {
-        Regeneration::Updated(s) => s,
-        other => panic!("no coarse answer: {other:?}"),
-    };
-    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
-    assert!(
-        stats.message.contains("coarse-mesh optimum"),
-        "{}",
-        stats.message
+    accepted_at_the_budget(
+        p.regenerate(case.state, case.factors),
+        "coarse-mesh optimum",
+        BUDGET,
     );
-    assert!(stats.work <= BUDGET + 50.0, "{}", stats.work);
     // The ladder: the coarse stage, its lead re-solved, the fine stage cut by the budget.
     let jumps: Vec<_> = p
         .attempts()
@@ -1591,18 +1591,7 @@ fn a_coarse_optimum_unresolved_where_it_is_flown_is_re_solved_there_and_answers(
         "the coarse mesh was not refined: {} intervals",
         coarse.mesh().interval_count()
     );
-    let substeps = 4 * RefineSettings::default().substeps;
-    let errors = interval_errors(&coarse.transcription, &coarse.trajectory, substeps);
-    let t0 = coarse.t0_s();
-    for (k, e) in errors.iter().enumerate() {
-        let start = coarse.trajectory.t_s[coarse.mesh().offset(k)];
-        if start < t0 + c.jump_coarse_answer_s {
-            assert!(
-                *e <= p.settings.refine_tolerance,
-                "interval {k} from {start:.1} s: {e:.1e}"
-            );
-        }
-    }
+    assert_flown_part_resolved(&coarse, c.jump_coarse_answer_s, p.settings.refine_tolerance);
     assert!(p.carried().is_some(), "the fine stage is carried");
 }
 
@@ -1617,7 +1606,6 @@ fn a_coarse_optimum_unresolved_where_it_is_flown_is_re_solved_there_and_answers(
 #[test]
 fn the_next_regeneration_under_a_coarse_answer_re_solves_it_while_the_fine_stage_goes_on() {
     use ascent_planner::horizon::{Advance, Budget};
-    use ascent_planner::sqp::SolveStatus;
     const BUDGET: f64 = 450.0;
     let case = recorded("table5_ppm_request_at_1s.json");
     let mut p = recorded_planner(&case, Some(BUDGET), |s| {
@@ -1632,31 +1620,16 @@ fn the_next_regeneration_under_a_coarse_answer_re_solves_it_while_the_fine_stage
         Some(Advance::Carried(_)) => {}
         other => panic!("the idle time no longer leaves the fine stage carried: {other:?}"),
     }
-    let stats = match p.regenerate(at5, case.factors) {
-        Regeneration::Updated(s) => s,
-        other => panic!("late: {other:?}"),
-    };
-    assert_eq!(stats.status, SolveStatus::Acceptable, "{}", stats.message);
-    assert!(
-        stats.message.contains("coarse answer in force re-solved"),
-        "{}",
-        stats.message
+    accepted_at_the_budget(
+        p.regenerate(at5, case.factors),
+        "coarse answer in force re-solved",
+        BUDGET,
     );
-    assert!(stats.work <= BUDGET + 50.0, "{}", stats.work);
     assert!(p.carried().is_some(), "the fine stage is carried");
     let plan = p.current().unwrap().clone();
     assert_eq!(plan.t0_s(), 6.0, "planned from t_r + d");
-    let substeps = 4 * RefineSettings::default().substeps;
-    let errors = interval_errors(&plan.transcription, &plan.trajectory, substeps);
-    for (k, e) in errors.iter().enumerate() {
-        let start = plan.trajectory.t_s[plan.mesh().offset(k)];
-        if start < plan.t0_s() + case.settings.continuation.jump_coarse_answer_s {
-            assert!(
-                *e <= p.settings.refine_tolerance,
-                "interval {k} from {start:.1} s: {e:.1e}"
-            );
-        }
-    }
+    let span_s = case.settings.continuation.jump_coarse_answer_s;
+    assert_flown_part_resolved(&plan, span_s, p.settings.refine_tolerance);
 
     // The same planner without the re-solve (no coarse answer span) at 5 s: the resumed fine
     // stage alone, cut by the budget.

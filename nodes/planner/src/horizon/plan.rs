@@ -2,6 +2,7 @@
 //! kept the plan in force, or the reason it was not attempted.
 
 use crate::mesh::{Mesh, MeshError};
+use crate::problem::InitialState;
 use crate::problem::ProblemError;
 use crate::solution::Trajectory;
 use crate::sqp::{SolveStats, SolveStatus};
@@ -67,6 +68,23 @@ impl Plan {
     pub fn value_at(&self, values: &[f64], t: f64) -> f64 {
         let s = ((t - self.t0_s()) / (self.tf_s() - self.t0_s())).clamp(0.0, 1.0);
         self.mesh().interpolate(values, s)
+    }
+
+    /// The plan's state and command at time `t` ([`Plan::value_at`]): where a vehicle on it
+    /// would be, as a regeneration's start.
+    pub fn state_at(&self, t: f64) -> InitialState {
+        let x = &self.trajectory;
+        let at = |v: &[f64]| self.value_at(v, t);
+        InitialState {
+            t0_s: t,
+            h_m: at(&x.h_m),
+            s_m: at(&x.s_m),
+            v_mps: at(&x.v_mps),
+            theta_rad: at(&x.theta_rad),
+            m_kg: at(&x.m_kg),
+            throttle: Some(at(&x.throttle)),
+            alpha_rad: Some(at(&x.alpha_rad)),
+        }
     }
 }
 
