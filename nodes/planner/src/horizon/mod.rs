@@ -541,17 +541,11 @@ fn off_branch_if_failed(
 /// `p`'s state and command at `state.t0_s` (interpolated), with the command fixed where
 /// `state` fixes it.
 fn predicted_state(p: &Plan, state: InitialState) -> InitialState {
-    let x = &p.trajectory;
-    let at = |v: &[f64]| p.value_at(v, state.t0_s);
+    let on = p.state_at(state.t0_s);
     InitialState {
-        t0_s: state.t0_s,
-        h_m: at(&x.h_m),
-        s_m: at(&x.s_m),
-        v_mps: at(&x.v_mps),
-        theta_rad: at(&x.theta_rad),
-        m_kg: at(&x.m_kg),
-        throttle: state.throttle.map(|_| at(&x.throttle)),
-        alpha_rad: state.alpha_rad.map(|_| at(&x.alpha_rad)),
+        throttle: state.throttle.and(on.throttle),
+        alpha_rad: state.alpha_rad.and(on.alpha_rad),
+        ..on
     }
 }
 
